@@ -1,0 +1,3 @@
+//! Benchmarks as commands: they print measured figures, they assert nothing.
+
+pub mod dem;

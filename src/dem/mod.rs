@@ -1,0 +1,567 @@
+//! The particle engine: soft frictionless polydisperse spheres in a deformable periodic box.
+//!
+//! It knows nothing of stages or files. A step is two data-parallel passes over the
+//! particles (kick–drift–remap, then forces and the closing kick), with a neighbour-list
+//! rebuild between them when the skin is used up. Every per-particle result depends only on
+//! the state, never on the thread count or on when the list was last built.
+
+pub mod contact;
+pub mod drive;
+pub mod init;
+pub mod neighbor;
+pub mod pbox;
+pub mod rng;
+pub mod state;
+
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+use crate::material::{Material, MaterialError};
+use contact::pair;
+use neighbor::{CellGrid, NeighborList, CHUNK};
+use pbox::PeriodicBox;
+pub use state::State;
+
+/// What stops a run. Every variant names what went wrong and where.
+#[derive(Debug, thiserror::Error)]
+pub enum EngineError {
+    #[error(transparent)]
+    Material(#[from] MaterialError),
+    #[error("invalid input: {0}")]
+    Input(String),
+    #[error(
+        "box edge {axis} is {length:.4e} m, shorter than twice the largest interaction range \
+         ({needed:.4e} m): too few particles for a periodic box of this material"
+    )]
+    BoxTooSmall {
+        axis: usize,
+        length: f64,
+        needed: f64,
+    },
+    #[error(
+        "step {step}: particles {i} and {j} (ids) overlap by {overlap:.4e} m, more than the \
+         smaller radius {radius:.4e} m: the time step or the strain rate is too large"
+    )]
+    Overlap {
+        step: u64,
+        i: u32,
+        j: u32,
+        overlap: f64,
+        radius: f64,
+    },
+    #[error("step {step}: particle {id} {what}: the run has blown up")]
+    Blowup { step: u64, id: u32, what: String },
+}
+
+/// Numerical settings that do not change the physics (only cost).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct EngineConfig {
+    /// Verlet skin in units of ⟨r⟩.
+    pub skin: f64,
+    /// Reorder particle storage along cells every this many steps (0: never).
+    pub reorder_every: u64,
+    /// Integrate the dashpot's switch-on/off exactly over each kick window (see
+    /// `contact::pair`); off gives the plain scheme of most DEM codes.
+    pub dashpot_window: bool,
+}
+
+impl Default for EngineConfig {
+    fn default() -> Self {
+        EngineConfig {
+            skin: 0.1,
+            reorder_every: 8192,
+            dashpot_window: true,
+        }
+    }
+}
+
+/// Wall time spent in each phase of the step.
+#[derive(Clone, Debug, Default)]
+pub struct Timers {
+    pub forces: Duration,
+    pub neighbor: Duration,
+    pub integration: Duration,
+}
+
+/// One contact as the measurements see it (each pair once, i < j in storage order).
+#[derive(Clone, Copy, Debug)]
+pub struct Contact {
+    /// Storage indices.
+    pub i: usize,
+    pub j: usize,
+    /// Branch vector x_i − x_j (minimum image) [m].
+    pub branch: [f64; 3],
+    pub overlap: f64,
+    /// Normal force magnitude [N], positive when repulsive.
+    pub fnorm: f64,
+    /// Force on i from j [N] (the force on j is its negative).
+    pub force: [f64; 3],
+}
+
+pub struct Engine {
+    s: State,
+    cfg: EngineConfig,
+    dt: f64,
+    inv_mass: Vec<f64>,
+    vest: Vec<[f64; 3]>,
+    /// Bound on ½|δ̇|·dt over all pairs this step: how far apart a pair may be and still
+    /// get a partial dashpot kick.
+    margin: f64,
+    nl: NeighborList,
+    pub timers: Timers,
+}
+
+impl Engine {
+    /// Wraps a state. A state at step 0 gets its initial accelerations computed; a later
+    /// state (a checkpoint) carries its own.
+    pub fn new(state: State, cfg: EngineConfig) -> Result<Engine, EngineError> {
+        state.material.validate()?;
+        validate_state(&state)?;
+        if !(cfg.skin.is_finite() && cfg.skin > 0.0) {
+            return Err(EngineError::Input(format!(
+                "engine skin = {} must be finite and positive",
+                cfg.skin
+            )));
+        }
+        let dt = state.material.dt();
+        let skin = cfg.skin * state.material.r_mean;
+        let inv_mass = state.mass.iter().map(|m| 1.0 / m).collect();
+        let n = state.len();
+        let mut e = Engine {
+            s: state,
+            cfg,
+            dt,
+            inv_mass,
+            vest: vec![[0.0; 3]; n],
+            margin: 0.0,
+            nl: NeighborList::new(skin),
+            timers: Timers::default(),
+        };
+        if e.s.step == 0 {
+            e.vest.copy_from_slice(&e.s.vel);
+            let v2 = e.vest.iter().map(|v| pbox::norm2(*v)).fold(0.0, f64::max);
+            e.set_margin(v2);
+            e.ensure_list()?;
+            e.forces(false)?;
+        }
+        Ok(e)
+    }
+
+    pub fn state(&self) -> &State {
+        &self.s
+    }
+
+    pub fn into_state(self) -> State {
+        self.s
+    }
+
+    pub fn dt(&self) -> f64 {
+        self.dt
+    }
+
+    pub fn config(&self) -> &EngineConfig {
+        &self.cfg
+    }
+
+    pub fn neighbor_builds(&self) -> u64 {
+        self.nl.builds
+    }
+
+    /// One velocity-Verlet step during which the box goes from its current lengths to
+    /// `next_l` (affine remap of positions).
+    pub fn step_to(&mut self, next_l: [f64; 3]) -> Result<(), EngineError> {
+        let t0 = Instant::now();
+        if self.cfg.reorder_every > 0 && self.s.step % self.cfg.reorder_every == 0 {
+            self.reorder();
+        }
+        let dt = self.dt;
+        let h = 0.5 * dt;
+        let old = self.s.pbox;
+        let new = PeriodicBox { l: next_l };
+        let scale: [f64; 3] = std::array::from_fn(|a| new.l[a] / old.l[a]);
+        self.s.strain_rate = std::array::from_fn(|a| scale[a].ln() / dt);
+        // A particle that moves more than the smallest radius in one step has blown up
+        // (at dt = t_c/50 a collision at 1 m/s moves it 5 nm).
+        let max_move = self.s.material.r_min();
+        let (ok, v2max) = self
+            .s
+            .pos
+            .par_chunks_mut(CHUNK)
+            .zip(self.s.vel.par_chunks_mut(CHUNK))
+            .zip(self.s.acc.par_chunks(CHUNK))
+            .zip(self.vest.par_chunks_mut(CHUNK))
+            .map(|(((p, v), a), ve)| {
+                let mut ok = true;
+                let mut v2max: f64 = 0.0;
+                for k in 0..p.len() {
+                    let (x, vk, ak) = (&mut p[k], &mut v[k], a[k]);
+                    for c in 0..3 {
+                        vk[c] += h * ak[c];
+                        let dx = dt * vk[c];
+                        ok &= dx.abs() <= max_move;
+                        x[c] = (x[c] + dx) * scale[c];
+                        ve[k][c] = vk[c] + h * ak[c];
+                    }
+                    v2max = v2max.max(pbox::norm2(ve[k]));
+                    new.wrap(x);
+                }
+                (ok, v2max)
+            })
+            .reduce(|| (true, 0.0), |a, b| (a.0 && b.0, a.1.max(b.1)));
+        self.s.pbox = new;
+        self.s.step += 1;
+        self.s.time += dt;
+        if !ok {
+            return Err(self.first_runaway(max_move));
+        }
+        self.set_margin(v2max);
+        let t1 = Instant::now();
+        self.timers.integration += t1 - t0;
+        self.ensure_list()?;
+        let t2 = Instant::now();
+        self.timers.neighbor += t2 - t1;
+        self.forces(true)?;
+        self.timers.forces += t2.elapsed();
+        Ok(())
+    }
+
+    fn set_margin(&mut self, v2max: f64) {
+        self.margin = if self.cfg.dashpot_window {
+            let rate = self
+                .s
+                .strain_rate
+                .iter()
+                .fold(0.0f64, |m, r| m.max(r.abs()));
+            self.dt * (v2max.sqrt() + rate * self.s.material.r_max()) * (1.0 + 1e-9)
+        } else {
+            0.0
+        };
+    }
+
+    /// Rebuilds the neighbour list if the skin (less the dashpot margin) may be used up.
+    fn ensure_list(&mut self) -> Result<(), EngineError> {
+        if self
+            .nl
+            .needs_rebuild(&self.s.pos, &self.s.pbox, self.margin)
+        {
+            self.nl.build(&self.s.pos, &self.s.pbox)?;
+        }
+        Ok(())
+    }
+
+    /// Forces at the current positions with the predicted velocities `vest`; then, when
+    /// `kick`, the closing half kick v ← v + dt/2·a.
+    fn forces(&mut self, kick: bool) -> Result<(), EngineError> {
+        let m = &self.s.material;
+        let (k, gamma, gamma_b) = (m.k, m.gamma, m.gamma_b);
+        let h = 0.5 * self.dt;
+        let (window, margin) = if self.cfg.dashpot_window {
+            (self.dt, self.margin)
+        } else {
+            (0.0, 0.0)
+        };
+        let (pos, vest, inv_mass, nl, bx, rate) = (
+            &self.s.pos,
+            &self.vest,
+            &self.inv_mass,
+            &self.nl,
+            &self.s.pbox,
+            self.s.strain_rate,
+        );
+        let bad = AtomicBool::new(false);
+        self.s
+            .acc
+            .par_chunks_mut(CHUNK)
+            .zip(self.s.vel.par_chunks_mut(CHUNK))
+            .enumerate()
+            .for_each(|(c, (acc, vel))| {
+                let mut ok = true;
+                for kk in 0..acc.len() {
+                    let i = c * CHUNK + kk;
+                    let (xi, vi) = (pos[i], vest[i]);
+                    let mut f = [-gamma_b * vi[0], -gamma_b * vi[1], -gamma_b * vi[2]];
+                    for &j in nl.neighbors(i) {
+                        let j = j as usize;
+                        if let Some(pf) =
+                            pair(bx, xi, pos[j], vi, vest[j], rate, k, gamma, window, margin)
+                        {
+                            ok &= pf.overlap <= xi[3].min(pos[j][3]);
+                            let s = pf.fnorm / pf.dist;
+                            f[0] += s * pf.d[0];
+                            f[1] += s * pf.d[1];
+                            f[2] += s * pf.d[2];
+                        }
+                    }
+                    let im = inv_mass[i];
+                    let a = [f[0] * im, f[1] * im, f[2] * im];
+                    ok &= a.iter().all(|x| x.is_finite());
+                    acc[kk] = a;
+                    if kick {
+                        for d in 0..3 {
+                            vel[kk][d] += h * a[d];
+                        }
+                    }
+                }
+                if !ok {
+                    bad.store(true, Ordering::Relaxed);
+                }
+            });
+        if bad.load(Ordering::Relaxed) {
+            return Err(self.first_force_error());
+        }
+        Ok(())
+    }
+
+    /// The offending particle with the smallest storage index (a deterministic report).
+    fn first_runaway(&self, max_move: f64) -> EngineError {
+        for (i, v) in self.s.vel.iter().enumerate() {
+            let dx = v
+                .map(|c| (c * self.dt).abs())
+                .into_iter()
+                .fold(0.0, f64::max);
+            if dx.is_nan() || dx > max_move {
+                return EngineError::Blowup {
+                    step: self.s.step,
+                    id: self.s.id[i],
+                    what: format!(
+                        "moved {dx:.3e} m in one step (velocity {v:?} m/s), more than the \
+                         smallest radius {max_move:.3e} m"
+                    ),
+                };
+            }
+        }
+        EngineError::Input("a runaway particle was reported but not found".into())
+    }
+
+    fn first_force_error(&self) -> EngineError {
+        let pos = &self.s.pos;
+        for i in 0..self.s.len() {
+            for &j in self.nl.neighbors(i) {
+                let j = j as usize;
+                let d = self.s.pbox.min_image([
+                    pos[i][0] - pos[j][0],
+                    pos[i][1] - pos[j][1],
+                    pos[i][2] - pos[j][2],
+                ]);
+                let overlap = pos[i][3] + pos[j][3] - pbox::norm2(d).sqrt();
+                let radius = pos[i][3].min(pos[j][3]);
+                if overlap > radius || !overlap.is_finite() {
+                    return EngineError::Overlap {
+                        step: self.s.step,
+                        i: self.s.id[i].min(self.s.id[j]),
+                        j: self.s.id[i].max(self.s.id[j]),
+                        overlap,
+                        radius,
+                    };
+                }
+            }
+            if !self.s.acc[i].iter().all(|x| x.is_finite()) {
+                return EngineError::Blowup {
+                    step: self.s.step,
+                    id: self.s.id[i],
+                    what: format!("has a non-finite acceleration {:?}", self.s.acc[i]),
+                };
+            }
+        }
+        EngineError::Input("force error reported but not found".into())
+    }
+
+    /// Sorts storage along cells for locality. Runs at fixed step counts only, so the
+    /// storage order (and with it every summation order) is a function of the step.
+    fn reorder(&mut self) {
+        let range = 2.0 * self.s.material.r_max() + self.nl.skin;
+        let n: [usize; 3] =
+            std::array::from_fn(|a| ((self.s.pbox.l[a] / range).floor() as usize).max(1));
+        if self.s.len() < 2 || n.iter().any(|&c| c < 3) {
+            return;
+        }
+        let grid = CellGrid::new(&self.s.pos, &self.s.pbox, n);
+        let mut perm: Vec<usize> = (0..self.s.len()).collect();
+        perm.sort_by_key(|&i| grid.cell_of()[i]);
+        if perm.iter().enumerate().all(|(k, &i)| k == i) {
+            return;
+        }
+        self.s.permute(&perm);
+        self.inv_mass = self.s.mass.iter().map(|m| 1.0 / m).collect();
+        self.nl.invalidate();
+    }
+
+    /// Every contact of the current state, each pair once, forces from the full-step
+    /// velocities.
+    pub fn contacts(&mut self) -> Result<Vec<Contact>, EngineError> {
+        self.ensure_list()?;
+        Ok(self.contacts_with_list())
+    }
+
+    /// The contacts the force loop sees through the current list, without rebuilding it:
+    /// tests compare it with brute force to check the rebuild criterion.
+    #[doc(hidden)]
+    pub fn contacts_with_list(&self) -> Vec<Contact> {
+        let m = &self.s.material;
+        let (pos, vel, bx, rate) = (&self.s.pos, &self.s.vel, &self.s.pbox, self.s.strain_rate);
+        let mut out = Vec::new();
+        for i in 0..self.s.len() {
+            for &j in self.nl.neighbors(i) {
+                let j = j as usize;
+                if j <= i {
+                    continue;
+                }
+                if let Some(pf) = pair(
+                    bx, pos[i], pos[j], vel[i], vel[j], rate, m.k, m.gamma, 0.0, 0.0,
+                ) {
+                    let s = pf.fnorm / pf.dist;
+                    out.push(Contact {
+                        i,
+                        j,
+                        branch: pf.d,
+                        overlap: pf.overlap,
+                        fnorm: pf.fnorm,
+                        force: [s * pf.d[0], s * pf.d[1], s * pf.d[2]],
+                    });
+                }
+            }
+        }
+        out
+    }
+
+    /// Σ ½ m v² of the velocities relative to the affine flow [J], summed in fixed chunks.
+    pub fn kinetic_energy(&self) -> f64 {
+        self.s
+            .vel
+            .par_chunks(CHUNK)
+            .zip(self.s.mass.par_chunks(CHUNK))
+            .map(|(v, m)| {
+                v.iter()
+                    .zip(m)
+                    .map(|(v, m)| 0.5 * m * pbox::norm2(*v))
+                    .sum::<f64>()
+            })
+            .collect::<Vec<f64>>()
+            .iter()
+            .sum()
+    }
+
+    /// Σ_c ½ k δ² [J].
+    pub fn elastic_energy(&mut self) -> Result<f64, EngineError> {
+        let k = self.s.material.k;
+        Ok(self
+            .contacts()?
+            .iter()
+            .map(|c| 0.5 * k * c.overlap * c.overlap)
+            .sum())
+    }
+
+    /// Total momentum Σ m v [kg·m/s].
+    pub fn momentum(&self) -> [f64; 3] {
+        let mut p = [0.0; 3];
+        for (v, m) in self.s.vel.iter().zip(&self.s.mass) {
+            for a in 0..3 {
+                p[a] += m * v[a];
+            }
+        }
+        p
+    }
+
+    /// Starts a new shear experiment: ε_d is measured from the current box from now on.
+    pub fn begin_shear(&mut self) {
+        self.s.shear_origin = self.s.pbox.l;
+    }
+}
+
+/// Checks a state's arrays before the engine touches them.
+pub fn validate_state(s: &State) -> Result<(), EngineError> {
+    let n = s.len();
+    if n == 0 {
+        return Err(EngineError::Input(
+            "the state has no particles (N = 0)".into(),
+        ));
+    }
+    if n > u32::MAX as usize {
+        return Err(EngineError::Input(format!(
+            "N = {n} exceeds the engine's limit"
+        )));
+    }
+    for (name, len) in [
+        ("id", s.id.len()),
+        ("vel", s.vel.len()),
+        ("acc", s.acc.len()),
+        ("mass", s.mass.len()),
+    ] {
+        if len != n {
+            return Err(EngineError::Input(format!(
+                "state array {name} has {len} entries, positions have {n}"
+            )));
+        }
+    }
+    if !s.pbox.l.iter().all(|l| l.is_finite() && *l > 0.0) {
+        return Err(EngineError::Input(format!(
+            "box lengths {:?} must be finite and positive",
+            s.pbox.l
+        )));
+    }
+    for i in 0..n {
+        let p = s.pos[i];
+        if !(p[3].is_finite() && p[3] > 0.0) {
+            return Err(EngineError::Input(format!(
+                "particle {} has radius {}: radii must be finite and positive",
+                s.id[i], p[3]
+            )));
+        }
+        if !(s.mass[i].is_finite() && s.mass[i] > 0.0) {
+            return Err(EngineError::Input(format!(
+                "particle {} has mass {}: masses must be finite and positive",
+                s.id[i], s.mass[i]
+            )));
+        }
+        let finite = p[..3]
+            .iter()
+            .chain(&s.vel[i])
+            .chain(&s.acc[i])
+            .all(|x| x.is_finite());
+        if !finite {
+            return Err(EngineError::Input(format!(
+                "particle {} has a non-finite position, velocity or acceleration",
+                s.id[i]
+            )));
+        }
+        if (0..3).any(|a| !(0.0..s.pbox.l[a]).contains(&p[a])) {
+            return Err(EngineError::Input(format!(
+                "particle {} at {:?} lies outside the box [0, L) = {:?}",
+                s.id[i],
+                &p[..3],
+                s.pbox.l
+            )));
+        }
+    }
+    Ok(())
+}
+
+/// Builds a state from explicit particles (hand-made configurations, tests).
+pub fn state_from_particles(
+    material: Material,
+    pbox: PeriodicBox,
+    pos: Vec<[f64; 4]>,
+    vel: Vec<[f64; 3]>,
+    seed: u64,
+) -> State {
+    let n = pos.len();
+    let mass = pos.iter().map(|p| material.mass(p[3])).collect();
+    State {
+        material,
+        id: (0..n as u32).collect(),
+        pos,
+        vel,
+        acc: vec![[0.0; 3]; n],
+        mass,
+        pbox,
+        strain_rate: [0.0; 3],
+        shear_origin: pbox.l,
+        step: 0,
+        time: 0.0,
+        rng: rng::Rng::from_seed(seed),
+        leg: None,
+    }
+}

@@ -1,0 +1,13 @@
+//! memjam: a deterministic, content-addressed reproduction of Kumar & Luding,
+//! *Memory of jamming – multiscale models for soft and granular matter*.
+//!
+//! Layers, each depending only on those listed after it:
+//! `bench` (measured commands) → `dem` (the particle engine) → `material`.
+//! See ARCHITECTURE.md for the whole plan.
+
+// Index loops over 3-vectors read like the formulas they implement.
+#![allow(clippy::needless_range_loop)]
+
+pub mod bench;
+pub mod dem;
+pub mod material;

@@ -1,0 +1,288 @@
+//! The material of the paper's §2: soft, frictionless, polydisperse spheres with a linear
+//! visco-elastic normal contact and a background (viscous) damping.
+//!
+//! All quantities are SI. The defaults are the paper's: k = 1e8 kg/s², γ = 1 kg/s,
+//! γ_b = 0.1 kg/s, ρ = 2000 kg/m³, ⟨r⟩ = 1 mm, w = r_max/r_min = 3, dt = t_c/50.
+
+use serde::{Deserialize, Serialize};
+use std::f64::consts::PI;
+
+use crate::dem::rng::Rng;
+
+/// Invalid material or derived time step.
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum MaterialError {
+    #[error("material: {name} = {value} is invalid: {why}")]
+    Invalid {
+        name: &'static str,
+        value: f64,
+        why: &'static str,
+    },
+    #[error(
+        "material: dt/t_c = {dt_over_tc} gives dt = {dt:.4e} s, above the stability limit \
+         2/ω = {limit:.4e} s of the stiffest pair (dt/t_c must be below {max_ratio:.4})"
+    )]
+    Unstable {
+        dt_over_tc: f64,
+        dt: f64,
+        limit: f64,
+        max_ratio: f64,
+    },
+    #[error(
+        "material: the contact of the smallest pair is overdamped (γ = {gamma} kg/s ≥ \
+         2·sqrt(k·m_red) = {critical:.4e} kg/s): t_c is undefined"
+    )]
+    Overdamped { gamma: f64, critical: f64 },
+}
+
+/// Material parameters. `dt_over_tc` is the integration time step in units of the contact
+/// time of the two smallest particles (the group's choice is 1/50).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Material {
+    /// Normal contact stiffness k [kg/s²].
+    pub k: f64,
+    /// Normal contact viscosity γ [kg/s].
+    pub gamma: f64,
+    /// Background damping γ_b [kg/s] on each particle's velocity relative to the affine flow.
+    pub gamma_b: f64,
+    /// Particle material density ρ [kg/m³].
+    pub rho: f64,
+    /// Mean radius ⟨r⟩ [m].
+    pub r_mean: f64,
+    /// Polydispersity w = r_max / r_min (≥ 1), radii uniform in [r_min, r_max].
+    pub w: f64,
+    /// Time step as a fraction of t_c.
+    pub dt_over_tc: f64,
+}
+
+impl Default for Material {
+    fn default() -> Self {
+        Material {
+            k: 1e8,
+            gamma: 1.0,
+            gamma_b: 0.1,
+            rho: 2000.0,
+            r_mean: 1e-3,
+            w: 3.0,
+            dt_over_tc: 1.0 / 50.0,
+        }
+    }
+}
+
+impl Material {
+    /// Checks every parameter and the stability of the derived time step.
+    pub fn validate(&self) -> Result<(), MaterialError> {
+        let positive = |name: &'static str, value: f64| {
+            if value.is_finite() && value > 0.0 {
+                Ok(())
+            } else {
+                Err(MaterialError::Invalid {
+                    name,
+                    value,
+                    why: "must be finite and positive",
+                })
+            }
+        };
+        let non_negative = |name: &'static str, value: f64| {
+            if value.is_finite() && value >= 0.0 {
+                Ok(())
+            } else {
+                Err(MaterialError::Invalid {
+                    name,
+                    value,
+                    why: "must be finite and non-negative",
+                })
+            }
+        };
+        positive("k", self.k)?;
+        non_negative("gamma", self.gamma)?;
+        non_negative("gamma_b", self.gamma_b)?;
+        positive("rho", self.rho)?;
+        positive("r_mean", self.r_mean)?;
+        positive("dt_over_tc", self.dt_over_tc)?;
+        if !(self.w.is_finite() && self.w >= 1.0) {
+            return Err(MaterialError::Invalid {
+                name: "w",
+                value: self.w,
+                why: "polydispersity r_max/r_min must be finite and at least 1",
+            });
+        }
+        let m_red = self.reduced_mass_smallest();
+        let critical = 2.0 * (self.k * m_red).sqrt();
+        if self.gamma >= critical {
+            return Err(MaterialError::Overdamped {
+                gamma: self.gamma,
+                critical,
+            });
+        }
+        let limit = self.stability_limit();
+        let dt = self.dt();
+        if dt >= limit {
+            return Err(MaterialError::Unstable {
+                dt_over_tc: self.dt_over_tc,
+                dt,
+                limit,
+                max_ratio: limit / self.contact_time(),
+            });
+        }
+        Ok(())
+    }
+
+    pub fn r_min(&self) -> f64 {
+        self.r_mean * 2.0 / (1.0 + self.w)
+    }
+
+    pub fn r_max(&self) -> f64 {
+        self.r_mean * 2.0 * self.w / (1.0 + self.w)
+    }
+
+    pub fn mass(&self, r: f64) -> f64 {
+        self.rho * 4.0 / 3.0 * PI * r * r * r
+    }
+
+    fn reduced_mass_smallest(&self) -> f64 {
+        self.mass(self.r_min()) / 2.0
+    }
+
+    /// Contact time of the linear spring-dashpot for reduced mass `m_red`.
+    pub fn contact_time_for(&self, m_red: f64) -> f64 {
+        let omega0_sq = self.k / m_red;
+        let eta = self.gamma / (2.0 * m_red);
+        PI / (omega0_sq - eta * eta).sqrt()
+    }
+
+    /// Normal restitution coefficient of the linear spring-dashpot for reduced mass `m_red`.
+    pub fn restitution_for(&self, m_red: f64) -> f64 {
+        let eta = self.gamma / (2.0 * m_red);
+        (-eta * self.contact_time_for(m_red)).exp()
+    }
+
+    /// t_c of the two smallest particles (0.2279 µs for the paper's material).
+    pub fn contact_time(&self) -> f64 {
+        self.contact_time_for(self.reduced_mass_smallest())
+    }
+
+    pub fn dt(&self) -> f64 {
+        self.dt_over_tc * self.contact_time()
+    }
+
+    /// 2/ω₀ of the stiffest (smallest) pair: the explicit integrator's stability limit.
+    pub fn stability_limit(&self) -> f64 {
+        2.0 / (self.k / self.reduced_mass_smallest()).sqrt()
+    }
+
+    /// Radii uniform in [r_min, r_max], deterministic from the seed on every platform
+    /// (integer RNG and one multiply-add per radius: no platform math functions).
+    pub fn sample_radii(&self, n: usize, rng: &mut Rng) -> Vec<f64> {
+        let (lo, hi) = (self.r_min(), self.r_max());
+        (0..n).map(|_| lo + (hi - lo) * rng.uniform()).collect()
+    }
+
+    /// Expected particle volume ⟨4/3 π r³⟩ for radii uniform in [r_min, r_max].
+    pub fn mean_particle_volume(&self) -> f64 {
+        let (a, b) = (self.r_min(), self.r_max());
+        let mean_r3 = if b > a {
+            (b.powi(4) - a.powi(4)) / (4.0 * (b - a))
+        } else {
+            a * a * a
+        };
+        4.0 / 3.0 * PI * mean_r3
+    }
+}
+
+/// The derived quantities of a material, for `memjam material`.
+#[derive(Clone, Debug, Serialize)]
+pub struct Derived {
+    pub r_min: f64,
+    pub r_max: f64,
+    pub m_min: f64,
+    pub m_max: f64,
+    pub t_c: f64,
+    pub dt: f64,
+    pub dt_over_tc: f64,
+    pub stability_limit_dt: f64,
+    pub restitution_smallest_pair: f64,
+}
+
+impl Derived {
+    pub fn of(m: &Material) -> Derived {
+        let (r_min, r_max) = (m.r_min(), m.r_max());
+        Derived {
+            r_min,
+            r_max,
+            m_min: m.mass(r_min),
+            m_max: m.mass(r_max),
+            t_c: m.contact_time(),
+            dt: m.dt(),
+            dt_over_tc: m.dt_over_tc,
+            stability_limit_dt: m.stability_limit(),
+            restitution_smallest_pair: m.restitution_for(m.mass(r_min) / 2.0),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn paper_contact_time() {
+        let m = Material::default();
+        m.validate().unwrap();
+        assert!((m.r_min() - 0.5e-3).abs() < 1e-15);
+        assert!((m.r_max() - 1.5e-3).abs() < 1e-15);
+        // The paper quotes t_c = 0.2279 µs.
+        assert!(
+            (m.contact_time() * 1e6 - 0.2279).abs() < 5e-5,
+            "{}",
+            m.contact_time()
+        );
+    }
+
+    #[test]
+    fn rejects_bad_values() {
+        let bad = |f: fn(&mut Material)| {
+            let mut m = Material::default();
+            f(&mut m);
+            m.validate().unwrap_err()
+        };
+        assert!(matches!(
+            bad(|m| m.w = 0.5),
+            MaterialError::Invalid { name: "w", .. }
+        ));
+        assert!(matches!(
+            bad(|m| m.k = -1.0),
+            MaterialError::Invalid { name: "k", .. }
+        ));
+        assert!(matches!(
+            bad(|m| m.rho = 0.0),
+            MaterialError::Invalid { name: "rho", .. }
+        ));
+        assert!(matches!(
+            bad(|m| m.gamma = f64::NAN),
+            MaterialError::Invalid { name: "gamma", .. }
+        ));
+        assert!(matches!(
+            bad(|m| m.dt_over_tc = 0.7),
+            MaterialError::Unstable { .. }
+        ));
+        assert!(matches!(
+            bad(|m| m.gamma = 1e5),
+            MaterialError::Overdamped { .. }
+        ));
+    }
+
+    #[test]
+    fn radii_in_range_and_reproducible() {
+        let m = Material::default();
+        let a = m.sample_radii(1000, &mut Rng::from_seed(7));
+        let b = m.sample_radii(1000, &mut Rng::from_seed(7));
+        let c = m.sample_radii(1000, &mut Rng::from_seed(8));
+        assert_eq!(a, b);
+        assert_ne!(a, c);
+        assert!(a.iter().all(|&r| (m.r_min()..=m.r_max()).contains(&r)));
+        let mean = a.iter().sum::<f64>() / a.len() as f64;
+        assert!((mean - m.r_mean).abs() < 0.03 * m.r_mean, "{mean}");
+    }
+}
