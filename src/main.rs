@@ -187,6 +187,7 @@ fn run(cli: Cli) -> Result<(), String> {
                     r.forces_s, r.neighbor_s, r.neighbor_builds, r.integration_s
                 );
                 println!("contacts/particle     {:.3}", r.contacts_per_particle);
+                println!("list/particle         {:.3}", r.list_per_particle);
                 println!("prepare (untimed)     {:.2} s", r.prepare_seconds);
                 println!("state_hash            {}", r.state_hash);
             }

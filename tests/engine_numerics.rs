@@ -240,19 +240,23 @@ fn shear_keeps_volume_and_reaches_target_strain() {
 }
 
 fn run_protocol(threads: usize, seed: u64) -> String {
+    run_protocol_with(
+        threads,
+        seed,
+        EngineConfig {
+            reorder_every: 700,
+            ..EngineConfig::default()
+        },
+    )
+}
+
+fn run_protocol_with(threads: usize, seed: u64, cfg: EngineConfig) -> String {
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .build()
         .unwrap();
     pool.install(|| {
-        let mut e = Engine::new(
-            gas(1500, 0.3, seed),
-            EngineConfig {
-                reorder_every: 700,
-                ..EngineConfig::default()
-            },
-        )
-        .unwrap();
+        let mut e = Engine::new(gas(1500, 0.3, seed), cfg).unwrap();
         e.isotropic_to(0.62, rate(3e-3), Profile::Cosine, &mut Sampler::none())
             .unwrap();
         e.begin_shear();
@@ -271,6 +275,38 @@ fn same_bits_on_one_and_two_threads_and_across_runs() {
     assert_eq!(a, b, "1 vs 2 threads");
     assert_eq!(b, c, "two runs");
     assert_ne!(c, d, "different seeds");
+}
+
+#[test]
+fn half_list_and_skin_change_cost_not_bits() {
+    let base = EngineConfig {
+        reorder_every: 700,
+        ..EngineConfig::default()
+    };
+    let want = run_protocol_with(2, 21, base.clone());
+    let full = EngineConfig {
+        half_list: false,
+        ..base.clone()
+    };
+    assert_eq!(run_protocol_with(2, 21, full), want, "full list");
+    // The skin decides which non-contacts the list holds and when it is rebuilt: neither
+    // may change a bit. Reordering at other steps changes summation order, so it may.
+    for skin in [0.03, 0.3] {
+        let cfg = EngineConfig {
+            skin,
+            ..base.clone()
+        };
+        assert_eq!(run_protocol_with(1, 21, cfg), want, "skin {skin}");
+    }
+    let plain = EngineConfig {
+        dashpot_window: false,
+        ..base
+    };
+    assert_ne!(
+        run_protocol_with(2, 21, plain),
+        want,
+        "the dashpot window is physics-level"
+    );
 }
 
 #[test]

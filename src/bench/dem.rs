@@ -33,6 +33,7 @@ pub struct DemBenchResult {
     pub integration_s: f64,
     pub neighbor_builds: u64,
     pub contacts_per_particle: f64,
+    pub list_per_particle: f64,
     pub prepare_seconds: f64,
     pub state_hash: String,
 }
@@ -77,6 +78,7 @@ pub fn run(b: &DemBench) -> Result<DemBenchResult, EngineError> {
         integration_s: e.timers.integration.as_secs_f64(),
         neighbor_builds: e.neighbor_builds() - builds0,
         contacts_per_particle: 2.0 * contacts as f64 / b.n as f64,
+        list_per_particle: e.neighbor_list_mean(),
         prepare_seconds,
         state_hash: e.state().hash(),
     })

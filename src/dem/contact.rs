@@ -78,3 +78,44 @@ pub fn pair(
         fnorm,
     })
 }
+
+/// The force loop's form of [`pair`]: the same force, computed without branches for every
+/// list entry (zero for pairs that do not interact), because whether a list entry is a
+/// contact is close to a coin flip and mispredicted branches cost more than the arithmetic.
+/// Returns the force on i and the overlap. Non-interacting entries add exactly +0 or −0 to
+/// a sum that starts at +0, which leaves it unchanged bit for bit, so the result still does
+/// not depend on which non-contacts the list holds.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+pub fn kick_force(
+    bx: &PeriodicBox,
+    xi: [f64; 4],
+    xj: [f64; 4],
+    vi: [f64; 3],
+    vj: [f64; 3],
+    rate: [f64; 3],
+    k: f64,
+    gamma: f64,
+    window: f64,
+) -> ([f64; 3], f64) {
+    let d = bx.min_image([xi[0] - xj[0], xi[1] - xj[1], xi[2] - xj[2]]);
+    let dist = norm2(d).sqrt();
+    let inv = 1.0 / dist;
+    let overlap = xi[3] + xj[3] - dist;
+    let vrel = [
+        vi[0] - vj[0] + rate[0] * d[0],
+        vi[1] - vj[1] + rate[1] * d[1],
+        vi[2] - vj[2] + rate[2] * d[2],
+    ];
+    let overlap_rate = -dot(vrel, d) * inv;
+    // Deep contacts and clear non-contacts decide w by a select; only the rare pair whose
+    // contact starts or ends inside this kick window takes the (predictable) branch.
+    let a = overlap_rate.abs() * window;
+    let mut w = if overlap > 0.0 { 1.0 } else { 0.0 };
+    if overlap.abs() < 0.5 * a {
+        w = 0.5 + overlap / a;
+    }
+    let fnorm = k * overlap.max(0.0) + gamma * overlap_rate * w;
+    let s = fnorm * inv;
+    ([s * d[0], s * d[1], s * d[2]], overlap)
+}

@@ -15,12 +15,11 @@ pub mod state;
 
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
-use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use crate::material::{Material, MaterialError};
-use contact::pair;
-use neighbor::{CellGrid, NeighborList, CHUNK};
+use contact::{kick_force, pair};
+use neighbor::{CellGrid, NeighborList, CHUNK, NEGATED};
 use pbox::PeriodicBox;
 pub use state::State;
 
@@ -66,6 +65,9 @@ pub struct EngineConfig {
     /// Integrate the dashpot's switch-on/off exactly over each kick window (see
     /// `contact::pair`); off gives the plain scheme of most DEM codes.
     pub dashpot_window: bool,
+    /// Compute each pair's force once and gather per particle (same bits as the full list,
+    /// half the pair work); off computes every pair from both sides.
+    pub half_list: bool,
 }
 
 impl Default for EngineConfig {
@@ -74,6 +76,7 @@ impl Default for EngineConfig {
             skin: 0.1,
             reorder_every: 8192,
             dashpot_window: true,
+            half_list: true,
         }
     }
 }
@@ -110,6 +113,9 @@ pub struct Engine {
     /// Bound on ½|δ̇|·dt over all pairs this step: how far apart a pair may be and still
     /// get a partial dashpot kick.
     margin: f64,
+    /// Largest squared peculiar displacement since the list build, from the drift pass.
+    d2max: f64,
+    pair_force: Vec<[f64; 3]>,
     nl: NeighborList,
     pub timers: Timers,
 }
@@ -137,6 +143,8 @@ impl Engine {
             inv_mass,
             vest: vec![[0.0; 3]; n],
             margin: 0.0,
+            d2max: f64::INFINITY,
+            pair_force: Vec::new(),
             nl: NeighborList::new(skin),
             timers: Timers::default(),
         };
@@ -170,6 +178,11 @@ impl Engine {
         self.nl.builds
     }
 
+    /// Mean number of list entries per particle (each pair counted twice).
+    pub fn neighbor_list_mean(&self) -> f64 {
+        self.nl.nbr.len() as f64 / self.s.len() as f64
+    }
+
     /// One velocity-Verlet step during which the box goes from its current lengths to
     /// `next_l` (affine remap of positions).
     pub fn step_to(&mut self, next_l: [f64; 3]) -> Result<(), EngineError> {
@@ -186,16 +199,19 @@ impl Engine {
         // A particle that moves more than the smallest radius in one step has blown up
         // (at dt = t_c/50 a collision at 1 m/s moves it 5 nm).
         let max_move = self.s.material.r_min();
-        let (ok, v2max) = self
+        let reference = self.nl.reference();
+        let (ok, v2max, d2max) = self
             .s
             .pos
             .par_chunks_mut(CHUNK)
             .zip(self.s.vel.par_chunks_mut(CHUNK))
             .zip(self.s.acc.par_chunks(CHUNK))
             .zip(self.vest.par_chunks_mut(CHUNK))
-            .map(|(((p, v), a), ve)| {
+            .enumerate()
+            .map(|(c, (((p, v), a), ve))| {
                 let mut ok = true;
                 let mut v2max: f64 = 0.0;
+                let mut d2max: f64 = 0.0;
                 for k in 0..p.len() {
                     let (x, vk, ak) = (&mut p[k], &mut v[k], a[k]);
                     for c in 0..3 {
@@ -207,10 +223,23 @@ impl Engine {
                     }
                     v2max = v2max.max(pbox::norm2(ve[k]));
                     new.wrap(x);
+                    if let Some(r) = reference {
+                        let s0 = r[c * CHUNK + k];
+                        let d = new.min_image([
+                            x[0] - s0[0] * new.l[0],
+                            x[1] - s0[1] * new.l[1],
+                            x[2] - s0[2] * new.l[2],
+                        ]);
+                        d2max = d2max.max(pbox::norm2(d));
+                    }
                 }
-                (ok, v2max)
+                (ok, v2max, d2max)
             })
-            .reduce(|| (true, 0.0), |a, b| (a.0 && b.0, a.1.max(b.1)));
+            .reduce(
+                || (true, 0.0, 0.0),
+                |a, b| (a.0 && b.0, a.1.max(b.1), a.2.max(b.2)),
+            );
+        self.d2max = d2max;
         self.s.pbox = new;
         self.s.step += 1;
         self.s.time += dt;
@@ -220,7 +249,12 @@ impl Engine {
         self.set_margin(v2max);
         let t1 = Instant::now();
         self.timers.integration += t1 - t0;
-        self.ensure_list()?;
+        if self
+            .nl
+            .needs_rebuild_given(self.d2max, &self.s.pbox, self.margin)
+        {
+            self.nl.build(&self.s.pos, &self.s.pbox)?;
+        }
         let t2 = Instant::now();
         self.timers.neighbor += t2 - t1;
         self.forces(true)?;
@@ -258,10 +292,10 @@ impl Engine {
         let m = &self.s.material;
         let (k, gamma, gamma_b) = (m.k, m.gamma, m.gamma_b);
         let h = 0.5 * self.dt;
-        let (window, margin) = if self.cfg.dashpot_window {
-            (self.dt, self.margin)
+        let window = if self.cfg.dashpot_window {
+            self.dt
         } else {
-            (0.0, 0.0)
+            0.0
         };
         let (pos, vest, inv_mass, nl, bx, rate) = (
             &self.s.pos,
@@ -271,29 +305,75 @@ impl Engine {
             &self.s.pbox,
             self.s.strain_rate,
         );
-        let bad = AtomicBool::new(false);
-        self.s
+        let half = self.cfg.half_list;
+        let mut ok = true;
+        if half {
+            // Pass 1: each pair once.
+            self.pair_force.resize(nl.pairs.len(), [0.0; 3]);
+            ok = self
+                .pair_force
+                .par_chunks_mut(4 * CHUNK)
+                .zip(nl.pairs.par_chunks(4 * CHUNK))
+                .map(|(pf, pr)| {
+                    let mut ok = true;
+                    for (f, &[i, j]) in pf.iter_mut().zip(pr) {
+                        let (xi, xj) = (pos[i as usize], pos[j as usize]);
+                        let (fc, overlap) = kick_force(
+                            bx,
+                            xi,
+                            xj,
+                            vest[i as usize],
+                            vest[j as usize],
+                            rate,
+                            k,
+                            gamma,
+                            window,
+                        );
+                        ok &= overlap <= xi[3].min(xj[3]);
+                        *f = fc;
+                    }
+                    ok
+                })
+                .reduce(|| true, |a, b| a && b);
+        }
+        let pair_force = &self.pair_force;
+        // Pass 2 (or the only pass): each particle sums its entries in list order, so both
+        // ways give the same bits (the (j, i) side of a pair is exactly the negated force).
+        let ok2 = self
+            .s
             .acc
             .par_chunks_mut(CHUNK)
             .zip(self.s.vel.par_chunks_mut(CHUNK))
             .enumerate()
-            .for_each(|(c, (acc, vel))| {
+            .map(|(c, (acc, vel))| {
                 let mut ok = true;
                 for kk in 0..acc.len() {
                     let i = c * CHUNK + kk;
                     let (xi, vi) = (pos[i], vest[i]);
-                    let mut f = [-gamma_b * vi[0], -gamma_b * vi[1], -gamma_b * vi[2]];
-                    for &j in nl.neighbors(i) {
-                        let j = j as usize;
-                        if let Some(pf) =
-                            pair(bx, xi, pos[j], vi, vest[j], rate, k, gamma, window, margin)
-                        {
-                            ok &= pf.overlap <= xi[3].min(pos[j][3]);
-                            let s = pf.fnorm / pf.dist;
-                            f[0] += s * pf.d[0];
-                            f[1] += s * pf.d[1];
-                            f[2] += s * pf.d[2];
+                    let mut f = [0.0; 3];
+                    let entries = nl.off[i] as usize..nl.off[i + 1] as usize;
+                    if half {
+                        for &e in &nl.entry_pair[entries] {
+                            let fc = pair_force[(e & !NEGATED) as usize];
+                            let sign = if e & NEGATED != 0 { -1.0 } else { 1.0 };
+                            f[0] += sign * fc[0];
+                            f[1] += sign * fc[1];
+                            f[2] += sign * fc[2];
                         }
+                    } else {
+                        for &j in &nl.nbr[entries] {
+                            let j = j as usize;
+                            let xj = pos[j];
+                            let (fc, overlap) =
+                                kick_force(bx, xi, xj, vi, vest[j], rate, k, gamma, window);
+                            ok &= overlap <= xi[3].min(xj[3]);
+                            f[0] += fc[0];
+                            f[1] += fc[1];
+                            f[2] += fc[2];
+                        }
+                    }
+                    for d in 0..3 {
+                        f[d] -= gamma_b * vi[d];
                     }
                     let im = inv_mass[i];
                     let a = [f[0] * im, f[1] * im, f[2] * im];
@@ -305,11 +385,10 @@ impl Engine {
                         }
                     }
                 }
-                if !ok {
-                    bad.store(true, Ordering::Relaxed);
-                }
-            });
-        if bad.load(Ordering::Relaxed) {
+                ok
+            })
+            .reduce(|| true, |a, b| a && b);
+        if !(ok && ok2) {
             return Err(self.first_force_error());
         }
         Ok(())
@@ -372,7 +451,8 @@ impl Engine {
     /// Sorts storage along cells for locality. Runs at fixed step counts only, so the
     /// storage order (and with it every summation order) is a function of the step.
     fn reorder(&mut self) {
-        let range = 2.0 * self.s.material.r_max() + self.nl.skin;
+        // The sort key must not depend on the skin (a cost knob): cells of 2·r_max.
+        let range = 2.0 * self.s.material.r_max();
         let n: [usize; 3] =
             std::array::from_fn(|a| ((self.s.pbox.l[a] / range).floor() as usize).max(1));
         if self.s.len() < 2 || n.iter().any(|&c| c < 3) {

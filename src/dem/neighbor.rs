@@ -24,6 +24,11 @@ pub struct NeighborList {
     /// CSR offsets: the neighbours of i are `nbr[off[i]..off[i + 1]]`.
     pub off: Vec<u32>,
     pub nbr: Vec<u32>,
+    /// Each pair once (i < j), in (i, j) order: the force loop computes these.
+    pub pairs: Vec<[u32; 2]>,
+    /// For each full-list entry, the index of its pair in `pairs`, with the top bit set when
+    /// the entry is the pair's (j, i) side and takes the negated force.
+    pub entry_pair: Vec<u32>,
     /// Fractional positions x/L at the build.
     ref_frac: Vec<[f64; 3]>,
     /// Box lengths at the build.
@@ -85,6 +90,24 @@ impl NeighborList {
     /// `margin`: pairs up to this far apart must also be in the list.
     pub fn needs_rebuild(&self, pos: &[[f64; 4]], bx: &PeriodicBox, margin: f64) -> bool {
         !self.valid || self.staleness(pos, bx) > self.skin - margin
+    }
+
+    /// As [`needs_rebuild`](Self::needs_rebuild) with the largest squared peculiar
+    /// displacement already measured (the drift pass does it on the fly).
+    pub fn needs_rebuild_given(&self, d2max: f64, bx: &PeriodicBox, margin: f64) -> bool {
+        if !self.valid {
+            return true;
+        }
+        let mut strain: f64 = 0.0;
+        for a in 0..3 {
+            strain = strain.max((bx.l[a] / self.ref_l[a] - 1.0).abs());
+        }
+        2.0 * d2max.sqrt() + strain * (2.0 * self.r_max + self.skin) > self.skin - margin
+    }
+
+    /// Fractional positions at the build, if the list is valid (for the drift pass).
+    pub fn reference(&self) -> Option<&[[f64; 3]]> {
+        self.valid.then_some(&self.ref_frac[..])
     }
 
     /// Builds the list from scratch: linked cells when at least three cells fit along every
@@ -157,6 +180,7 @@ impl NeighborList {
             }
             self.nbr.extend_from_slice(data);
         }
+        self.index_pairs();
         self.ref_frac.clear();
         self.ref_frac.extend(
             pos.iter()
@@ -169,6 +193,35 @@ impl NeighborList {
         Ok(())
     }
 }
+
+impl NeighborList {
+    /// Derives the half list and the entry → pair map from the sorted full list. Walking i
+    /// upwards, the entries (j, i) with i < j fill j's sorted list from its start in order.
+    fn index_pairs(&mut self) {
+        let n = self.off.len() - 1;
+        self.pairs.clear();
+        self.entry_pair.clear();
+        self.entry_pair.resize(self.nbr.len(), u32::MAX);
+        let mut cursor: Vec<u32> = self.off[..n].to_vec();
+        for i in 0..n {
+            for e in self.off[i] as usize..self.off[i + 1] as usize {
+                let j = self.nbr[e] as usize;
+                if j > i {
+                    let k = self.pairs.len() as u32;
+                    self.pairs.push([i as u32, j as u32]);
+                    self.entry_pair[e] = k;
+                    let back = cursor[j] as usize;
+                    debug_assert_eq!(self.nbr[back] as usize, i);
+                    self.entry_pair[back] = k | NEGATED;
+                    cursor[j] += 1;
+                }
+            }
+        }
+    }
+}
+
+/// Top bit of an `entry_pair` value: the entry takes the pair force with a minus sign.
+pub const NEGATED: u32 = 1 << 31;
 
 #[inline(always)]
 fn within(pos: &[[f64; 4]], bx: &PeriodicBox, i: usize, j: usize, skin: f64) -> bool {
