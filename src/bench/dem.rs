@@ -38,8 +38,8 @@ pub struct DemBenchResult {
     pub state_hash: String,
 }
 
-/// Prepares a jammed packing at `phi` (gas at 0.3, fast isotropic compression, short
-/// relaxation; not timed), then times `steps` steps at fixed volume.
+/// Prepares a jammed packing at `phi` (gas at 0.3, isotropic compression, short relaxation;
+/// not timed), then times `steps` steps at fixed volume.
 pub fn run(b: &DemBench) -> Result<DemBenchResult, EngineError> {
     let t0 = Instant::now();
     let gas = random_gas(
@@ -52,8 +52,14 @@ pub fn run(b: &DemBench) -> Result<DemBenchResult, EngineError> {
         },
     )?;
     let mut e = Engine::new(gas, b.config.clone())?;
+    // Fast through the gas, ten times slower across jamming, so that the timed steps see a
+    // packing as calm as the study's quasi-static ones rather than a violently quenched one.
     let rate = b.prep_rate_tc / b.material.contact_time();
-    e.isotropic_to(b.phi, rate, Profile::Cosine, &mut Sampler::none())?;
+    let phi_gas = b.phi.min(0.6);
+    e.isotropic_to(phi_gas, rate, Profile::Cosine, &mut Sampler::none())?;
+    if b.phi > phi_gas {
+        e.isotropic_to(b.phi, 0.1 * rate, Profile::Cosine, &mut Sampler::none())?;
+    }
     e.relax(f64::MIN_POSITIVE, 2000, 1000, &mut Sampler::none())?;
     let prepare_seconds = t0.elapsed().as_secs_f64();
 

@@ -11,6 +11,7 @@ pub mod init;
 pub mod neighbor;
 pub mod pbox;
 pub mod rng;
+pub mod simd;
 pub mod state;
 
 use rayon::prelude::*;
@@ -21,6 +22,7 @@ use crate::material::{Material, MaterialError};
 use contact::{kick_force, pair};
 use neighbor::{CellGrid, NeighborList, CHUNK, NEGATED};
 use pbox::PeriodicBox;
+use simd::{pair_pass, PairParams};
 pub use state::State;
 
 /// What stops a run. Every variant names what went wrong and where.
@@ -68,6 +70,8 @@ pub struct EngineConfig {
     /// Compute each pair's force once and gather per particle (same bits as the full list,
     /// half the pair work); off computes every pair from both sides.
     pub half_list: bool,
+    /// Use the AVX pair pass where the processor has it (same bits as the scalar one).
+    pub simd: bool,
 }
 
 impl Default for EngineConfig {
@@ -77,6 +81,7 @@ impl Default for EngineConfig {
             reorder_every: 8192,
             dashpot_window: true,
             half_list: true,
+            simd: true,
         }
     }
 }
@@ -109,13 +114,15 @@ pub struct Engine {
     cfg: EngineConfig,
     dt: f64,
     inv_mass: Vec<f64>,
-    vest: Vec<[f64; 3]>,
+    /// Predicted full-step velocities (padded to 4 for the vector pair pass).
+    vest: Vec<[f64; 4]>,
+    use_simd: bool,
     /// Bound on ½|δ̇|·dt over all pairs this step: how far apart a pair may be and still
     /// get a partial dashpot kick.
     margin: f64,
     /// Largest squared peculiar displacement since the list build, from the drift pass.
     d2max: f64,
-    pair_force: Vec<[f64; 3]>,
+    pair_force: Vec<[f64; 4]>,
     nl: NeighborList,
     pub timers: Timers,
 }
@@ -135,13 +142,15 @@ impl Engine {
         let dt = state.material.dt();
         let skin = cfg.skin * state.material.r_mean;
         let inv_mass = state.mass.iter().map(|m| 1.0 / m).collect();
+        let cfg_simd = cfg.simd;
         let n = state.len();
         let mut e = Engine {
             s: state,
             cfg,
             dt,
             inv_mass,
-            vest: vec![[0.0; 3]; n],
+            vest: vec![[0.0; 4]; n],
+            use_simd: cfg_simd && simd::simd_available(),
             margin: 0.0,
             d2max: f64::INFINITY,
             pair_force: Vec::new(),
@@ -149,8 +158,10 @@ impl Engine {
             timers: Timers::default(),
         };
         if e.s.step == 0 {
-            e.vest.copy_from_slice(&e.s.vel);
-            let v2 = e.vest.iter().map(|v| pbox::norm2(*v)).fold(0.0, f64::max);
+            for (ve, v) in e.vest.iter_mut().zip(&e.s.vel) {
+                *ve = [v[0], v[1], v[2], 0.0];
+            }
+            let v2 = e.s.vel.iter().map(|v| pbox::norm2(*v)).fold(0.0, f64::max);
             e.set_margin(v2);
             e.ensure_list()?;
             e.forces(false)?;
@@ -221,7 +232,7 @@ impl Engine {
                         x[c] = (x[c] + dx) * scale[c];
                         ve[k][c] = vk[c] + h * ak[c];
                     }
-                    v2max = v2max.max(pbox::norm2(ve[k]));
+                    v2max = v2max.max(pbox::norm2([ve[k][0], ve[k][1], ve[k][2]]));
                     new.wrap(x);
                     if let Some(r) = reference {
                         let s0 = r[c * CHUNK + k];
@@ -309,31 +320,20 @@ impl Engine {
         let mut ok = true;
         if half {
             // Pass 1: each pair once.
-            self.pair_force.resize(nl.pairs.len(), [0.0; 3]);
+            self.pair_force.resize(nl.pairs.len(), [0.0; 4]);
+            let params = PairParams {
+                bx: *bx,
+                rate,
+                k,
+                gamma,
+                window,
+            };
+            let use_simd = self.use_simd;
             ok = self
                 .pair_force
                 .par_chunks_mut(4 * CHUNK)
                 .zip(nl.pairs.par_chunks(4 * CHUNK))
-                .map(|(pf, pr)| {
-                    let mut ok = true;
-                    for (f, &[i, j]) in pf.iter_mut().zip(pr) {
-                        let (xi, xj) = (pos[i as usize], pos[j as usize]);
-                        let (fc, overlap) = kick_force(
-                            bx,
-                            xi,
-                            xj,
-                            vest[i as usize],
-                            vest[j as usize],
-                            rate,
-                            k,
-                            gamma,
-                            window,
-                        );
-                        ok &= overlap <= xi[3].min(xj[3]);
-                        *f = fc;
-                    }
-                    ok
-                })
+                .map(|(pf, pr)| pair_pass(pr, pos, vest, pf, &params, use_simd))
                 .reduce(|| true, |a, b| a && b);
         }
         let pair_force = &self.pair_force;
@@ -363,9 +363,18 @@ impl Engine {
                     } else {
                         for &j in &nl.nbr[entries] {
                             let j = j as usize;
-                            let xj = pos[j];
-                            let (fc, overlap) =
-                                kick_force(bx, xi, xj, vi, vest[j], rate, k, gamma, window);
+                            let (xj, vj) = (pos[j], vest[j]);
+                            let (fc, overlap) = kick_force(
+                                bx,
+                                xi,
+                                xj,
+                                [vi[0], vi[1], vi[2]],
+                                [vj[0], vj[1], vj[2]],
+                                rate,
+                                k,
+                                gamma,
+                                window,
+                            );
                             ok &= overlap <= xi[3].min(xj[3]);
                             f[0] += fc[0];
                             f[1] += fc[1];

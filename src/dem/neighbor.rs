@@ -26,6 +26,7 @@ pub struct NeighborList {
     pub nbr: Vec<u32>,
     /// Each pair once (i < j), in (i, j) order: the force loop computes these.
     pub pairs: Vec<[u32; 2]>,
+
     /// For each full-list entry, the index of its pair in `pairs`, with the top bit set when
     /// the entry is the pair's (j, i) side and takes the negated force.
     pub entry_pair: Vec<u32>,
@@ -127,6 +128,8 @@ impl NeighborList {
         }
         let ncell: [usize; 3] =
             std::array::from_fn(|a| ((bx.l[a] / range).floor() as usize).max(1));
+        // Each pair is tested once, from its lower index: per particle the sorted upper
+        // neighbours j > i, which concatenate into the half list in (i, j) order.
         let lists: Vec<(Vec<u32>, Vec<u32>)> = if ncell.iter().all(|&c| c >= 3) {
             let cells = CellGrid::new(pos, bx, ncell);
             (0..n)
@@ -134,11 +137,11 @@ impl NeighborList {
                 .chunks(CHUNK)
                 .map(|idx| {
                     let mut lens = Vec::with_capacity(idx.len());
-                    let mut data = Vec::with_capacity(idx.len() * 16);
+                    let mut data = Vec::with_capacity(idx.len() * 8);
                     for i in idx {
                         let start = data.len();
                         cells.for_each_candidate(i, pos, |j| {
-                            if j != i && within(pos, bx, i, j, self.skin) {
+                            if j > i && within(pos, bx, i, j, self.skin) {
                                 data.push(j as u32);
                             }
                         });
@@ -157,8 +160,8 @@ impl NeighborList {
                     let mut data = Vec::new();
                     for i in idx {
                         let start = data.len();
-                        for j in 0..n {
-                            if j != i && within(pos, bx, i, j, self.skin) {
+                        for j in i + 1..n {
+                            if within(pos, bx, i, j, self.skin) {
                                 data.push(j as u32);
                             }
                         }
@@ -168,19 +171,21 @@ impl NeighborList {
                 })
                 .collect()
         };
-        self.off.clear();
-        self.off.reserve(n + 1);
-        self.off.push(0);
-        self.nbr.clear();
-        let mut total: u32 = 0;
+        self.pairs.clear();
+        let mut upper = Vec::with_capacity(n);
+        let mut i = 0u32;
         for (lens, data) in &lists {
+            let mut at = 0;
             for &len in lens {
-                total += len;
-                self.off.push(total);
+                upper.push(len);
+                for &j in &data[at..at + len as usize] {
+                    self.pairs.push([i, j]);
+                }
+                at += len as usize;
+                i += 1;
             }
-            self.nbr.extend_from_slice(data);
         }
-        self.index_pairs();
+        self.expand_full_list(&upper);
         self.ref_frac.clear();
         self.ref_frac.extend(
             pos.iter()
@@ -195,27 +200,39 @@ impl NeighborList {
 }
 
 impl NeighborList {
-    /// Derives the half list and the entry → pair map from the sorted full list. Walking i
-    /// upwards, the entries (j, i) with i < j fill j's sorted list from its start in order.
-    fn index_pairs(&mut self) {
-        let n = self.off.len() - 1;
-        self.pairs.clear();
+    /// The full list (each particle's neighbours sorted) and the entry → pair map, from the
+    /// half list in (i, j) order: a particle's lower neighbours h < i come first, filled in
+    /// increasing h while the pairs are walked in order, then its upper ones.
+    fn expand_full_list(&mut self, upper: &[u32]) {
+        let n = upper.len();
+        let mut deg: Vec<u32> = upper.to_vec();
+        for &[_, j] in &self.pairs {
+            deg[j as usize] += 1;
+        }
+        self.off.clear();
+        self.off.reserve(n + 1);
+        self.off.push(0);
+        let mut total = 0u32;
+        for &d in &deg {
+            total += d;
+            self.off.push(total);
+        }
+        let mut lower_at: Vec<u32> = self.off[..n].to_vec();
+        let mut upper_at: Vec<u32> = (0..n).map(|i| self.off[i + 1] - upper[i]).collect();
+        self.nbr.clear();
+        self.nbr.resize(total as usize, 0);
         self.entry_pair.clear();
-        self.entry_pair.resize(self.nbr.len(), u32::MAX);
-        let mut cursor: Vec<u32> = self.off[..n].to_vec();
-        for i in 0..n {
-            for e in self.off[i] as usize..self.off[i + 1] as usize {
-                let j = self.nbr[e] as usize;
-                if j > i {
-                    let k = self.pairs.len() as u32;
-                    self.pairs.push([i as u32, j as u32]);
-                    self.entry_pair[e] = k;
-                    let back = cursor[j] as usize;
-                    debug_assert_eq!(self.nbr[back] as usize, i);
-                    self.entry_pair[back] = k | NEGATED;
-                    cursor[j] += 1;
-                }
-            }
+        self.entry_pair.resize(total as usize, 0);
+        for (k, &[i, j]) in self.pairs.iter().enumerate() {
+            let (i, j) = (i as usize, j as usize);
+            let e = upper_at[i] as usize;
+            self.nbr[e] = j as u32;
+            self.entry_pair[e] = k as u32;
+            upper_at[i] += 1;
+            let e = lower_at[j] as usize;
+            self.nbr[e] = i as u32;
+            self.entry_pair[e] = k as u32 | NEGATED;
+            lower_at[j] += 1;
         }
     }
 }
