@@ -183,8 +183,8 @@ fn run(cli: Cli) -> Result<(), String> {
                 println!("seconds               {:.4}", r.seconds);
                 println!("particle_steps_per_s  {:.4e}", r.particle_steps_per_s);
                 println!(
-                    "split                 forces {:.3} s · neighbour {:.3} s ({} builds) · integration {:.3} s",
-                    r.forces_s, r.neighbor_s, r.neighbor_builds, r.integration_s
+                    "split                 forces {:.3} s (pair pass {:.3} s) · neighbour {:.3} s ({} builds) · integration {:.3} s",
+                    r.forces_s, r.pair_pass_s, r.neighbor_s, r.neighbor_builds, r.integration_s
                 );
                 println!("contacts/particle     {:.3}", r.contacts_per_particle);
                 println!("list/particle         {:.3}", r.list_per_particle);

@@ -29,6 +29,7 @@ pub struct DemBenchResult {
     pub seconds: f64,
     pub particle_steps_per_s: f64,
     pub forces_s: f64,
+    pub pair_pass_s: f64,
     pub neighbor_s: f64,
     pub integration_s: f64,
     pub neighbor_builds: u64,
@@ -60,7 +61,8 @@ pub fn run(b: &DemBench) -> Result<DemBenchResult, EngineError> {
     if b.phi > phi_gas {
         e.isotropic_to(b.phi, 0.1 * rate, Profile::Cosine, &mut Sampler::none())?;
     }
-    e.relax(f64::MIN_POSITIVE, 2000, 1000, &mut Sampler::none())?;
+    // About two background-damping times m/γ_b of a mean particle: rattlers calm down.
+    e.relax(f64::MIN_POSITIVE, 20_000, 10_000, &mut Sampler::none())?;
     let prepare_seconds = t0.elapsed().as_secs_f64();
 
     e.timers = Default::default();
@@ -80,6 +82,7 @@ pub fn run(b: &DemBench) -> Result<DemBenchResult, EngineError> {
         seconds,
         particle_steps_per_s: (b.n as f64 * b.steps as f64) / seconds,
         forces_s: e.timers.forces.as_secs_f64(),
+        pair_pass_s: e.timers.pairs.as_secs_f64(),
         neighbor_s: e.timers.neighbor.as_secs_f64(),
         integration_s: e.timers.integration.as_secs_f64(),
         neighbor_builds: e.neighbor_builds() - builds0,

@@ -89,7 +89,9 @@ impl Default for EngineConfig {
 /// Wall time spent in each phase of the step.
 #[derive(Clone, Debug, Default)]
 pub struct Timers {
+    /// Both force passes; `pairs` is the pair pass's share of it.
     pub forces: Duration,
+    pub pairs: Duration,
     pub neighbor: Duration,
     pub integration: Duration,
 }
@@ -318,6 +320,7 @@ impl Engine {
         );
         let half = self.cfg.half_list;
         let mut ok = true;
+        let t0 = Instant::now();
         if half {
             // Pass 1: each pair once.
             self.pair_force.resize(nl.pairs.len(), [0.0; 4]);
@@ -336,6 +339,7 @@ impl Engine {
                 .map(|(pf, pr)| pair_pass(pr, pos, vest, pf, &params, use_simd))
                 .reduce(|| true, |a, b| a && b);
         }
+        self.timers.pairs += t0.elapsed();
         let pair_force = &self.pair_force;
         // Pass 2 (or the only pass): each particle sums its entries in list order, so both
         // ways give the same bits (the (j, i) side of a pair is exactly the negated force).
@@ -355,10 +359,11 @@ impl Engine {
                     if half {
                         for &e in &nl.entry_pair[entries] {
                             let fc = pair_force[(e & !NEGATED) as usize];
-                            let sign = if e & NEGATED != 0 { -1.0 } else { 1.0 };
-                            f[0] += sign * fc[0];
-                            f[1] += sign * fc[1];
-                            f[2] += sign * fc[2];
+                            // Negation by flipping the sign bit: no branch, same bits.
+                            let flip = ((e & NEGATED) as u64) << 32;
+                            f[0] += f64::from_bits(fc[0].to_bits() ^ flip);
+                            f[1] += f64::from_bits(fc[1].to_bits() ^ flip);
+                            f[2] += f64::from_bits(fc[2].to_bits() ^ flip);
                         }
                     } else {
                         for &j in &nl.nbr[entries] {
