@@ -2,7 +2,8 @@
 //! *Memory of jamming – multiscale models for soft and granular matter*.
 //!
 //! Layers, each depending only on those listed after it:
-//! `bench` (measured commands) → `dem` (the particle engine) → `material`.
+//! `bench` (measured commands) → `measure` (observables of one state) → `dem` (the
+//! particle engine) → `material`.
 //! See ARCHITECTURE.md for the whole plan.
 
 // Index loops over 3-vectors read like the formulas they implement.
@@ -11,3 +12,4 @@
 pub mod bench;
 pub mod dem;
 pub mod material;
+pub mod measure;

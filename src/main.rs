@@ -61,6 +61,25 @@ enum BenchCmd {
         #[arg(long)]
         json: bool,
     },
+    /// Cost of each observable relative to one engine step, on a jammed packing.
+    Observables {
+        #[arg(long, default_value_t = 9261)]
+        n: usize,
+        #[arg(long, default_value_t = 0.66)]
+        phi: f64,
+        /// Engine steps timed for the reference step cost.
+        #[arg(long, default_value_t = 500)]
+        steps: u64,
+        /// Repetitions of each measurement (the median is reported).
+        #[arg(long, default_value_t = 11)]
+        reps: usize,
+        #[arg(long)]
+        threads: Option<usize>,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        #[arg(long)]
+        json: bool,
+    },
 }
 
 #[derive(Args)]
@@ -114,8 +133,66 @@ fn main() -> ExitCode {
     }
 }
 
+fn thread_pool(threads: Option<usize>) -> Result<rayon::ThreadPool, String> {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads.unwrap_or(0))
+        .build()
+        .map_err(|e| e.to_string())
+}
+
+fn check_bench_phi(phi: f64) -> Result<(), String> {
+    if phi > 0.3 && phi < 1.0 {
+        Ok(())
+    } else {
+        Err(format!(
+            "--phi {phi}: the benchmark packing needs 0.3 < φ < 1"
+        ))
+    }
+}
+
 fn run(cli: Cli) -> Result<(), String> {
     match cli.cmd {
+        Cmd::Bench {
+            which:
+                BenchCmd::Observables {
+                    n,
+                    phi,
+                    steps,
+                    reps,
+                    threads,
+                    seed,
+                    json,
+                },
+        } => {
+            check_bench_phi(phi)?;
+            let b = DemBench {
+                n,
+                phi,
+                steps,
+                seed,
+                material: Material::default(),
+                config: EngineConfig::default(),
+                prep_rate_tc: 1e-3,
+            };
+            let r = thread_pool(threads)?
+                .install(|| memjam::bench::observables::run(&b, reps))
+                .map_err(|e| e.to_string())?;
+            if json {
+                println!("{}", serde_json::to_string(&r).map_err(|e| e.to_string())?);
+            } else {
+                println!(
+                    "N = {}, φ = {:.4}, {} threads: one engine step {:.3e} s",
+                    r.n, r.phi, r.threads, r.step_seconds
+                );
+                for c in std::iter::once(&r.contacts).chain(&r.observables) {
+                    println!(
+                        "{:<14} {:.3e} s  = {:>7.3} steps",
+                        c.name, c.seconds, c.steps
+                    );
+                }
+            }
+            Ok(())
+        }
         Cmd::Material { mat, json } => {
             let d = Derived::of(&mat.material()?);
             if json {

@@ -39,10 +39,8 @@ pub struct DemBenchResult {
     pub state_hash: String,
 }
 
-/// Prepares a jammed packing at `phi` (gas at 0.3, isotropic compression, short relaxation;
-/// not timed), then times `steps` steps at fixed volume.
-pub fn run(b: &DemBench) -> Result<DemBenchResult, EngineError> {
-    let t0 = Instant::now();
+/// A jammed packing at `b.phi` (gas at 0.3, isotropic compression, relaxation; untimed).
+pub fn prepare_packing(b: &DemBench) -> Result<Engine, EngineError> {
     let gas = random_gas(
         &b.material,
         &GasSpec {
@@ -63,6 +61,13 @@ pub fn run(b: &DemBench) -> Result<DemBenchResult, EngineError> {
     }
     // About two background-damping times m/γ_b of a mean particle: rattlers calm down.
     e.relax(f64::MIN_POSITIVE, 20_000, 10_000, &mut Sampler::none())?;
+    Ok(e)
+}
+
+/// Prepares a jammed packing at `phi` (untimed), then times `steps` steps at fixed volume.
+pub fn run(b: &DemBench) -> Result<DemBenchResult, EngineError> {
+    let t0 = Instant::now();
+    let mut e = prepare_packing(b)?;
     let prepare_seconds = t0.elapsed().as_secs_f64();
 
     e.timers = Default::default();

@@ -1,3 +1,4 @@
 //! Benchmarks as commands: they print measured figures, they assert nothing.
 
 pub mod dem;
+pub mod observables;

@@ -496,29 +496,31 @@ impl Engine {
     pub fn contacts_with_list(&self) -> Vec<Contact> {
         let m = &self.s.material;
         let (pos, vel, bx, rate) = (&self.s.pos, &self.s.vel, &self.s.pbox, self.s.strain_rate);
-        let mut out = Vec::new();
-        for i in 0..self.s.len() {
-            for &j in self.nl.neighbors(i) {
-                let j = j as usize;
-                if j <= i {
-                    continue;
+        let parts: Vec<Vec<Contact>> = self
+            .nl
+            .pairs
+            .par_chunks(4 * CHUNK)
+            .map(|pairs| {
+                let mut out = Vec::with_capacity(pairs.len());
+                for &[i, j] in pairs {
+                    let (i, j) = (i as usize, j as usize);
+                    let (p, q) = (pos[i], pos[j]);
+                    if let Some(pf) = pair(bx, p, q, vel[i], vel[j], rate, m.k, m.gamma, 0.0, 0.0) {
+                        let s = pf.fnorm / pf.dist;
+                        out.push(Contact {
+                            i,
+                            j,
+                            branch: pf.d,
+                            overlap: pf.overlap,
+                            fnorm: pf.fnorm,
+                            force: [s * pf.d[0], s * pf.d[1], s * pf.d[2]],
+                        });
+                    }
                 }
-                if let Some(pf) = pair(
-                    bx, pos[i], pos[j], vel[i], vel[j], rate, m.k, m.gamma, 0.0, 0.0,
-                ) {
-                    let s = pf.fnorm / pf.dist;
-                    out.push(Contact {
-                        i,
-                        j,
-                        branch: pf.d,
-                        overlap: pf.overlap,
-                        fnorm: pf.fnorm,
-                        force: [s * pf.d[0], s * pf.d[1], s * pf.d[2]],
-                    });
-                }
-            }
-        }
-        out
+                out
+            })
+            .collect();
+        parts.concat()
     }
 
     /// Σ ½ m v² of the velocities relative to the affine flow [J], summed in fixed chunks.
