@@ -1,11 +1,18 @@
 //! The `memjam` command line: parse, call the library, print.
 
 use clap::{Args, Parser, Subcommand};
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use memjam::bench::dem::{run as run_dem_bench, DemBench};
 use memjam::dem::EngineConfig;
 use memjam::material::{Derived, Material};
+use memjam::pipeline::events::{self, EventLog};
+use memjam::pipeline::plan::Plan;
+use memjam::pipeline::queries;
+use memjam::pipeline::run::RunOptions;
+use memjam::pipeline::store::Store;
+use memjam::{pipeline, stages};
 
 #[derive(Parser)]
 #[command(
@@ -18,8 +25,82 @@ struct Cli {
     cmd: Cmd,
 }
 
+#[derive(Args)]
+struct StoreArg {
+    /// The store folder (default: $MEMJAM_STORE, else .memjam in the working directory).
+    #[arg(long, global = true)]
+    store: Option<PathBuf>,
+}
+
 #[derive(Subcommand)]
 enum Cmd {
+    /// Run the stages a pipeline's targets need (cached ones are not run again).
+    Run {
+        pipeline: PathBuf,
+        /// Run only what these stages need (default: the pipeline's targets).
+        #[arg(long = "target")]
+        targets: Vec<String>,
+        /// Run only these stages; their inputs must be stored already.
+        #[arg(long)]
+        only: Vec<String>,
+        /// Recompute these stages even if they are cached.
+        #[arg(long)]
+        force: Vec<String>,
+        /// Stages run side by side (default: the number of cores; each gets cores/jobs
+        /// threads).
+        #[arg(long, default_value_t = 0)]
+        jobs: usize,
+        #[command(flatten)]
+        store: StoreArg,
+    },
+    /// The plan: every stage, its key (when known), cached or not, estimated cost.
+    Plan {
+        pipeline: PathBuf,
+        #[command(flatten)]
+        store: StoreArg,
+    },
+    /// Per stage: cached, missing, stale, running or failed, and how long it took.
+    Status {
+        pipeline: PathBuf,
+        #[arg(long)]
+        json: bool,
+        #[command(flatten)]
+        store: StoreArg,
+    },
+    /// The event history, of one stage or of all.
+    Log {
+        stage: Option<String>,
+        #[command(flatten)]
+        store: StoreArg,
+    },
+    /// Which part of a stage's key changed since its last run.
+    Why {
+        pipeline: PathBuf,
+        stage: String,
+        #[command(flatten)]
+        store: StoreArg,
+    },
+    /// The chain of stages, parameters and code hashes behind an object (a key prefix, or a
+    /// path to a file inside the store).
+    Provenance {
+        object: String,
+        #[command(flatten)]
+        store: StoreArg,
+    },
+    /// Re-hash every object; corrupt ones go to quarantine and are recomputed next run.
+    Verify {
+        #[command(flatten)]
+        store: StoreArg,
+    },
+    /// Remove objects that no pipeline file reaches.
+    Gc {
+        /// Pipeline files whose objects stay (default: pipelines/*.toml).
+        pipelines: Vec<PathBuf>,
+        #[arg(long)]
+        dry_run: bool,
+        #[command(flatten)]
+        store: StoreArg,
+    },
     /// Measured benchmarks.
     Bench {
         #[command(subcommand)]
@@ -123,13 +204,290 @@ impl MaterialArgs {
     }
 }
 
+/// Exit 2 for bad input (usage, pipeline files), 1 for a run that failed.
+enum Failure {
+    Input(String),
+    Run(String),
+}
+
+impl From<String> for Failure {
+    fn from(s: String) -> Failure {
+        Failure::Input(s)
+    }
+}
+
 fn main() -> ExitCode {
-    match run(Cli::parse()) {
+    default_sigpipe();
+    let cli = match Cli::try_parse() {
+        Ok(c) => c,
+        Err(e) => {
+            let code = if e.use_stderr() { 2 } else { 0 };
+            let _ = e.print();
+            return ExitCode::from(code);
+        }
+    };
+    let r = match cli.cmd {
+        Cmd::Bench { .. } | Cmd::Material { .. } => run(cli).map_err(Failure::Input),
+        other => pipeline_cmd(other),
+    };
+    match r {
         Ok(()) => ExitCode::SUCCESS,
-        Err(msg) => {
+        Err(Failure::Input(msg)) => {
             eprintln!("memjam: {msg}");
             ExitCode::from(2)
         }
+        Err(Failure::Run(msg)) => {
+            eprintln!("memjam: {msg}");
+            ExitCode::from(1)
+        }
+    }
+}
+
+fn open_store(flag: &StoreArg) -> Result<Store, Failure> {
+    let root = Store::default_root(flag.store.as_deref());
+    Store::open(&root).map_err(|e| Failure::Run(e.to_string()))
+}
+
+fn load_plan(file: &Path) -> Result<Plan, Failure> {
+    Plan::load(file, &stages::lookup).map_err(|e| Failure::Input(e.to_string()))
+}
+
+fn read_events(store: &Store) -> Vec<memjam::pipeline::events::Event> {
+    events::read_all(store, &mut |w| eprintln!("memjam: warning: {w}"))
+}
+
+fn pipeline_cmd(cmd: Cmd) -> Result<(), Failure> {
+    let code_hash = |k: &str| stages::code_hash(k);
+    match cmd {
+        Cmd::Run {
+            pipeline,
+            targets,
+            only,
+            force,
+            jobs,
+            store,
+        } => {
+            let plan = load_plan(&pipeline)?;
+            let store = open_store(&store)?;
+            let log = EventLog::create(&store).map_err(|e| Failure::Run(e.to_string()))?;
+            install_sigterm_handler();
+            let opts = RunOptions {
+                targets,
+                only,
+                force,
+                jobs,
+                verbose: true,
+            };
+            let summary = pipeline::run::run(&plan, &store, &log, &code_hash, &opts)?;
+            println!("{}", summary.line());
+            if summary.ok() {
+                Ok(())
+            } else {
+                Err(Failure::Run(format!(
+                    "pipeline '{}' did not complete",
+                    plan.name
+                )))
+            }
+        }
+        Cmd::Plan { pipeline, store } => {
+            let plan = load_plan(&pipeline)?;
+            let store = open_store(&store)?;
+            let st = queries::status(&plan, &store, &read_events(&store), &code_hash);
+            println!(
+                "pipeline {} ({}): {} stages",
+                plan.name,
+                pipeline.display(),
+                st.len()
+            );
+            let mut total = 0.0;
+            for (s, inst) in st.iter().zip(&plan.instances) {
+                let inputs: Vec<String> = inst
+                    .inputs
+                    .iter()
+                    .map(|(n, u)| format!("{n}←{u}"))
+                    .collect();
+                let cost = s
+                    .cost
+                    .map_or(String::new(), |c| format!("{c:.3e} particle-steps"));
+                total += s.cost.unwrap_or(0.0);
+                println!(
+                    "  {:<8} {:<28} {:<14} {:<12} {:<30} {cost}",
+                    s.state,
+                    s.name,
+                    s.kind,
+                    s.key.as_deref().map_or("-", |k| &k[..12]),
+                    inputs.join(" ")
+                );
+            }
+            if total > 0.0 {
+                println!("estimated work: {total:.3e} particle-steps");
+            }
+            Ok(())
+        }
+        Cmd::Status {
+            pipeline,
+            json,
+            store,
+        } => {
+            let plan = load_plan(&pipeline)?;
+            let store = open_store(&store)?;
+            let st = queries::status(&plan, &store, &read_events(&store), &code_hash);
+            if json {
+                let v = serde_json::json!({ "pipeline": plan.name, "stages": st });
+                println!("{v}");
+            } else {
+                for s in &st {
+                    println!(
+                        "{:<8} {:<28} {:<14} {:<12} {}",
+                        s.state,
+                        s.name,
+                        s.kind,
+                        s.key.as_deref().map_or("-", |k| &k[..12]),
+                        s.seconds.map_or(String::new(), |t| format!("{t:.2} s"))
+                    );
+                }
+            }
+            Ok(())
+        }
+        Cmd::Log { stage, store } => {
+            let store = open_store(&store)?;
+            for e in read_events(&store) {
+                if stage.as_ref().is_some_and(|s| *s != e.stage) {
+                    continue;
+                }
+                let mut extra = String::new();
+                if let Some(s) = e.seconds {
+                    extra.push_str(&format!(" {s:.2} s"));
+                }
+                if let Some((d, t)) = e.progress {
+                    extra.push_str(&format!(" {d}/{t}"));
+                }
+                if e.resumed == Some(true) {
+                    extra.push_str(" resumed");
+                }
+                if let Some(err) = &e.error {
+                    extra.push_str(&format!(" error: {err}"));
+                }
+                println!(
+                    "{:.3} {} {:<10} {:<28} {}{extra}",
+                    e.t,
+                    e.run,
+                    serde_json::to_value(e.event)
+                        .unwrap()
+                        .as_str()
+                        .unwrap_or(""),
+                    e.stage,
+                    &e.key[..12.min(e.key.len())]
+                );
+            }
+            Ok(())
+        }
+        Cmd::Why {
+            pipeline,
+            stage,
+            store,
+        } => {
+            let plan = load_plan(&pipeline)?;
+            let store = open_store(&store)?;
+            for line in queries::why(&plan, &store, &read_events(&store), &code_hash, &stage)? {
+                println!("{line}");
+            }
+            Ok(())
+        }
+        Cmd::Provenance { object, store } => {
+            let store = open_store(&store)?;
+            // A path inside the store names its object folder.
+            let prefix = match Path::new(&object).components().rev().find_map(|c| {
+                let s = c.as_os_str().to_str()?;
+                (s.len() == 64 && s.chars().all(|ch| ch.is_ascii_hexdigit())).then(|| s.to_string())
+            }) {
+                Some(k) => k,
+                None => object.clone(),
+            };
+            let key = store.resolve(&prefix)?;
+            for line in queries::provenance(&store, &key)? {
+                println!("{line}");
+            }
+            Ok(())
+        }
+        Cmd::Verify { store } => {
+            let store = open_store(&store)?;
+            let (n, bad) = queries::verify(&store)?;
+            for (k, why) in &bad {
+                println!("corrupt {} ({why}): moved to quarantine", &k[..12]);
+            }
+            println!("verified {n} objects, {} corrupt", bad.len());
+            if bad.is_empty() {
+                Ok(())
+            } else {
+                Err(Failure::Run(format!(
+                    "{} corrupt objects quarantined",
+                    bad.len()
+                )))
+            }
+        }
+        Cmd::Gc {
+            pipelines,
+            dry_run,
+            store,
+        } => {
+            let files = if pipelines.is_empty() {
+                let mut v: Vec<PathBuf> = std::fs::read_dir("pipelines")
+                    .map_err(|e| format!("pipelines/: {e}"))?
+                    .filter_map(|e| e.ok().map(|e| e.path()))
+                    .filter(|p| p.extension().is_some_and(|x| x == "toml"))
+                    .collect();
+                v.sort();
+                v
+            } else {
+                pipelines
+            };
+            let plans = files
+                .iter()
+                .map(|f| load_plan(f))
+                .collect::<Result<Vec<_>, _>>()?;
+            let store = open_store(&store)?;
+            let dead = queries::unreachable(&plans, &store, &code_hash)?;
+            for k in &dead {
+                if dry_run {
+                    println!("would remove {k}");
+                } else {
+                    store.remove(k).map_err(|e| Failure::Run(e.to_string()))?;
+                    println!("removed {k}");
+                }
+            }
+            println!(
+                "{} unreachable objects{}",
+                dead.len(),
+                if dry_run { " (dry run)" } else { "" }
+            );
+            Ok(())
+        }
+        Cmd::Bench { .. } | Cmd::Material { .. } => unreachable!(),
+    }
+}
+
+extern "C" {
+    /// libc's signal(2); handlers are passed as addresses (0 is SIG_DFL).
+    fn signal(sig: i32, handler: usize) -> usize;
+}
+
+/// SIGTERM (Slurm's warning, a user's kill) asks running stages to checkpoint and stop.
+fn install_sigterm_handler() {
+    extern "C" fn on_term(_: i32) {
+        memjam::pipeline::stage::STOP.store(true, std::sync::atomic::Ordering::Relaxed);
+    }
+    // SAFETY: the handler only stores to an atomic, which is async-signal-safe.
+    unsafe {
+        signal(15, on_term as extern "C" fn(i32) as usize);
+    }
+}
+
+/// Output piped into `head` should end quietly, as other command-line tools do.
+fn default_sigpipe() {
+    // SAFETY: restoring the default disposition of SIGPIPE (13).
+    unsafe {
+        signal(13, 0);
     }
 }
 
@@ -270,5 +628,6 @@ fn run(cli: Cli) -> Result<(), String> {
             }
             Ok(())
         }
+        _ => unreachable!("pipeline commands are handled by pipeline_cmd"),
     }
 }

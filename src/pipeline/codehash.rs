@@ -1,0 +1,100 @@
+//! Code hashes: blake3 over the source files a stage depends on (its declared closure).
+//!
+//! Used by build.rs (through `#[path]`) to bake the hashes into the binary, and by tests to
+//! show that an edit inside a closure changes the hash and an edit elsewhere does not. Only
+//! std is used here, since build.rs compiles this file on its own.
+
+use std::collections::BTreeMap;
+use std::fs;
+use std::io;
+use std::path::{Path, PathBuf};
+
+/// Every file under `root/entry` for each entry (a file or a folder, walked recursively),
+/// sorted by relative path.
+pub fn closure_files(root: &Path, entries: &[String]) -> io::Result<Vec<PathBuf>> {
+    let mut out = Vec::new();
+    for e in entries {
+        let p = root.join(e);
+        let meta = fs::metadata(&p).map_err(|err| {
+            io::Error::new(
+                err.kind(),
+                format!("code closure entry {}: {err}", p.display()),
+            )
+        })?;
+        if meta.is_dir() {
+            walk(&p, &mut out)?;
+        } else {
+            out.push(p);
+        }
+    }
+    out.sort();
+    out.dedup();
+    Ok(out)
+}
+
+fn walk(dir: &Path, out: &mut Vec<PathBuf>) -> io::Result<()> {
+    for entry in fs::read_dir(dir)? {
+        let p = entry?.path();
+        if p.is_dir() {
+            walk(&p, out)?;
+        } else {
+            out.push(p);
+        }
+    }
+    Ok(())
+}
+
+/// The hash of a closure: blake3 over (relative path, length, content) of each file.
+pub fn hash_closure(root: &Path, entries: &[String]) -> io::Result<String> {
+    let mut h = blake3::Hasher::new();
+    h.update(b"memjam-code-v1\0");
+    for f in closure_files(root, entries)? {
+        let rel = f.strip_prefix(root).unwrap_or(&f);
+        let bytes = fs::read(&f)?;
+        h.update(rel.to_string_lossy().replace('\\', "/").as_bytes());
+        h.update(b"\0");
+        h.update(&(bytes.len() as u64).to_le_bytes());
+        h.update(&bytes);
+    }
+    Ok(h.finalize().to_hex().to_string())
+}
+
+/// Parses the closure declarations: lines `kind = path path …`, `#` comments. A line
+/// `common = …` lists entries every closure includes.
+pub fn parse_closures(text: &str) -> Result<BTreeMap<String, Vec<String>>, String> {
+    let mut common = Vec::new();
+    let mut out = BTreeMap::new();
+    for (no, line) in text.lines().enumerate() {
+        let line = line.split('#').next().unwrap_or("").trim();
+        if line.is_empty() {
+            continue;
+        }
+        let (name, rest) = line
+            .split_once('=')
+            .ok_or_else(|| format!("closures line {}: expected `kind = paths…`", no + 1))?;
+        let name = name.trim().to_string();
+        let paths: Vec<String> = rest.split_whitespace().map(str::to_string).collect();
+        if name == "common" {
+            common.extend(paths);
+        } else if out.insert(name.clone(), paths).is_some() {
+            return Err(format!("closures line {}: `{name}` declared twice", no + 1));
+        }
+    }
+    for v in out.values_mut() {
+        v.extend(common.iter().cloned());
+    }
+    Ok(out)
+}
+
+/// Hashes of every declared closure.
+#[allow(dead_code)] // build.rs compiles this file without using it
+pub fn hash_all(root: &Path, text: &str) -> Result<BTreeMap<String, String>, String> {
+    parse_closures(text)?
+        .into_iter()
+        .map(|(k, v)| {
+            hash_closure(root, &v)
+                .map(|h| (k, h))
+                .map_err(|e| e.to_string())
+        })
+        .collect()
+}

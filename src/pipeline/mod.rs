@@ -1,0 +1,17 @@
+//! The content-addressed, event-sourced stage store and its scheduler.
+//!
+//! A stage instance's key is blake3(stage kind, the kind's code hash, canonical parameters,
+//! the content hashes of its input objects); its outputs live under that key as an immutable
+//! object. Keying on input *content* gives early cutoff: an upstream rerun that produces the
+//! same bytes leaves its consumers cached. Everything a user asks (status, history, why,
+//! provenance) is derived from the append-only event log. This layer knows nothing of the
+//! physics: stage kinds plug in through [`stage::StageKind`].
+
+pub mod codehash;
+pub mod events;
+pub mod plan;
+pub mod queries;
+pub mod run;
+pub mod stage;
+pub mod store;
+pub mod table;

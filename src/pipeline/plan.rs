@@ -1,0 +1,348 @@
+//! Pipeline files and the plan they make: stage instances, their parameters and inputs,
+//! in dependency order, and the keys they compute to.
+//!
+//! ```toml
+//! [pipeline]
+//! name = "toy"
+//! targets = ["total"]          # optional: every stage by default
+//!
+//! [stage.numbers]              # an instance, named by its table key
+//! kind = "toy.numbers"
+//! params = { count = 100, seed = 1 }
+//!
+//! [stage.total]
+//! kind = "toy.sum"
+//! inputs = { values = "numbers" }
+//! ```
+//! Every mistake is an error naming the file, the key and, where the TOML parser knows it,
+//! the line.
+
+use serde::Deserialize;
+use serde_json::Value;
+use std::collections::{BTreeMap, HashMap};
+use std::path::{Path, PathBuf};
+use toml::Spanned;
+
+use super::events::KeyParts;
+use super::stage::StageKind;
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct PipelineError {
+    pub file: PathBuf,
+    pub line: Option<usize>,
+    pub key: Option<String>,
+    pub msg: String,
+}
+
+impl std::fmt::Display for PipelineError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}", self.file.display())?;
+        if let Some(l) = self.line {
+            write!(f, ":{l}")?;
+        }
+        if let Some(k) = &self.key {
+            write!(f, ": {k}")?;
+        }
+        write!(f, ": {}", self.msg)
+    }
+}
+
+impl std::error::Error for PipelineError {}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawFile {
+    pipeline: RawHeader,
+    #[serde(default)]
+    stage: BTreeMap<String, Spanned<RawStage>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawHeader {
+    name: String,
+    #[serde(default)]
+    #[allow(dead_code)]
+    description: Option<String>,
+    #[serde(default)]
+    targets: Vec<Spanned<String>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawStage {
+    kind: Spanned<String>,
+    #[serde(default)]
+    params: Option<Spanned<toml::Table>>,
+    #[serde(default)]
+    inputs: BTreeMap<String, Spanned<String>>,
+}
+
+/// One stage instance of a plan.
+#[derive(Clone)]
+pub struct Instance {
+    pub name: String,
+    pub kind: &'static StageKind,
+    /// Normalised parameters (defaults filled in): what enters the key.
+    pub params: Value,
+    /// Input name → upstream instance name.
+    pub inputs: BTreeMap<String, String>,
+}
+
+pub struct Plan {
+    pub name: String,
+    pub file: PathBuf,
+    /// In dependency order: every instance after its inputs.
+    pub instances: Vec<Instance>,
+    pub targets: Vec<String>,
+    index: HashMap<String, usize>,
+}
+
+fn line_of(text: &str, offset: usize) -> usize {
+    text[..offset.min(text.len())].matches('\n').count() + 1
+}
+
+impl Plan {
+    pub fn load(
+        file: &Path,
+        lookup: &dyn Fn(&str) -> Option<&'static StageKind>,
+    ) -> Result<Plan, PipelineError> {
+        let err = |line: Option<usize>, key: Option<String>, msg: String| PipelineError {
+            file: file.to_path_buf(),
+            line,
+            key,
+            msg,
+        };
+        let text = std::fs::read_to_string(file)
+            .map_err(|e| err(None, None, format!("cannot read the pipeline file: {e}")))?;
+        Plan::parse(file, &text, lookup)
+    }
+
+    pub fn parse(
+        file: &Path,
+        text: &str,
+        lookup: &dyn Fn(&str) -> Option<&'static StageKind>,
+    ) -> Result<Plan, PipelineError> {
+        let err = |line: Option<usize>, key: Option<String>, msg: String| PipelineError {
+            file: file.to_path_buf(),
+            line,
+            key,
+            msg,
+        };
+        let raw: RawFile = toml::from_str(text).map_err(|e| {
+            let line = e.span().map(|s| line_of(text, s.start));
+            err(line, None, e.message().trim().to_string())
+        })?;
+        if raw.pipeline.name.trim().is_empty() {
+            return Err(err(
+                None,
+                Some("pipeline.name".into()),
+                "must not be empty".into(),
+            ));
+        }
+        if raw.stage.is_empty() {
+            return Err(err(
+                None,
+                Some("stage".into()),
+                "the pipeline declares no stages".into(),
+            ));
+        }
+        let mut instances = BTreeMap::new();
+        for (name, st) in &raw.stage {
+            let at = Some(line_of(text, st.span().start));
+            let st = st.get_ref();
+            let key = |k: &str| Some(format!("stage.{name}{k}"));
+            if !name
+                .chars()
+                .all(|c| c.is_ascii_alphanumeric() || "_-.@".contains(c))
+            {
+                return Err(err(
+                    at,
+                    key(""),
+                    "stage names may use letters, digits and _-.@ only".into(),
+                ));
+            }
+            let kind_name = st.kind.get_ref();
+            let kind = lookup(kind_name).ok_or_else(|| {
+                err(
+                    Some(line_of(text, st.kind.span().start)),
+                    key(".kind"),
+                    format!("unknown stage kind '{kind_name}'"),
+                )
+            })?;
+            let params_toml = st
+                .params
+                .as_ref()
+                .map(|p| p.get_ref().clone())
+                .unwrap_or_default();
+            let params_line = st
+                .params
+                .as_ref()
+                .map(|p| line_of(text, p.span().start))
+                .or(at);
+            let params_json = serde_json::to_value(&params_toml)
+                .map_err(|e| err(params_line, key(".params"), e.to_string()))?;
+            let params =
+                (kind.params)(&params_json).map_err(|m| err(params_line, key(".params"), m))?;
+            for (input, up) in &st.inputs {
+                let l = Some(line_of(text, up.span().start));
+                if !kind.inputs.contains(&input.as_str()) {
+                    return Err(err(
+                        l,
+                        key(&format!(".inputs.{input}")),
+                        format!(
+                            "stage kind '{}' has no input '{input}' (its inputs: {})",
+                            kind.name,
+                            if kind.inputs.is_empty() {
+                                "none".to_string()
+                            } else {
+                                kind.inputs.join(", ")
+                            }
+                        ),
+                    ));
+                }
+                if !raw.stage.contains_key(up.get_ref()) {
+                    return Err(err(
+                        l,
+                        key(&format!(".inputs.{input}")),
+                        format!("no stage named '{}' in this pipeline", up.get_ref()),
+                    ));
+                }
+                if up.get_ref() == name {
+                    return Err(err(
+                        l,
+                        key(&format!(".inputs.{input}")),
+                        "a stage cannot be its own input".into(),
+                    ));
+                }
+            }
+            for needed in kind.inputs {
+                if !st.inputs.contains_key(*needed) {
+                    return Err(err(
+                        at,
+                        key(".inputs"),
+                        format!("stage kind '{}' needs input '{needed}'", kind.name),
+                    ));
+                }
+            }
+            instances.insert(
+                name.clone(),
+                Instance {
+                    name: name.clone(),
+                    kind,
+                    params,
+                    inputs: st
+                        .inputs
+                        .iter()
+                        .map(|(k, v)| (k.clone(), v.get_ref().clone()))
+                        .collect(),
+                },
+            );
+        }
+        // Kahn's algorithm, in name order among the ready ones (a deterministic plan).
+        let mut remaining: BTreeMap<String, Instance> = instances;
+        let mut order: Vec<Instance> = Vec::new();
+        let mut done = std::collections::HashSet::new();
+        while !remaining.is_empty() {
+            let ready: Vec<String> = remaining
+                .iter()
+                .filter(|(_, i)| i.inputs.values().all(|u| done.contains(u)))
+                .map(|(n, _)| n.clone())
+                .collect();
+            if ready.is_empty() {
+                let names: Vec<&str> = remaining.keys().map(String::as_str).collect();
+                let first = &raw.stage[names[0]];
+                return Err(err(
+                    Some(line_of(text, first.span().start)),
+                    Some(format!("stage.{}", names[0])),
+                    format!("the inputs form a cycle among: {}", names.join(", ")),
+                ));
+            }
+            for n in ready {
+                done.insert(n.clone());
+                order.push(remaining.remove(&n).expect("present"));
+            }
+        }
+        let index: HashMap<String, usize> = order
+            .iter()
+            .enumerate()
+            .map(|(k, i)| (i.name.clone(), k))
+            .collect();
+        let mut targets = Vec::new();
+        for t in &raw.pipeline.targets {
+            if !index.contains_key(t.get_ref()) {
+                return Err(err(
+                    Some(line_of(text, t.span().start)),
+                    Some("pipeline.targets".into()),
+                    format!("target '{}' is not a stage of this pipeline", t.get_ref()),
+                ));
+            }
+            targets.push(t.get_ref().clone());
+        }
+        Ok(Plan {
+            name: raw.pipeline.name.clone(),
+            file: file.to_path_buf(),
+            instances: order,
+            targets,
+            index,
+        })
+    }
+
+    pub fn get(&self, name: &str) -> Option<&Instance> {
+        self.index.get(name).map(|&k| &self.instances[k])
+    }
+
+    /// The instances the targets need (all instances for no targets), in dependency order.
+    pub fn needed(&self, targets: &[String]) -> Result<Vec<&Instance>, String> {
+        let wanted: Vec<String> = if targets.is_empty() {
+            if self.targets.is_empty() {
+                return Ok(self.instances.iter().collect());
+            }
+            self.targets.clone()
+        } else {
+            targets.to_vec()
+        };
+        let mut need = std::collections::HashSet::new();
+        let mut stack = Vec::new();
+        for t in &wanted {
+            if !self.index.contains_key(t) {
+                return Err(format!("'{t}' is not a stage of pipeline '{}'", self.name));
+            }
+            stack.push(t.clone());
+        }
+        while let Some(n) = stack.pop() {
+            if need.insert(n.clone()) {
+                stack.extend(self.get(&n).expect("checked").inputs.values().cloned());
+            }
+        }
+        Ok(self
+            .instances
+            .iter()
+            .filter(|i| need.contains(&i.name))
+            .collect())
+    }
+}
+
+/// The key of a stage from its parts.
+pub fn key_of(parts: &KeyParts) -> String {
+    let mut h = blake3::Hasher::new();
+    h.update(b"memjam-key-v1\0");
+    h.update(parts.kind.as_bytes());
+    h.update(b"\0");
+    h.update(parts.code_hash.as_bytes());
+    h.update(b"\0");
+    // serde_json's map is ordered: this is the canonical form.
+    h.update(
+        serde_json::to_string(&parts.params)
+            .expect("params serialise")
+            .as_bytes(),
+    );
+    h.update(b"\0");
+    for (name, content) in &parts.inputs {
+        h.update(name.as_bytes());
+        h.update(b"=");
+        h.update(content.as_bytes());
+        h.update(b"\0");
+    }
+    h.finalize().to_hex().to_string()
+}

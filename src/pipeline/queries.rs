@@ -1,0 +1,301 @@
+//! What the store and the event log say about a pipeline: status, history, why a stage would
+//! rerun, provenance, integrity, garbage.
+
+use serde::Serialize;
+use serde_json::Value;
+use std::collections::{BTreeMap, BTreeSet, HashMap};
+
+use super::events::{Event, EventKind, KeyParts};
+use super::plan::{key_of, Plan};
+use super::run::parts_of;
+use super::store::{Manifest, Store};
+
+#[derive(Clone, Debug, Serialize)]
+pub struct StageStatus {
+    pub name: String,
+    pub kind: String,
+    /// The key the stage has now, when its inputs are known.
+    pub key: Option<String>,
+    /// cached, missing, stale, running or failed.
+    pub state: &'static str,
+    /// Wall time of its last finished run.
+    pub seconds: Option<f64>,
+    /// Estimated work in particle-steps, when the kind can tell.
+    pub cost: Option<f64>,
+}
+
+/// The current key of every instance whose inputs are all stored, and their manifests.
+pub fn current_keys(
+    plan: &Plan,
+    store: &Store,
+    code_hash: &dyn Fn(&str) -> String,
+) -> (HashMap<String, String>, HashMap<String, Manifest>) {
+    let mut keys = HashMap::new();
+    let mut stored: HashMap<String, Manifest> = HashMap::new();
+    for inst in &plan.instances {
+        let mut inputs = BTreeMap::new();
+        let mut known = true;
+        for (n, up) in &inst.inputs {
+            match stored.get(up) {
+                Some(m) => {
+                    inputs.insert(n.clone(), m.clone());
+                }
+                None => known = false,
+            }
+        }
+        if !known {
+            continue;
+        }
+        let key = key_of(&parts_of(inst, &code_hash(inst.kind.name), &inputs));
+        if let Ok(m) = store.manifest(&key) {
+            stored.insert(inst.name.clone(), m);
+        }
+        keys.insert(inst.name.clone(), key);
+    }
+    (keys, stored)
+}
+
+pub fn status(
+    plan: &Plan,
+    store: &Store,
+    events: &[Event],
+    code_hash: &dyn Fn(&str) -> String,
+) -> Vec<StageStatus> {
+    let (keys, stored) = current_keys(plan, store, code_hash);
+    let mut last_by_key: HashMap<&str, &Event> = HashMap::new();
+    let mut finished_names: BTreeSet<&str> = BTreeSet::new();
+    let mut seconds: HashMap<&str, f64> = HashMap::new();
+    for e in events {
+        if matches!(
+            e.event,
+            EventKind::Started | EventKind::Finished | EventKind::Failed
+        ) {
+            last_by_key.insert(&e.key, e);
+        }
+        if e.event == EventKind::Finished {
+            finished_names.insert(&e.stage);
+            if let Some(s) = e.seconds {
+                seconds.insert(&e.key, s);
+            }
+        }
+    }
+    plan.instances
+        .iter()
+        .map(|inst| {
+            let key = keys.get(&inst.name).cloned();
+            let state = match &key {
+                Some(k) if stored.contains_key(&inst.name) => "cached",
+                Some(k) if store.locked(k) => "running",
+                Some(k)
+                    if last_by_key
+                        .get(k.as_str())
+                        .is_some_and(|e| e.event == EventKind::Failed) =>
+                {
+                    "failed"
+                }
+                _ if finished_names.contains(inst.name.as_str()) => "stale",
+                _ => "missing",
+            };
+            StageStatus {
+                name: inst.name.clone(),
+                kind: inst.kind.name.to_string(),
+                seconds: key.as_deref().and_then(|k| seconds.get(k).copied()),
+                key,
+                state,
+                cost: (inst.kind.cost)(&inst.params),
+            }
+        })
+        .collect()
+}
+
+/// Why a stage would run again: what differs between its current key parts and those of its
+/// last finished run.
+pub fn why(
+    plan: &Plan,
+    store: &Store,
+    events: &[Event],
+    code_hash: &dyn Fn(&str) -> String,
+    stage: &str,
+) -> Result<Vec<String>, String> {
+    let inst = plan
+        .get(stage)
+        .ok_or_else(|| format!("'{stage}' is not a stage of pipeline '{}'", plan.name))?;
+    let (keys, stored) = current_keys(plan, store, code_hash);
+    let last = events
+        .iter()
+        .rev()
+        .find(|e| e.stage == stage && e.event == EventKind::Started && e.parts.is_some());
+    let Some(last) = last else {
+        return Ok(vec![format!("'{stage}' has never run in this store")]);
+    };
+    let old = last.parts.as_ref().expect("filtered");
+    let Some(key) = keys.get(stage) else {
+        let missing: Vec<&String> = inst
+            .inputs
+            .values()
+            .filter(|u| !stored.contains_key(*u))
+            .collect();
+        return Ok(vec![format!(
+            "its inputs are not all stored yet (missing: {}); they decide its key",
+            missing
+                .iter()
+                .map(|s| s.as_str())
+                .collect::<Vec<_>>()
+                .join(", ")
+        )]);
+    };
+    let mut inputs = BTreeMap::new();
+    for (n, up) in &inst.inputs {
+        inputs.insert(n.clone(), stored[up].clone());
+    }
+    let now = parts_of(inst, &code_hash(inst.kind.name), &inputs);
+    let mut out = diff_parts(old, &now);
+    if out.is_empty() {
+        out.push(format!(
+            "nothing changed since its last run: key {} is {}",
+            &key[..12],
+            if store.has(key) {
+                "stored (a cache hit)"
+            } else {
+                "not stored (it was removed or never finished)"
+            }
+        ));
+    }
+    Ok(out)
+}
+
+pub fn diff_parts(old: &KeyParts, now: &KeyParts) -> Vec<String> {
+    let mut out = Vec::new();
+    if old.kind != now.kind {
+        out.push(format!("stage kind changed: {} → {}", old.kind, now.kind));
+    }
+    if old.code_hash != now.code_hash {
+        out.push(format!(
+            "code changed: {} → {}",
+            &old.code_hash[..12],
+            &now.code_hash[..12]
+        ));
+    }
+    let (po, pn) = (flatten(&old.params), flatten(&now.params));
+    for (k, v) in &pn {
+        match po.get(k) {
+            None => out.push(format!("parameter {k} added: {v}")),
+            Some(o) if o != v => out.push(format!("parameter {k} changed: {o} → {v}")),
+            _ => {}
+        }
+    }
+    for k in po.keys().filter(|k| !pn.contains_key(*k)) {
+        out.push(format!("parameter {k} removed"));
+    }
+    for (n, c) in &now.inputs {
+        match old.inputs.get(n) {
+            None => out.push(format!("input {n} added")),
+            Some(o) if o != c => out.push(format!(
+                "input {n} changed: content {} → {}",
+                &o[..12],
+                &c[..12]
+            )),
+            _ => {}
+        }
+    }
+    out
+}
+
+fn flatten(v: &Value) -> BTreeMap<String, String> {
+    let mut out = BTreeMap::new();
+    fn go(prefix: &str, v: &Value, out: &mut BTreeMap<String, String>) {
+        match v {
+            Value::Object(m) => {
+                for (k, x) in m {
+                    let p = if prefix.is_empty() {
+                        k.clone()
+                    } else {
+                        format!("{prefix}.{k}")
+                    };
+                    go(&p, x, out);
+                }
+            }
+            other => {
+                out.insert(prefix.to_string(), other.to_string());
+            }
+        }
+    }
+    go("", v, &mut out);
+    out
+}
+
+/// The chain of stages behind an object, as indented lines.
+pub fn provenance(store: &Store, key: &str) -> Result<Vec<String>, String> {
+    let mut out = Vec::new();
+    fn go(
+        store: &Store,
+        key: &str,
+        depth: usize,
+        via: &str,
+        out: &mut Vec<String>,
+    ) -> Result<(), String> {
+        let m = store.manifest(key).map_err(|e| e.to_string())?;
+        let pad = "  ".repeat(depth);
+        out.push(format!(
+            "{pad}{via}{} {} (code {}) params {}",
+            m.kind,
+            &m.key[..12],
+            &m.code_hash[..12],
+            serde_json::to_string(&m.params).unwrap_or_default()
+        ));
+        for f in &m.files {
+            out.push(format!(
+                "{pad}    file {} {} bytes blake3 {}",
+                f.name,
+                f.size,
+                &f.blake3[..12]
+            ));
+        }
+        for (name, input) in &m.inputs {
+            go(store, &input.key, depth + 1, &format!("{name} ← "), out)?;
+        }
+        Ok(())
+    }
+    go(store, key, 0, "", &mut out)?;
+    Ok(out)
+}
+
+/// Re-hashes every object; moves the corrupt ones to quarantine. Returns (checked, bad).
+pub fn verify(store: &Store) -> Result<(usize, Vec<(String, String)>), String> {
+    let keys = store.keys().map_err(|e| e.to_string())?;
+    let mut bad = Vec::new();
+    for k in &keys {
+        if let Some(why) = store.check(k) {
+            store.quarantine(k).map_err(|e| e.to_string())?;
+            bad.push((k.clone(), why));
+        }
+    }
+    Ok((keys.len(), bad))
+}
+
+/// Objects no plan reaches (its current keys and everything upstream of them).
+pub fn unreachable(
+    plans: &[Plan],
+    store: &Store,
+    code_hash: &dyn Fn(&str) -> String,
+) -> Result<Vec<String>, String> {
+    let mut live = BTreeSet::new();
+    let mut stack: Vec<String> = Vec::new();
+    for p in plans {
+        let (_, stored) = current_keys(p, store, code_hash);
+        stack.extend(stored.values().map(|m| m.key.clone()));
+    }
+    while let Some(k) = stack.pop() {
+        if live.insert(k.clone()) {
+            if let Ok(m) = store.manifest(&k) {
+                stack.extend(m.inputs.values().map(|i| i.key.clone()));
+            }
+        }
+    }
+    Ok(store
+        .keys()
+        .map_err(|e| e.to_string())?
+        .into_iter()
+        .filter(|k| !live.contains(k))
+        .collect())
+}

@@ -1,0 +1,401 @@
+//! The scheduler: runs the stages a plan needs in dependency order, independent ones side by
+//! side, each key computed by at most one process at a time (per-key lock files).
+
+use std::collections::{BTreeMap, HashMap};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Condvar, Mutex};
+use std::time::{Duration, Instant};
+
+use super::events::{Event, EventKind, EventLog, KeyParts};
+use super::plan::{key_of, Instance, Plan};
+use super::stage::{Ctx, StageError};
+use super::store::{InputRef, Manifest, Store};
+
+#[derive(Clone, Debug, Default)]
+pub struct RunOptions {
+    pub targets: Vec<String>,
+    /// Run only these stages; everything upstream must already be stored.
+    pub only: Vec<String>,
+    /// Recompute these stages even when cached.
+    pub force: Vec<String>,
+    /// Stages run side by side (default: the number of cores).
+    pub jobs: usize,
+    /// Print a line per stage to stderr.
+    pub verbose: bool,
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub enum Outcome {
+    Ran {
+        seconds: f64,
+        resumed: bool,
+    },
+    Cached,
+    Failed(String),
+    /// Not run because an input failed or is missing.
+    Skipped(String),
+}
+
+#[derive(Clone, Debug)]
+pub struct StageResult {
+    pub name: String,
+    pub kind: String,
+    pub key: Option<String>,
+    pub outcome: Outcome,
+}
+
+#[derive(Clone, Debug, Default)]
+pub struct RunSummary {
+    pub results: Vec<StageResult>,
+}
+
+impl RunSummary {
+    pub fn count(&self, f: impl Fn(&Outcome) -> bool) -> usize {
+        self.results.iter().filter(|r| f(&r.outcome)).count()
+    }
+
+    pub fn line(&self) -> String {
+        let ran = self.count(|o| matches!(o, Outcome::Ran { .. }));
+        let cached = self.count(|o| matches!(o, Outcome::Cached));
+        let failed = self.count(|o| matches!(o, Outcome::Failed(_) | Outcome::Skipped(_)));
+        format!("ran {ran}, cached {cached}, failed {failed}")
+    }
+
+    pub fn ok(&self) -> bool {
+        self.count(|o| matches!(o, Outcome::Failed(_) | Outcome::Skipped(_))) == 0
+    }
+}
+
+/// The key parts of an instance given the manifests of its inputs.
+pub fn parts_of(inst: &Instance, code_hash: &str, inputs: &BTreeMap<String, Manifest>) -> KeyParts {
+    KeyParts {
+        kind: inst.kind.name.to_string(),
+        code_hash: code_hash.to_string(),
+        params: inst.params.clone(),
+        inputs: inputs
+            .iter()
+            .map(|(n, m)| (n.clone(), m.content.clone()))
+            .collect(),
+    }
+}
+
+enum Slot {
+    Pending,
+    Claimed,
+    Done(Manifest),
+    Bad,
+}
+
+pub fn run(
+    plan: &Plan,
+    store: &Store,
+    log: &EventLog,
+    code_hash: &(dyn Fn(&str) -> String + Sync),
+    opts: &RunOptions,
+) -> Result<RunSummary, String> {
+    let needed: Vec<&Instance> = if opts.only.is_empty() {
+        plan.needed(&opts.targets)?
+    } else {
+        for o in &opts.only {
+            if plan.get(o).is_none() {
+                return Err(format!(
+                    "--only {o}: not a stage of pipeline '{}'",
+                    plan.name
+                ));
+            }
+        }
+        // The named stages and, to look up their inputs, everything upstream of them.
+        plan.needed(&opts.only)?
+    };
+    for f in &opts.force {
+        if plan.get(f).is_none() {
+            return Err(format!(
+                "--force {f}: not a stage of pipeline '{}'",
+                plan.name
+            ));
+        }
+    }
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let jobs = if opts.jobs == 0 { cores } else { opts.jobs }.max(1);
+    let threads = (cores / jobs).max(1);
+    let index: HashMap<&str, usize> = needed
+        .iter()
+        .enumerate()
+        .map(|(k, i)| (i.name.as_str(), k))
+        .collect();
+    let state = Mutex::new((
+        needed.iter().map(|_| Slot::Pending).collect::<Vec<Slot>>(),
+        Vec::<StageResult>::new(),
+    ));
+    let wake = Condvar::new();
+    let worker = || loop {
+        let mut g = state.lock().unwrap_or_else(|p| p.into_inner());
+        let job = loop {
+            let (slots, results) = &mut *g;
+            if slots.iter().all(|s| matches!(s, Slot::Done(_) | Slot::Bad)) {
+                break None;
+            }
+            let mut pick = None;
+            for (k, inst) in needed.iter().enumerate() {
+                if !matches!(slots[k], Slot::Pending) {
+                    continue;
+                }
+                let ups: Vec<&Slot> = inst
+                    .inputs
+                    .values()
+                    .map(|u| &slots[index[u.as_str()]])
+                    .collect();
+                if ups.iter().any(|s| matches!(s, Slot::Bad)) {
+                    slots[k] = Slot::Bad;
+                    results.push(StageResult {
+                        name: inst.name.clone(),
+                        kind: inst.kind.name.to_string(),
+                        key: None,
+                        outcome: Outcome::Skipped("an input failed".into()),
+                    });
+                    wake.notify_all();
+                    continue;
+                }
+                if ups.iter().all(|s| matches!(s, Slot::Done(_))) {
+                    let inputs: BTreeMap<String, Manifest> = inst
+                        .inputs
+                        .iter()
+                        .map(|(n, u)| match &slots[index[u.as_str()]] {
+                            Slot::Done(m) => (n.clone(), m.clone()),
+                            _ => unreachable!(),
+                        })
+                        .collect();
+                    pick = Some((k, inputs));
+                    break;
+                }
+            }
+            if let Some((k, inputs)) = pick {
+                slots[k] = Slot::Claimed;
+                break Some((k, inputs));
+            }
+            g = wake.wait(g).unwrap_or_else(|p| p.into_inner());
+        };
+        drop(g);
+        let Some((k, inputs)) = job else { return };
+        let inst = needed[k];
+        let run_it = opts.only.is_empty() || opts.only.contains(&inst.name);
+        let force = opts.force.contains(&inst.name);
+        let (slot, result) = process(inst, inputs, store, log, code_hash, run_it, force, threads);
+        if opts.verbose {
+            eprintln!("{}", describe(&result));
+        }
+        let mut g = state.lock().unwrap_or_else(|p| p.into_inner());
+        g.0[k] = slot;
+        g.1.push(result);
+        wake.notify_all();
+    };
+    std::thread::scope(|s| {
+        for _ in 0..jobs {
+            s.spawn(worker);
+        }
+    });
+    let (_, mut results) = state.into_inner().unwrap_or_else(|p| p.into_inner());
+    let order: HashMap<&str, usize> = plan
+        .instances
+        .iter()
+        .enumerate()
+        .map(|(k, i)| (i.name.as_str(), k))
+        .collect();
+    results.sort_by_key(|r| order[r.name.as_str()]);
+    Ok(RunSummary { results })
+}
+
+pub fn describe(r: &StageResult) -> String {
+    let key = r
+        .key
+        .as_deref()
+        .map_or("-".to_string(), |k| k[..12].to_string());
+    match &r.outcome {
+        Outcome::Ran { seconds, resumed } => format!(
+            "ran     {:<28} {:<14} {key} {seconds:.2} s{}",
+            r.name,
+            r.kind,
+            if *resumed {
+                " (resumed from checkpoint)"
+            } else {
+                ""
+            }
+        ),
+        Outcome::Cached => format!("cached  {:<28} {:<14} {key}", r.name, r.kind),
+        Outcome::Failed(e) => format!("FAILED  {:<28} {:<14} {key} {e}", r.name, r.kind),
+        Outcome::Skipped(e) => format!("skipped {:<28} {:<14} {key} ({e})", r.name, r.kind),
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+fn process(
+    inst: &Instance,
+    inputs: BTreeMap<String, Manifest>,
+    store: &Store,
+    log: &EventLog,
+    code_hash: &(dyn Fn(&str) -> String + Sync),
+    run_it: bool,
+    force: bool,
+    threads: usize,
+) -> (Slot, StageResult) {
+    let parts = parts_of(inst, &code_hash(inst.kind.name), &inputs);
+    let key = key_of(&parts);
+    let result = |outcome: Outcome| StageResult {
+        name: inst.name.clone(),
+        kind: inst.kind.name.to_string(),
+        key: Some(key.clone()),
+        outcome,
+    };
+    let fail = |msg: String| {
+        let mut e = Event::new(EventKind::Failed, &inst.name, &key);
+        e.error = Some(msg.clone());
+        let _ = log.append(e);
+        (Slot::Bad, result(Outcome::Failed(msg)))
+    };
+    let mut planned = Event::new(EventKind::Planned, &inst.name, &key);
+    planned.parts = Some(parts.clone());
+    if let Err(e) = log.append(planned) {
+        return fail(e.to_string());
+    }
+    let cache_hit = || -> Option<(Slot, StageResult)> {
+        let m = store.manifest(&key).ok()?;
+        let mut e = Event::new(EventKind::CacheHit, &inst.name, &key);
+        e.content = Some(m.content.clone());
+        let _ = log.append(e);
+        Some((Slot::Done(m), result(Outcome::Cached)))
+    };
+    if !force {
+        if let Some(hit) = cache_hit() {
+            return hit;
+        }
+    }
+    if !run_it {
+        let msg = "not in the store, and --only excludes it".to_string();
+        return (Slot::Bad, result(Outcome::Skipped(msg)));
+    }
+    // One process per key: wait for another holder, then take its result.
+    let lock = loop {
+        match store.try_lock(&key) {
+            Ok(Some(l)) => break l,
+            Ok(None) => {
+                std::thread::sleep(Duration::from_millis(100));
+                if !force {
+                    if let Some(hit) = cache_hit() {
+                        return hit;
+                    }
+                }
+            }
+            Err(e) => return fail(e.to_string()),
+        }
+    };
+    if !force {
+        if let Some(hit) = cache_hit() {
+            return hit;
+        }
+    }
+    let checkpoint = store.load_checkpoint(&key);
+    let resumed = checkpoint.is_some();
+    let mut started = Event::new(EventKind::Started, &inst.name, &key);
+    started.parts = Some(parts.clone());
+    started.resumed = Some(resumed);
+    if let Err(e) = log.append(started) {
+        return fail(e.to_string());
+    }
+    let staged = match store.staging(&key) {
+        Ok(p) => p,
+        Err(e) => return fail(e.to_string()),
+    };
+    let t0 = Instant::now();
+    let mut ctx = Ctx {
+        store,
+        log,
+        stage: inst.name.clone(),
+        key: key.clone(),
+        staged: staged.clone(),
+        inputs: inputs.clone(),
+        files: Vec::new(),
+        checkpoint,
+        work: 0.0,
+        threads,
+    };
+    let beating = AtomicBool::new(true);
+    let outcome = std::thread::scope(|s| {
+        let beat = s.spawn(|| {
+            while beating.load(Ordering::Relaxed) {
+                std::thread::park_timeout(Duration::from_secs(2));
+                lock.heartbeat();
+            }
+        });
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build();
+        let r = match pool {
+            Ok(pool) => pool.install(|| {
+                std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                    (inst.kind.run)(&inst.params, &mut ctx)
+                }))
+            }),
+            Err(e) => Ok(Err(StageError::Failed(e.to_string()))),
+        };
+        beating.store(false, Ordering::Relaxed);
+        beat.thread().unpark();
+        r
+    });
+    let seconds = t0.elapsed().as_secs_f64();
+    let outcome = match outcome {
+        Ok(r) => r,
+        Err(panic) => Err(StageError::Failed(format!(
+            "the stage panicked: {}",
+            panic
+                .downcast_ref::<String>()
+                .cloned()
+                .or_else(|| panic.downcast_ref::<&str>().map(|s| s.to_string()))
+                .unwrap_or_default()
+        ))),
+    };
+    match outcome {
+        Ok(()) => {
+            let manifest = Manifest {
+                format: 1,
+                key: key.clone(),
+                kind: inst.kind.name.to_string(),
+                code_hash: parts.code_hash.clone(),
+                params: inst.params.clone(),
+                inputs: inputs
+                    .iter()
+                    .map(|(n, m)| {
+                        (
+                            n.clone(),
+                            InputRef {
+                                key: m.key.clone(),
+                                content: m.content.clone(),
+                            },
+                        )
+                    })
+                    .collect(),
+                files: ctx.files.clone(),
+                content: String::new(),
+            };
+            let work = ctx.work;
+            match store.commit(&staged, manifest, force) {
+                Ok(m) => {
+                    store.drop_checkpoint(&key);
+                    let mut e = Event::new(EventKind::Finished, &inst.name, &key);
+                    e.seconds = Some(seconds);
+                    e.content = Some(m.content.clone());
+                    e.work = (work > 0.0).then_some(work);
+                    e.resumed = Some(resumed);
+                    let _ = log.append(e);
+                    drop(lock);
+                    (Slot::Done(m), result(Outcome::Ran { seconds, resumed }))
+                }
+                Err(e) => {
+                    let _ = std::fs::remove_dir_all(&staged);
+                    fail(e.to_string())
+                }
+            }
+        }
+        Err(e) => {
+            let _ = std::fs::remove_dir_all(&staged);
+            fail(e.to_string())
+        }
+    }
+}

@@ -1,0 +1,184 @@
+//! The stage interface: a stage kind has a name, typed parameters, named inputs and a run
+//! function that reads its inputs and writes its outputs only through a [`Ctx`].
+
+use serde::de::DeserializeOwned;
+use serde::Serialize;
+use serde_json::Value;
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use super::events::{Event, EventKind, EventLog};
+use super::store::{write_synced, FileEntry, Manifest, Store, StoreError};
+use super::table::{Table, TableError};
+
+#[derive(Debug, thiserror::Error)]
+pub enum StageError {
+    #[error("parameters: {0}")]
+    Params(String),
+    #[error("input: {0}")]
+    Input(String),
+    #[error(transparent)]
+    Table(#[from] TableError),
+    #[error(transparent)]
+    Store(#[from] StoreError),
+    #[error("{0}")]
+    Failed(String),
+    /// Asked to stop (SIGTERM): a checkpoint was written, the key stays unfinished.
+    #[error("interrupted; resumable from its last checkpoint")]
+    Interrupted,
+}
+
+/// Parameters of a stage kind: deserialised strictly, then checked for impossible values.
+pub trait Params: DeserializeOwned + Serialize {
+    fn check(&self) -> Result<(), String> {
+        Ok(())
+    }
+}
+
+/// A kind of stage, as the registry knows it.
+pub struct StageKind {
+    pub name: &'static str,
+    /// The named inputs it requires (each an upstream stage instance).
+    pub inputs: &'static [&'static str],
+    /// Validates parameters and returns them normalised (defaults filled in), which is the
+    /// form that enters the key.
+    pub params: fn(&Value) -> Result<Value, String>,
+    pub run: fn(&Value, &mut Ctx) -> Result<(), StageError>,
+    /// Estimated work in particle-steps, when the kind can tell.
+    pub cost: fn(&Value) -> Option<f64>,
+}
+
+/// Normalises parameters of type `P` (for [`StageKind::params`]).
+pub fn normalise<P: Params>(v: &Value) -> Result<Value, String> {
+    let p: P = serde_json::from_value(v.clone()).map_err(|e| e.to_string())?;
+    p.check()?;
+    Ok(serde_json::to_value(&p).expect("parameters serialise"))
+}
+
+/// Parses normalised parameters inside a run function.
+pub fn parse<P: Params>(v: &Value) -> Result<P, StageError> {
+    serde_json::from_value(v.clone()).map_err(|e| StageError::Params(e.to_string()))
+}
+
+pub fn no_cost(_: &Value) -> Option<f64> {
+    None
+}
+
+/// Set by the SIGTERM handler: long stages checkpoint and return `Interrupted`.
+pub static STOP: AtomicBool = AtomicBool::new(false);
+
+/// A running stage's window on the store.
+pub struct Ctx<'a> {
+    pub(crate) store: &'a Store,
+    pub(crate) log: &'a EventLog,
+    pub(crate) stage: String,
+    pub(crate) key: String,
+    pub(crate) staged: PathBuf,
+    pub(crate) inputs: BTreeMap<String, Manifest>,
+    pub(crate) files: Vec<FileEntry>,
+    pub(crate) checkpoint: Option<Vec<u8>>,
+    pub(crate) work: f64,
+    pub(crate) threads: usize,
+}
+
+impl Ctx<'_> {
+    fn input(&self, input: &str) -> Result<&Manifest, StageError> {
+        self.inputs
+            .get(input)
+            .ok_or_else(|| StageError::Input(format!("no input named '{input}'")))
+    }
+
+    /// Key of an input object (for provenance in outputs).
+    pub fn input_key(&self, input: &str) -> Result<String, StageError> {
+        Ok(self.input(input)?.key.clone())
+    }
+
+    pub fn input_table(&self, input: &str, table: &str) -> Result<Table, StageError> {
+        let m = self.input(input)?;
+        let name = format!("{table}.parquet");
+        if !m.files.iter().any(|f| f.name == name) {
+            return Err(StageError::Input(format!(
+                "input '{input}' ({} {}) has no table '{table}'",
+                m.kind,
+                &m.key[..12]
+            )));
+        }
+        let bytes = self.store.read_file(&m.key, &name)?;
+        Ok(Table::from_parquet(&bytes)?)
+    }
+
+    pub fn input_json(&self, input: &str, doc: &str) -> Result<Value, StageError> {
+        let m = self.input(input)?;
+        let bytes = self.store.read_file(&m.key, &format!("{doc}.json"))?;
+        serde_json::from_slice(&bytes).map_err(|e| StageError::Input(e.to_string()))
+    }
+
+    fn add_file(
+        &mut self,
+        name: String,
+        bytes: &[u8],
+        schema: Vec<super::table::ColumnSchema>,
+    ) -> Result<(), StageError> {
+        if self.files.iter().any(|f| f.name == name) {
+            return Err(StageError::Failed(format!("output '{name}' written twice")));
+        }
+        write_synced(&self.staged.join(&name), bytes)?;
+        self.files.push(FileEntry {
+            name,
+            size: bytes.len() as u64,
+            blake3: blake3::hash(bytes).to_hex().to_string(),
+            schema,
+        });
+        Ok(())
+    }
+
+    pub fn write_table(&mut self, name: &str, t: &Table) -> Result<(), StageError> {
+        let bytes = t.to_parquet()?;
+        self.add_file(format!("{name}.parquet"), &bytes, t.schema())
+    }
+
+    pub fn write_json(&mut self, name: &str, v: &Value) -> Result<(), StageError> {
+        let mut text = serde_json::to_string_pretty(v).expect("JSON serialises");
+        text.push('\n');
+        self.add_file(format!("{name}.json"), text.as_bytes(), Vec::new())
+    }
+
+    /// The checkpoint left by an earlier, interrupted run of this key.
+    pub fn checkpoint(&self) -> Option<&[u8]> {
+        self.checkpoint.as_deref()
+    }
+
+    pub fn save_checkpoint(
+        &mut self,
+        bytes: &[u8],
+        progress: (u64, u64),
+    ) -> Result<(), StageError> {
+        self.store.save_checkpoint(&self.key, bytes)?;
+        let mut e = Event::new(EventKind::Checkpoint, &self.stage, &self.key);
+        e.progress = Some(progress);
+        self.log.append(e)?;
+        Ok(())
+    }
+
+    pub fn progress(&self, done: u64, total: u64) {
+        let mut e = Event::new(EventKind::Progress, &self.stage, &self.key);
+        e.progress = Some((done, total));
+        let _ = self.log.append(e);
+    }
+
+    /// Counts work (particle-steps) for the run-cost report.
+    pub fn add_work(&mut self, w: f64) {
+        self.work += w;
+    }
+
+    /// Whether the process was asked to stop (SIGTERM).
+    pub fn should_stop(&self) -> bool {
+        STOP.load(Ordering::Relaxed)
+    }
+
+    /// Threads this stage may use (the scheduler's share for it).
+    pub fn threads(&self) -> usize {
+        self.threads
+    }
+}

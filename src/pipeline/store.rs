@@ -1,0 +1,423 @@
+//! The object store: immutable folders named by key, each with its files and a manifest.
+//!
+//! ```text
+//! STORE/objects/KEY/       manifest.json + the stage's tables (Parquet) and documents (JSON)
+//! STORE/tmp/               objects being written (garbage after a crash, never an object)
+//! STORE/locks/KEY.lock     who is computing KEY (owner, heartbeat)
+//! STORE/checkpoints/KEY/   the last checkpoint of an unfinished KEY
+//! STORE/events/RUN.jsonl   one append-only event file per process run
+//! STORE/quarantine/        objects `verify` found corrupt
+//! ```
+//! An object is written into tmp/, its files and manifest fsynced, and the folder renamed
+//! into objects/ in one step: a key either has a whole object or none.
+
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::fs;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::time::{Duration, SystemTime};
+
+use super::table::ColumnSchema;
+
+#[derive(Debug, thiserror::Error)]
+pub enum StoreError {
+    #[error("store {path}: {err}")]
+    Io { path: PathBuf, err: std::io::Error },
+    #[error("store: object {key} has a bad manifest: {why}")]
+    BadManifest { key: String, why: String },
+    #[error("store: no object {0}")]
+    NoObject(String),
+}
+
+pub(crate) fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> StoreError + '_ {
+    move |err| StoreError::Io {
+        path: path.to_path_buf(),
+        err,
+    }
+}
+
+/// What a stage's object is and where it came from.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Manifest {
+    pub format: u32,
+    pub key: String,
+    /// The stage kind (e.g. `prepare`).
+    pub kind: String,
+    pub code_hash: String,
+    pub params: serde_json::Value,
+    pub inputs: BTreeMap<String, InputRef>,
+    pub files: Vec<FileEntry>,
+    /// blake3 over the files' names, sizes and hashes: what consumers key on.
+    pub content: String,
+}
+
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct InputRef {
+    pub key: String,
+    pub content: String,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct FileEntry {
+    pub name: String,
+    pub size: u64,
+    pub blake3: String,
+    /// Columns of a table (empty for JSON documents).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub schema: Vec<ColumnSchema>,
+}
+
+pub fn content_hash(files: &[FileEntry]) -> String {
+    let mut sorted: Vec<&FileEntry> = files.iter().collect();
+    sorted.sort_by(|a, b| a.name.cmp(&b.name));
+    let mut h = blake3::Hasher::new();
+    h.update(b"memjam-content-v1\0");
+    for f in sorted {
+        h.update(f.name.as_bytes());
+        h.update(b"\0");
+        h.update(&f.size.to_le_bytes());
+        h.update(f.blake3.as_bytes());
+    }
+    h.finalize().to_hex().to_string()
+}
+
+#[derive(Clone, Debug)]
+pub struct Store {
+    pub root: PathBuf,
+}
+
+impl Store {
+    /// Opens (creating if needed) a store folder.
+    pub fn open(root: impl Into<PathBuf>) -> Result<Store, StoreError> {
+        let s = Store { root: root.into() };
+        for d in [
+            "objects",
+            "tmp",
+            "locks",
+            "checkpoints",
+            "events",
+            "quarantine",
+        ] {
+            let p = s.root.join(d);
+            fs::create_dir_all(&p).map_err(io_err(&p))?;
+        }
+        Ok(s)
+    }
+
+    /// `--store DIR`, else `MEMJAM_STORE`, else `.memjam` in the working directory.
+    pub fn default_root(flag: Option<&Path>) -> PathBuf {
+        match flag {
+            Some(p) => p.to_path_buf(),
+            None => match std::env::var_os("MEMJAM_STORE") {
+                Some(p) if !p.is_empty() => PathBuf::from(p),
+                _ => PathBuf::from(".memjam"),
+            },
+        }
+    }
+
+    pub fn object_dir(&self, key: &str) -> PathBuf {
+        self.root.join("objects").join(key)
+    }
+
+    pub fn has(&self, key: &str) -> bool {
+        self.object_dir(key).join("manifest.json").is_file()
+    }
+
+    pub fn manifest(&self, key: &str) -> Result<Manifest, StoreError> {
+        let p = self.object_dir(key).join("manifest.json");
+        if !p.is_file() {
+            return Err(StoreError::NoObject(key.to_string()));
+        }
+        let text = fs::read_to_string(&p).map_err(io_err(&p))?;
+        serde_json::from_str(&text).map_err(|e| StoreError::BadManifest {
+            key: key.to_string(),
+            why: e.to_string(),
+        })
+    }
+
+    pub fn read_file(&self, key: &str, name: &str) -> Result<Vec<u8>, StoreError> {
+        let p = self.object_dir(key).join(name);
+        fs::read(&p).map_err(io_err(&p))
+    }
+
+    pub fn keys(&self) -> Result<Vec<String>, StoreError> {
+        let dir = self.root.join("objects");
+        let mut out = Vec::new();
+        for e in fs::read_dir(&dir).map_err(io_err(&dir))? {
+            let e = e.map_err(io_err(&dir))?;
+            if let Some(name) = e.file_name().to_str() {
+                if e.path().join("manifest.json").is_file() {
+                    out.push(name.to_string());
+                }
+            }
+        }
+        out.sort();
+        Ok(out)
+    }
+
+    /// Resolves a key prefix (at least 6 characters) to one stored key.
+    pub fn resolve(&self, prefix: &str) -> Result<String, String> {
+        if prefix.len() < 6 {
+            return Err(format!(
+                "key prefix '{prefix}' is too short (6 characters at least)"
+            ));
+        }
+        let keys = self.keys().map_err(|e| e.to_string())?;
+        let hits: Vec<&String> = keys.iter().filter(|k| k.starts_with(prefix)).collect();
+        match hits.as_slice() {
+            [one] => Ok((*one).clone()),
+            [] => Err(format!(
+                "no stored object has a key starting with '{prefix}'"
+            )),
+            _ => Err(format!(
+                "key prefix '{prefix}' matches {} objects",
+                hits.len()
+            )),
+        }
+    }
+
+    /// A fresh staging folder for an object being written.
+    pub fn staging(&self, key: &str) -> Result<PathBuf, StoreError> {
+        let p = self
+            .root
+            .join("tmp")
+            .join(format!("{key}.{}.{}", std::process::id(), nonce()));
+        fs::create_dir_all(&p).map_err(io_err(&p))?;
+        Ok(p)
+    }
+
+    /// Seals a staged object: writes its manifest, fsyncs, renames it into place. If the key
+    /// already exists (another process finished first) the staged copy is dropped; with
+    /// `replace` (a forced rerun) the old object is moved aside first.
+    pub fn commit(
+        &self,
+        staged: &Path,
+        mut manifest: Manifest,
+        replace: bool,
+    ) -> Result<Manifest, StoreError> {
+        manifest.content = content_hash(&manifest.files);
+        let text = serde_json::to_string_pretty(&manifest).expect("manifest serialises");
+        write_synced(&staged.join("manifest.json"), text.as_bytes())?;
+        sync_dir(staged)?;
+        let dest = self.object_dir(&manifest.key);
+        if dest.exists() {
+            if !replace {
+                let _ = fs::remove_dir_all(staged);
+                return self.manifest(&manifest.key);
+            }
+            let aside = self
+                .root
+                .join("tmp")
+                .join(format!("{}.old.{}", manifest.key, nonce()));
+            fs::rename(&dest, &aside).map_err(io_err(&dest))?;
+            let _ = fs::remove_dir_all(&aside);
+        }
+        fs::rename(staged, &dest).map_err(io_err(&dest))?;
+        sync_dir(&self.root.join("objects"))?;
+        Ok(manifest)
+    }
+
+    /// Re-hashes every file of an object; returns what is wrong with it, if anything.
+    pub fn check(&self, key: &str) -> Option<String> {
+        let m = match self.manifest(key) {
+            Ok(m) => m,
+            Err(e) => return Some(e.to_string()),
+        };
+        if m.key != key {
+            return Some(format!("manifest names key {}", m.key));
+        }
+        for f in &m.files {
+            match fs::read(self.object_dir(key).join(&f.name)) {
+                Err(e) => return Some(format!("{}: {e}", f.name)),
+                Ok(b) => {
+                    if b.len() as u64 != f.size || blake3::hash(&b).to_hex().as_str() != f.blake3 {
+                        return Some(format!("{}: contents do not match the manifest", f.name));
+                    }
+                }
+            }
+        }
+        if content_hash(&m.files) != m.content {
+            return Some("content hash does not match the file list".into());
+        }
+        None
+    }
+
+    /// Moves an object out of objects/ so that the next run recomputes it.
+    pub fn quarantine(&self, key: &str) -> Result<PathBuf, StoreError> {
+        let src = self.object_dir(key);
+        let dest = self
+            .root
+            .join("quarantine")
+            .join(format!("{key}.{}", nonce()));
+        fs::rename(&src, &dest).map_err(io_err(&src))?;
+        Ok(dest)
+    }
+
+    pub fn remove(&self, key: &str) -> Result<(), StoreError> {
+        let p = self.object_dir(key);
+        let aside = self.root.join("tmp").join(format!("{key}.gc.{}", nonce()));
+        fs::rename(&p, &aside).map_err(io_err(&p))?;
+        fs::remove_dir_all(&aside).map_err(io_err(&aside))
+    }
+
+    // ---- checkpoints ----
+
+    fn checkpoint_path(&self, key: &str) -> PathBuf {
+        self.root
+            .join("checkpoints")
+            .join(key)
+            .join("checkpoint.bin")
+    }
+
+    pub fn load_checkpoint(&self, key: &str) -> Option<Vec<u8>> {
+        fs::read(self.checkpoint_path(key)).ok()
+    }
+
+    /// Atomically replaces the checkpoint of `key`.
+    pub fn save_checkpoint(&self, key: &str, bytes: &[u8]) -> Result<(), StoreError> {
+        let p = self.checkpoint_path(key);
+        let dir = p.parent().expect("has a parent");
+        fs::create_dir_all(dir).map_err(io_err(dir))?;
+        let tmp = dir.join(format!("checkpoint.{}.tmp", nonce()));
+        write_synced(&tmp, bytes)?;
+        fs::rename(&tmp, &p).map_err(io_err(&p))?;
+        sync_dir(dir)
+    }
+
+    pub fn drop_checkpoint(&self, key: &str) {
+        let _ = fs::remove_dir_all(self.root.join("checkpoints").join(key));
+    }
+
+    // ---- locks ----
+
+    fn lock_path(&self, key: &str) -> PathBuf {
+        self.root.join("locks").join(format!("{key}.lock"))
+    }
+
+    /// Takes the lock of `key` if nobody holds it (or its holder is gone).
+    pub fn try_lock(&self, key: &str) -> Result<Option<KeyLock>, StoreError> {
+        let p = self.lock_path(key);
+        for _ in 0..2 {
+            match fs::OpenOptions::new().write(true).create_new(true).open(&p) {
+                Ok(mut f) => {
+                    let owner =
+                        format!("{{\"pid\":{},\"host\":{:?}}}\n", std::process::id(), host());
+                    f.write_all(owner.as_bytes()).map_err(io_err(&p))?;
+                    f.sync_all().map_err(io_err(&p))?;
+                    return Ok(Some(KeyLock { path: p }));
+                }
+                Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
+                    if lock_is_stale(&p) {
+                        let _ = fs::remove_file(&p);
+                        continue;
+                    }
+                    return Ok(None);
+                }
+                Err(e) => return Err(StoreError::Io { path: p, err: e }),
+            }
+        }
+        Ok(None)
+    }
+
+    /// Whether someone holds a live lock on `key`.
+    pub fn locked(&self, key: &str) -> bool {
+        let p = self.lock_path(key);
+        p.exists() && !lock_is_stale(&p)
+    }
+}
+
+/// A held key lock; dropping it releases it. `heartbeat` must be called now and then by
+/// long computations (the scheduler does it from a helper thread).
+#[derive(Debug)]
+pub struct KeyLock {
+    path: PathBuf,
+}
+
+impl KeyLock {
+    pub fn heartbeat(&self) {
+        let _ = fs::OpenOptions::new()
+            .write(true)
+            .open(&self.path)
+            .and_then(|f| f.set_modified(SystemTime::now()));
+    }
+
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+}
+
+impl Drop for KeyLock {
+    fn drop(&mut self) {
+        let _ = fs::remove_file(&self.path);
+    }
+}
+
+/// Seconds without heartbeat after which a lock counts as abandoned.
+pub fn stale_after() -> Duration {
+    let secs = std::env::var("MEMJAM_LOCK_STALE_SECS")
+        .ok()
+        .and_then(|s| s.parse::<f64>().ok())
+        .filter(|s| *s > 0.0)
+        .unwrap_or(60.0);
+    Duration::from_secs_f64(secs)
+}
+
+fn lock_is_stale(p: &Path) -> bool {
+    // A lock of a process on this host that no longer exists is stale at once.
+    if let Ok(text) = fs::read_to_string(p) {
+        if let Ok(v) = serde_json::from_str::<serde_json::Value>(&text) {
+            let same_host = v.get("host").and_then(|h| h.as_str()) == Some(host().as_str());
+            if let (true, Some(pid)) = (same_host, v.get("pid").and_then(|x| x.as_u64())) {
+                if Path::new("/proc").is_dir() && !Path::new(&format!("/proc/{pid}")).exists() {
+                    return true;
+                }
+            }
+        }
+    }
+    match fs::metadata(p).and_then(|m| m.modified()) {
+        Ok(t) => SystemTime::now()
+            .duration_since(t)
+            .map(|age| age > stale_after())
+            .unwrap_or(false),
+        Err(_) => false,
+    }
+}
+
+pub fn host() -> String {
+    fs::read_to_string("/etc/hostname")
+        .map(|s| s.trim().to_string())
+        .ok()
+        .filter(|s| !s.is_empty())
+        .or_else(|| std::env::var("HOSTNAME").ok())
+        .unwrap_or_else(|| "localhost".into())
+}
+
+fn nonce() -> String {
+    let t = SystemTime::now()
+        .duration_since(SystemTime::UNIX_EPOCH)
+        .unwrap_or_default()
+        .as_nanos();
+    let mut h = blake3::Hasher::new();
+    h.update(&t.to_le_bytes());
+    h.update(&std::process::id().to_le_bytes());
+    static COUNTER: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+    h.update(
+        &COUNTER
+            .fetch_add(1, std::sync::atomic::Ordering::Relaxed)
+            .to_le_bytes(),
+    );
+    h.finalize().to_hex()[..12].to_string()
+}
+
+pub fn write_synced(p: &Path, bytes: &[u8]) -> Result<(), StoreError> {
+    let mut f = fs::File::create(p).map_err(io_err(p))?;
+    f.write_all(bytes).map_err(io_err(p))?;
+    f.sync_all().map_err(io_err(p))
+}
+
+fn sync_dir(p: &Path) -> Result<(), StoreError> {
+    fs::File::open(p)
+        .and_then(|f| f.sync_all())
+        .map_err(io_err(p))
+}
