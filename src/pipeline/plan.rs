@@ -131,7 +131,14 @@ impl Plan {
         };
         let raw: RawFile = toml::from_str(text).map_err(|e| {
             let line = e.span().map(|s| line_of(text, s.start));
-            err(line, None, e.message().trim().to_string())
+            let mut msg = e.message().trim().to_string();
+            // Quote the offending line: the parser's message may not name the key.
+            if let Some(src) = line.and_then(|l| text.lines().nth(l - 1)).map(str::trim) {
+                if !src.is_empty() {
+                    msg.push_str(&format!(" (at `{src}`)"));
+                }
+            }
+            err(line, None, msg)
         })?;
         if raw.pipeline.name.trim().is_empty() {
             return Err(err(

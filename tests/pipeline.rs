@@ -1,0 +1,602 @@
+//! The stage store through the real `memjam` binary: caching, invalidation, early cutoff,
+//! crash safety, resume, integrity, concurrency, and errors on malformed pipeline files.
+
+use std::fs;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+use memjam::pipeline::events::{read_all, Event, EventKind};
+use memjam::pipeline::store::Store;
+use memjam::pipeline::table::Table;
+
+const BIN: &str = env!("CARGO_BIN_EXE_memjam");
+
+struct Scratch(PathBuf);
+
+impl Scratch {
+    fn new(name: &str) -> Scratch {
+        let p = std::env::temp_dir().join(format!("memjam-test-{name}-{}", std::process::id()));
+        let _ = fs::remove_dir_all(&p);
+        fs::create_dir_all(&p).unwrap();
+        Scratch(p)
+    }
+
+    fn path(&self, rel: &str) -> PathBuf {
+        self.0.join(rel)
+    }
+
+    fn write(&self, rel: &str, text: &str) -> PathBuf {
+        let p = self.path(rel);
+        fs::write(&p, text).unwrap();
+        p
+    }
+}
+
+impl Drop for Scratch {
+    fn drop(&mut self) {
+        let _ = fs::remove_dir_all(&self.0);
+    }
+}
+
+fn memjam(args: &[&str], store: &Path) -> Output {
+    Command::new(BIN)
+        .args(args)
+        .arg("--store")
+        .arg(store)
+        .output()
+        .expect("memjam runs")
+}
+
+fn ok(o: &Output) -> String {
+    assert!(
+        o.status.success(),
+        "memjam failed ({:?}):\nstdout: {}\nstderr: {}",
+        o.status,
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+    String::from_utf8_lossy(&o.stdout).into_owned()
+}
+
+fn events(store: &Path) -> Vec<Event> {
+    read_all(&Store::open(store).unwrap(), &mut |_| {})
+}
+
+fn toy(count: u64, note: &str, extra: &str) -> String {
+    format!(
+        r#"
+[pipeline]
+name = "toy"
+targets = ["total"]
+
+[stage.numbers]
+kind = "toy.numbers"
+params = {{ count = {count}, seed = 7, note = "{note}" }}
+
+[stage.squares]
+kind = "toy.square"
+inputs = {{ numbers = "numbers" }}
+
+[stage.total]
+kind = "toy.sum"
+inputs = {{ values = "squares" }}
+{extra}
+"#
+    )
+}
+
+fn runs_of(ev: &[Event], kind: EventKind) -> Vec<String> {
+    let mut v: Vec<String> = ev
+        .iter()
+        .filter(|e| e.event == kind)
+        .map(|e| e.stage.clone())
+        .collect();
+    v.sort();
+    v
+}
+
+#[test]
+fn second_run_is_all_cache_hits_and_fast() {
+    let s = Scratch::new("second");
+    let p = s.write("toy.toml", &toy(500, "", ""));
+    let store = s.path("store");
+    let first = ok(&memjam(&["run", p.to_str().unwrap()], &store));
+    assert!(first.contains("ran 3, cached 0, failed 0"), "{first}");
+    let n_before = events(&store).len();
+    let t0 = Instant::now();
+    let second = ok(&memjam(&["run", p.to_str().unwrap()], &store));
+    let took = t0.elapsed();
+    assert!(second.contains("ran 0, cached 3, failed 0"), "{second}");
+    assert!(took < Duration::from_secs(1), "second run took {took:?}");
+    let new: Vec<Event> = events(&store).into_iter().skip(n_before).collect();
+    assert!(new
+        .iter()
+        .all(|e| matches!(e.event, EventKind::Planned | EventKind::CacheHit)));
+    assert_eq!(
+        new.iter()
+            .filter(|e| e.event == EventKind::CacheHit)
+            .count(),
+        3
+    );
+    // status --json: every stage cached, with its key and time.
+    let st: serde_json::Value = serde_json::from_str(&ok(&memjam(
+        &["status", p.to_str().unwrap(), "--json"],
+        &store,
+    )))
+    .unwrap();
+    for s in st["stages"].as_array().unwrap() {
+        assert_eq!(s["state"], "cached", "{s}");
+        assert_eq!(s["key"].as_str().unwrap().len(), 64);
+        assert!(s["seconds"].as_f64().is_some());
+    }
+}
+
+#[test]
+fn a_parameter_change_reruns_the_stage_and_its_dependents_and_early_cutoff_stops_the_wave() {
+    let s = Scratch::new("invalidate");
+    let store = s.path("store");
+    let p = s.write("toy.toml", &toy(500, "", ""));
+    ok(&memjam(&["run", p.to_str().unwrap()], &store));
+    // A real change: everything downstream reruns.
+    let p = s.write("toy.toml", &toy(600, "", ""));
+    let st = ok(&memjam(&["status", p.to_str().unwrap()], &store));
+    assert!(st.contains("stale") && st.contains("numbers"), "{st}");
+    let why = ok(&memjam(&["why", p.to_str().unwrap(), "numbers"], &store));
+    assert!(why.contains("parameter count changed: 500 → 600"), "{why}");
+    let n = events(&store).len();
+    let out = ok(&memjam(&["run", p.to_str().unwrap()], &store));
+    assert!(out.contains("ran 3, cached 0"), "{out}");
+    let ev: Vec<Event> = events(&store).into_iter().skip(n).collect();
+    assert_eq!(
+        runs_of(&ev, EventKind::Finished),
+        ["numbers", "squares", "total"]
+    );
+    // A change that leaves the output bytes alone: numbers reruns, the wave stops there.
+    let p = s.write("toy.toml", &toy(600, "same output", ""));
+    let why = ok(&memjam(&["why", p.to_str().unwrap(), "squares"], &store));
+    assert!(why.contains("inputs are not all stored"), "{why}");
+    let n = events(&store).len();
+    let out = ok(&memjam(&["run", p.to_str().unwrap()], &store));
+    assert!(out.contains("ran 1, cached 2"), "{out}");
+    let ev: Vec<Event> = events(&store).into_iter().skip(n).collect();
+    assert_eq!(runs_of(&ev, EventKind::Finished), ["numbers"]);
+    assert_eq!(runs_of(&ev, EventKind::CacheHit), ["squares", "total"]);
+}
+
+fn slow_pipeline(steps: u64, step_ms: u64) -> String {
+    format!(
+        r#"
+[pipeline]
+name = "slow"
+
+[stage.chain]
+kind = "toy.slow"
+params = {{ steps = {steps}, step_ms = {step_ms}, checkpoint_every = 10 }}
+"#
+    )
+}
+
+fn object_files(store: &Path) -> Vec<(String, Vec<u8>)> {
+    let st = Store::open(store).unwrap();
+    let mut out = Vec::new();
+    for k in st.keys().unwrap() {
+        for f in st.manifest(&k).unwrap().files {
+            out.push((
+                format!("{k}/{}", f.name),
+                st.read_file(&k, &f.name).unwrap(),
+            ));
+        }
+    }
+    out
+}
+
+#[test]
+fn a_killed_stage_leaves_no_object_and_resumes_to_the_same_bytes() {
+    let s = Scratch::new("kill");
+    let p = s.write("slow.toml", &slow_pipeline(150, 10));
+    let store = s.path("store");
+    let mut child = Command::new(BIN)
+        .args(["run", p.to_str().unwrap(), "--store"])
+        .arg(&store)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    // Wait for a few checkpoints, then SIGKILL (no chance to clean up).
+    let t0 = Instant::now();
+    loop {
+        let cps = events(&store)
+            .iter()
+            .filter(|e| e.event == EventKind::Checkpoint)
+            .count();
+        if cps >= 3 {
+            break;
+        }
+        assert!(
+            t0.elapsed() < Duration::from_secs(20),
+            "no checkpoints appeared"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    child.kill().unwrap();
+    child.wait().unwrap();
+    let st = Store::open(&store).unwrap();
+    assert!(
+        st.keys().unwrap().is_empty(),
+        "a killed stage must leave no object"
+    );
+    // Resume: the started event says so, and the result equals a clean run's.
+    let out = ok(&memjam(&["run", p.to_str().unwrap()], &store));
+    assert!(out.contains("ran 1"), "{out}");
+    let started: Vec<Event> = events(&store)
+        .into_iter()
+        .filter(|e| e.event == EventKind::Started)
+        .collect();
+    assert_eq!(started.len(), 2);
+    assert_eq!(started[0].resumed, Some(false));
+    assert_eq!(
+        started[1].resumed,
+        Some(true),
+        "the second run resumed from the checkpoint"
+    );
+    let clean = s.path("clean");
+    ok(&memjam(&["run", p.to_str().unwrap()], &clean));
+    assert_eq!(object_files(&store), object_files(&clean));
+}
+
+#[test]
+fn a_flipped_byte_is_found_and_recomputed() {
+    let s = Scratch::new("verify");
+    let p = s.write("toy.toml", &toy(300, "", ""));
+    let store = s.path("store");
+    ok(&memjam(&["run", p.to_str().unwrap()], &store));
+    let before = object_files(&store);
+    let st = Store::open(&store).unwrap();
+    let key = st
+        .keys()
+        .unwrap()
+        .into_iter()
+        .find(|k| st.manifest(k).unwrap().kind == "toy.square")
+        .unwrap();
+    let f = st.object_dir(&key).join("squares.parquet");
+    let mut bytes = fs::read(&f).unwrap();
+    let mid = bytes.len() / 2;
+    bytes[mid] ^= 0x40;
+    fs::write(&f, bytes).unwrap();
+    let o = memjam(&["verify"], &store);
+    assert_eq!(o.status.code(), Some(1));
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        text.contains(&key[..12]) && text.contains("1 corrupt"),
+        "{text}"
+    );
+    assert!(!st.has(&key), "quarantined");
+    let out = ok(&memjam(&["run", p.to_str().unwrap()], &store));
+    assert!(out.contains("ran 1, cached 2"), "{out}");
+    assert_eq!(object_files(&store), before);
+    assert!(ok(&memjam(&["verify"], &store)).contains("0 corrupt"));
+}
+
+#[test]
+fn two_processes_on_one_store_compute_each_key_once() {
+    let s = Scratch::new("concurrent");
+    let extra = r#"
+[stage.a]
+kind = "toy.slow"
+params = { steps = 30, step_ms = 10 }
+
+[stage.b]
+kind = "toy.slow"
+params = { steps = 30, step_ms = 10, seed = 1 }
+"#;
+    let text = toy(400, "", extra).replace("targets = [\"total\"]", "");
+    let p = s.write("toy.toml", &text);
+    let store = s.path("store");
+    let spawn = || {
+        Command::new(BIN)
+            .args(["run", p.to_str().unwrap(), "--store"])
+            .arg(&store)
+            .output()
+    };
+    let (o1, o2) = std::thread::scope(|sc| {
+        let h1 = sc.spawn(spawn);
+        let h2 = sc.spawn(spawn);
+        (h1.join().unwrap().unwrap(), h2.join().unwrap().unwrap())
+    });
+    ok(&o1);
+    ok(&o2);
+    let ev = events(&store);
+    let finished = runs_of(&ev, EventKind::Finished);
+    assert_eq!(
+        finished,
+        ["a", "b", "numbers", "squares", "total"],
+        "each key computed once"
+    );
+    // Both processes end with the same objects.
+    let st = ok(&memjam(&["status", p.to_str().unwrap()], &store));
+    assert_eq!(st.matches("cached").count(), 5, "{st}");
+}
+
+#[test]
+fn parquet_outputs_read_back_and_open_in_pyarrow() {
+    let s = Scratch::new("parquet");
+    let p = s.write("toy.toml", &toy(50, "", ""));
+    let store = s.path("store");
+    ok(&memjam(&["run", p.to_str().unwrap()], &store));
+    let st = Store::open(&store).unwrap();
+    let key = st
+        .keys()
+        .unwrap()
+        .into_iter()
+        .find(|k| st.manifest(k).unwrap().kind == "toy.numbers")
+        .unwrap();
+    let path = st.object_dir(&key).join("numbers.parquet");
+    let t = Table::from_parquet(&fs::read(&path).unwrap()).unwrap();
+    assert_eq!(t.rows(), 50);
+    assert_eq!(t.column("x").unwrap().unit, "m");
+    let m = st.manifest(&key).unwrap();
+    assert_eq!(m.files[0].schema[1].name, "x");
+    // An independent reader: pyarrow (CI installs it; see .ci/run).
+    let py = Command::new("python3")
+        .arg("-c")
+        .arg(
+            "import sys, pyarrow.parquet as pq\n\
+             t = pq.read_table(sys.argv[1])\n\
+             f = t.schema.field('x')\n\
+             print(','.join(t.column_names), t.num_rows, f.metadata[b'unit'].decode(), \
+             round(sum(t.column('x').to_pylist()), 9))",
+        )
+        .arg(&path)
+        .output()
+        .expect("python3 runs");
+    assert!(
+        py.status.success(),
+        "pyarrow must be installed (pip install pyarrow): {}",
+        String::from_utf8_lossy(&py.stderr)
+    );
+    let line = String::from_utf8_lossy(&py.stdout);
+    let sum: f64 = t.get_f64("x").unwrap().iter().sum();
+    assert_eq!(
+        line.trim(),
+        format!("i,x 50 m {}", (sum * 1e9).round() / 1e9)
+    );
+}
+
+#[test]
+fn malformed_pipelines_get_clear_errors_and_exit_code_two() {
+    let s = Scratch::new("malformed");
+    let store = s.path("store");
+    let good = toy(10, "", "");
+    let cases: Vec<(&str, String, &str)> = vec![
+        ("syntax error", "[pipeline\nname = \"x\"".into(), ":1"),
+        (
+            "no pipeline table",
+            "[stage.a]\nkind = \"toy.numbers\"".into(),
+            "pipeline",
+        ),
+        (
+            "unknown top-level key",
+            format!("{good}\n[extra]\nx = 1\n"),
+            "extra",
+        ),
+        (
+            "unknown stage kind",
+            good.replace("toy.square", "toy.cube"),
+            "toy.cube",
+        ),
+        (
+            "wrong parameter type",
+            good.replace("count = 10", "count = \"ten\""),
+            "stage.numbers.params",
+        ),
+        (
+            "unknown parameter",
+            good.replace("seed = 7", "seed = 7, sede = 8"),
+            "sede",
+        ),
+        (
+            "impossible value",
+            good.replace("count = 10", "count = 0"),
+            "count = 0",
+        ),
+        (
+            "negative where unsigned",
+            good.replace("count = 10", "count = -5"),
+            "stage.numbers.params",
+        ),
+        (
+            "unknown input stage",
+            good.replace("numbers = \"numbers\"", "numbers = \"numbrs\""),
+            "numbrs",
+        ),
+        (
+            "input the kind does not have",
+            good.replace(
+                "inputs = { values = \"squares\" }",
+                "inputs = { values = \"squares\", extra = \"numbers\" }",
+            ),
+            "no input 'extra'",
+        ),
+        (
+            "missing input",
+            good.replace("inputs = { numbers = \"numbers\" }", ""),
+            "needs input 'numbers'",
+        ),
+        (
+            "unknown target",
+            good.replace("targets = [\"total\"]", "targets = [\"totl\"]"),
+            "totl",
+        ),
+        (
+            "duplicate stage",
+            format!("{good}\n[stage.total]\nkind = \"toy.sum\"\n"),
+            "total",
+        ),
+        (
+            "missing kind",
+            format!("{good}\n[stage.extra]\nparams = {{}}\n"),
+            "kind",
+        ),
+        (
+            "cycle",
+            r#"
+[pipeline]
+name = "c"
+[stage.a]
+kind = "toy.square"
+inputs = { numbers = "b" }
+[stage.b]
+kind = "toy.square"
+inputs = { numbers = "a" }
+"#
+            .into(),
+            "cycle",
+        ),
+        (
+            "self input",
+            r#"
+[pipeline]
+name = "c"
+[stage.a]
+kind = "toy.square"
+inputs = { numbers = "a" }
+"#
+            .into(),
+            "own input",
+        ),
+        (
+            "no stages",
+            "[pipeline]\nname = \"empty\"\n".into(),
+            "no stages",
+        ),
+        (
+            "empty name",
+            good.replace("name = \"toy\"", "name = \"\""),
+            "pipeline.name",
+        ),
+        (
+            "unknown stage field",
+            good.replace("kind = \"toy.sum\"", "kind = \"toy.sum\"\nparam = {}"),
+            "param",
+        ),
+        (
+            "bad stage name",
+            good.replace("[stage.total]", "[stage.\"to tal\"]")
+                .replace("\"total\"]", "\"to tal\"]"),
+            "letters, digits",
+        ),
+    ];
+    assert!(cases.len() >= 15);
+    for (what, text, needle) in &cases {
+        let p = s.write("bad.toml", text);
+        for cmd in ["run", "status", "plan"] {
+            let o = memjam(&[cmd, p.to_str().unwrap()], &store);
+            let err = String::from_utf8_lossy(&o.stderr);
+            assert_eq!(o.status.code(), Some(2), "{what} ({cmd}): {err}");
+            assert!(!err.contains("panicked"), "{what}: {err}");
+            assert!(
+                err.contains("bad.toml"),
+                "{what}: the error names the file: {err}"
+            );
+            assert!(
+                err.contains(needle),
+                "{what}: expected '{needle}' in: {err}"
+            );
+        }
+    }
+    // A missing file, and a usage error.
+    let o = memjam(&["run", s.path("nope.toml").to_str().unwrap()], &store);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("nope.toml"));
+    let o = memjam(&["run"], &store);
+    assert_eq!(o.status.code(), Some(2));
+}
+
+#[test]
+fn a_failing_stage_is_reported_and_its_dependents_skipped() {
+    let s = Scratch::new("fail");
+    let p = s.write(
+        "f.toml",
+        r#"
+[pipeline]
+name = "f"
+
+[stage.bad]
+kind = "toy.fail"
+params = { message = "deliberate" }
+
+[stage.fine]
+kind = "toy.numbers"
+params = { count = 3, seed = 1 }
+"#,
+    );
+    let store = s.path("store");
+    let o = memjam(&["run", p.to_str().unwrap()], &store);
+    assert_eq!(o.status.code(), Some(1));
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(out.contains("ran 1, cached 0, failed 1"), "{out}");
+    assert!(String::from_utf8_lossy(&o.stderr).contains("deliberate"));
+    let st = ok(&memjam(&["status", p.to_str().unwrap()], &store));
+    assert!(
+        st.lines()
+            .any(|l| l.starts_with("failed") && l.contains("bad")),
+        "{st}"
+    );
+    let log = ok(&memjam(&["log", "bad"], &store));
+    assert!(
+        log.contains("failed") && log.contains("deliberate"),
+        "{log}"
+    );
+}
+
+#[test]
+fn a_torn_event_record_is_skipped_with_a_warning() {
+    let s = Scratch::new("torn");
+    let p = s.write("toy.toml", &toy(20, "", ""));
+    let store = s.path("store");
+    ok(&memjam(&["run", p.to_str().unwrap()], &store));
+    let dir = store.join("events");
+    let f = fs::read_dir(&dir).unwrap().next().unwrap().unwrap().path();
+    let mut text = fs::read_to_string(&f).unwrap();
+    text.push_str("{\"t\": 1.0, \"run\": \"x\", \"se");
+    fs::write(&f, text).unwrap();
+    let o = memjam(&["status", p.to_str().unwrap()], &store);
+    assert!(o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("torn"));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("cached"));
+}
+
+#[test]
+fn provenance_and_gc() {
+    let s = Scratch::new("prov");
+    let p = s.write("toy.toml", &toy(20, "", ""));
+    let store = s.path("store");
+    ok(&memjam(&["run", p.to_str().unwrap()], &store));
+    let st = Store::open(&store).unwrap();
+    let total = st
+        .keys()
+        .unwrap()
+        .into_iter()
+        .find(|k| st.manifest(k).unwrap().kind == "toy.sum")
+        .unwrap();
+    let file = st.object_dir(&total).join("total.json");
+    let prov = ok(&memjam(&["provenance", file.to_str().unwrap()], &store));
+    for needle in [
+        "toy.sum",
+        "values ← toy.square",
+        "numbers ← toy.numbers",
+        "\"count\":20",
+    ] {
+        assert!(prov.contains(needle), "{needle} in {prov}");
+    }
+    // After a change the old objects are unreachable from the pipeline file.
+    let p = s.write("toy.toml", &toy(21, "", ""));
+    ok(&memjam(&["run", p.to_str().unwrap()], &store));
+    let dry = ok(&memjam(&["gc", p.to_str().unwrap(), "--dry-run"], &store));
+    assert!(dry.contains("3 unreachable objects (dry run)"), "{dry}");
+    assert_eq!(st.keys().unwrap().len(), 6);
+    ok(&memjam(&["gc", p.to_str().unwrap()], &store));
+    assert_eq!(st.keys().unwrap().len(), 3);
+    assert!(ok(&memjam(&["run", p.to_str().unwrap()], &store)).contains("cached 3"));
+}
