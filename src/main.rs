@@ -249,7 +249,7 @@ fn open_store(flag: &StoreArg) -> Result<Store, Failure> {
 }
 
 fn load_plan(file: &Path) -> Result<Plan, Failure> {
-    Plan::load(file, &stages::lookup).map_err(|e| Failure::Input(e.to_string()))
+    Plan::load(file, &stages::Stages).map_err(|e| Failure::Input(e.to_string()))
 }
 
 fn read_events(store: &Store) -> Vec<memjam::pipeline::events::Event> {

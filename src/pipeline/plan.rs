@@ -54,7 +54,41 @@ impl std::error::Error for PipelineError {}
 struct RawFile {
     pipeline: RawHeader,
     #[serde(default)]
+    scene: Option<Spanned<toml::Table>>,
+    #[serde(default)]
     stage: BTreeMap<String, Spanned<RawStage>>,
+}
+
+/// What a plan needs to know of the stages: their kinds, and how a `[scene]` table expands
+/// into stage instances.
+pub trait Catalog {
+    fn kind(&self, name: &str) -> Option<&'static StageKind>;
+    /// The stage instances and named target groups of a scene; errors name the scene key.
+    fn expand(&self, scene: &toml::Table) -> Result<Expanded, (String, String)>;
+}
+
+/// A scene's stage instances, and target groups (name → stage names).
+#[derive(Default)]
+pub struct Expanded {
+    pub stages: Vec<GenStage>,
+    pub groups: BTreeMap<String, Vec<String>>,
+}
+
+pub struct GenStage {
+    pub name: String,
+    pub kind: String,
+    pub params: Value,
+    pub inputs: BTreeMap<String, String>,
+}
+
+/// A stage declaration before validation, from the file or from a scene.
+struct Decl {
+    line: Option<usize>,
+    kind: String,
+    kind_line: Option<usize>,
+    params: Value,
+    params_line: Option<usize>,
+    inputs: BTreeMap<String, (String, Option<usize>)>,
 }
 
 #[derive(Deserialize)]
@@ -95,6 +129,8 @@ pub struct Plan {
     /// In dependency order: every instance after its inputs.
     pub instances: Vec<Instance>,
     pub targets: Vec<String>,
+    /// Named groups of stages (from a scene) usable as targets.
+    pub groups: BTreeMap<String, Vec<String>>,
     index: HashMap<String, usize>,
 }
 
@@ -103,10 +139,7 @@ fn line_of(text: &str, offset: usize) -> usize {
 }
 
 impl Plan {
-    pub fn load(
-        file: &Path,
-        lookup: &dyn Fn(&str) -> Option<&'static StageKind>,
-    ) -> Result<Plan, PipelineError> {
+    pub fn load(file: &Path, catalog: &dyn Catalog) -> Result<Plan, PipelineError> {
         let err = |line: Option<usize>, key: Option<String>, msg: String| PipelineError {
             file: file.to_path_buf(),
             line,
@@ -115,14 +148,10 @@ impl Plan {
         };
         let text = std::fs::read_to_string(file)
             .map_err(|e| err(None, None, format!("cannot read the pipeline file: {e}")))?;
-        Plan::parse(file, &text, lookup)
+        Plan::parse(file, &text, catalog)
     }
 
-    pub fn parse(
-        file: &Path,
-        text: &str,
-        lookup: &dyn Fn(&str) -> Option<&'static StageKind>,
-    ) -> Result<Plan, PipelineError> {
+    pub fn parse(file: &Path, text: &str, catalog: &dyn Catalog) -> Result<Plan, PipelineError> {
         let err = |line: Option<usize>, key: Option<String>, msg: String| PipelineError {
             file: file.to_path_buf(),
             line,
@@ -147,7 +176,74 @@ impl Plan {
                 "must not be empty".into(),
             ));
         }
-        if raw.stage.is_empty() {
+        let mut decls: BTreeMap<String, Decl> = BTreeMap::new();
+        let mut groups = BTreeMap::new();
+        if let Some(scene) = &raw.scene {
+            let at = Some(line_of(text, scene.span().start));
+            let ex = catalog
+                .expand(scene.get_ref())
+                .map_err(|(k, m)| err(at, Some(format!("scene.{k}")), m))?;
+            for g in ex.stages {
+                decls.insert(
+                    g.name.clone(),
+                    Decl {
+                        line: at,
+                        kind: g.kind,
+                        kind_line: at,
+                        params: g.params,
+                        params_line: at,
+                        inputs: g.inputs.into_iter().map(|(k, v)| (k, (v, at))).collect(),
+                    },
+                );
+            }
+            groups = ex.groups;
+        }
+        for (name, st) in &raw.stage {
+            let line = Some(line_of(text, st.span().start));
+            let st = st.get_ref();
+            let params_toml = st
+                .params
+                .as_ref()
+                .map(|p| p.get_ref().clone())
+                .unwrap_or_default();
+            let params_line = st
+                .params
+                .as_ref()
+                .map(|p| line_of(text, p.span().start))
+                .or(line);
+            let params = serde_json::to_value(&params_toml).map_err(|e| {
+                err(
+                    params_line,
+                    Some(format!("stage.{name}.params")),
+                    e.to_string(),
+                )
+            })?;
+            let decl = Decl {
+                line,
+                kind: st.kind.get_ref().clone(),
+                kind_line: Some(line_of(text, st.kind.span().start)),
+                params,
+                params_line,
+                inputs: st
+                    .inputs
+                    .iter()
+                    .map(|(k, v)| {
+                        (
+                            k.clone(),
+                            (v.get_ref().clone(), Some(line_of(text, v.span().start))),
+                        )
+                    })
+                    .collect(),
+            };
+            if decls.insert(name.clone(), decl).is_some() {
+                return Err(err(
+                    line,
+                    Some(format!("stage.{name}")),
+                    "the scene already defines a stage of this name".into(),
+                ));
+            }
+        }
+        if decls.is_empty() {
             return Err(err(
                 None,
                 Some("stage".into()),
@@ -155,9 +251,8 @@ impl Plan {
             ));
         }
         let mut instances = BTreeMap::new();
-        for (name, st) in &raw.stage {
-            let at = Some(line_of(text, st.span().start));
-            let st = st.get_ref();
+        for (name, d) in &decls {
+            let at = d.line;
             let key = |k: &str| Some(format!("stage.{name}{k}"));
             if !name
                 .chars()
@@ -169,33 +264,19 @@ impl Plan {
                     "stage names may use letters, digits and _-.@ only".into(),
                 ));
             }
-            let kind_name = st.kind.get_ref();
-            let kind = lookup(kind_name).ok_or_else(|| {
+            let kind = catalog.kind(&d.kind).ok_or_else(|| {
                 err(
-                    Some(line_of(text, st.kind.span().start)),
+                    d.kind_line,
                     key(".kind"),
-                    format!("unknown stage kind '{kind_name}'"),
+                    format!("unknown stage kind '{}'", d.kind),
                 )
             })?;
-            let params_toml = st
-                .params
-                .as_ref()
-                .map(|p| p.get_ref().clone())
-                .unwrap_or_default();
-            let params_line = st
-                .params
-                .as_ref()
-                .map(|p| line_of(text, p.span().start))
-                .or(at);
-            let params_json = serde_json::to_value(&params_toml)
-                .map_err(|e| err(params_line, key(".params"), e.to_string()))?;
             let params =
-                (kind.params)(&params_json).map_err(|m| err(params_line, key(".params"), m))?;
-            for (input, up) in &st.inputs {
-                let l = Some(line_of(text, up.span().start));
+                (kind.params)(&d.params).map_err(|m| err(d.params_line, key(".params"), m))?;
+            for (input, (up, l)) in &d.inputs {
                 if !kind.inputs.contains(&input.as_str()) {
                     return Err(err(
-                        l,
+                        *l,
                         key(&format!(".inputs.{input}")),
                         format!(
                             "stage kind '{}' has no input '{input}' (its inputs: {})",
@@ -208,23 +289,23 @@ impl Plan {
                         ),
                     ));
                 }
-                if !raw.stage.contains_key(up.get_ref()) {
+                if !decls.contains_key(up) {
                     return Err(err(
-                        l,
+                        *l,
                         key(&format!(".inputs.{input}")),
-                        format!("no stage named '{}' in this pipeline", up.get_ref()),
+                        format!("no stage named '{up}' in this pipeline"),
                     ));
                 }
-                if up.get_ref() == name {
+                if up == name {
                     return Err(err(
-                        l,
+                        *l,
                         key(&format!(".inputs.{input}")),
                         "a stage cannot be its own input".into(),
                     ));
                 }
             }
             for needed in kind.inputs {
-                if !st.inputs.contains_key(*needed) {
+                if !d.inputs.contains_key(*needed) {
                     return Err(err(
                         at,
                         key(".inputs"),
@@ -238,10 +319,10 @@ impl Plan {
                     name: name.clone(),
                     kind,
                     params,
-                    inputs: st
+                    inputs: d
                         .inputs
                         .iter()
-                        .map(|(k, v)| (k.clone(), v.get_ref().clone()))
+                        .map(|(k, (v, _))| (k.clone(), v.clone()))
                         .collect(),
                 },
             );
@@ -258,9 +339,8 @@ impl Plan {
                 .collect();
             if ready.is_empty() {
                 let names: Vec<&str> = remaining.keys().map(String::as_str).collect();
-                let first = &raw.stage[names[0]];
                 return Err(err(
-                    Some(line_of(text, first.span().start)),
+                    decls[names[0]].line,
                     Some(format!("stage.{}", names[0])),
                     format!("the inputs form a cycle among: {}", names.join(", ")),
                 ));
@@ -277,11 +357,14 @@ impl Plan {
             .collect();
         let mut targets = Vec::new();
         for t in &raw.pipeline.targets {
-            if !index.contains_key(t.get_ref()) {
+            if !index.contains_key(t.get_ref()) && !groups.contains_key(t.get_ref()) {
                 return Err(err(
                     Some(line_of(text, t.span().start)),
                     Some("pipeline.targets".into()),
-                    format!("target '{}' is not a stage of this pipeline", t.get_ref()),
+                    format!(
+                        "target '{}' is neither a stage nor a target group of this pipeline",
+                        t.get_ref()
+                    ),
                 ));
             }
             targets.push(t.get_ref().clone());
@@ -291,6 +374,7 @@ impl Plan {
             file: file.to_path_buf(),
             instances: order,
             targets,
+            groups,
             index,
         })
     }
@@ -312,10 +396,16 @@ impl Plan {
         let mut need = std::collections::HashSet::new();
         let mut stack = Vec::new();
         for t in &wanted {
-            if !self.index.contains_key(t) {
-                return Err(format!("'{t}' is not a stage of pipeline '{}'", self.name));
+            if let Some(g) = self.groups.get(t) {
+                stack.extend(g.iter().cloned());
+            } else if self.index.contains_key(t) {
+                stack.push(t.clone());
+            } else {
+                return Err(format!(
+                    "'{t}' is neither a stage nor a target group of pipeline '{}'",
+                    self.name
+                ));
             }
-            stack.push(t.clone());
         }
         while let Some(n) = stack.pop() {
             if need.insert(n.clone()) {

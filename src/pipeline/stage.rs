@@ -149,6 +149,11 @@ impl Ctx<'_> {
         self.checkpoint.as_deref()
     }
 
+    /// Where this key's checkpoint lives (for messages).
+    pub fn checkpoint_path(&self) -> std::path::PathBuf {
+        self.store.root.join("checkpoints").join(&self.key)
+    }
+
     pub fn save_checkpoint(
         &mut self,
         bytes: &[u8],

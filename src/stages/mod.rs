@@ -1,19 +1,35 @@
 //! The stage kinds memjam knows, and their code hashes (baked in by build.rs from
 //! `closures.txt`).
 
+pub mod scene;
+pub mod study;
 pub mod toy;
 
+use crate::pipeline::plan::{Catalog, Expanded};
 use crate::pipeline::stage::StageKind;
 
 include!(concat!(env!("OUT_DIR"), "/code_hashes.rs"));
 
 /// Every registered stage kind.
 pub fn registry() -> Vec<&'static StageKind> {
-    toy::KINDS.iter().collect()
+    study::KINDS.iter().chain(toy::KINDS.iter()).collect()
 }
 
 pub fn lookup(name: &str) -> Option<&'static StageKind> {
-    toy::KINDS.iter().find(|k| k.name == name)
+    registry().into_iter().find(|k| k.name == name)
+}
+
+/// The catalog pipeline files are read against.
+pub struct Stages;
+
+impl Catalog for Stages {
+    fn kind(&self, name: &str) -> Option<&'static StageKind> {
+        lookup(name)
+    }
+
+    fn expand(&self, scene: &toml::Table) -> Result<Expanded, (String, String)> {
+        scene::expand(scene)
+    }
 }
 
 /// The code hash of a stage kind. Every registered kind has one (a test checks it).

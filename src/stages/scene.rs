@@ -1,0 +1,208 @@
+//! Scenes: a pipeline file's `[scene]` table, expanded into the study's stage instances.
+//!
+//! ```toml
+//! [scene]
+//! n = 500                      # particles
+//! seeds = [1, 2]
+//! material = { w = 3.0 }       # overrides of the paper's material
+//! rate_tc = 1e-4               # peak ε̇·t_c of the isotropic legs
+//! phi_max = [0.68, 0.82]
+//! cycles = 10                  # M
+//! shear = [{ phi_max = 0.82, phi = [0.6584, 0.66] }]
+//! shear_rate_tc = 1e-4
+//! shear_amplitude = 0.3
+//! ```
+//! Stages: `prepare@s{seed}`, `comp@s{seed}@{φmax}`, `relax@s{seed}@{φmax}@{φ}`,
+//! `shear@s{seed}@{φmax}@{φ}`; target groups `isotropic` (every overcompress), `shear`
+//! (every shear) and `all`.
+
+use serde::{Deserialize, Serialize};
+use serde_json::{json, Value};
+use std::collections::BTreeMap;
+
+use crate::dem::drive::Profile;
+use crate::dem::EngineConfig;
+use crate::pipeline::plan::{Expanded, GenStage};
+
+use super::study::RelaxSpec;
+
+#[derive(Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Scene {
+    n: usize,
+    seeds: Vec<u64>,
+    #[serde(default)]
+    material: Option<toml::Table>,
+    #[serde(default)]
+    engine: EngineConfig,
+    #[serde(default = "phi0")]
+    phi0: f64,
+    #[serde(default = "phi_t")]
+    phi_t: f64,
+    rate_tc: f64,
+    /// Peak ε̇·t_c of the preparation (default: rate_tc).
+    #[serde(default)]
+    prepare_rate_tc: Option<f64>,
+    #[serde(default = "cosine")]
+    profile: Profile,
+    #[serde(default)]
+    relax: RelaxSpec,
+    phi_max: Vec<f64>,
+    cycles: u64,
+    #[serde(default)]
+    dphi: Option<f64>,
+    #[serde(default)]
+    dphi_fine: Option<f64>,
+    #[serde(default)]
+    shear: Vec<ShearSet>,
+    #[serde(default)]
+    shear_rate_tc: Option<f64>,
+    #[serde(default = "amplitude")]
+    shear_amplitude: f64,
+    #[serde(default = "four")]
+    shear_cycles: u64,
+    #[serde(default)]
+    shear_deps: Option<f64>,
+    /// Record percolation in the shear series.
+    #[serde(default)]
+    percolation: bool,
+}
+
+#[derive(Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ShearSet {
+    phi_max: f64,
+    phi: Vec<f64>,
+}
+
+fn phi0() -> f64 {
+    0.3
+}
+fn phi_t() -> f64 {
+    0.64
+}
+fn cosine() -> Profile {
+    Profile::Cosine
+}
+fn amplitude() -> f64 {
+    0.3
+}
+fn four() -> u64 {
+    4
+}
+
+/// A number as it appears in a stage name (no trailing zeros).
+fn label(x: f64) -> String {
+    let s = format!("{x:.6}");
+    s.trim_end_matches('0').trim_end_matches('.').to_string()
+}
+
+pub fn expand(table: &toml::Table) -> Result<Expanded, (String, String)> {
+    let sc: Scene = toml::Value::Table(table.clone())
+        .try_into()
+        .map_err(|e: toml::de::Error| (String::new(), e.message().to_string()))?;
+    if sc.seeds.is_empty() {
+        return Err(("seeds".into(), "at least one seed".into()));
+    }
+    if sc.phi_max.is_empty() {
+        return Err(("phi_max".into(), "at least one φ_max".into()));
+    }
+    let mut seen = std::collections::BTreeSet::new();
+    for s in &sc.seeds {
+        if !seen.insert(*s) {
+            return Err(("seeds".into(), format!("seed {s} is listed twice")));
+        }
+    }
+    let material: Value = match &sc.material {
+        Some(t) => serde_json::to_value(t).map_err(|e| ("material".into(), e.to_string()))?,
+        None => json!({}),
+    };
+    let engine = serde_json::to_value(&sc.engine).expect("serialises");
+    let relax = serde_json::to_value(&sc.relax).expect("serialises");
+    let mut stages = Vec::new();
+    let mut groups: BTreeMap<String, Vec<String>> = BTreeMap::new();
+    for set in &sc.shear {
+        if !sc.phi_max.contains(&set.phi_max) {
+            return Err((
+                "shear".into(),
+                format!(
+                    "shear states from φ_max = {} but phi_max lists {:?}",
+                    set.phi_max, sc.phi_max
+                ),
+            ));
+        }
+    }
+    for &seed in &sc.seeds {
+        let prep = format!("prepare@s{seed}");
+        stages.push(GenStage {
+            name: prep.clone(),
+            kind: "prepare".into(),
+            params: json!({
+                "n": sc.n, "seed": seed, "material": material, "engine": engine,
+                "phi0": sc.phi0, "phi_t": sc.phi_t,
+                "rate_tc": sc.prepare_rate_tc.unwrap_or(sc.rate_tc),
+                "profile": sc.profile, "relax": relax,
+            }),
+            inputs: BTreeMap::new(),
+        });
+        for &pm in &sc.phi_max {
+            let comp = format!("comp@s{seed}@{}", label(pm));
+            let shear_phis: Vec<f64> = sc
+                .shear
+                .iter()
+                .filter(|s| s.phi_max == pm)
+                .flat_map(|s| s.phi.iter().copied())
+                .collect();
+            let mut params = json!({
+                "phi_max": pm, "cycles": sc.cycles, "rate_tc": sc.rate_tc, "profile": sc.profile,
+                "engine": engine, "save_phi": shear_phis,
+            });
+            if let Some(d) = sc.dphi {
+                params["dphi"] = json!(d);
+            }
+            if let Some(d) = sc.dphi_fine {
+                params["dphi_fine"] = json!(d);
+            }
+            stages.push(GenStage {
+                name: comp.clone(),
+                kind: "overcompress".into(),
+                params,
+                inputs: BTreeMap::from([("prepared".to_string(), prep.clone())]),
+            });
+            groups
+                .entry("isotropic".into())
+                .or_default()
+                .push(comp.clone());
+            for &phi in &shear_phis {
+                let tag = format!("s{seed}@{}@{}", label(pm), label(phi));
+                let rel = format!("relax@{tag}");
+                stages.push(GenStage {
+                    name: rel.clone(),
+                    kind: "relax".into(),
+                    params: json!({ "phi": phi, "relax": relax, "engine": engine }),
+                    inputs: BTreeMap::from([("source".to_string(), comp.clone())]),
+                });
+                let sh = format!("shear@{tag}");
+                let mut params = json!({
+                    "rate_tc": sc.shear_rate_tc.unwrap_or(sc.rate_tc),
+                    "amplitude": sc.shear_amplitude, "cycles": sc.shear_cycles,
+                    "profile": sc.profile, "engine": engine, "percolation": sc.percolation,
+                    "saturation": relax,
+                });
+                if let Some(d) = sc.shear_deps {
+                    params["deps"] = json!(d);
+                }
+                stages.push(GenStage {
+                    name: sh.clone(),
+                    kind: "shear".into(),
+                    params,
+                    inputs: BTreeMap::from([("relaxed".to_string(), rel)]),
+                });
+                groups.entry("shear".into()).or_default().push(sh);
+            }
+        }
+    }
+    let all: Vec<String> = groups.values().flatten().cloned().collect();
+    groups.insert("all".into(), all);
+    Ok(Expanded { stages, groups })
+}

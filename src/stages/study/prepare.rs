@@ -1,0 +1,136 @@
+//! prepare: a random gas at φ₀, isotropic compression to φ_t, relaxation.
+
+use serde::{Deserialize, Serialize};
+use serde_json::{json, Value};
+
+use super::*;
+
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Prepare {
+    pub n: usize,
+    pub seed: u64,
+    #[serde(default)]
+    pub material: Material,
+    #[serde(default)]
+    pub engine: EngineConfig,
+    #[serde(default = "phi0")]
+    pub phi0: f64,
+    #[serde(default = "phi_t")]
+    pub phi_t: f64,
+    /// Velocity scale of the initial gas [m/s].
+    #[serde(default = "v0")]
+    pub v0: f64,
+    /// Peak ε̇·t_c of the compression.
+    pub rate_tc: f64,
+    #[serde(default = "cosine")]
+    pub profile: Profile,
+    #[serde(default)]
+    pub relax: RelaxSpec,
+    /// Sample every this many steps.
+    #[serde(default = "every")]
+    pub every: u64,
+}
+
+fn phi0() -> f64 {
+    0.3
+}
+fn phi_t() -> f64 {
+    0.64
+}
+fn v0() -> f64 {
+    0.01
+}
+fn every() -> u64 {
+    2000
+}
+
+impl Params for Prepare {
+    fn check(&self) -> Result<(), String> {
+        if self.n == 0 {
+            return Err("n = 0: a packing needs particles".into());
+        }
+        self.material.validate().map_err(|e| e.to_string())?;
+        check_phi("phi0", self.phi0)?;
+        check_phi("phi_t", self.phi_t)?;
+        if self.phi_t < self.phi0 {
+            return Err(format!(
+                "phi_t = {} is below phi0 = {}",
+                self.phi_t, self.phi0
+            ));
+        }
+        check_rate("rate_tc", self.rate_tc)?;
+        self.relax.check()?;
+        if self.every == 0 {
+            return Err("every must be at least 1".into());
+        }
+        Ok(())
+    }
+}
+
+pub(super) fn prepare_cost(v: &Value) -> Option<f64> {
+    let p: Prepare = serde_json::from_value(v.clone()).ok()?;
+    let steps = leg_steps(
+        &p.material,
+        (p.phi_t / p.phi0).ln() / 3.0,
+        p.rate_tc,
+        p.profile,
+    ) + p.relax.max_steps as f64 * 0.2;
+    Some(steps * p.n as f64)
+}
+
+pub(super) fn prepare(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> {
+    let p: Prepare = parse(v)?;
+    let (mut run, mut e) = Runner::start(ctx, &p.engine, |_| {
+        let gas = random_gas(
+            &p.material,
+            &GasSpec {
+                n: p.n,
+                phi: p.phi0,
+                seed: p.seed,
+                v0: p.v0,
+            },
+        )
+        .map_err(engine_err)?;
+        Ok((gas, json!({})))
+    })?;
+    let rate = p.rate_tc / p.material.contact_time();
+    let every = p.every;
+    let each = |e: &mut Engine, rows: &mut Vec<Sample>| {
+        if e.state().step % every == 0 {
+            rows.push(sample(e, false, 0, 1)?);
+        }
+        Ok(())
+    };
+    if run.phase == 0 {
+        leg(&mut run, &mut e, each, |e, s| {
+            e.isotropic_to(p.phi_t, rate, p.profile, s)
+        })?;
+        run.next_phase(&e)?;
+    }
+    let mut converged = true;
+    if run.phase == 1 {
+        let r = leg(&mut run, &mut e, each, |e, s| {
+            e.relax(
+                p.relax.threshold(&p.material),
+                p.relax.max_steps,
+                p.relax.check_every,
+                s,
+            )
+        })?;
+        converged = r.converged == Some(true);
+        run.next_phase(&e)?;
+    }
+    let last = sample(&mut e, false, 0, 0).map_err(engine_err)?;
+    run.samples.push(last);
+    let steps = e.state().step;
+    let rows = std::mem::take(&mut run.samples);
+    let ctx = run.ctx;
+    ctx.add_work(steps as f64 * p.n as f64);
+    ctx.write_table("series", &series_table(&rows))?;
+    write_state(ctx, "state", e.state())?;
+    ctx.write_json(
+        "summary",
+        &json!({ "relaxed": converged, "steps": steps, "phi": e.state().volume_fraction() }),
+    )
+}

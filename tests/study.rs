@@ -1,0 +1,295 @@
+//! The study's DEM stages on the smoke scene: physics sanity, determinism, resume after a
+//! kill, and that a scene runs only what its targets need.
+
+use std::fs;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+use memjam::dem::State;
+use memjam::pipeline::events::{read_all, Event, EventKind};
+use memjam::pipeline::store::Store;
+use memjam::pipeline::table::Table;
+
+const BIN: &str = env!("CARGO_BIN_EXE_memjam");
+
+fn smoke() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("pipelines/smoke.toml")
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let p = std::env::temp_dir().join(format!("memjam-study-{name}-{}", std::process::id()));
+    let _ = fs::remove_dir_all(&p);
+    fs::create_dir_all(&p).unwrap();
+    p
+}
+
+fn run(pipeline: &Path, store: &Path, extra: &[&str]) -> Output {
+    let o = Command::new(BIN)
+        .arg("run")
+        .arg(pipeline)
+        .arg("--store")
+        .arg(store)
+        .args(extra)
+        .output()
+        .unwrap();
+    assert!(
+        o.status.success(),
+        "memjam run failed: {}\n{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+    o
+}
+
+/// A stored object: key, kind, and its files with their bytes.
+type Object = (String, String, Vec<(String, Vec<u8>)>);
+
+/// Every stored object, in key order.
+fn objects(store: &Path) -> Vec<Object> {
+    let st = Store::open(store).unwrap();
+    st.keys()
+        .unwrap()
+        .into_iter()
+        .map(|k| {
+            let m = st.manifest(&k).unwrap();
+            let files = m
+                .files
+                .iter()
+                .map(|f| (f.name.clone(), st.read_file(&k, &f.name).unwrap()))
+                .collect();
+            (k, m.kind, files)
+        })
+        .collect()
+}
+
+fn table(files: &[(String, Vec<u8>)], name: &str) -> Table {
+    let file = format!("{name}.parquet");
+    let (_, b) = files
+        .iter()
+        .find(|(n, _)| *n == file)
+        .unwrap_or_else(|| panic!("no {file}"));
+    Table::from_parquet(b).unwrap()
+}
+
+fn events(store: &Path) -> Vec<Event> {
+    read_all(&Store::open(store).unwrap(), &mut |_| {})
+}
+
+#[test]
+fn smoke_scene_end_to_end_physics() {
+    let store = scratch("physics");
+    run(&smoke(), &store, &[]);
+    let objs = objects(&store);
+    let mut seen = std::collections::BTreeMap::new();
+    for (_, kind, files) in &objs {
+        *seen.entry(kind.as_str()).or_insert(0) += 1;
+        match kind.as_str() {
+            "overcompress" => {
+                let t = table(files, "series");
+                let (phi, p, cs) = (
+                    t.get_f64("phi").unwrap(),
+                    t.get_f64("p").unwrap(),
+                    t.get_f64("c_star").unwrap(),
+                );
+                let top = (0..phi.len())
+                    .max_by(|&a, &b| phi[a].total_cmp(&phi[b]))
+                    .unwrap();
+                assert!(p[top] > 1e-3, "p = {} at φ_max", p[top]);
+                let last = phi.len() - 1;
+                assert!(
+                    (phi[last] - 0.64).abs() < 1e-12,
+                    "back at φ_t: {}",
+                    phi[last]
+                );
+                assert!(p[last] < 1e-6, "p = {} back at φ_t", p[last]);
+                // At this scene's rate the collisional pressure of a still-agitated packing
+                // near jamming reaches ~1.5e-3 with C* just below 6 (measured): "clearly
+                // positive" is twice that.
+                for k in 0..phi.len() {
+                    if p[k] > 3e-3 {
+                        assert!(
+                            cs[k] >= 6.0,
+                            "C* = {} at p = {} (φ = {})",
+                            cs[k],
+                            p[k],
+                            phi[k]
+                        );
+                    }
+                }
+                // Dense sampling where p → 0 on unloading.
+                let branch = t.get_i64("branch").unwrap();
+                let small = (0..phi.len())
+                    .filter(|&k| branch[k] == -1 && p[k] > 0.0 && p[k] < 5e-3)
+                    .count();
+                assert!(
+                    small >= 30,
+                    "only {small} samples with 0 < p < 5e-3 on unloading"
+                );
+                let saved = table(files, "states");
+                for (k, want) in saved.get_f64("phi_requested").unwrap().iter().enumerate() {
+                    let (_, b) = files
+                        .iter()
+                        .find(|(n, _)| *n == format!("state_{k}.json"))
+                        .unwrap();
+                    let s: State = serde_json::from_slice(b).unwrap();
+                    assert!(
+                        (s.volume_fraction() / want - 1.0).abs() < 1e-12,
+                        "saved state at {want}: {}",
+                        s.volume_fraction()
+                    );
+                }
+            }
+            "shear" => {
+                let t = table(files, "series");
+                let phi = t.get_f64("phi").unwrap();
+                let spread = phi.iter().cloned().fold(f64::MIN, f64::max)
+                    - phi.iter().cloned().fold(f64::MAX, f64::min);
+                assert!(
+                    spread < 1e-12 * phi[0],
+                    "φ drifts by {spread:e} under isochoric shear"
+                );
+                let eps = t.get_f64("eps_d").unwrap();
+                assert!((eps.iter().cloned().fold(f64::MIN, f64::max) - 0.15).abs() < 1e-12);
+                assert!((eps.iter().cloned().fold(f64::MAX, f64::min) + 0.15).abs() < 1e-12);
+                assert!(
+                    t.column("xi_x").is_ok() && t.column("class").is_ok(),
+                    "percolation recorded"
+                );
+                assert_eq!(
+                    table(files, "saturation").rows(),
+                    4,
+                    "two cycles, two half cycles each"
+                );
+            }
+            _ => {}
+        }
+    }
+    assert_eq!(seen.get("prepare"), Some(&1));
+    assert_eq!(seen.get("overcompress"), Some(&2));
+    assert_eq!(seen.get("relax"), Some(&2));
+    assert_eq!(seen.get("shear"), Some(&2));
+}
+
+#[test]
+fn every_output_byte_is_the_same_on_one_and_two_threads() {
+    // --jobs 1: each stage gets both cores; --jobs 2: two stages side by side, one core each.
+    let a = scratch("det-a");
+    let b = scratch("det-b");
+    run(&smoke(), &a, &["--jobs", "1"]);
+    run(&smoke(), &b, &["--jobs", "2"]);
+    let (oa, ob) = (objects(&a), objects(&b));
+    assert_eq!(oa.len(), 7);
+    assert_eq!(oa, ob, "same keys and same bytes");
+}
+
+#[test]
+fn a_killed_shear_stage_resumes_from_its_checkpoint_to_the_same_bytes() {
+    let store = scratch("kill");
+    let clean = scratch("kill-clean");
+    run(&smoke(), &clean, &[]);
+    // Checkpoint often, kill the run once a shear stage has checkpointed twice.
+    let mut child = Command::new(BIN)
+        .args(["run"])
+        .arg(smoke())
+        .arg("--store")
+        .arg(&store)
+        .env("MEMJAM_CHECKPOINT_SECS", "0.2")
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let t0 = Instant::now();
+    loop {
+        let n = events(&store)
+            .iter()
+            .filter(|e| e.event == EventKind::Checkpoint && e.stage.starts_with("shear@"))
+            .count();
+        if n >= 2 {
+            break;
+        }
+        assert!(
+            t0.elapsed() < Duration::from_secs(120),
+            "no shear checkpoint appeared"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    child.kill().unwrap();
+    child.wait().unwrap();
+    let before = events(&store);
+    run(&smoke(), &store, &[]);
+    let after: Vec<Event> = events(&store).into_iter().skip(before.len()).collect();
+    let resumed: Vec<&Event> = after
+        .iter()
+        .filter(|e| e.event == EventKind::Started && e.resumed == Some(true))
+        .collect();
+    assert!(
+        resumed.iter().any(|e| e.stage.starts_with("shear@")),
+        "a shear stage resumed from its checkpoint: {:?}",
+        resumed.iter().map(|e| &e.stage).collect::<Vec<_>>()
+    );
+    assert_eq!(
+        objects(&store),
+        objects(&clean),
+        "resumed run ends with the same bytes"
+    );
+}
+
+#[test]
+fn a_scene_runs_only_what_its_targets_need() {
+    let store = scratch("skip");
+    // Isotropic targets only: no relax or shear stage runs.
+    let o = run(&smoke(), &store, &["--target", "isotropic"]);
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(out.contains("ran 3, cached 0"), "{out}");
+    let ev = events(&store);
+    assert!(ev
+        .iter()
+        .all(|e| !e.stage.starts_with("shear@") && !e.stage.starts_with("relax@")));
+    // Without percolation the shear series has no percolation columns.
+    let dir = scratch("skip-files");
+    let text = fs::read_to_string(smoke()).unwrap();
+    let no_perc = dir.join("smoke.toml");
+    fs::write(
+        &no_perc,
+        text.replace("percolation = true", "percolation = false"),
+    )
+    .unwrap();
+    run(&no_perc, &store, &[]);
+    for (_, kind, files) in objects(&store) {
+        if kind == "shear" {
+            assert!(table(&files, "series").column("xi_x").is_err());
+        }
+    }
+    // Editing the shear parameters leaves prepare and overcompress untouched.
+    let edited = dir.join("edited.toml");
+    fs::write(
+        &edited,
+        text.replace("shear_amplitude = 0.15", "shear_amplitude = 0.12"),
+    )
+    .unwrap();
+    let n = events(&store).len();
+    run(&edited, &store, &[]);
+    let new: Vec<Event> = events(&store).into_iter().skip(n).collect();
+    let finished: Vec<&str> = new
+        .iter()
+        .filter(|e| e.event == EventKind::Finished)
+        .map(|e| e.stage.as_str())
+        .collect();
+    assert!(
+        finished.iter().all(|s| s.starts_with("shear@")),
+        "{finished:?}"
+    );
+    assert_eq!(finished.len(), 2);
+    for e in &new {
+        if e.stage.starts_with("prepare@")
+            || e.stage.starts_with("comp@")
+            || e.stage.starts_with("relax@")
+        {
+            assert!(
+                matches!(e.event, EventKind::Planned | EventKind::CacheHit),
+                "{e:?}"
+            );
+        }
+    }
+}
