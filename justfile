@@ -1,15 +1,27 @@
 # Recipes wrap the plain cargo commands of the README (install just with `cargo install just`).
 
-# The main job on the embedded default scene (until the pipeline lands: the engine benchmark).
-default:
-    cargo run --release -- bench dem --n 9261 --phi 0.66 --steps 2000
+# The main job: the whole study on the embedded quick scene.
+reproduce-all pipeline="":
+    cargo run --release -- reproduce-all {{pipeline}}
 
 # The test suite, as CI runs it.
 test:
     cargo test
 
+run pipeline:
+    cargo run --release -- run {{pipeline}}
+
+status pipeline="pipelines/quick.toml":
+    cargo run --release -- status {{pipeline}}
+
+plan pipeline="pipelines/paper.toml":
+    cargo run --release -- plan {{pipeline}}
+
 bench-dem n="9261" threads="2":
     cargo run --release -- bench dem --n {{n}} --phi 0.66 --steps 2000 --threads {{threads}}
+
+bench-observables n="9261":
+    cargo run --release -- bench observables --n {{n}}
 
 material:
     cargo run --release -- material

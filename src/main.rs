@@ -53,9 +53,22 @@ enum Cmd {
         #[command(flatten)]
         store: StoreArg,
     },
+    /// Run every target of a pipeline (the embedded quick scene by default).
+    ReproduceAll {
+        /// A pipeline file (default: the embedded pipelines/quick.toml).
+        pipeline: Option<PathBuf>,
+        #[arg(long, default_value_t = 0)]
+        jobs: usize,
+        #[command(flatten)]
+        store: StoreArg,
+    },
     /// The plan: every stage, its key (when known), cached or not, estimated cost.
     Plan {
         pipeline: PathBuf,
+        /// Engine throughput per core used for the time estimate [particle-steps/s]
+        /// (measured: README, Performance).
+        #[arg(long, default_value_t = 1.7e7)]
+        throughput: f64,
         #[command(flatten)]
         store: StoreArg,
     },
@@ -204,6 +217,9 @@ impl MaterialArgs {
     }
 }
 
+/// The embedded default scene.
+const QUICK: &str = include_str!("../pipelines/quick.toml");
+
 /// Exit 2 for bad input (usage, pipeline files), 1 for a run that failed.
 enum Failure {
     Input(String),
@@ -289,7 +305,46 @@ fn pipeline_cmd(cmd: Cmd) -> Result<(), Failure> {
                 )))
             }
         }
-        Cmd::Plan { pipeline, store } => {
+        Cmd::ReproduceAll {
+            pipeline,
+            jobs,
+            store,
+        } => {
+            let plan = match &pipeline {
+                Some(p) => load_plan(p)?,
+                None => Plan::parse(
+                    Path::new("pipelines/quick.toml (embedded)"),
+                    QUICK,
+                    &stages::Stages,
+                )
+                .map_err(|e| Failure::Input(e.to_string()))?,
+            };
+            let store = open_store(&store)?;
+            let log = EventLog::create(&store).map_err(|e| Failure::Run(e.to_string()))?;
+            install_sigterm_handler();
+            let opts = RunOptions {
+                targets: Vec::new(),
+                only: Vec::new(),
+                force: Vec::new(),
+                jobs,
+                verbose: true,
+            };
+            let summary = pipeline::run::run(&plan, &store, &log, &code_hash, &opts)?;
+            println!("{}", summary.line());
+            if summary.ok() {
+                Ok(())
+            } else {
+                Err(Failure::Run(format!(
+                    "pipeline '{}' did not complete",
+                    plan.name
+                )))
+            }
+        }
+        Cmd::Plan {
+            pipeline,
+            throughput,
+            store,
+        } => {
             let plan = load_plan(&pipeline)?;
             let store = open_store(&store)?;
             let st = queries::status(&plan, &store, &read_events(&store), &code_hash);
@@ -320,7 +375,12 @@ fn pipeline_cmd(cmd: Cmd) -> Result<(), Failure> {
                 );
             }
             if total > 0.0 {
-                println!("estimated work: {total:.3e} particle-steps");
+                let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+                let hours = total / (throughput * cores as f64) / 3600.0;
+                println!(
+                    "estimated work: {total:.3e} particle-steps = {hours:.2} hours on this \
+                     machine ({cores} cores at {throughput:.2e} particle-steps/s each)"
+                );
             }
             Ok(())
         }

@@ -293,3 +293,73 @@ fn a_scene_runs_only_what_its_targets_need() {
         }
     }
 }
+
+#[test]
+fn killing_the_quick_scenes_longest_isotropic_stage_midway_resumes_to_the_same_bytes() {
+    // comp@s1@0.82: ten cycles to φ_max = 0.82 at N = 1000, about a minute of DEM.
+    let quick = Path::new(env!("CARGO_MANIFEST_DIR")).join("pipelines/quick.toml");
+    let target = ["--target", "comp@s1@0.82", "--jobs", "2"];
+    let store = scratch("quick-kill");
+    let clean = scratch("quick-clean");
+    let mut killed = Command::new(BIN)
+        .arg("run")
+        .arg(&quick)
+        .arg("--store")
+        .arg(&store)
+        .args(target)
+        .env("MEMJAM_CHECKPOINT_SECS", "1")
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    // The reference runs at the same time, on the other core.
+    let reference = std::thread::spawn({
+        let (quick, clean) = (quick.clone(), clean.clone());
+        move || run(&quick, &clean, &target)
+    });
+    let t0 = Instant::now();
+    let halfway = loop {
+        let ck: Vec<Event> = events(&store)
+            .into_iter()
+            .filter(|e| e.event == EventKind::Checkpoint && e.stage == "comp@s1@0.82")
+            .collect();
+        if let Some(e) = ck.iter().find(|e| e.progress.is_some_and(|p| p.0 >= 10)) {
+            break e.progress.unwrap().0;
+        }
+        assert!(
+            t0.elapsed() < Duration::from_secs(600),
+            "no checkpoint halfway"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    killed.kill().unwrap();
+    killed.wait().unwrap();
+    assert!(halfway < 20, "killed before the end");
+    let st = Store::open(&store).unwrap();
+    assert!(
+        st.keys()
+            .unwrap()
+            .iter()
+            .all(|k| st.manifest(k).unwrap().kind == "prepare"),
+        "the killed stage left no object"
+    );
+    let n = events(&store).len();
+    run(&quick, &store, &target);
+    let resumed: Vec<Event> = events(&store)
+        .into_iter()
+        .skip(n)
+        .filter(|e| e.event == EventKind::Started && e.stage == "comp@s1@0.82")
+        .collect();
+    assert_eq!(resumed.len(), 1);
+    assert_eq!(
+        resumed[0].resumed,
+        Some(true),
+        "resumed from the checkpoint, not from zero"
+    );
+    reference.join().unwrap();
+    assert_eq!(
+        objects(&store),
+        objects(&clean),
+        "the same bytes as an uninterrupted run"
+    );
+}

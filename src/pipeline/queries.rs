@@ -79,6 +79,19 @@ pub fn status(
             }
         }
     }
+    // Particle count: a stage's own `n` parameter, else its first input's.
+    let mut count: HashMap<&str, f64> = HashMap::new();
+    for inst in &plan.instances {
+        let n = inst.params.get("n").and_then(Value::as_f64).or_else(|| {
+            inst.inputs
+                .values()
+                .next()
+                .and_then(|u| count.get(u.as_str()).copied())
+        });
+        if let Some(n) = n {
+            count.insert(&inst.name, n);
+        }
+    }
     plan.instances
         .iter()
         .map(|inst| {
@@ -102,7 +115,8 @@ pub fn status(
                 seconds: key.as_deref().and_then(|k| seconds.get(k).copied()),
                 key,
                 state,
-                cost: (inst.kind.cost)(&inst.params),
+                cost: (inst.kind.cost)(&inst.params)
+                    .map(|steps| steps * count.get(inst.name.as_str()).copied().unwrap_or(1.0)),
             }
         })
         .collect()

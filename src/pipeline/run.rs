@@ -2,6 +2,7 @@
 //! side, each key computed by at most one process at a time (per-key lock files).
 
 use std::collections::{BTreeMap, HashMap};
+use std::io::IsTerminal;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Condvar, Mutex};
 use std::time::{Duration, Instant};
@@ -128,6 +129,10 @@ pub fn run(
         Vec::<StageResult>::new(),
     ));
     let wake = Condvar::new();
+    // Bars on a terminal, plain lines otherwise.
+    let bars = std::io::stderr()
+        .is_terminal()
+        .then(indicatif::MultiProgress::new);
     let worker = || loop {
         let mut g = state.lock().unwrap_or_else(|p| p.into_inner());
         let job = loop {
@@ -180,9 +185,38 @@ pub fn run(
         let inst = needed[k];
         let run_it = opts.only.is_empty() || opts.only.contains(&inst.name);
         let force = opts.force.contains(&inst.name);
-        let (slot, result) = process(inst, inputs, store, log, code_hash, run_it, force, threads);
+        let bar = bars.as_ref().map(|m| {
+            let b = m.add(indicatif::ProgressBar::new(1));
+            b.set_style(
+                indicatif::ProgressStyle::with_template(
+                    "{prefix:28} {bar:30} {percent:>3}% {elapsed_precise} eta {eta}",
+                )
+                .expect("valid template"),
+            );
+            b.set_prefix(inst.name.clone());
+            b
+        });
+        let (slot, result) = process(
+            inst,
+            inputs,
+            store,
+            log,
+            code_hash,
+            run_it,
+            force,
+            threads,
+            bar.clone(),
+        );
+        if let Some(b) = bar {
+            b.finish_and_clear();
+        }
         if opts.verbose {
-            eprintln!("{}", describe(&result));
+            match &bars {
+                Some(m) => {
+                    let _ = m.println(describe(&result));
+                }
+                None => eprintln!("{}", describe(&result)),
+            }
         }
         let mut g = state.lock().unwrap_or_else(|p| p.into_inner());
         g.0[k] = slot;
@@ -237,6 +271,7 @@ fn process(
     run_it: bool,
     force: bool,
     threads: usize,
+    bar: Option<indicatif::ProgressBar>,
 ) -> (Slot, StageResult) {
     let parts = parts_of(inst, &code_hash(inst.kind.name), &inputs);
     let key = key_of(&parts);
@@ -317,6 +352,8 @@ fn process(
         checkpoint,
         work: 0.0,
         threads,
+        bar,
+        last_progress_event: None,
     };
     let beating = AtomicBool::new(true);
     let outcome = std::thread::scope(|s| {

@@ -45,7 +45,8 @@ pub struct StageKind {
     /// form that enters the key.
     pub params: fn(&Value) -> Result<Value, String>,
     pub run: fn(&Value, &mut Ctx) -> Result<(), StageError>,
-    /// Estimated work in particle-steps, when the kind can tell.
+    /// Estimated engine steps, when the kind can tell (the plan multiplies by the particle
+    /// count `n` of the nearest upstream stage that sets one).
     pub cost: fn(&Value) -> Option<f64>,
 }
 
@@ -80,6 +81,9 @@ pub struct Ctx<'a> {
     pub(crate) checkpoint: Option<Vec<u8>>,
     pub(crate) work: f64,
     pub(crate) threads: usize,
+    /// A terminal progress bar, when stderr is a terminal.
+    pub(crate) bar: Option<indicatif::ProgressBar>,
+    pub(crate) last_progress_event: Option<std::time::Instant>,
 }
 
 impl Ctx<'_> {
@@ -166,10 +170,22 @@ impl Ctx<'_> {
         Ok(())
     }
 
-    pub fn progress(&self, done: u64, total: u64) {
-        let mut e = Event::new(EventKind::Progress, &self.stage, &self.key);
-        e.progress = Some((done, total));
-        let _ = self.log.append(e);
+    /// Reports progress: the terminal bar follows every call, the event log gets a record
+    /// at most every 30 s.
+    pub fn progress(&mut self, done: u64, total: u64) {
+        if let Some(b) = &self.bar {
+            b.set_length(total);
+            b.set_position(done);
+        }
+        let due = self
+            .last_progress_event
+            .is_none_or(|t| t.elapsed() >= std::time::Duration::from_secs(30));
+        if due {
+            let mut e = Event::new(EventKind::Progress, &self.stage, &self.key);
+            e.progress = Some((done, total));
+            let _ = self.log.append(e);
+            self.last_progress_event = Some(std::time::Instant::now());
+        }
     }
 
     /// Counts work (particle-steps) for the run-cost report.

@@ -55,6 +55,9 @@ struct Scene {
     dphi_fine: Option<f64>,
     #[serde(default)]
     shear: Vec<ShearSet>,
+    /// Seeds whose packings are sheared (default: all).
+    #[serde(default)]
+    shear_seeds: Option<Vec<u64>>,
     #[serde(default)]
     shear_rate_tc: Option<f64>,
     #[serde(default = "amplitude")]
@@ -121,6 +124,11 @@ pub fn expand(table: &toml::Table) -> Result<Expanded, (String, String)> {
     let relax = serde_json::to_value(&sc.relax).expect("serialises");
     let mut stages = Vec::new();
     let mut groups: BTreeMap<String, Vec<String>> = BTreeMap::new();
+    if let Some(v) = &sc.shear_seeds {
+        if let Some(s) = v.iter().find(|s| !sc.seeds.contains(s)) {
+            return Err(("shear_seeds".into(), format!("seed {s} is not in seeds")));
+        }
+    }
     for set in &sc.shear {
         if !sc.phi_max.contains(&set.phi_max) {
             return Err((
@@ -147,10 +155,11 @@ pub fn expand(table: &toml::Table) -> Result<Expanded, (String, String)> {
         });
         for &pm in &sc.phi_max {
             let comp = format!("comp@s{seed}@{}", label(pm));
+            let shears_here = sc.shear_seeds.as_ref().is_none_or(|v| v.contains(&seed));
             let shear_phis: Vec<f64> = sc
                 .shear
                 .iter()
-                .filter(|s| s.phi_max == pm)
+                .filter(|s| s.phi_max == pm && shears_here)
                 .flat_map(|s| s.phi.iter().copied())
                 .collect();
             let mut params = json!({

@@ -293,6 +293,9 @@ pub(super) struct Progress<X> {
 /// Drives one stage's legs with sampling and checkpoints.
 pub(super) struct Runner<'c, 'a, X: Serialize + serde::de::DeserializeOwned> {
     pub(super) ctx: &'c mut Ctx<'a>,
+    /// Phases of the stage, for progress reports.
+    pub(super) phases: u64,
+    last_progress: Instant,
     last: Instant,
     interval: Duration,
     pub(super) phase: u64,
@@ -326,6 +329,8 @@ impl<'c, 'a, X: Serialize + serde::de::DeserializeOwned> Runner<'c, 'a, X> {
         Ok((
             Runner {
                 ctx,
+                phases: 1,
+                last_progress: Instant::now(),
                 last: Instant::now(),
                 interval: checkpoint_interval(),
                 phase,
@@ -351,6 +356,16 @@ impl<'c, 'a, X: Serialize + serde::de::DeserializeOwned> Runner<'c, 'a, X> {
 
     /// After a leg step: checkpoint when due, stop when asked.
     pub(super) fn tick(&mut self, e: &Engine) -> Result<Flow, StageError> {
+        if self.last_progress.elapsed() >= Duration::from_millis(200) {
+            let within = e
+                .state()
+                .leg
+                .as_ref()
+                .map_or(0, |l| 1000 * l.done / l.steps.max(1));
+            self.ctx
+                .progress(self.phase * 1000 + within, self.phases.max(1) * 1000);
+            self.last_progress = Instant::now();
+        }
         let stop = self.ctx.should_stop();
         if stop || self.last.elapsed() >= self.interval {
             self.save(e)?;

@@ -127,6 +127,7 @@ pub(super) fn overcompress(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> {
     let (mut run, mut e) = Runner::start(ctx, &p.engine, |ctx| {
         Ok((read_state(ctx, "prepared", "state")?, Saved::default()))
     })?;
+    run.phases = 2 * p.cycles;
     let n = e.state().len() as f64;
     let phi_t = match p.phi_t {
         Some(t) => t,

@@ -76,7 +76,7 @@ pub(super) fn prepare_cost(v: &Value) -> Option<f64> {
         p.rate_tc,
         p.profile,
     ) + p.relax.max_steps as f64 * 0.2;
-    Some(steps * p.n as f64)
+    Some(steps)
 }
 
 pub(super) fn prepare(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> {
@@ -94,6 +94,7 @@ pub(super) fn prepare(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> {
         .map_err(engine_err)?;
         Ok((gas, json!({})))
     })?;
+    run.phases = 2;
     let rate = p.rate_tc / p.material.contact_time();
     let every = p.every;
     let each = |e: &mut Engine, rows: &mut Vec<Sample>| {

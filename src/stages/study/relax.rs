@@ -54,6 +54,7 @@ pub(super) fn relax(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> {
     let (mut run, mut e) = Runner::start(ctx, &p.engine, |ctx| {
         Ok((pick_state(ctx, "source", p.phi)?, json!({})))
     })?;
+    run.phases = 1;
     let start_step = e.state().step;
     let m = e.state().material.clone();
     let r = leg(

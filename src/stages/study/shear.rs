@@ -65,6 +65,7 @@ pub(super) fn shear(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> {
         let s = read_state(ctx, "relaxed", "state")?;
         Ok((s, Vec::<Sample>::new()))
     })?;
+    run.phases = 2 * p.cycles;
     if run.phase == 0 && run.samples.is_empty() {
         e.begin_shear();
         let s0 = sample(&mut e, p.percolation, 1, 1).map_err(engine_err)?;
