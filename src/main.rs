@@ -272,6 +272,24 @@ fn read_events(store: &Store) -> Vec<memjam::pipeline::events::Event> {
     events::read_all(store, &mut |w| eprintln!("memjam: warning: {w}"))
 }
 
+/// Runs a plan into the store and prints the closing summary line.
+fn run_plan(plan: &Plan, store: &StoreArg, opts: &RunOptions) -> Result<(), Failure> {
+    let store = open_store(store)?;
+    let log = EventLog::create(&store).map_err(|e| Failure::Run(e.to_string()))?;
+    install_sigterm_handler();
+    let code_hash = |k: &str| stages::code_hash(k);
+    let summary = pipeline::run::run(plan, &store, &log, &code_hash, opts)?;
+    println!("{}", summary.line());
+    if summary.ok() {
+        Ok(())
+    } else {
+        Err(Failure::Run(format!(
+            "pipeline '{}' did not complete",
+            plan.name
+        )))
+    }
+}
+
 fn pipeline_cmd(cmd: Cmd) -> Result<(), Failure> {
     let code_hash = |k: &str| stages::code_hash(k);
     match cmd {
@@ -283,10 +301,6 @@ fn pipeline_cmd(cmd: Cmd) -> Result<(), Failure> {
             jobs,
             store,
         } => {
-            let plan = load_plan(&pipeline)?;
-            let store = open_store(&store)?;
-            let log = EventLog::create(&store).map_err(|e| Failure::Run(e.to_string()))?;
-            install_sigterm_handler();
             let opts = RunOptions {
                 targets,
                 only,
@@ -294,16 +308,7 @@ fn pipeline_cmd(cmd: Cmd) -> Result<(), Failure> {
                 jobs,
                 verbose: true,
             };
-            let summary = pipeline::run::run(&plan, &store, &log, &code_hash, &opts)?;
-            println!("{}", summary.line());
-            if summary.ok() {
-                Ok(())
-            } else {
-                Err(Failure::Run(format!(
-                    "pipeline '{}' did not complete",
-                    plan.name
-                )))
-            }
+            run_plan(&load_plan(&pipeline)?, &store, &opts)
         }
         Cmd::ReproduceAll {
             pipeline,
@@ -319,26 +324,12 @@ fn pipeline_cmd(cmd: Cmd) -> Result<(), Failure> {
                 )
                 .map_err(|e| Failure::Input(e.to_string()))?,
             };
-            let store = open_store(&store)?;
-            let log = EventLog::create(&store).map_err(|e| Failure::Run(e.to_string()))?;
-            install_sigterm_handler();
             let opts = RunOptions {
-                targets: Vec::new(),
-                only: Vec::new(),
-                force: Vec::new(),
                 jobs,
                 verbose: true,
+                ..RunOptions::default()
             };
-            let summary = pipeline::run::run(&plan, &store, &log, &code_hash, &opts)?;
-            println!("{}", summary.line());
-            if summary.ok() {
-                Ok(())
-            } else {
-                Err(Failure::Run(format!(
-                    "pipeline '{}' did not complete",
-                    plan.name
-                )))
-            }
+            run_plan(&plan, &store, &opts)
         }
         Cmd::Plan {
             pipeline,
