@@ -12,6 +12,7 @@
 
 pub mod bench;
 pub mod dem;
+pub mod fit;
 pub mod material;
 pub mod measure;
 pub mod pipeline;

@@ -162,9 +162,24 @@ fn smoke_scene_end_to_end_physics() {
                     "two cycles, two half cycles each"
                 );
             }
+            "analyse.iso" => {
+                // φ_J of every unloading branch, from our own fit, between φ_t and φ_max.
+                let t = table(files, "phi_j");
+                assert_eq!(t.rows(), 2, "one row per cycle");
+                assert!(t.get_bool("converged").unwrap().iter().all(|&c| c), "{t:?}");
+                for (k, &pj) in t.get_f64("phi_j").unwrap().iter().enumerate() {
+                    let se = t.get_f64("phi_j_se").unwrap()[k];
+                    assert!(
+                        pj > 0.64 && pj < 0.72 && se > 0.0 && se < 1e-3,
+                        "φ_J = {pj} ± {se}"
+                    );
+                    assert!(t.get_f64("p0").unwrap()[k] > 0.0);
+                }
+            }
             _ => {}
         }
     }
+    assert_eq!(seen.get("analyse.iso"), Some(&2));
     assert_eq!(seen.get("prepare"), Some(&1));
     assert_eq!(seen.get("overcompress"), Some(&2));
     assert_eq!(seen.get("relax"), Some(&2));
@@ -179,7 +194,7 @@ fn every_output_byte_is_the_same_on_one_and_two_threads() {
     run(&smoke(), &a, &["--jobs", "1"]);
     run(&smoke(), &b, &["--jobs", "2"]);
     let (oa, ob) = (objects(&a), objects(&b));
-    assert_eq!(oa.len(), 7);
+    assert_eq!(oa.len(), 9);
     assert_eq!(oa, ob, "same keys and same bytes");
 }
 
@@ -362,4 +377,69 @@ fn killing_the_quick_scenes_longest_isotropic_stage_midway_resumes_to_the_same_b
         objects(&clean),
         "the same bytes as an uninterrupted run"
     );
+}
+
+/// φ of a checkpointed engine state (the checkpoint's JSON).
+fn checkpoint_phi(v: &serde_json::Value) -> Option<f64> {
+    let l = v["state"]["pbox"]["l"].as_array()?;
+    let vol: f64 = l.iter().map(|x| x.as_f64().unwrap_or(f64::NAN)).product();
+    let solid: f64 = v["state"]["pos"]
+        .as_array()?
+        .iter()
+        .map(|p| p[3].as_f64().unwrap_or(f64::NAN).powi(3) * 4.0 / 3.0 * std::f64::consts::PI)
+        .sum();
+    Some(solid / vol)
+}
+
+#[test]
+fn a_run_killed_between_two_saved_states_resumes_to_the_same_bytes() {
+    // comp@s1@0.8 saves states at φ = 0.655 and 0.645 on its first unloading branch (phase
+    // 1); kill it once a checkpoint lies between the two, then resume.
+    let target = ["--target", "comp@s1@0.8"];
+    let clean = scratch("capture-clean");
+    run(&smoke(), &clean, &target);
+    let mut caught = false;
+    for attempt in 0..4 {
+        let store = scratch(&format!("capture-kill-{attempt}"));
+        let mut child = Command::new(BIN)
+            .arg("run")
+            .arg(smoke())
+            .arg("--store")
+            .arg(&store)
+            .args(target)
+            .env("MEMJAM_CHECKPOINT_SECS", "0.01")
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap();
+        while child.try_wait().unwrap().is_none() && !caught {
+            for dir in fs::read_dir(store.join("checkpoints"))
+                .into_iter()
+                .flatten()
+                .flatten()
+            {
+                let Ok(bytes) = fs::read(dir.path().join("checkpoint.bin")) else {
+                    continue;
+                };
+                let Ok(v) = serde_json::from_slice::<serde_json::Value>(&bytes) else {
+                    continue;
+                };
+                let phi = checkpoint_phi(&v).unwrap_or(1.0);
+                caught |= v["phase"] == 1 && phi < 0.655 && phi > 0.645;
+            }
+            std::thread::sleep(Duration::from_millis(2));
+        }
+        let _ = child.kill();
+        child.wait().unwrap();
+        if caught {
+            run(&smoke(), &store, &target);
+            assert_eq!(
+                objects(&store),
+                objects(&clean),
+                "same bytes as an uninterrupted run"
+            );
+            break;
+        }
+    }
+    assert!(caught, "no attempt was killed between the two saved states");
 }

@@ -1,6 +1,7 @@
 //! The stage kinds memjam knows, and their code hashes (baked in by build.rs from
 //! `closures.txt`).
 
+pub mod analyse;
 pub mod scene;
 pub mod study;
 pub mod toy;
@@ -12,7 +13,11 @@ include!(concat!(env!("OUT_DIR"), "/code_hashes.rs"));
 
 /// Every registered stage kind.
 pub fn registry() -> Vec<&'static StageKind> {
-    study::KINDS.iter().chain(toy::KINDS.iter()).collect()
+    study::KINDS
+        .iter()
+        .chain(analyse::KINDS.iter())
+        .chain(toy::KINDS.iter())
+        .collect()
 }
 
 pub fn lookup(name: &str) -> Option<&'static StageKind> {

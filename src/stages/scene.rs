@@ -13,8 +13,8 @@
 //! shear_amplitude = 0.3
 //! ```
 //! Stages: `prepare@s{seed}`, `comp@s{seed}@{φmax}`, `relax@s{seed}@{φmax}@{φ}`,
-//! `shear@s{seed}@{φmax}@{φ}`; target groups `isotropic` (every overcompress), `shear`
-//! (every shear) and `all`.
+//! `shear@s{seed}@{φmax}@{φ}`, `analyse@s{seed}@{φmax}` (φ_J per unloading branch); target
+//! groups `isotropic` (every overcompress), `shear` (every shear), `analysis` and `all`.
 
 use serde::{Deserialize, Serialize};
 use serde_json::{json, Value};
@@ -182,6 +182,14 @@ pub fn expand(table: &toml::Table) -> Result<Expanded, (String, String)> {
                 .entry("isotropic".into())
                 .or_default()
                 .push(comp.clone());
+            let ana = format!("analyse@s{seed}@{}", label(pm));
+            stages.push(GenStage {
+                name: ana.clone(),
+                kind: "analyse.iso".into(),
+                params: json!({}),
+                inputs: BTreeMap::from([("series".to_string(), comp.clone())]),
+            });
+            groups.entry("analysis".into()).or_default().push(ana);
             for &phi in &shear_phis {
                 let tag = format!("s{seed}@{}@{}", label(pm), label(phi));
                 let rel = format!("relax@{tag}");

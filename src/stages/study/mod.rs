@@ -383,16 +383,17 @@ impl<'c, 'a, X: Serialize + serde::de::DeserializeOwned> Runner<'c, 'a, X> {
     }
 }
 
-/// Runs one leg: `drive` gets a sampler whose hook calls `each` after every step.
-pub(super) fn leg(
-    run: &mut Runner<'_, '_, impl Serialize + serde::de::DeserializeOwned>,
+/// Runs one leg: `drive` gets a sampler whose hook calls `each` after every step. `each`
+/// records into the samples and the stage's extra progress, both of which checkpoints hold.
+pub(super) fn leg<X: Serialize + serde::de::DeserializeOwned>(
+    run: &mut Runner<'_, '_, X>,
     e: &mut Engine,
-    mut each: impl FnMut(&mut Engine, &mut Vec<Sample>) -> Result<(), EngineError>,
+    mut each: impl FnMut(&mut Engine, &mut Vec<Sample>, &mut X) -> Result<(), EngineError>,
     drive: impl FnOnce(&mut Engine, &mut Sampler) -> Result<crate::dem::drive::LegReport, EngineError>,
 ) -> Result<crate::dem::drive::LegReport, StageError> {
     let mut failure: Option<StageError> = None;
     let mut hook = |e: &mut Engine| -> Result<Flow, EngineError> {
-        each(e, &mut run.samples)?;
+        each(e, &mut run.samples, &mut run.extra)?;
         match run.tick(e) {
             Ok(f) => Ok(f),
             Err(err) => {

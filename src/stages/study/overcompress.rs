@@ -160,9 +160,10 @@ pub(super) fn overcompress(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> {
         } else {
             Vec::new()
         };
-        let mut captured: Vec<(f64, u64, State)> = Vec::new();
         let (dphi, dphi_fine, p_fine) = (p.dphi, p.dphi_fine, p.p_fine);
-        let each = |e: &mut Engine, rows: &mut Vec<Sample>| {
+        // Captured states go straight into the checkpointed progress, so a run resumed after
+        // a capture neither loses nor re-takes it.
+        let each = |e: &mut Engine, rows: &mut Vec<Sample>, saved: &mut Saved| {
             let phi = e.state().volume_fraction();
             let last = rows.last().expect("seeded");
             let fine = !loading && last.branch == -1 && last.p < p_fine;
@@ -173,7 +174,9 @@ pub(super) fn overcompress(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> {
             }
             while let Some(&t) = pending.first() {
                 if phi <= t {
-                    captured.push((t, e.state().step, at_exact_phi(e.state().clone(), t)));
+                    saved
+                        .states
+                        .push((t, e.state().step, at_exact_phi(e.state().clone(), t)));
                     pending.remove(0);
                 } else {
                     break;
@@ -181,11 +184,9 @@ pub(super) fn overcompress(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> {
             }
             Ok(())
         };
-        let result = leg(&mut run, &mut e, each, |e, s| {
+        leg(&mut run, &mut e, each, |e, s| {
             e.isotropic_to(goal, rate, p.profile, s)
-        });
-        run.extra.states.extend(captured);
-        result?;
+        })?;
         run.next_phase(&e)?;
     }
     let steps = e.state().step;

@@ -97,7 +97,7 @@ pub(super) fn prepare(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> {
     run.phases = 2;
     let rate = p.rate_tc / p.material.contact_time();
     let every = p.every;
-    let each = |e: &mut Engine, rows: &mut Vec<Sample>| {
+    let each = |e: &mut Engine, rows: &mut Vec<Sample>, _: &mut _| {
         if e.state().step % every == 0 {
             rows.push(sample(e, false, 0, 1)?);
         }

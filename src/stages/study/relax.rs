@@ -60,7 +60,7 @@ pub(super) fn relax(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> {
     let r = leg(
         &mut run,
         &mut e,
-        |_, _| Ok(()),
+        |_, _, _| Ok(()),
         |e, s| {
             e.relax(
                 p.relax.threshold(&m),

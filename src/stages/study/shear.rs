@@ -80,7 +80,7 @@ pub(super) fn shear(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> {
         let branch = if half % 2 == 0 { 1 } else { -1 };
         let target = branch as f64 * p.amplitude;
         let (deps, perc) = (p.deps, p.percolation);
-        let each = |e: &mut Engine, rows: &mut Vec<Sample>| {
+        let each = |e: &mut Engine, rows: &mut Vec<Sample>, _: &mut _| {
             let last = rows.last().expect("seeded");
             if (e.state().shear_strain() - last.eps_d).abs() >= deps || e.state().leg.is_none() {
                 rows.push(sample(e, perc, cycle, branch)?);

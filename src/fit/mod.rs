@@ -1,0 +1,113 @@
+//! Least squares (levenberg-marquardt on nalgebra) and the paper's relations as models.
+//!
+//! A model gives residuals and their Jacobian for a parameter vector; [`fit`] minimises the
+//! sum of squares, and reports the optimum with standard errors from s²·(JᵀJ)⁻¹, or says
+//! why there is none (no convergence, a singular Jacobian, too few points).
+
+pub mod phi_j;
+
+use levenberg_marquardt::{LeastSquaresProblem, LevenbergMarquardt};
+use nalgebra::{DMatrix, DVector, Dyn, Owned};
+
+/// A model to fit: residuals r(θ) (model − data) and ∂r/∂θ.
+pub trait Model {
+    fn residuals(&self, theta: &[f64]) -> Vec<f64>;
+    /// Row-major n × k Jacobian.
+    fn jacobian(&self, theta: &[f64]) -> Vec<Vec<f64>>;
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct FitResult {
+    pub theta: Vec<f64>,
+    pub stderr: Vec<f64>,
+    pub rms: f64,
+    pub n: usize,
+}
+
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum FitError {
+    #[error("fit: {n} points cannot determine {k} parameters")]
+    TooFewPoints { n: usize, k: usize },
+    #[error("fit did not converge: {0}")]
+    NoConvergence(String),
+    #[error("fit is ill-posed: the data do not determine the parameters (singular JᵀJ)")]
+    Singular,
+    #[error("fit converged outside the allowed range: {0}")]
+    OutOfRange(String),
+}
+
+struct Problem<'m, M: Model> {
+    model: &'m M,
+    theta: DVector<f64>,
+    n: usize,
+}
+
+impl<M: Model> LeastSquaresProblem<f64, Dyn, Dyn> for Problem<'_, M> {
+    type ResidualStorage = Owned<f64, Dyn>;
+    type JacobianStorage = Owned<f64, Dyn, Dyn>;
+    type ParameterStorage = Owned<f64, Dyn>;
+
+    fn set_params(&mut self, x: &DVector<f64>) {
+        self.theta.copy_from(x);
+    }
+
+    fn params(&self) -> DVector<f64> {
+        self.theta.clone()
+    }
+
+    fn residuals(&self) -> Option<DVector<f64>> {
+        let r = self.model.residuals(self.theta.as_slice());
+        r.iter()
+            .all(|x| x.is_finite())
+            .then(|| DVector::from_vec(r))
+    }
+
+    fn jacobian(&self) -> Option<DMatrix<f64>> {
+        let j = self.model.jacobian(self.theta.as_slice());
+        let k = self.theta.len();
+        let flat: Vec<f64> = j.iter().flatten().copied().collect();
+        (flat.len() == self.n * k && flat.iter().all(|x| x.is_finite()))
+            .then(|| DMatrix::from_row_slice(self.n, k, &flat))
+    }
+}
+
+/// Fits `model` starting from `start`.
+pub fn fit<M: Model>(model: &M, start: &[f64]) -> Result<FitResult, FitError> {
+    let n = model.residuals(start).len();
+    let k = start.len();
+    if n <= k {
+        return Err(FitError::TooFewPoints { n, k });
+    }
+    let problem = Problem {
+        model,
+        theta: DVector::from_column_slice(start),
+        n,
+    };
+    let (done, report) = LevenbergMarquardt::new().minimize(problem);
+    if !report.termination.was_successful() {
+        return Err(FitError::NoConvergence(format!("{:?}", report.termination)));
+    }
+    let theta: Vec<f64> = done.theta.iter().copied().collect();
+    let r = model.residuals(&theta);
+    let rss: f64 = r.iter().map(|x| x * x).sum();
+    let j = done.jacobian().ok_or(FitError::Singular)?;
+    let jtj = j.transpose() * &j;
+    // Relative conditioning: a flat line leaves a direction of JᵀJ (numerically) zero.
+    let svd = jtj.clone().svd(false, false);
+    let (smax, smin) = (svd.singular_values.max(), svd.singular_values.min());
+    if smin.is_nan() || smin <= 1e-13 * smax {
+        return Err(FitError::Singular);
+    }
+    let cov = jtj.try_inverse().ok_or(FitError::Singular)?;
+    let s2 = rss / (n - k) as f64;
+    let stderr: Vec<f64> = (0..k).map(|a| (s2 * cov[(a, a)]).sqrt()).collect();
+    if !stderr.iter().all(|x| x.is_finite()) {
+        return Err(FitError::Singular);
+    }
+    Ok(FitResult {
+        theta,
+        stderr,
+        rms: (rss / n as f64).sqrt(),
+        n,
+    })
+}

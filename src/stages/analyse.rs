@@ -1,0 +1,173 @@
+//! analyse.iso: φ_J of every unloading branch of an overcompress series (`eq:pstar`), with
+//! φ_J, p₀, γ_p free and, as a variant, with p₀ fixed at the median of this experiment's own
+//! free fits. The window is the branch's small-p part, p_lo < p < p_hi (parameters). A branch
+//! whose fit fails is reported as failed, with the reason, never as a number.
+
+use serde::{Deserialize, Serialize};
+use serde_json::Value;
+
+use crate::fit::phi_j::{fit_branch, Branch};
+use crate::fit::FitResult;
+use crate::pipeline::stage::{no_cost, normalise, parse, Ctx, Params, StageError, StageKind};
+use crate::pipeline::table::Table;
+
+pub static KINDS: [StageKind; 1] = [StageKind {
+    name: "analyse.iso",
+    inputs: &["series"],
+    params: normalise::<AnalyseIso>,
+    run: analyse_iso,
+    cost: no_cost,
+}];
+
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AnalyseIso {
+    #[serde(default = "p_lo")]
+    pub p_lo: f64,
+    #[serde(default = "p_hi")]
+    pub p_hi: f64,
+    #[serde(default = "min_points")]
+    pub min_points: usize,
+}
+
+fn p_lo() -> f64 {
+    2e-4
+}
+fn p_hi() -> f64 {
+    5e-3
+}
+fn min_points() -> usize {
+    6
+}
+
+impl Params for AnalyseIso {
+    fn check(&self) -> Result<(), String> {
+        if !(self.p_lo >= 0.0 && self.p_hi > self.p_lo && self.p_hi.is_finite()) {
+            return Err(format!(
+                "the window needs 0 ≤ p_lo < p_hi, got {} and {}",
+                self.p_lo, self.p_hi
+            ));
+        }
+        if self.min_points < 4 {
+            return Err(format!(
+                "min_points = {} must be at least 4",
+                self.min_points
+            ));
+        }
+        Ok(())
+    }
+}
+
+struct Row {
+    cycle: u64,
+    n: usize,
+    free: Result<FitResult, String>,
+    fixed: Option<Result<FitResult, String>>,
+}
+
+fn analyse_iso(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> {
+    let a: AnalyseIso = parse(v)?;
+    let t = ctx.input_table("series", "series")?;
+    let (phi, p, c) = (t.get_f64("phi")?, t.get_f64("p")?, t.get_f64("c")?);
+    let (cycle, branch) = (t.get_u64("cycle")?, t.get_i64("branch")?);
+    let cycles: std::collections::BTreeSet<u64> = cycle.iter().copied().collect();
+    let window = |cy: u64| -> Vec<usize> {
+        (0..phi.len())
+            .filter(|&k| cycle[k] == cy && branch[k] == -1 && p[k] > a.p_lo && p[k] < a.p_hi)
+            .collect()
+    };
+    let run = |idx: &[usize], p0: Option<f64>| -> Result<FitResult, String> {
+        if idx.len() < a.min_points {
+            return Err(format!(
+                "{} points in the window (at least {} needed)",
+                idx.len(),
+                a.min_points
+            ));
+        }
+        let (ph, cc, pp): (Vec<f64>, Vec<f64>, Vec<f64>) = (
+            idx.iter().map(|&k| phi[k]).collect(),
+            idx.iter().map(|&k| c[k]).collect(),
+            idx.iter().map(|&k| p[k]).collect(),
+        );
+        fit_branch(&Branch {
+            phi: &ph,
+            c: &cc,
+            p: &pp,
+            p0_fixed: p0,
+        })
+        .map_err(|e| e.to_string())
+    };
+    let mut rows: Vec<Row> = cycles
+        .iter()
+        .map(|&cy| {
+            let idx = window(cy);
+            Row {
+                cycle: cy,
+                n: idx.len(),
+                free: run(&idx, None),
+                fixed: None,
+            }
+        })
+        .collect();
+    let mut p0s: Vec<f64> = rows
+        .iter()
+        .filter_map(|r| r.free.as_ref().ok().map(|f| f.theta[1]))
+        .collect();
+    p0s.sort_by(f64::total_cmp);
+    let p0_median = (!p0s.is_empty()).then(|| p0s[p0s.len() / 2]);
+    if let Some(p0) = p0_median {
+        for r in &mut rows {
+            r.fixed = Some(run(&window(r.cycle), Some(p0)));
+        }
+    }
+    let get = |r: &Row, k: usize, se: bool| -> f64 {
+        match &r.free {
+            Ok(f) => {
+                if se {
+                    f.stderr[k]
+                } else {
+                    f.theta[k]
+                }
+            }
+            Err(_) => f64::NAN,
+        }
+    };
+    let fixed = |r: &Row, se: bool| -> f64 {
+        match &r.fixed {
+            Some(Ok(f)) => {
+                if se {
+                    f.stderr[0]
+                } else {
+                    f.theta[0]
+                }
+            }
+            _ => f64::NAN,
+        }
+    };
+    let col = |f: &dyn Fn(&Row) -> f64| rows.iter().map(f).collect::<Vec<f64>>();
+    let table = Table::new()
+        .u64("cycle", "1", rows.iter().map(|r| r.cycle).collect())
+        .u64("points", "1", rows.iter().map(|r| r.n as u64).collect())
+        .bool("converged", rows.iter().map(|r| r.free.is_ok()).collect())
+        .f64("phi_j", "1", col(&|r| get(r, 0, false)))
+        .f64("phi_j_se", "1", col(&|r| get(r, 0, true)))
+        .f64("p0", "1", col(&|r| get(r, 1, false)))
+        .f64("p0_se", "1", col(&|r| get(r, 1, true)))
+        .f64("gamma_p", "1", col(&|r| get(r, 2, false)))
+        .f64("gamma_p_se", "1", col(&|r| get(r, 2, true)))
+        .f64(
+            "rms",
+            "1",
+            col(&|r| r.free.as_ref().map_or(f64::NAN, |f| f.rms)),
+        )
+        .f64("p0_fixed", "1", col(&|_| p0_median.unwrap_or(f64::NAN)))
+        .f64("phi_j_p0_fixed", "1", col(&|r| fixed(r, false)))
+        .f64("phi_j_p0_fixed_se", "1", col(&|r| fixed(r, true)))
+        .str(
+            "error",
+            rows.iter()
+                .map(|r| r.free.as_ref().err().cloned().unwrap_or_default())
+                .collect(),
+        );
+    ctx.write_table("phi_j", &table)
+}
