@@ -18,6 +18,18 @@ pub struct PairForce {
     pub fnorm: f64,
 }
 
+/// δ̇ = −v_rel·n with n = d/|d| (`inv` = 1/|d|): positive while the particles approach; the
+/// relative velocity includes the affine flow's rate ⊙ d.
+#[inline(always)]
+fn approach_rate(d: [f64; 3], inv: f64, vi: [f64; 3], vj: [f64; 3], rate: [f64; 3]) -> f64 {
+    let vrel = [
+        vi[0] - vj[0] + rate[0] * d[0],
+        vi[1] - vj[1] + rate[1] * d[1],
+        vi[2] - vj[2] + rate[2] * d[2],
+    ];
+    -dot(vrel, d) * inv
+}
+
 /// Interaction of i with j, or `None` when they do not interact. `vi`, `vj` are velocities
 /// relative to the affine flow; `rate` the box's strain rate, whose affine part of the
 /// relative velocity is rate ⊙ d.
@@ -53,13 +65,7 @@ pub fn pair(
     let dist = r2.sqrt();
     let overlap = sum_r - dist;
     let inv = 1.0 / dist;
-    let vrel = [
-        vi[0] - vj[0] + rate[0] * d[0],
-        vi[1] - vj[1] + rate[1] * d[1],
-        vi[2] - vj[2] + rate[2] * d[2],
-    ];
-    // δ̇ = −v_rel·n with n = d/|d|: positive while the particles approach.
-    let overlap_rate = -dot(vrel, d) * inv;
+    let overlap_rate = approach_rate(d, inv, vi, vj, rate);
     let a = overlap_rate.abs() * window;
     let fnorm = if overlap >= 0.5 * a {
         if overlap <= 0.0 {
@@ -102,12 +108,7 @@ pub fn kick_force(
     let dist = norm2(d).sqrt();
     let inv = 1.0 / dist;
     let overlap = xi[3] + xj[3] - dist;
-    let vrel = [
-        vi[0] - vj[0] + rate[0] * d[0],
-        vi[1] - vj[1] + rate[1] * d[1],
-        vi[2] - vj[2] + rate[2] * d[2],
-    ];
-    let overlap_rate = -dot(vrel, d) * inv;
+    let overlap_rate = approach_rate(d, inv, vi, vj, rate);
     // Deep contacts and clear non-contacts decide w by a select; only the rare pair whose
     // contact starts or ends inside this kick window takes the (predictable) branch.
     let a = overlap_rate.abs() * window;
