@@ -6,7 +6,10 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
-use memjam::pipeline::events::{read_all, Event, EventKind};
+mod common;
+
+use common::{events, objects};
+use memjam::pipeline::events::{Event, EventKind};
 use memjam::pipeline::store::Store;
 use memjam::pipeline::table::Table;
 
@@ -57,10 +60,6 @@ fn ok(o: &Output) -> String {
         String::from_utf8_lossy(&o.stderr)
     );
     String::from_utf8_lossy(&o.stdout).into_owned()
-}
-
-fn events(store: &Path) -> Vec<Event> {
-    read_all(&Store::open(store).unwrap(), &mut |_| {})
 }
 
 fn toy(count: u64, note: &str, extra: &str) -> String {
@@ -177,20 +176,6 @@ params = {{ steps = {steps}, step_ms = {step_ms}, checkpoint_every = 10 }}
     )
 }
 
-fn object_files(store: &Path) -> Vec<(String, Vec<u8>)> {
-    let st = Store::open(store).unwrap();
-    let mut out = Vec::new();
-    for k in st.keys().unwrap() {
-        for f in st.manifest(&k).unwrap().files {
-            out.push((
-                format!("{k}/{}", f.name),
-                st.read_file(&k, &f.name).unwrap(),
-            ));
-        }
-    }
-    out
-}
-
 #[test]
 fn a_killed_stage_leaves_no_object_and_resumes_to_the_same_bytes() {
     let s = Scratch::new("kill");
@@ -242,7 +227,7 @@ fn a_killed_stage_leaves_no_object_and_resumes_to_the_same_bytes() {
     );
     let clean = s.path("clean");
     ok(&memjam(&["run", p.to_str().unwrap()], &clean));
-    assert_eq!(object_files(&store), object_files(&clean));
+    assert_eq!(objects(&store), objects(&clean));
 }
 
 #[test]
@@ -251,7 +236,7 @@ fn a_flipped_byte_is_found_and_recomputed() {
     let p = s.write("toy.toml", &toy(300, "", ""));
     let store = s.path("store");
     ok(&memjam(&["run", p.to_str().unwrap()], &store));
-    let before = object_files(&store);
+    let before = objects(&store);
     let st = Store::open(&store).unwrap();
     let key = st
         .keys()
@@ -274,7 +259,7 @@ fn a_flipped_byte_is_found_and_recomputed() {
     assert!(!st.has(&key), "quarantined");
     let out = ok(&memjam(&["run", p.to_str().unwrap()], &store));
     assert!(out.contains("ran 1, cached 2"), "{out}");
-    assert_eq!(object_files(&store), before);
+    assert_eq!(objects(&store), before);
     assert!(ok(&memjam(&["verify"], &store)).contains("0 corrupt"));
 }
 

@@ -7,7 +7,10 @@ use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
 use memjam::dem::State;
-use memjam::pipeline::events::{read_all, Event, EventKind};
+mod common;
+
+use common::{events, objects};
+use memjam::pipeline::events::{Event, EventKind};
 use memjam::pipeline::store::Store;
 use memjam::pipeline::table::Table;
 
@@ -42,27 +45,6 @@ fn run(pipeline: &Path, store: &Path, extra: &[&str]) -> Output {
     o
 }
 
-/// A stored object: key, kind, and its files with their bytes.
-type Object = (String, String, Vec<(String, Vec<u8>)>);
-
-/// Every stored object, in key order.
-fn objects(store: &Path) -> Vec<Object> {
-    let st = Store::open(store).unwrap();
-    st.keys()
-        .unwrap()
-        .into_iter()
-        .map(|k| {
-            let m = st.manifest(&k).unwrap();
-            let files = m
-                .files
-                .iter()
-                .map(|f| (f.name.clone(), st.read_file(&k, &f.name).unwrap()))
-                .collect();
-            (k, m.kind, files)
-        })
-        .collect()
-}
-
 fn table(files: &[(String, Vec<u8>)], name: &str) -> Table {
     let file = format!("{name}.parquet");
     let (_, b) = files
@@ -70,10 +52,6 @@ fn table(files: &[(String, Vec<u8>)], name: &str) -> Table {
         .find(|(n, _)| *n == file)
         .unwrap_or_else(|| panic!("no {file}"));
     Table::from_parquet(b).unwrap()
-}
-
-fn events(store: &Path) -> Vec<Event> {
-    read_all(&Store::open(store).unwrap(), &mut |_| {})
 }
 
 #[test]
