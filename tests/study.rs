@@ -20,11 +20,33 @@ fn smoke() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("pipelines/smoke.toml")
 }
 
-fn scratch(name: &str) -> PathBuf {
+/// A scratch folder, removed when dropped.
+struct Scratch(PathBuf);
+
+impl std::ops::Deref for Scratch {
+    type Target = Path;
+    fn deref(&self) -> &Path {
+        &self.0
+    }
+}
+
+impl AsRef<std::ffi::OsStr> for Scratch {
+    fn as_ref(&self) -> &std::ffi::OsStr {
+        self.0.as_os_str()
+    }
+}
+
+impl Drop for Scratch {
+    fn drop(&mut self) {
+        let _ = fs::remove_dir_all(&self.0);
+    }
+}
+
+fn scratch(name: &str) -> Scratch {
     let p = std::env::temp_dir().join(format!("memjam-study-{name}-{}", std::process::id()));
     let _ = fs::remove_dir_all(&p);
     fs::create_dir_all(&p).unwrap();
-    p
+    Scratch(p)
 }
 
 fn run(pipeline: &Path, store: &Path, extra: &[&str]) -> Output {
@@ -307,7 +329,7 @@ fn killing_the_quick_scenes_longest_isotropic_stage_midway_resumes_to_the_same_b
         .unwrap();
     // The reference runs at the same time, on the other core.
     let reference = std::thread::spawn({
-        let (quick, clean) = (quick.clone(), clean.clone());
+        let (quick, clean) = (quick.clone(), clean.to_path_buf());
         move || run(&quick, &clean, &target)
     });
     let t0 = Instant::now();
@@ -328,7 +350,7 @@ fn killing_the_quick_scenes_longest_isotropic_stage_midway_resumes_to_the_same_b
     killed.kill().unwrap();
     killed.wait().unwrap();
     assert!(halfway < 20, "killed before the end");
-    let st = Store::open(&store).unwrap();
+    let st = Store::open(store.to_path_buf()).unwrap();
     assert!(
         st.keys()
             .unwrap()
