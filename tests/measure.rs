@@ -54,6 +54,18 @@ fn all(e: &mut Engine, params: &MeasureParams) -> Measurement {
     measure(e, Observables::ALL, params).unwrap()
 }
 
+/// The strong-force network of an engine state at threshold κ.
+fn percolation(e: &mut Engine, kappa: f64) -> memjam::measure::Percolation {
+    let p = MeasureParams {
+        kappa,
+        ..MeasureParams::default()
+    };
+    measure(e, Observables::PERCOLATION, &p)
+        .unwrap()
+        .percolation
+        .unwrap()
+}
+
 fn close(a: f64, b: f64, tol: f64) -> bool {
     (a - b).abs() <= tol * b.abs().max(1e-300)
 }
@@ -193,14 +205,7 @@ fn a_cluster_spanning_most_of_the_box_does_not_percolate() {
     // 11 particles in a box 12 spacings long: a gap of one spacing.
     let l = [12.0 * a, 15e-3, 15e-3];
     let mut e = engine_for(mono(r), l, chain(11, a, r, 7e-3, 7e-3));
-    let p = MeasureParams {
-        kappa: 0.5,
-        ..MeasureParams::default()
-    };
-    let perc = measure(&mut e, Observables::PERCOLATION, &p)
-        .unwrap()
-        .percolation
-        .unwrap();
+    let perc = percolation(&mut e, 0.5);
     assert_eq!(perc.wraps, [false; 3]);
     assert!(
         close(perc.extent[0], 10.0 / 12.0, 1e-12),
@@ -214,14 +219,7 @@ fn a_cluster_spanning_most_of_the_box_does_not_percolate() {
 fn a_lattice_percolates_in_all_three_directions() {
     let (r, d) = (1e-3, 2e-6);
     let mut e = simple_cubic(4, r, [2.0 * r - d; 3]);
-    let p = MeasureParams {
-        kappa: 0.5,
-        ..MeasureParams::default()
-    };
-    let perc = measure(&mut e, Observables::PERCOLATION, &p)
-        .unwrap()
-        .percolation
-        .unwrap();
+    let perc = percolation(&mut e, 0.5);
     assert_eq!(perc.wraps, [true; 3]);
     assert_eq!(perc.class, JamClass::ShearJammed);
     assert_eq!(perc.cluster_size, 64);

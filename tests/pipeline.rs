@@ -8,7 +8,7 @@ use std::time::{Duration, Instant};
 
 mod common;
 
-use common::{events, objects};
+use common::{events, kill_after_checkpoints, objects};
 use memjam::pipeline::events::{Event, EventKind};
 use memjam::pipeline::store::Store;
 use memjam::pipeline::table::Table;
@@ -188,24 +188,8 @@ fn a_killed_stage_leaves_no_object_and_resumes_to_the_same_bytes() {
         .stderr(Stdio::null())
         .spawn()
         .unwrap();
-    // Wait for a few checkpoints, then SIGKILL (no chance to clean up).
-    let t0 = Instant::now();
-    loop {
-        let cps = events(&store)
-            .iter()
-            .filter(|e| e.event == EventKind::Checkpoint)
-            .count();
-        if cps >= 3 {
-            break;
-        }
-        assert!(
-            t0.elapsed() < Duration::from_secs(20),
-            "no checkpoints appeared"
-        );
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    child.kill().unwrap();
-    child.wait().unwrap();
+    // A few checkpoints, then SIGKILL.
+    kill_after_checkpoints(&mut child, &store, |_| true, 3, Duration::from_secs(20));
     let st = Store::open(&store).unwrap();
     assert!(
         st.keys().unwrap().is_empty(),

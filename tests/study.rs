@@ -9,7 +9,7 @@ use std::time::{Duration, Instant};
 use memjam::dem::State;
 mod common;
 
-use common::{events, objects};
+use common::{events, kill_after_checkpoints, objects};
 use memjam::pipeline::events::{Event, EventKind};
 use memjam::pipeline::store::Store;
 use memjam::pipeline::table::Table;
@@ -214,23 +214,13 @@ fn a_killed_shear_stage_resumes_from_its_checkpoint_to_the_same_bytes() {
         .stderr(Stdio::null())
         .spawn()
         .unwrap();
-    let t0 = Instant::now();
-    loop {
-        let n = events(&store)
-            .iter()
-            .filter(|e| e.event == EventKind::Checkpoint && e.stage.starts_with("shear@"))
-            .count();
-        if n >= 2 {
-            break;
-        }
-        assert!(
-            t0.elapsed() < Duration::from_secs(120),
-            "no shear checkpoint appeared"
-        );
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    child.kill().unwrap();
-    child.wait().unwrap();
+    kill_after_checkpoints(
+        &mut child,
+        &store,
+        |s| s.starts_with("shear@"),
+        2,
+        Duration::from_secs(120),
+    );
     let before = events(&store);
     run(&smoke(), &store, &[]);
     let after: Vec<Event> = events(&store).into_iter().skip(before.len()).collect();
