@@ -4,7 +4,9 @@
 //! sum of squares, and reports the optimum with standard errors from s²·(JᵀJ)⁻¹, or says
 //! why there is none (no convergence, a singular Jacobian, too few points).
 
+pub mod curve;
 pub mod phi_j;
+pub mod relations;
 
 use levenberg_marquardt::{LeastSquaresProblem, LevenbergMarquardt};
 use nalgebra::{DMatrix, DVector, Dyn, Owned};
@@ -73,6 +75,12 @@ impl<M: Model> LeastSquaresProblem<f64, Dyn, Dyn> for Problem<'_, M> {
 
 /// Fits `model` starting from `start`.
 pub fn fit<M: Model>(model: &M, start: &[f64]) -> Result<FitResult, FitError> {
+    let theta = minimise(model, start)?;
+    statistics(model, theta)
+}
+
+/// The Levenberg–Marquardt optimum from `start`.
+pub(crate) fn minimise<M: Model>(model: &M, start: &[f64]) -> Result<Vec<f64>, FitError> {
     let n = model.residuals(start).len();
     let k = start.len();
     if n <= k {
@@ -87,10 +95,28 @@ pub fn fit<M: Model>(model: &M, start: &[f64]) -> Result<FitResult, FitError> {
     if !report.termination.was_successful() {
         return Err(FitError::NoConvergence(format!("{:?}", report.termination)));
     }
-    let theta: Vec<f64> = done.theta.iter().copied().collect();
+    Ok(done.theta.iter().copied().collect())
+}
+
+/// Standard errors s²·(JᵀJ)⁻¹ at `theta`, or `Singular` when the data leave a direction of
+/// the parameters undetermined.
+pub(crate) fn statistics<M: Model>(model: &M, theta: Vec<f64>) -> Result<FitResult, FitError> {
     let r = model.residuals(&theta);
+    let (n, k) = (r.len(), theta.len());
+    if n <= k {
+        return Err(FitError::TooFewPoints { n, k });
+    }
+    if !r.iter().all(|x| x.is_finite()) {
+        return Err(FitError::NoConvergence(
+            "non-finite residuals at the optimum".into(),
+        ));
+    }
     let rss: f64 = r.iter().map(|x| x * x).sum();
-    let j = done.jacobian().ok_or(FitError::Singular)?;
+    let flat: Vec<f64> = model.jacobian(&theta).into_iter().flatten().collect();
+    if flat.len() != n * k || !flat.iter().all(|x| x.is_finite()) {
+        return Err(FitError::Singular);
+    }
+    let j = DMatrix::from_row_slice(n, k, &flat);
     let jtj = j.transpose() * &j;
     // Relative conditioning: a flat line leaves a direction of JᵀJ (numerically) zero.
     let svd = jtj.clone().svd(false, false);
