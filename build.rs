@@ -9,6 +9,11 @@ fn main() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let decl = root.join("src/stages/closures.txt");
     println!("cargo:rerun-if-changed={}", decl.display());
+    // The runtime part of Cargo.lock is read through Cargo.toml's [dependencies].
+    println!(
+        "cargo:rerun-if-changed={}",
+        root.join("Cargo.toml").display()
+    );
     let text = std::fs::read_to_string(&decl).expect("src/stages/closures.txt");
     let closures = codehash::parse_closures(&text).unwrap_or_else(|e| panic!("{e}"));
     let mut out = String::from("pub const CODE_HASHES: &[(&str, &str)] = &[\n");

@@ -16,4 +16,5 @@ pub mod fit;
 pub mod material;
 pub mod measure;
 pub mod pipeline;
+pub mod report;
 pub mod stages;

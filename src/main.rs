@@ -12,6 +12,8 @@ use memjam::pipeline::plan::Plan;
 use memjam::pipeline::queries;
 use memjam::pipeline::run::RunOptions;
 use memjam::pipeline::store::Store;
+use memjam::pipeline::table::Table;
+use memjam::report::constants::{constants_json, constants_text};
 use memjam::{pipeline, stages};
 
 #[derive(Parser)]
@@ -82,6 +84,19 @@ enum Cmd {
     },
     /// The event history, of one stage or of all.
     Log {
+        stage: Option<String>,
+        #[command(flatten)]
+        store: StoreArg,
+    },
+    /// The constants of a pipeline's fit stage: ours ± standard error, seed spread, the
+    /// paper's value and the difference in units of our error.
+    Constants {
+        pipeline: PathBuf,
+        /// One JSON object keyed by constant name.
+        #[arg(long)]
+        json: bool,
+        /// The fit stage to read (default: the pipeline's only one).
+        #[arg(long)]
         stage: Option<String>,
         #[command(flatten)]
         store: StoreArg,
@@ -268,6 +283,43 @@ fn load_plan(file: &Path) -> Result<Plan, Failure> {
     Plan::load(file, &stages::Stages).map_err(|e| Failure::Input(e.to_string()))
 }
 
+/// The stored `constants` table of the pipeline's fit stage.
+fn constants_table(plan: &Plan, store: &Store, stage: Option<&str>) -> Result<Table, Failure> {
+    let fits: Vec<&str> = plan
+        .instances
+        .iter()
+        .filter(|i| i.kind.name == "fit" && stage.is_none_or(|s| s == i.name))
+        .map(|i| i.name.as_str())
+        .collect();
+    let name = match fits.as_slice() {
+        [one] => *one,
+        [] => {
+            return Err(Failure::Input(match stage {
+                Some(s) => format!("pipeline '{}' has no fit stage named '{s}'", plan.name),
+                None => format!("pipeline '{}' has no fit stage", plan.name),
+            }))
+        }
+        many => {
+            return Err(Failure::Input(format!(
+                "pipeline '{}' has several fit stages ({}): choose one with --stage",
+                plan.name,
+                many.join(", ")
+            )))
+        }
+    };
+    let (_, stored) = queries::current_keys(plan, store, &|k: &str| stages::code_hash(k));
+    let m = stored.get(name).ok_or_else(|| {
+        Failure::Run(format!(
+            "stage '{name}' is not in the store with its current key: run the pipeline first \
+             (memjam run PIPELINE --target {name})"
+        ))
+    })?;
+    let bytes = store
+        .read_file(&m.key, "constants.parquet")
+        .map_err(|e| Failure::Run(e.to_string()))?;
+    Table::from_parquet(&bytes).map_err(|e| Failure::Run(e.to_string()))
+}
+
 fn read_events(store: &Store) -> Vec<memjam::pipeline::events::Event> {
     events::read_all(store, &mut |w| eprintln!("memjam: warning: {w}"))
 }
@@ -329,7 +381,17 @@ fn pipeline_cmd(cmd: Cmd) -> Result<(), Failure> {
                 verbose: true,
                 ..RunOptions::default()
             };
-            run_plan(&plan, &store, &opts)
+            run_plan(&plan, &store, &opts)?;
+            // The study's result: its constants, when the pipeline fits them.
+            if plan.instances.iter().any(|i| i.kind.name == "fit") {
+                let t = constants_table(&plan, &open_store(&store)?, None)?;
+                println!();
+                print!(
+                    "{}",
+                    constants_text(&t).map_err(|e| Failure::Run(e.to_string()))?
+                );
+            }
+            Ok(())
         }
         Cmd::Plan {
             pipeline,
@@ -429,6 +491,28 @@ fn pipeline_cmd(cmd: Cmd) -> Result<(), Failure> {
                         .unwrap_or(""),
                     e.stage,
                     &e.key[..12.min(e.key.len())]
+                );
+            }
+            Ok(())
+        }
+        Cmd::Constants {
+            pipeline,
+            json,
+            stage,
+            store,
+        } => {
+            let plan = load_plan(&pipeline)?;
+            let store = open_store(&store)?;
+            let t = constants_table(&plan, &store, stage.as_deref())?;
+            if json {
+                println!(
+                    "{}",
+                    constants_json(&t).map_err(|e| Failure::Run(e.to_string()))?
+                );
+            } else {
+                print!(
+                    "{}",
+                    constants_text(&t).map_err(|e| Failure::Run(e.to_string()))?
                 );
             }
             Ok(())

@@ -4,15 +4,23 @@
 use std::fs;
 use std::path::Path;
 
-use memjam::pipeline::codehash::{hash_all, parse_closures};
+use memjam::pipeline::codehash::{hash_all, parse_closures, runtime_lock};
 use memjam::stages;
 
 const DECL: &str = "common = Cargo.lock\nalpha = src/a.rs src/shared\nbeta = src/b.rs\n";
 
+const TOML: &str = "[package]\nname = \"x\"\n\n[dependencies]\nfast = \"1\"\n\n\
+                    [dev-dependencies]\ncheck = \"2\"\n";
+const LOCK: &str = "[[package]]\nname = \"x\"\nversion = \"0.1.0\"\ndependencies = [\n \"check\",\n \
+                    \"fast\",\n]\n\n[[package]]\nname = \"fast\"\nversion = \"1.0.0\"\n\
+                    dependencies = [\"deep\"]\n\n[[package]]\nname = \"deep\"\nversion = \"3.1.0\"\n\n\
+                    [[package]]\nname = \"check\"\nversion = \"2.0.0\"\n";
+
 fn tree(root: &Path) {
     fs::create_dir_all(root.join("src/shared")).unwrap();
     for (f, text) in [
-        ("Cargo.lock", "lock v1"),
+        ("Cargo.toml", TOML),
+        ("Cargo.lock", LOCK),
         ("src/a.rs", "fn a() {}"),
         ("src/b.rs", "fn b() {}"),
         ("src/shared/util.rs", "fn util() {}"),
@@ -45,7 +53,15 @@ fn an_edit_changes_exactly_the_closures_that_contain_it() {
     assert_eq!(changed(&after("src/a.rs")), ["alpha"]);
     assert_eq!(changed(&after("src/shared/util.rs")), ["alpha"]);
     assert_eq!(changed(&after("src/b.rs")), ["beta"]);
-    assert_eq!(changed(&after("Cargo.lock")), ["alpha", "beta"]);
+    // Cargo.lock counts through the crates the program links, not the test-only ones.
+    let bump = |from: &str, to: &str| {
+        tree(&root);
+        fs::write(root.join("Cargo.lock"), LOCK.replace(from, to)).unwrap();
+        hash_all(&root, DECL).unwrap()
+    };
+    assert_eq!(changed(&bump("3.1.0", "3.1.1")), ["alpha", "beta"]);
+    assert_eq!(changed(&bump("1.0.0", "1.0.1")), ["alpha", "beta"]);
+    assert!(changed(&bump("2.0.0", "2.0.1")).is_empty());
     assert!(changed(&after("src/unrelated.rs")).is_empty());
     // A new file inside a closure folder counts too.
     tree(&root);
@@ -59,6 +75,15 @@ fn baked_hashes_match_the_source_tree_and_cover_every_kind() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let decl = fs::read_to_string(root.join("src/stages/closures.txt")).unwrap();
     let now = hash_all(root, &decl).unwrap();
+    let lock = runtime_lock(root).unwrap();
+    assert!(
+        lock.contains("\nnalgebra ") && lock.contains("\nparquet "),
+        "{lock}"
+    );
+    assert!(
+        !lock.contains("\ninsta "),
+        "a test-only crate is not part of the results' code"
+    );
     let declared = parse_closures(&decl).unwrap();
     for kind in stages::registry() {
         assert!(

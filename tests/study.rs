@@ -2,69 +2,26 @@
 //! kill, and that a scene runs only what its targets need.
 
 use std::fs;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
 use memjam::dem::State;
 mod common;
 
-use common::{events, kill_after_checkpoints, objects};
+use common::{events, kill_after_checkpoints, object_diff, objects, smoke, Scratch};
 use memjam::pipeline::events::{Event, EventKind};
 use memjam::pipeline::store::Store;
 use memjam::pipeline::table::Table;
 
 const BIN: &str = env!("CARGO_BIN_EXE_memjam");
 
-fn smoke() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("pipelines/smoke.toml")
-}
-
-/// A scratch folder, removed when dropped.
-struct Scratch(PathBuf);
-
-impl std::ops::Deref for Scratch {
-    type Target = Path;
-    fn deref(&self) -> &Path {
-        &self.0
-    }
-}
-
-impl AsRef<std::ffi::OsStr> for Scratch {
-    fn as_ref(&self) -> &std::ffi::OsStr {
-        self.0.as_os_str()
-    }
-}
-
-impl Drop for Scratch {
-    fn drop(&mut self) {
-        let _ = fs::remove_dir_all(&self.0);
-    }
-}
-
 fn scratch(name: &str) -> Scratch {
-    let p = std::env::temp_dir().join(format!("memjam-study-{name}-{}", std::process::id()));
-    let _ = fs::remove_dir_all(&p);
-    fs::create_dir_all(&p).unwrap();
-    Scratch(p)
+    common::scratch("study", name)
 }
 
 fn run(pipeline: &Path, store: &Path, extra: &[&str]) -> Output {
-    let o = Command::new(BIN)
-        .arg("run")
-        .arg(pipeline)
-        .arg("--store")
-        .arg(store)
-        .args(extra)
-        .output()
-        .unwrap();
-    assert!(
-        o.status.success(),
-        "memjam run failed: {}\n{}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    );
-    o
+    common::run(BIN, pipeline, store, extra)
 }
 
 fn table(files: &[(String, Vec<u8>)], name: &str) -> Table {
@@ -165,7 +122,7 @@ fn smoke_scene_end_to_end_physics() {
             "analyse.iso" => {
                 // φ_J of every unloading branch, from our own fit, between φ_t and φ_max.
                 let t = table(files, "phi_j");
-                assert_eq!(t.rows(), 2, "one row per cycle");
+                assert_eq!(t.rows(), 3, "one row per cycle");
                 assert!(t.get_bool("converged").unwrap().iter().all(|&c| c), "{t:?}");
                 for (k, &pj) in t.get_f64("phi_j").unwrap().iter().enumerate() {
                     let se = t.get_f64("phi_j_se").unwrap()[k];
@@ -182,8 +139,10 @@ fn smoke_scene_end_to_end_physics() {
     assert_eq!(seen.get("analyse.iso"), Some(&2));
     assert_eq!(seen.get("prepare"), Some(&1));
     assert_eq!(seen.get("overcompress"), Some(&2));
-    assert_eq!(seen.get("relax"), Some(&2));
-    assert_eq!(seen.get("shear"), Some(&2));
+    assert_eq!(seen.get("relax"), Some(&3));
+    assert_eq!(seen.get("shear"), Some(&3));
+    assert_eq!(seen.get("analyse.shear"), Some(&3));
+    assert_eq!(seen.get("fit"), Some(&1));
 }
 
 #[test]
@@ -194,7 +153,7 @@ fn every_output_byte_is_the_same_on_one_and_two_threads() {
     run(&smoke(), &a, &["--jobs", "1"]);
     run(&smoke(), &b, &["--jobs", "2"]);
     let (oa, ob) = (objects(&a), objects(&b));
-    assert_eq!(oa.len(), 9);
+    assert_eq!(oa.len(), 15);
     assert_eq!(oa, ob, "same keys and same bytes");
 }
 
@@ -233,10 +192,10 @@ fn a_killed_shear_stage_resumes_from_its_checkpoint_to_the_same_bytes() {
         "a shear stage resumed from its checkpoint: {:?}",
         resumed.iter().map(|e| &e.stage).collect::<Vec<_>>()
     );
-    assert_eq!(
-        objects(&store),
-        objects(&clean),
-        "resumed run ends with the same bytes"
+    let diff = object_diff(&objects(&store), &objects(&clean));
+    assert!(
+        diff.is_empty(),
+        "resumed run ends with other bytes: {diff:?}"
     );
 }
 
@@ -281,11 +240,17 @@ fn a_scene_runs_only_what_its_targets_need() {
         .filter(|e| e.event == EventKind::Finished)
         .map(|e| e.stage.as_str())
         .collect();
+    // The shear stages, their analyses and the fit; nothing upstream.
     assert!(
-        finished.iter().all(|s| s.starts_with("shear@")),
+        finished
+            .iter()
+            .all(|s| s.starts_with("shear@") || s.starts_with("analyse@s1@0.8@") || *s == "fit"),
         "{finished:?}"
     );
-    assert_eq!(finished.len(), 2);
+    assert_eq!(
+        finished.iter().filter(|s| s.starts_with("shear@")).count(),
+        3
+    );
     for e in &new {
         if e.stage.starts_with("prepare@")
             || e.stage.starts_with("comp@")

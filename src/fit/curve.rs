@@ -28,7 +28,7 @@ impl Param {
         }
     }
 
-    fn to_theta(&self, u: f64) -> f64 {
+    fn to_theta(self, u: f64) -> f64 {
         match (self.lo.is_finite(), self.hi.is_finite()) {
             (true, true) => self.lo + (self.hi - self.lo) / (1.0 + (-u).exp()),
             (true, false) => self.lo + u.exp(),
@@ -37,7 +37,7 @@ impl Param {
         }
     }
 
-    fn to_u(&self, t: f64) -> f64 {
+    fn to_u(self, t: f64) -> f64 {
         match (self.lo.is_finite(), self.hi.is_finite()) {
             (true, true) => {
                 let s = (t - self.lo) / (self.hi - self.lo);
@@ -156,9 +156,9 @@ impl<M: Model> Model for Mapped<'_, M> {
 /// Fits `model` with each parameter inside its interval.
 pub fn fit_bounded<M: Model>(model: &M, params: &[Param]) -> Result<FitResult, FitError> {
     for p in params {
-        if !(p.lo < p.hi) || !(p.start > p.lo && p.start < p.hi) {
+        if !(p.lo < p.hi && p.start > p.lo && p.start < p.hi) {
             return Err(FitError::OutOfRange(format!(
-                "start {} = {} is not inside its interval ({}, {})",
+                "start {} = {:.6} is not inside its interval ({:.6}, {:.6})",
                 p.name, p.start, p.lo, p.hi
             )));
         }
@@ -172,7 +172,7 @@ pub fn fit_bounded<M: Model>(model: &M, params: &[Param]) -> Result<FitResult, F
     let theta = mapped.theta(&u);
     if let Some((p, t)) = params.iter().zip(&theta).find(|(p, t)| p.at_bound(**t)) {
         return Err(FitError::OutOfRange(format!(
-            "{} ran into its bound ({} in ({}, {}))",
+            "{} ran into its bound ({:.6} in ({:.6}, {:.6}))",
             p.name, t, p.lo, p.hi
         )));
     }

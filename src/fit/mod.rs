@@ -4,7 +4,9 @@
 //! sum of squares, and reports the optimum with standard errors from s²·(JᵀJ)⁻¹, or says
 //! why there is none (no convergence, a singular Jacobian, too few points).
 
+pub mod crossing;
 pub mod curve;
+pub mod paper;
 pub mod phi_j;
 pub mod relations;
 

@@ -5,6 +5,9 @@
 //! (a stretched exponent in (0.02, 5), a jamming density in (0.4, 0.8)) or come from the data
 //! (φ_cr above every re-jamming state); an optimum on a bound is an error, not a value.
 
+// Negated comparisons reject NaN along with the out-of-range values.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+
 use super::curve::{fit_curve, Param};
 use super::{FitError, FitResult};
 
@@ -136,7 +139,7 @@ pub fn fit_asymptotic(
     check_len(&[phi_max.len(), phi_inf.len()])?;
     if phi_max.iter().any(|&m| m <= phi_c) {
         return Err(FitError::OutOfRange(format!(
-            "every φ_max must exceed φ_c = {phi_c}"
+            "every φ_max must exceed φ_c = {phi_c:.6}"
         )));
     }
     let params = [
@@ -154,7 +157,7 @@ pub fn fit_master_curve(x: &[f64], eps: &[f64]) -> Result<FitResult, FitError> {
     check_len(&[x.len(), eps.len()])?;
     if let Some(bad) = x.iter().find(|&&v| !(v > 0.0 && v < 1.0)) {
         return Err(FitError::OutOfRange(format!(
-            "scaled distance {bad} outside (0, 1): the master curve does not apply"
+            "scaled distance {bad:.6} outside (0, 1): the master curve does not apply"
         )));
     }
     let params = [
@@ -176,7 +179,7 @@ pub fn fit_reversal(
     check_len(&[phi.len(), eps.len()])?;
     if phi.iter().any(|&p| p <= phi_c) {
         return Err(FitError::OutOfRange(format!(
-            "every state must lie above φ_c = {phi_c}"
+            "every state must lie above φ_c = {phi_c:.6}"
         )));
     }
     let top = max(phi);
@@ -239,7 +242,7 @@ pub fn fit_pressure(
 fn above_jamming(phi: &[f64], phi_j: &[f64]) -> Result<(), FitError> {
     match phi.iter().zip(phi_j).find(|(p, j)| !(p > j)) {
         Some((p, j)) => Err(FitError::OutOfRange(format!(
-            "a point at φ = {p} is not above its φ_J = {j}"
+            "a point at φ = {p:.6} is not above its φ_J = {j:.6}"
         ))),
         None => Ok(()),
     }

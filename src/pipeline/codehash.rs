@@ -50,13 +50,80 @@ pub fn hash_closure(root: &Path, entries: &[String]) -> io::Result<String> {
     h.update(b"memjam-code-v1\0");
     for f in closure_files(root, entries)? {
         let rel = f.strip_prefix(root).unwrap_or(&f);
-        let bytes = fs::read(&f)?;
+        let bytes = if rel == Path::new("Cargo.lock") {
+            runtime_lock(root)?.into_bytes()
+        } else {
+            fs::read(&f)?
+        };
         h.update(rel.to_string_lossy().replace('\\', "/").as_bytes());
         h.update(b"\0");
         h.update(&(bytes.len() as u64).to_le_bytes());
         h.update(&bytes);
     }
     Ok(h.finalize().to_hex().to_string())
+}
+
+/// The part of Cargo.lock a result can depend on: "name version" of every package reachable
+/// from Cargo.toml's `[dependencies]` (not dev- or build-dependencies), sorted. Adding a test
+/// crate therefore leaves every stored result valid; updating a linked crate does not.
+pub fn runtime_lock(root: &Path) -> io::Result<String> {
+    let toml = fs::read_to_string(root.join("Cargo.toml"))?;
+    let lock = fs::read_to_string(root.join("Cargo.lock"))?;
+    let mut direct = Vec::new();
+    let mut section = String::new();
+    for line in toml.lines().map(str::trim) {
+        if line.starts_with('[') {
+            section = line.to_string();
+        } else if section == "[dependencies]" {
+            if let Some((name, _)) = line.split_once('=') {
+                direct.push(name.trim().to_string());
+            }
+        }
+    }
+    // Packages: (name, version, dependencies as written: "name" or "name version").
+    let mut pkgs: Vec<(String, String, Vec<String>)> = Vec::new();
+    let mut in_deps = false;
+    for line in lock.lines().map(str::trim) {
+        if line == "[[package]]" {
+            pkgs.push(Default::default());
+            in_deps = false;
+        } else if let Some(pk) = pkgs.last_mut() {
+            let unquote = |v: &str| v.trim().trim_matches('"').to_string();
+            if let Some(v) = line.strip_prefix("name = ") {
+                pk.0 = unquote(v);
+            } else if let Some(v) = line.strip_prefix("version = ") {
+                pk.1 = unquote(v);
+            } else if let Some(rest) = line.strip_prefix("dependencies = [") {
+                in_deps = !rest.ends_with(']');
+                let inline = rest.trim_end_matches(']');
+                pk.2.extend(inline.split(',').map(unquote).filter(|d| !d.is_empty()));
+            } else if in_deps && line == "]" {
+                in_deps = false;
+            } else if in_deps {
+                pk.2.push(unquote(line.trim_end_matches(',')));
+            }
+        }
+    }
+    let find = |dep: &str| -> Option<usize> {
+        let mut it = dep.split_whitespace();
+        let (name, version) = (it.next()?, it.next());
+        pkgs.iter()
+            .position(|p| p.0 == name && version.is_none_or(|v| p.1 == v))
+    };
+    let mut seen = vec![false; pkgs.len()];
+    let mut stack: Vec<usize> = direct.iter().filter_map(|d| find(d)).collect();
+    while let Some(k) = stack.pop() {
+        if std::mem::replace(&mut seen[k], true) {
+            continue;
+        }
+        stack.extend(pkgs[k].2.iter().filter_map(|d| find(d)));
+    }
+    let mut lines: Vec<String> = (0..pkgs.len())
+        .filter(|&k| seen[k])
+        .map(|k| format!("{} {}\n", pkgs[k].0, pkgs[k].1))
+        .collect();
+    lines.sort();
+    Ok(lines.concat())
 }
 
 /// Parses the closure declarations: lines `kind = path path …`, `#` comments. A line

@@ -274,7 +274,7 @@ impl Plan {
             let params =
                 (kind.params)(&d.params).map_err(|m| err(d.params_line, key(".params"), m))?;
             for (input, (up, l)) in &d.inputs {
-                if !kind.inputs.contains(&input.as_str()) {
+                if !kind.accepts(input) {
                     return Err(err(
                         *l,
                         key(&format!(".inputs.{input}")),
@@ -304,7 +304,7 @@ impl Plan {
                     ));
                 }
             }
-            for needed in kind.inputs {
+            for needed in kind.inputs.iter().filter(|i| !i.ends_with('*')) {
                 if !d.inputs.contains_key(*needed) {
                     return Err(err(
                         at,

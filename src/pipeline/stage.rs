@@ -39,7 +39,9 @@ pub trait Params: DeserializeOwned + Serialize {
 /// A kind of stage, as the registry knows it.
 pub struct StageKind {
     pub name: &'static str,
-    /// The named inputs it requires (each an upstream stage instance).
+    /// The named inputs it requires (each an upstream stage instance). An entry ending in
+    /// `*` is a family: any number of inputs whose names start with what precedes the `*`
+    /// (a global fit's many experiments).
     pub inputs: &'static [&'static str],
     /// Validates parameters and returns them normalised (defaults filled in), which is the
     /// form that enters the key.
@@ -48,6 +50,16 @@ pub struct StageKind {
     /// Estimated engine steps, when the kind can tell (the plan multiplies by the particle
     /// count `n` of the nearest upstream stage that sets one).
     pub cost: fn(&Value) -> Option<f64>,
+}
+
+impl StageKind {
+    /// Whether `input` is one of this kind's inputs or belongs to one of its families.
+    pub fn accepts(&self, input: &str) -> bool {
+        self.inputs.iter().any(|i| match i.strip_suffix('*') {
+            Some(prefix) => input.starts_with(prefix) && input.len() > prefix.len(),
+            None => *i == input,
+        })
+    }
 }
 
 /// Normalises parameters of type `P` (for [`StageKind::params`]).
@@ -91,6 +103,15 @@ impl Ctx<'_> {
         self.inputs
             .get(input)
             .ok_or_else(|| StageError::Input(format!("no input named '{input}'")))
+    }
+
+    /// The inputs of a family (`prefix*` in the kind's inputs), in name order.
+    pub fn inputs_with_prefix(&self, prefix: &str) -> Vec<String> {
+        self.inputs
+            .keys()
+            .filter(|k| k.starts_with(prefix))
+            .cloned()
+            .collect()
     }
 
     /// Key of an input object (for provenance in outputs).

@@ -2,6 +2,7 @@
 //! `closures.txt`).
 
 pub mod analyse;
+pub mod fit;
 pub mod scene;
 pub mod study;
 pub mod toy;
@@ -16,6 +17,7 @@ pub fn registry() -> Vec<&'static StageKind> {
     study::KINDS
         .iter()
         .chain(analyse::KINDS.iter())
+        .chain(fit::KINDS.iter())
         .chain(toy::KINDS.iter())
         .collect()
 }

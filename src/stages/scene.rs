@@ -13,8 +13,12 @@
 //! shear_amplitude = 0.3
 //! ```
 //! Stages: `prepare@s{seed}`, `comp@s{seed}@{φmax}`, `relax@s{seed}@{φmax}@{φ}`,
-//! `shear@s{seed}@{φmax}@{φ}`, `analyse@s{seed}@{φmax}` (φ_J per unloading branch); target
-//! groups `isotropic` (every overcompress), `shear` (every shear), `analysis` and `all`.
+//! `shear@s{seed}@{φmax}@{φ}`, `analyse@s{seed}@{φmax}` (φ_J per unloading branch),
+//! `analyse@s{seed}@{φmax}@{φ}` (shear jamming of one shear experiment) and `fit` (every
+//! constant, from all of them); target groups `isotropic` (every overcompress), `shear`
+//! (every shear), `analysis`, `constants` (the fit) and `all`. Optional tables:
+//! `shear_relax` (the saturation states' relaxation, default `relax`) and `fit` (parameters
+//! of the fit stage).
 
 use serde::{Deserialize, Serialize};
 use serde_json::{json, Value};
@@ -69,6 +73,12 @@ struct Scene {
     /// Record percolation in the shear series.
     #[serde(default)]
     percolation: bool,
+    /// Relaxation of the shear saturation states (default: `relax`).
+    #[serde(default)]
+    shear_relax: Option<RelaxSpec>,
+    /// Parameters of the global fit stage (see `stages::fit::FitParams`).
+    #[serde(default)]
+    fit: Option<toml::Table>,
 }
 
 #[derive(Debug, Serialize, Deserialize)]
@@ -100,6 +110,29 @@ fn label(x: f64) -> String {
     s.trim_end_matches('0').trim_end_matches('.').to_string()
 }
 
+/// The scene in one line, for the constants table.
+fn describe(sc: &Scene) -> String {
+    let list = |v: &[f64]| v.iter().map(|x| label(*x)).collect::<Vec<_>>().join(", ");
+    let seeds: Vec<String> = sc.seeds.iter().map(|s| s.to_string()).collect();
+    let mut d = format!(
+        "N = {}, seeds {}, φ_max {}, M = {}, ε̇·t_c = {:e}",
+        sc.n,
+        seeds.join(", "),
+        list(&sc.phi_max),
+        sc.cycles,
+        sc.rate_tc
+    );
+    if !sc.shear.is_empty() {
+        d.push_str(&format!(
+            "; shear ε̇·t_c = {:e}, ±{} × {} cycles",
+            sc.shear_rate_tc.unwrap_or(sc.rate_tc),
+            sc.shear_amplitude,
+            sc.shear_cycles
+        ));
+    }
+    d
+}
+
 pub fn expand(table: &toml::Table) -> Result<Expanded, (String, String)> {
     let sc: Scene = toml::Value::Table(table.clone())
         .try_into()
@@ -122,6 +155,11 @@ pub fn expand(table: &toml::Table) -> Result<Expanded, (String, String)> {
     };
     let engine = serde_json::to_value(&sc.engine).expect("serialises");
     let relax = serde_json::to_value(&sc.relax).expect("serialises");
+    let shear_relax = match &sc.shear_relax {
+        Some(r) => serde_json::to_value(r).expect("serialises"),
+        None => relax.clone(),
+    };
+    let mut fit_inputs: BTreeMap<String, String> = BTreeMap::new();
     let mut stages = Vec::new();
     let mut groups: BTreeMap<String, Vec<String>> = BTreeMap::new();
     if let Some(v) = &sc.shear_seeds {
@@ -186,9 +224,10 @@ pub fn expand(table: &toml::Table) -> Result<Expanded, (String, String)> {
             stages.push(GenStage {
                 name: ana.clone(),
                 kind: "analyse.iso".into(),
-                params: json!({}),
+                params: json!({ "labels": { "seed": seed, "phi_max": pm } }),
                 inputs: BTreeMap::from([("series".to_string(), comp.clone())]),
             });
+            fit_inputs.insert(format!("iso/{ana}"), ana.clone());
             groups.entry("analysis".into()).or_default().push(ana);
             for &phi in &shear_phis {
                 let tag = format!("s{seed}@{}@{}", label(pm), label(phi));
@@ -204,7 +243,7 @@ pub fn expand(table: &toml::Table) -> Result<Expanded, (String, String)> {
                     "rate_tc": sc.shear_rate_tc.unwrap_or(sc.rate_tc),
                     "amplitude": sc.shear_amplitude, "cycles": sc.shear_cycles,
                     "profile": sc.profile, "engine": engine, "percolation": sc.percolation,
-                    "saturation": relax,
+                    "saturation": shear_relax,
                 });
                 if let Some(d) = sc.shear_deps {
                     params["deps"] = json!(d);
@@ -215,10 +254,31 @@ pub fn expand(table: &toml::Table) -> Result<Expanded, (String, String)> {
                     params,
                     inputs: BTreeMap::from([("relaxed".to_string(), rel)]),
                 });
+                let ana = format!("analyse@{tag}");
+                stages.push(GenStage {
+                    name: ana.clone(),
+                    kind: "analyse.shear".into(),
+                    params: json!({ "labels": { "seed": seed, "phi_max": pm } }),
+                    inputs: BTreeMap::from([("series".to_string(), sh.clone())]),
+                });
+                fit_inputs.insert(format!("shear/{ana}"), ana.clone());
+                groups.entry("analysis".into()).or_default().push(ana);
                 groups.entry("shear".into()).or_default().push(sh);
             }
         }
     }
+    let mut fit_params = match &sc.fit {
+        Some(t) => serde_json::to_value(t).map_err(|e| ("fit".into(), e.to_string()))?,
+        None => json!({}),
+    };
+    fit_params["scene"] = json!(describe(&sc));
+    stages.push(GenStage {
+        name: "fit".into(),
+        kind: "fit".into(),
+        params: fit_params,
+        inputs: fit_inputs,
+    });
+    groups.insert("constants".into(), vec!["fit".into()]);
     let all: Vec<String> = groups.values().flatten().cloned().collect();
     groups.insert("all".into(), all);
     Ok(Expanded { stages, groups })

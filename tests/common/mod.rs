@@ -1,8 +1,9 @@
 //! Helpers shared by the tests that drive the `memjam` binary.
 #![allow(dead_code)]
 
-use std::path::Path;
-use std::process::Child;
+use std::fs;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Output};
 use std::time::{Duration, Instant};
 
 use memjam::pipeline::events::{read_all, Event, EventKind};
@@ -60,4 +61,81 @@ pub fn kill_after_checkpoints(
     }
     child.kill().unwrap();
     child.wait().unwrap();
+}
+
+pub fn smoke() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("pipelines/smoke.toml")
+}
+
+/// A scratch folder, removed when dropped.
+pub struct Scratch(pub PathBuf);
+
+impl std::ops::Deref for Scratch {
+    type Target = Path;
+    fn deref(&self) -> &Path {
+        &self.0
+    }
+}
+
+impl AsRef<std::ffi::OsStr> for Scratch {
+    fn as_ref(&self) -> &std::ffi::OsStr {
+        self.0.as_os_str()
+    }
+}
+
+impl Drop for Scratch {
+    fn drop(&mut self) {
+        let _ = fs::remove_dir_all(&self.0);
+    }
+}
+
+/// An empty folder `memjam-{suite}-{name}-{pid}` in the temporary directory.
+pub fn scratch(suite: &str, name: &str) -> Scratch {
+    let p = std::env::temp_dir().join(format!("memjam-{suite}-{name}-{}", std::process::id()));
+    let _ = fs::remove_dir_all(&p);
+    fs::create_dir_all(&p).unwrap();
+    Scratch(p)
+}
+
+/// `memjam run PIPELINE --store STORE EXTRA…`, which must succeed.
+pub fn run(bin: &str, pipeline: &Path, store: &Path, extra: &[&str]) -> Output {
+    let o = Command::new(bin)
+        .arg("run")
+        .arg(pipeline)
+        .arg("--store")
+        .arg(store)
+        .args(extra)
+        .output()
+        .unwrap();
+    assert!(
+        o.status.success(),
+        "memjam run failed: {}\n{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+    o
+}
+
+/// What differs between two stores' objects: keys present in one only, and files whose
+/// bytes differ (empty when the stores are equal).
+pub fn object_diff(a: &[Object], b: &[Object]) -> Vec<String> {
+    let mut out = Vec::new();
+    for (k, kind, files) in a {
+        match b.iter().find(|o| o.0 == *k) {
+            None => out.push(format!("{kind} {} only in the first", &k[..12])),
+            Some((_, _, other)) => {
+                for (name, bytes) in files {
+                    if other.iter().find(|f| f.0 == *name).map(|f| &f.1) != Some(bytes) {
+                        out.push(format!("{kind} {} {name} differs", &k[..12]));
+                    }
+                }
+            }
+        }
+    }
+    for (k, kind, _) in b {
+        if !a.iter().any(|o| o.0 == *k) {
+            out.push(format!("{kind} {} only in the second", &k[..12]));
+        }
+    }
+    out
 }

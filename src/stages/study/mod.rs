@@ -366,8 +366,12 @@ impl<'c, 'a, X: Serialize + serde::de::DeserializeOwned> Runner<'c, 'a, X> {
                 .progress(self.phase * 1000 + within, self.phases.max(1) * 1000);
             self.last_progress = Instant::now();
         }
-        let stop = self.ctx.should_stop();
-        if stop || self.last.elapsed() >= self.interval {
+        // After a leg's last step the state no longer holds the leg while the phase is not
+        // yet advanced: a checkpoint there would start the finished leg anew on resume. The
+        // phase's end (`next_phase`) saves instead, and a stop waits for the next leg.
+        let at_leg_end = e.state().leg.is_none();
+        let stop = self.ctx.should_stop() && !at_leg_end;
+        if !at_leg_end && (stop || self.last.elapsed() >= self.interval) {
             self.save(e)?;
         }
         Ok(if stop { Flow::Stop } else { Flow::Continue })

@@ -1,4 +1,6 @@
-//! shear: isochoric pure-shear cycles ±amplitude with relaxed saturation states.
+//! shear: isochoric pure-shear cycles ±amplitude with relaxed saturation states (a copy of
+//! the state at the end of each half cycle, relaxed at fixed box; `relaxed` says whether it
+//! met the criterion within the step limit).
 
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
@@ -63,7 +65,7 @@ pub(super) fn shear(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> {
     let p: Shear = parse(v)?;
     let (mut run, mut e) = Runner::start(ctx, &p.engine, |ctx| {
         let s = read_state(ctx, "relaxed", "state")?;
-        Ok((s, Vec::<Sample>::new()))
+        Ok((s, Vec::<(Sample, bool)>::new()))
     })?;
     run.phases = 2 * p.cycles;
     if run.phase == 0 && run.samples.is_empty() {
@@ -101,11 +103,8 @@ pub(super) fn shear(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> {
                 &mut Sampler::none(),
             )
             .map_err(engine_err)?;
-        let mut sat = sample(&mut copy, perc, cycle, branch).map_err(engine_err)?;
-        if r.converged != Some(true) {
-            sat.class = Some(format!("{} (not converged)", sat.class.unwrap_or_default()));
-        }
-        run.extra.push(sat);
+        let sat = sample(&mut copy, perc, cycle, branch).map_err(engine_err)?;
+        run.extra.push((sat, r.converged == Some(true)));
         run.next_phase(&e)?;
     }
     let n = e.state().len() as f64;
@@ -115,6 +114,8 @@ pub(super) fn shear(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> {
     let ctx = run.ctx;
     ctx.add_work(steps as f64 * n);
     ctx.write_table("series", &series_table(&rows))?;
-    ctx.write_table("saturation", &series_table(&sat))?;
+    let relaxed = sat.iter().map(|s| s.1).collect();
+    let sat: Vec<Sample> = sat.into_iter().map(|s| s.0).collect();
+    ctx.write_table("saturation", &series_table(&sat).bool("relaxed", relaxed))?;
     write_state(ctx, "state", e.state())
 }

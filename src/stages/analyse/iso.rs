@@ -6,22 +6,17 @@
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
 
+use super::Labels;
 use crate::fit::phi_j::{fit_branch, Branch};
 use crate::fit::FitResult;
-use crate::pipeline::stage::{no_cost, normalise, parse, Ctx, Params, StageError, StageKind};
+use crate::pipeline::stage::{parse, Ctx, Params, StageError};
 use crate::pipeline::table::Table;
-
-pub static KINDS: [StageKind; 1] = [StageKind {
-    name: "analyse.iso",
-    inputs: &["series"],
-    params: normalise::<AnalyseIso>,
-    run: analyse_iso,
-    cost: no_cost,
-}];
 
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct AnalyseIso {
+    #[serde(default)]
+    pub labels: Labels,
     #[serde(default = "p_lo")]
     pub p_lo: f64,
     #[serde(default = "p_hi")]
@@ -65,7 +60,7 @@ struct Row {
     fixed: Option<Result<FitResult, String>>,
 }
 
-fn analyse_iso(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> {
+pub(super) fn analyse_iso(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> {
     let a: AnalyseIso = parse(v)?;
     let t = ctx.input_table("series", "series")?;
     let (phi, p, c) = (t.get_f64("phi")?, t.get_f64("p")?, t.get_f64("c")?);
@@ -146,6 +141,8 @@ fn analyse_iso(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> {
     };
     let col = |f: &dyn Fn(&Row) -> f64| rows.iter().map(f).collect::<Vec<f64>>();
     let table = Table::new()
+        .u64("seed", "1", a.labels.seed_col(rows.len()))
+        .f64("phi_max", "1", a.labels.phi_max_col(rows.len()))
         .u64("cycle", "1", rows.iter().map(|r| r.cycle).collect())
         .u64("points", "1", rows.iter().map(|r| r.n as u64).collect())
         .bool("converged", rows.iter().map(|r| r.free.is_ok()).collect())
@@ -169,5 +166,30 @@ fn analyse_iso(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> {
                 .map(|r| r.free.as_ref().err().cloned().unwrap_or_default())
                 .collect(),
         );
-    ctx.write_table("phi_j", &table)
+    ctx.write_table("phi_j", &table)?;
+    // Every unloading sample of a branch with a fitted φ_J, with that φ_J: the points of
+    // Table 1's relations (the global fit picks its window).
+    let (c_star, f_nr) = (t.get_f64("c_star")?, t.get_f64("f_nr")?);
+    let phi_j_of = |cy: u64| {
+        rows.iter()
+            .find(|r| r.cycle == cy)
+            .and_then(|r| r.free.as_ref().ok())
+            .map(|f| f.theta[0])
+    };
+    let pts: Vec<(usize, f64)> = (0..phi.len())
+        .filter(|&k| branch[k] == -1)
+        .filter_map(|k| phi_j_of(cycle[k]).map(|j| (k, j)))
+        .collect();
+    let pick = |v: &[f64]| pts.iter().map(|&(k, _)| v[k]).collect::<Vec<f64>>();
+    let branches = Table::new()
+        .u64("seed", "1", a.labels.seed_col(pts.len()))
+        .f64("phi_max", "1", a.labels.phi_max_col(pts.len()))
+        .u64("cycle", "1", pts.iter().map(|&(k, _)| cycle[k]).collect())
+        .f64("phi", "1", pick(phi))
+        .f64("phi_j", "1", pts.iter().map(|&(_, j)| j).collect())
+        .f64("p", "1", pick(p))
+        .f64("c", "1", pick(c))
+        .f64("c_star", "1", pick(c_star))
+        .f64("f_nr", "1", pick(f_nr));
+    ctx.write_table("branches", &branches)
 }

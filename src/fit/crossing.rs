@@ -1,0 +1,71 @@
+//! Where a noisy signal crosses a threshold for good: the shear-jamming strain of a series
+//! (C* crossing 6, f_NR crossing 0.82, percolation in all three directions).
+//!
+//! A signal of a finite packing fluctuates around its threshold before it settles above it,
+//! so the crossing is the first point from which the signal, smoothed by a running mean over
+//! ±`half` samples (the paper smooths its cluster sizes over two past and two future
+//! snapshots), stays at or above the threshold to the end of the series; the strain is
+//! interpolated linearly between that point and the one before it.
+
+/// A running mean over ±`half` samples, truncated at both ends.
+pub fn running_mean(y: &[f64], half: usize) -> Vec<f64> {
+    (0..y.len())
+        .map(|k| {
+            let (a, b) = (k.saturating_sub(half), (k + half + 1).min(y.len()));
+            y[a..b].iter().sum::<f64>() / (b - a) as f64
+        })
+        .collect()
+}
+
+/// Where the smoothed `y` (sampled at increasing `x`) crosses `threshold` for good:
+/// `Some(x[0])` if it is above from the start, `None` if it does not end above.
+pub fn stays_above(x: &[f64], y: &[f64], threshold: f64, half: usize) -> Option<f64> {
+    assert_eq!(x.len(), y.len(), "one x per sample");
+    let s = running_mean(y, half);
+    let last_below = s.iter().rposition(|&v| v.is_nan() || v < threshold);
+    match last_below {
+        None if s.is_empty() => None,
+        None => Some(x[0]),
+        Some(k) if k + 1 == s.len() => None,
+        Some(k) => {
+            let (y0, y1) = (s[k], s[k + 1]);
+            let f = if y1 > y0 {
+                ((threshold - y0) / (y1 - y0)).clamp(0.0, 1.0)
+            } else {
+                1.0
+            };
+            Some(x[k] + f * (x[k + 1] - x[k]))
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_ramp_crosses_where_the_line_does() {
+        let x: Vec<f64> = (0..11).map(|k| k as f64 * 0.1).collect();
+        let y: Vec<f64> = x.iter().map(|v| 5.0 + 2.0 * v).collect();
+        // 5 + 2x = 6 at x = 0.5; the running mean of a line is the line away from the ends.
+        let c = stays_above(&x, &y, 6.0, 1).unwrap();
+        assert!((c - 0.5).abs() < 1e-12, "{c}");
+    }
+
+    #[test]
+    fn an_early_excursion_does_not_count_and_a_late_drop_means_no_crossing() {
+        let x: Vec<f64> = (0..10).map(|k| k as f64).collect();
+        let y = [5.0, 7.0, 5.0, 5.0, 5.0, 6.5, 6.5, 6.5, 6.5, 6.5];
+        assert_eq!(stays_above(&x, &y, 6.0, 0), Some(4.0 + 2.0 / 3.0));
+        let drop = [7.0, 7.0, 7.0, 7.0, 5.0];
+        assert_eq!(stays_above(&x[..5], &drop, 6.0, 0), None);
+        assert_eq!(stays_above(&x[..3], &[6.0, 7.0, 8.0], 6.0, 0), Some(0.0));
+        // NaN (undefined) counts as below.
+        assert_eq!(stays_above(&x[..3], &[7.0, 7.0, f64::NAN], 6.0, 0), None);
+        // One noisy dip is smoothed away with half = 1, not without.
+        let dip = [5.0, 6.5, 6.5, 5.9, 6.5, 6.5];
+        let c = stays_above(&x[..6], &dip, 6.0, 0).unwrap();
+        assert!((c - (3.0 + 1.0 / 6.0)).abs() < 1e-12, "{c}");
+        assert_eq!(stays_above(&x[..6], &dip, 6.0, 1), Some(1.0));
+    }
+}

@@ -1,0 +1,277 @@
+//! analyse.shear: what a shear series says about shear jamming (§3.3–3.4, §5.1.3).
+//!
+//! Per half cycle h (h = 0 is the first loading, every later one begins at a reversal):
+//! - the strain, counted from the half cycle's start, at which the state jams for good by
+//!   three criteria: C* ≥ C₀ (= 6), f_NR ≥ the percolation threshold (0.82), and the
+//!   strong-force network wrapping in all three directions (when the series records it);
+//!   see `fit::crossing` for "for good" and the smoothing;
+//! - for h ≥ 1: whether the state resisted the reversal (C* never fell below C₀), else the
+//!   reversal strain ε_SJ,R needed to re-jam;
+//! - the relaxed saturation state at the half cycle's end (p, τ, τ/p, C*, f_NR, C, F_v, F_d).
+//!
+//! On the first loading it fits `eq:stressratioeqn` to τ/p (on the samples from the C*
+//! shear-jamming point on, where p > 0 and the ratio means something) and `eq:fabriceqn` to
+//! F_d (on the whole loading).
+
+use serde::{Deserialize, Serialize};
+use serde_json::Value;
+
+use super::Labels;
+use crate::fit::crossing::{running_mean, stays_above};
+use crate::fit::relations::fit_approach;
+use crate::fit::FitResult;
+use crate::pipeline::stage::{parse, Ctx, Params, StageError};
+use crate::pipeline::table::Table;
+
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AnalyseShear {
+    #[serde(default)]
+    pub labels: Labels,
+    /// The isostatic C* of frictionless spheres.
+    #[serde(default = "c0")]
+    pub c0: f64,
+    /// f_NR above which the strong network percolates in all directions (§3.3: 0.82).
+    #[serde(default = "fnr_threshold")]
+    pub fnr_threshold: f64,
+    /// Half-width of the running mean over samples before a crossing is looked for.
+    #[serde(default = "smooth")]
+    pub smooth: usize,
+    /// Minimum number of samples for a growth fit.
+    #[serde(default = "min_points")]
+    pub min_points: usize,
+}
+
+fn c0() -> f64 {
+    6.0
+}
+fn fnr_threshold() -> f64 {
+    0.82
+}
+fn smooth() -> usize {
+    2
+}
+fn min_points() -> usize {
+    8
+}
+
+impl Params for AnalyseShear {
+    fn check(&self) -> Result<(), String> {
+        if !(self.c0.is_finite() && self.c0 > 0.0) {
+            return Err(format!("c0 = {} must be positive", self.c0));
+        }
+        if !(self.fnr_threshold > 0.0 && self.fnr_threshold < 1.0) {
+            return Err(format!(
+                "fnr_threshold = {} must lie in (0, 1)",
+                self.fnr_threshold
+            ));
+        }
+        if self.smooth > 50 {
+            return Err(format!("smooth = {} samples is more than 50", self.smooth));
+        }
+        if self.min_points < 4 {
+            return Err(format!(
+                "min_points = {} must be at least 4",
+                self.min_points
+            ));
+        }
+        Ok(())
+    }
+}
+
+struct Half {
+    cycle: u64,
+    branch: i64,
+    start: f64,
+    /// Smoothed C* ≥ C₀ at every sample.
+    throughout: bool,
+    cstar: Option<f64>,
+    fnr: Option<f64>,
+    perc: Option<f64>,
+}
+
+fn nan(x: Option<f64>) -> f64 {
+    x.unwrap_or(f64::NAN)
+}
+
+pub(super) fn analyse_shear(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> {
+    let a: AnalyseShear = parse(v)?;
+    let t = ctx.input_table("series", "series")?;
+    let sat = ctx.input_table("series", "saturation")?;
+    let (eps, phi) = (t.get_f64("eps_d")?, t.get_f64("phi")?);
+    let (cycle, branch) = (t.get_u64("cycle")?, t.get_i64("branch")?);
+    let (c_star, f_nr) = (t.get_f64("c_star")?, t.get_f64("f_nr")?);
+    let (ratio, fd, p) = (t.get_f64("tau_over_p")?, t.get_f64("fd")?, t.get_f64("p")?);
+    let class = t.get_str("class").ok();
+    if eps.is_empty() {
+        return Err(StageError::Input("the shear series is empty".into()));
+    }
+    // No non-rattlers: C* undefined, and certainly below C₀.
+    let cs: Vec<f64> = c_star
+        .iter()
+        .map(|&c| if c.is_nan() { 0.0 } else { c })
+        .collect();
+    let wrapped: Option<Vec<f64>> = class.map(|cl| {
+        cl.iter()
+            .map(|c| f64::from(u8::from(c.starts_with("shear_jammed"))))
+            .collect()
+    });
+    // Half cycles in series order; each starts where the previous one ended (its origin).
+    let mut halves: Vec<(u64, i64, Vec<usize>)> = Vec::new();
+    for k in 0..eps.len() {
+        match halves.last_mut() {
+            Some(h) if h.0 == cycle[k] && h.1 == branch[k] => h.2.push(k),
+            _ => halves.push((cycle[k], branch[k], vec![k])),
+        }
+    }
+    let mut out: Vec<Half> = Vec::new();
+    let mut origin = eps[0];
+    for (cy, br, idx) in &halves {
+        let x: Vec<f64> = idx.iter().map(|&k| (eps[k] - origin).abs()).collect();
+        let sel = |v: &[f64]| idx.iter().map(|&k| v[k]).collect::<Vec<f64>>();
+        out.push(Half {
+            cycle: *cy,
+            branch: *br,
+            start: origin,
+            throughout: running_mean(&sel(&cs), a.smooth).iter().all(|&c| c >= a.c0),
+            cstar: stays_above(&x, &sel(&cs), a.c0, a.smooth),
+            fnr: stays_above(&x, &sel(f_nr), a.fnr_threshold, a.smooth),
+            perc: wrapped
+                .as_ref()
+                .and_then(|w| stays_above(&x, &sel(w), 0.5, a.smooth)),
+        });
+        origin = eps[*idx.last().expect("non-empty")];
+    }
+    let n = out.len();
+    // Saturation rows are one per half cycle, in the same order.
+    if sat.rows() != n {
+        return Err(StageError::Input(format!(
+            "{} saturation states for {n} half cycles",
+            sat.rows()
+        )));
+    }
+    let phi0 = phi[0];
+    let resisted: Vec<bool> = out
+        .iter()
+        .enumerate()
+        .map(|(h, x)| h > 0 && x.throughout)
+        .collect();
+    let sat_col = |name: &str| -> Result<Vec<f64>, StageError> { Ok(sat.get_f64(name)?.to_vec()) };
+    let relaxed = sat
+        .get_bool("relaxed")
+        .map(|v| v.to_vec())
+        .unwrap_or(vec![false; n]);
+    let halves_t = Table::new()
+        .u64("seed", "1", a.labels.seed_col(n))
+        .f64("phi_max", "1", a.labels.phi_max_col(n))
+        .f64("phi", "1", vec![phi0; n])
+        .u64("half", "1", (0..n as u64).collect())
+        .u64("cycle", "1", out.iter().map(|h| h.cycle).collect())
+        .i64("branch", "1", out.iter().map(|h| h.branch).collect())
+        .f64("eps_start", "1", out.iter().map(|h| h.start).collect())
+        .f64(
+            "eps_sj_cstar",
+            "1",
+            out.iter().map(|h| nan(h.cstar)).collect(),
+        )
+        .f64("eps_sj_fnr", "1", out.iter().map(|h| nan(h.fnr)).collect())
+        .f64(
+            "eps_sj_perc",
+            "1",
+            out.iter().map(|h| nan(h.perc)).collect(),
+        )
+        .bool("resisted", resisted.clone())
+        .f64("sat_p", "1", sat_col("p")?)
+        .f64("sat_tau", "1", sat_col("tau")?)
+        .f64("sat_ratio", "1", sat_col("tau_over_p")?)
+        .f64("sat_c_star", "1", sat_col("c_star")?)
+        .f64("sat_f_nr", "1", sat_col("f_nr")?)
+        .f64("sat_c", "1", sat_col("c")?)
+        .f64("sat_fv", "1", sat_col("fv")?)
+        .f64("sat_fd", "1", sat_col("fd")?)
+        .bool("sat_relaxed", relaxed);
+    ctx.write_table("halves", &halves_t)?;
+
+    // Reversals: the strain to re-jam, over those that unjammed and re-jammed.
+    let rev: Vec<f64> = out
+        .iter()
+        .enumerate()
+        .skip(1)
+        .filter(|(h, _)| !resisted[*h])
+        .filter_map(|(_, x)| x.cstar)
+        .collect();
+    let (rev_mean, rev_sd) = mean_sd(&rev);
+    // Growth on the first loading.
+    let first = &halves[0].2;
+    let x0: Vec<f64> = first.iter().map(|&k| (eps[k] - eps[0]).abs()).collect();
+    let from = out[0].cstar.unwrap_or(f64::INFINITY);
+    let jammed: Vec<usize> = (0..first.len())
+        .filter(|&i| x0[i] >= from && p[first[i]] > 0.0 && ratio[first[i]].is_finite())
+        .collect();
+    let growth = |pts: &[usize], v: &[f64]| -> Result<FitResult, String> {
+        if pts.len() < a.min_points {
+            return Err(format!(
+                "{} samples (at least {} needed)",
+                pts.len(),
+                a.min_points
+            ));
+        }
+        let e: Vec<f64> = pts.iter().map(|&i| x0[i]).collect();
+        let q: Vec<f64> = pts.iter().map(|&i| v[first[i]]).collect();
+        fit_approach(&e, &q).map_err(|e| e.to_string())
+    };
+    let all: Vec<usize> = (0..first.len()).collect();
+    let g_ratio = growth(&jammed, ratio);
+    // F_d's sign follows the loading direction; the first loading is positive.
+    let g_fd = growth(&all, fd);
+    let val = |g: &Result<FitResult, String>, k: usize, se: bool| match g {
+        Ok(f) if se => f.stderr[k],
+        Ok(f) => f.theta[k],
+        Err(_) => f64::NAN,
+    };
+    let err = |g: &Result<FitResult, String>| g.as_ref().err().cloned().unwrap_or_default();
+    let summary = Table::new()
+        .u64("seed", "1", a.labels.seed_col(1))
+        .f64("phi_max", "1", a.labels.phi_max_col(1))
+        .f64("phi", "1", vec![phi0])
+        .bool("jammed_initially", vec![out[0].throughout])
+        .f64("eps_sj_cstar", "1", vec![nan(out[0].cstar)])
+        .f64("eps_sj_fnr", "1", vec![nan(out[0].fnr)])
+        .f64("eps_sj_perc", "1", vec![nan(out[0].perc)])
+        .u64("reversals", "1", vec![(n - 1) as u64])
+        .u64(
+            "resisted",
+            "1",
+            vec![resisted.iter().filter(|r| **r).count() as u64],
+        )
+        .u64("rejammed", "1", vec![rev.len() as u64])
+        .f64("eps_sj_r", "1", vec![rev_mean])
+        .f64("eps_sj_r_sd", "1", vec![rev_sd])
+        .f64("ratio_max", "1", vec![val(&g_ratio, 0, false)])
+        .f64("ratio_max_se", "1", vec![val(&g_ratio, 0, true)])
+        .f64("ratio_0", "1", vec![val(&g_ratio, 1, false)])
+        .f64("beta_s", "1", vec![val(&g_ratio, 2, false)])
+        .f64("beta_s_se", "1", vec![val(&g_ratio, 2, true)])
+        .str("ratio_error", vec![err(&g_ratio)])
+        .f64("fd_max", "1", vec![val(&g_fd, 0, false)])
+        .f64("fd_max_se", "1", vec![val(&g_fd, 0, true)])
+        .f64("fd_0", "1", vec![val(&g_fd, 1, false)])
+        .f64("beta_f", "1", vec![val(&g_fd, 2, false)])
+        .f64("beta_f_se", "1", vec![val(&g_fd, 2, true)])
+        .str("fd_error", vec![err(&g_fd)]);
+    ctx.write_table("summary", &summary)
+}
+
+/// Mean and sample standard deviation (NaN where undefined).
+pub(crate) fn mean_sd(v: &[f64]) -> (f64, f64) {
+    if v.is_empty() {
+        return (f64::NAN, f64::NAN);
+    }
+    let n = v.len() as f64;
+    let m = v.iter().sum::<f64>() / n;
+    if v.len() < 2 {
+        return (m, f64::NAN);
+    }
+    let var = v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1.0);
+    (m, var.sqrt())
+}

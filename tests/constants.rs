@@ -1,0 +1,164 @@
+//! The fit stage on the smoke scene: `memjam constants` prints every constant the issue
+//! names, the values are snapshotted (snapshots/, rounded to what the scene resolves), and
+//! they follow the data: another polydispersity gives another φ_c.
+
+use serde_json::Value;
+use std::fs;
+use std::process::Command;
+
+mod common;
+use common::{run, scratch, smoke};
+
+const BIN: &str = env!("CARGO_BIN_EXE_memjam");
+
+fn constants(pipeline: &std::path::Path, store: &std::path::Path) -> Value {
+    let o = Command::new(BIN)
+        .args(["constants", "--json"])
+        .arg(pipeline)
+        .arg("--store")
+        .arg(store)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    serde_json::from_slice(&o.stdout).unwrap()
+}
+
+/// A value rounded to the decade of its standard error, the error to one digit: what the
+/// scene can honestly resolve.
+fn resolved(v: f64, se: Option<f64>) -> String {
+    match se.filter(|s| s.is_finite() && *s > 0.0) {
+        Some(s) => {
+            let d = s.log10().floor() as i32;
+            let digits = (-d).max(0) as usize;
+            let q = 10f64.powi(d);
+            let round = |x: f64| (x / q).round() * q;
+            format!("{:.digits$} ± {:.digits$}", round(v), round(s).max(q))
+        }
+        None => format!("{v:.4}"),
+    }
+}
+
+fn snapshot_text(c: &Value) -> String {
+    let mut s = String::new();
+    for (name, row) in c.as_object().unwrap() {
+        let line = match row["error"].as_str() {
+            Some(e) => format!("{name}: not fitted ({e})"),
+            None => format!(
+                "{name}: {}",
+                resolved(row["value"].as_f64().unwrap(), row["stderr"].as_f64())
+            ),
+        };
+        s.push_str(&line);
+        s.push('\n');
+    }
+    s
+}
+
+#[test]
+fn smoke_scene_constants() {
+    let store = scratch("constants", "smoke");
+    run(BIN, &smoke(), &store, &[]);
+    let c = constants(&smoke(), &store);
+    // Every constant the issue names has a row (with a value or the reason it has none).
+    for name in [
+        "phi_c",
+        "mu_i",
+        "beta_i",
+        "alpha_max",
+        "beta",
+        "alpha",
+        "eps0",
+        "eps0_r",
+        "phi_cr",
+        "p0",
+        "gamma_p",
+        "c1",
+        "theta",
+        "phi_c_fnr",
+        "phi_v",
+        "phi_j_first@0.72",
+        "phi_j_first@0.8",
+        "phi_j_inf@0.72",
+        "phi_j_inf@0.8",
+    ] {
+        let row = &c[name];
+        assert!(row.is_object(), "no row for {name}");
+        assert!(
+            row["value"].is_number() != row["error"].is_string(),
+            "{name}: a value or an error, not both or neither: {row}"
+        );
+        if row["value"].is_number() {
+            assert!(
+                row["stderr"].as_f64().is_some_and(|s| s > 0.0),
+                "{name}: {row}"
+            );
+        }
+    }
+    // What this scene can resolve is resolved.
+    for name in ["phi_c", "phi_j_first@0.8", "p0", "c1", "theta"] {
+        assert!(c[name]["value"].is_number(), "{name}: {}", c[name]);
+    }
+    let phi_c = c["phi_c"]["value"].as_f64().unwrap();
+    let first = c["phi_j_first@0.8"]["value"].as_f64().unwrap();
+    assert!(
+        phi_c > 0.63 && phi_c < first,
+        "φ_c = {phi_c}, φ_J^1 = {first}"
+    );
+    // The paper's values are the reference column, not a result.
+    assert_eq!(c["phi_c"]["paper"].as_f64(), Some(0.6567));
+    assert_ne!(c["phi_c"]["value"], c["phi_c"]["paper"]);
+    insta::with_settings!({ snapshot_path => "../snapshots", prepend_module_to_snapshot => false }, {
+        insta::assert_snapshot!("smoke_constants", snapshot_text(&c));
+    });
+
+    // Another polydispersity, otherwise the same scene: the data move, and φ_c with them.
+    let dir = scratch("constants", "w2");
+    let text = fs::read_to_string(smoke()).unwrap();
+    let w2 = dir.join("smoke-w2.toml");
+    fs::write(
+        &w2,
+        text.replace("[scene]\n", "[scene]\nmaterial = { w = 2.0 }\n"),
+    )
+    .unwrap();
+    let store2 = dir.join("store");
+    run(BIN, &w2, &store2, &["--target", "constants"]);
+    let c2 = constants(&w2, &store2);
+    let (v2, se2) = (
+        c2["phi_c"]["value"].as_f64().unwrap(),
+        c2["phi_c"]["stderr"].as_f64().unwrap(),
+    );
+    let se = c["phi_c"]["stderr"].as_f64().unwrap();
+    // A narrower size distribution packs less densely (random close packing rises with
+    // polydispersity), by far more than the fits' errors.
+    assert!(
+        phi_c - v2 > 2.0 * (se * se + se2 * se2).sqrt(),
+        "φ_c(w = 2) = {v2} ± {se2} is not clearly below φ_c(w = 3) = {phi_c} ± {se}"
+    );
+}
+
+#[test]
+fn constants_explains_what_is_missing() {
+    let store = scratch("constants", "empty");
+    // Nothing computed yet: exit 1, and the message says what to run.
+    let o = Command::new(BIN)
+        .arg("constants")
+        .arg(smoke())
+        .arg("--store")
+        .arg(&*store)
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("memjam run") && err.contains("fit"), "{err}");
+    // A pipeline without a fit stage: an input error (exit 2).
+    let toy = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("pipelines/toy.toml");
+    let o = Command::new(BIN)
+        .arg("constants")
+        .arg(&toy)
+        .arg("--store")
+        .arg(&*store)
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("no fit stage"));
+}
