@@ -15,6 +15,7 @@ pub mod dem;
 pub mod fit;
 pub mod material;
 pub mod measure;
+pub mod model;
 pub mod pipeline;
 pub mod report;
 pub mod stages;

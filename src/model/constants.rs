@@ -1,0 +1,158 @@
+//! The constitutive model's parameters: from our own fit stage (its `constants` table) or,
+//! when asked, from the paper's tables.
+
+use crate::fit::paper::reference;
+use crate::pipeline::table::{Table, TableError};
+
+/// Q = Q_a + Q_c·exp[−Ψ(φ/φ_J − 1)] (`eq:QaQceqn`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct QaQc {
+    pub qa: f64,
+    pub qc: f64,
+    pub psi: f64,
+}
+
+impl QaQc {
+    pub fn at(&self, phi: f64, phi_j: f64) -> f64 {
+        crate::fit::relations::qaqc(self.qa, self.qc, self.psi, phi, phi_j)
+    }
+}
+
+/// Every parameter of section 5's model.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Constants {
+    pub phi_c: f64,
+    /// `eq:strexp`.
+    pub mu: f64,
+    pub beta_i: f64,
+    /// `eq:asymptoticrelation`.
+    pub alpha_max: f64,
+    pub beta: f64,
+    /// `eq:scalejamming`, `eq:scalejamming_cr`.
+    pub alpha: f64,
+    pub eps0: f64,
+    pub eps0_r: f64,
+    pub phi_cr: f64,
+    /// Table 1.
+    pub p0: f64,
+    pub gamma_p: f64,
+    pub c0: f64,
+    pub c1: f64,
+    pub theta: f64,
+    pub fnr_a: f64,
+    pub fnr_v: f64,
+    /// Table 2.
+    pub ratio_max: QaQc,
+    pub beta_s: QaQc,
+    pub fd_max: QaQc,
+    pub beta_f: QaQc,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum ConstantsError {
+    #[error(
+        "the constants table lacks {0}: the fit did not determine them (see `memjam constants`)"
+    )]
+    Missing(String),
+    #[error(transparent)]
+    Table(#[from] TableError),
+}
+
+const NAMES: [&str; 27] = [
+    "phi_c",
+    "mu_i",
+    "beta_i",
+    "alpha_max",
+    "beta",
+    "alpha",
+    "eps0",
+    "eps0_r",
+    "phi_cr",
+    "p0",
+    "gamma_p",
+    "c1",
+    "theta",
+    "phi_c_fnr",
+    "phi_v",
+    "ratio_max_qa",
+    "ratio_max_qc",
+    "ratio_max_psi",
+    "beta_s_qa",
+    "beta_s_qc",
+    "beta_s_psi",
+    "fd_max_qa",
+    "fd_max_qc",
+    "fd_max_psi",
+    "beta_f_qa",
+    "beta_f_qc",
+    "beta_f_psi",
+];
+
+impl Constants {
+    fn from_lookup(get: impl Fn(&str) -> Option<f64>) -> Result<Constants, ConstantsError> {
+        let missing: Vec<&str> = NAMES.iter().copied().filter(|n| get(n).is_none()).collect();
+        if !missing.is_empty() {
+            return Err(ConstantsError::Missing(missing.join(", ")));
+        }
+        let g = |n: &str| get(n).expect("checked");
+        let q = |b: &str| QaQc {
+            qa: g(&format!("{b}_qa")),
+            qc: g(&format!("{b}_qc")),
+            psi: g(&format!("{b}_psi")),
+        };
+        Ok(Constants {
+            phi_c: g("phi_c"),
+            mu: g("mu_i"),
+            beta_i: g("beta_i"),
+            alpha_max: g("alpha_max"),
+            beta: g("beta"),
+            alpha: g("alpha"),
+            eps0: g("eps0"),
+            eps0_r: g("eps0_r"),
+            phi_cr: g("phi_cr"),
+            p0: g("p0"),
+            gamma_p: g("gamma_p"),
+            c0: 6.0,
+            c1: g("c1"),
+            theta: g("theta"),
+            fnr_a: g("phi_c_fnr"),
+            fnr_v: g("phi_v"),
+            ratio_max: q("ratio_max"),
+            beta_s: q("beta_s"),
+            fd_max: q("fd_max"),
+            beta_f: q("beta_f"),
+        })
+    }
+
+    /// The paper's values (Tables 1 and 2, §3–5).
+    pub fn paper() -> Constants {
+        Constants::from_lookup(|n| reference(n).map(|r| r.0)).expect("the paper gives every one")
+    }
+
+    /// Ours: the fit stage's `constants` table; every constant must have been fitted.
+    pub fn from_table(t: &Table) -> Result<Constants, ConstantsError> {
+        let (name, value, err) = (t.get_str("name")?, t.get_f64("value")?, t.get_str("error")?);
+        Constants::from_lookup(|n| {
+            (0..t.rows())
+                .find(|&k| name[k] == n && err[k].is_empty() && value[k].is_finite())
+                .map(|k| value[k])
+        })
+    }
+
+    /// Ours where fitted, the paper's for the rest, and the names taken from the paper.
+    pub fn from_table_or_paper(t: &Table) -> Result<(Constants, Vec<String>), ConstantsError> {
+        let (name, value, err) = (t.get_str("name")?, t.get_f64("value")?, t.get_str("error")?);
+        let ours = |n: &str| {
+            (0..t.rows())
+                .find(|&k| name[k] == n && err[k].is_empty() && value[k].is_finite())
+                .map(|k| value[k])
+        };
+        let borrowed: Vec<String> = NAMES
+            .iter()
+            .filter(|n| ours(n).is_none())
+            .map(|n| n.to_string())
+            .collect();
+        let k = Constants::from_lookup(|n| ours(n).or_else(|| reference(n).map(|r| r.0)))?;
+        Ok((k, borrowed))
+    }
+}
