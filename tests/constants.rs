@@ -7,7 +7,8 @@ use std::fs;
 use std::process::Command;
 
 mod common;
-use common::{run, scratch, smoke};
+use common::{objects, run, scratch, smoke};
+use memjam::pipeline::table::Table;
 
 const BIN: &str = env!("CARGO_BIN_EXE_memjam");
 
@@ -107,6 +108,43 @@ fn smoke_scene_constants() {
     // The paper's values are the reference column, not a result.
     assert_eq!(c["phi_c"]["paper"].as_f64(), Some(0.6567));
     assert_ne!(c["phi_c"]["value"], c["phi_c"]["paper"]);
+    // The model against the DEM: an RMS per quantity, and which constants were borrowed.
+    let objs = objects(&store);
+    let (_, _, files) = objs
+        .iter()
+        .find(|o| o.1 == "predict")
+        .expect("a predict stage");
+    let table = |name: &str| {
+        let f = files
+            .iter()
+            .find(|f| f.0 == format!("{name}.parquet"))
+            .unwrap();
+        Table::from_parquet(&f.1).unwrap()
+    };
+    let rms = table("rms");
+    let (proto, qty, val) = (
+        rms.get_str("protocol").unwrap(),
+        rms.get_str("quantity").unwrap(),
+        rms.get_f64("rms").unwrap(),
+    );
+    let p_iso = (0..rms.rows())
+        .find(|&k| proto[k] == "isotropic" && qty[k] == "p")
+        .unwrap();
+    // The model's pressure follows the DEM's to a fraction of its peak (≈ 0.08 at φ_max).
+    assert!(
+        val[p_iso] > 0.0 && val[p_iso] < 0.01,
+        "RMS of p: {}",
+        val[p_iso]
+    );
+    let used = table("constants_used");
+    let (names, sources) = (
+        used.get_str("name").unwrap(),
+        used.get_str("source").unwrap(),
+    );
+    for (n, src) in names.iter().zip(sources) {
+        let ours = c[n.as_str()]["value"].is_number();
+        assert_eq!(src, if ours { "ours" } else { "paper" }, "{n}");
+    }
     insta::with_settings!({ snapshot_path => "../snapshots", prepend_module_to_snapshot => false }, {
         insta::assert_snapshot!("smoke_constants", snapshot_text(&c));
     });

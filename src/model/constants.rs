@@ -156,3 +156,39 @@ impl Constants {
         Ok((k, borrowed))
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn table(rows: &[(&str, f64, &str)]) -> Table {
+        Table::new()
+            .str("name", rows.iter().map(|r| r.0.to_string()).collect())
+            .f64("value", "1", rows.iter().map(|r| r.1).collect())
+            .str("error", rows.iter().map(|r| r.2.to_string()).collect())
+    }
+
+    #[test]
+    fn ours_must_be_complete_or_say_what_is_missing() {
+        let t = table(&[
+            ("phi_c", 0.655, ""),
+            (
+                "alpha",
+                f64::NAN,
+                "fit: 2 points cannot determine 2 parameters",
+            ),
+        ]);
+        let e = Constants::from_table(&t).unwrap_err().to_string();
+        assert!(
+            e.contains("alpha") && e.contains("mu_i") && !e.contains("phi_c,"),
+            "{e}"
+        );
+        // Filling from the paper: φ_c is ours, α is the paper's and named as borrowed.
+        let (k, borrowed) = Constants::from_table_or_paper(&t).unwrap();
+        assert_eq!(k.phi_c, 0.655);
+        assert_eq!(k.alpha, 1.37);
+        assert!(
+            borrowed.contains(&"alpha".to_string()) && !borrowed.contains(&"phi_c".to_string())
+        );
+    }
+}

@@ -135,65 +135,110 @@ impl Model {
         cycles: u64,
         deps: f64,
     ) -> Vec<Point> {
-        let k = &self.k;
-        let per_half = |len: f64| (len / deps).ceil().max(1.0) as usize;
-        let mut out = Vec::new();
-        let (mut ratio, mut fd) = (0.0f64, 0.0f64);
-        let mut total = 0.0; // strain sheared since the start
-        let mut reversed = false; // a reversal below φ_cr happened: the reversal law applies
-        let mut since = 0.0; // strain since that reversal
+        let mut path = vec![(0u64, 0.0)];
         for h in 0..2 * cycles {
             let dir = if h % 2 == 0 { 1.0 } else { -1.0 };
-            let len = if h == 0 { amplitude } else { 2.0 * amplitude };
-            if h > 0 && phi <= k.phi_cr {
-                reversed = true;
-                since = 0.0;
-            }
-            let steps = per_half(len);
-            let (ratio0, fd0) = (if ratio.is_nan() { 0.0 } else { ratio }, fd);
-            for s in 0..=steps {
-                let de = len * s as f64 / steps as f64;
-                if s > 0 {
-                    let step = len / steps as f64;
-                    total += step;
-                    since += step;
-                }
-                let eps = if h == 0 {
-                    de
-                } else {
-                    -dir * amplitude + dir * de
-                };
-                let phi_j = if reversed {
-                    self.phi_j_after_reversal(since)
-                } else {
-                    self.phi_j_shear(phi_j0, total)
-                };
-                let (cs, f, c, p) = self.isotropic(phi, phi_j);
-                if phi > phi_j {
-                    let rmax = dir * k.ratio_max.at(phi, phi_j);
-                    let fmax = dir * k.fd_max.at(phi, phi_j);
-                    ratio = approach(rmax, ratio0, k.beta_s.at(phi, phi_j), de);
-                    fd = approach(fmax, fd0, k.beta_f.at(phi, phi_j), de);
-                } else {
-                    ratio = f64::NAN;
-                    fd = 0.0;
-                }
-                out.push(Point {
-                    cycle: h,
-                    branch: dir as i64,
-                    phi,
-                    eps_d: eps,
-                    phi_j,
-                    c_star: cs,
-                    f_nr: f,
-                    c,
-                    p,
-                    ratio,
-                    fd,
-                });
+            let (from, len) = if h == 0 {
+                (0.0, amplitude)
+            } else {
+                (-dir * amplitude, 2.0 * amplitude)
+            };
+            let steps = (len / deps).ceil().max(1.0) as usize;
+            for s in 1..=steps {
+                path.push((h, from + dir * len * s as f64 / steps as f64));
             }
         }
-        out
+        let mut sh = Shear::new(phi, phi_j0);
+        path.iter().map(|&(h, e)| sh.at(self, h, e)).collect()
+    }
+}
+
+/// The model along a shear path given sample by sample (a DEM series' ε_d): reversals are
+/// where the direction of ε_d changes.
+pub struct Shear {
+    phi: f64,
+    phi_j0: f64,
+    /// Strain sheared since the start, and since the last reversal below φ_cr.
+    total: f64,
+    since: f64,
+    reversed: bool,
+    last_eps: Option<f64>,
+    dir: f64,
+    half: Option<u64>,
+    /// τ/p and F_d: now, and at the start of the current half cycle.
+    ratio: f64,
+    fd: f64,
+    start: (f64, f64, f64),
+}
+
+impl Shear {
+    pub fn new(phi: f64, phi_j0: f64) -> Shear {
+        Shear {
+            phi,
+            phi_j0,
+            total: 0.0,
+            since: 0.0,
+            reversed: false,
+            last_eps: None,
+            dir: 1.0,
+            half: None,
+            ratio: 0.0,
+            fd: 0.0,
+            start: (0.0, 0.0, 0.0),
+        }
+    }
+
+    /// The model at strain ε_d, the sample of half cycle `half` (a new half cycle begins
+    /// where `half` changes).
+    pub fn at(&mut self, m: &Model, half: u64, eps: f64) -> Point {
+        let k = &m.k;
+        let de = self.last_eps.map_or(0.0, |l| (eps - l).abs());
+        if let Some(l) = self.last_eps {
+            if self.half != Some(half) {
+                // A reversal: the new half cycle starts at the previous sample.
+                self.dir = if eps >= l { 1.0 } else { -1.0 };
+                if self.phi <= k.phi_cr {
+                    self.reversed = true;
+                    self.since = 0.0;
+                }
+                let r = if self.ratio.is_nan() { 0.0 } else { self.ratio };
+                self.start = (l, r, self.fd);
+            }
+        }
+        self.half = Some(half);
+        self.last_eps = Some(eps);
+        self.total += de;
+        self.since += de;
+        let phi = self.phi;
+        let phi_j = if self.reversed {
+            m.phi_j_after_reversal(self.since)
+        } else {
+            m.phi_j_shear(self.phi_j0, self.total)
+        };
+        let (cs, f, c, p) = m.isotropic(phi, phi_j);
+        let along = (eps - self.start.0).abs();
+        if phi > phi_j {
+            let rmax = self.dir * k.ratio_max.at(phi, phi_j);
+            let fmax = self.dir * k.fd_max.at(phi, phi_j);
+            self.ratio = approach(rmax, self.start.1, k.beta_s.at(phi, phi_j), along);
+            self.fd = approach(fmax, self.start.2, k.beta_f.at(phi, phi_j), along);
+        } else {
+            self.ratio = f64::NAN;
+            self.fd = 0.0;
+        }
+        Point {
+            cycle: half,
+            branch: self.dir as i64,
+            phi,
+            eps_d: eps,
+            phi_j,
+            c_star: cs,
+            f_nr: f,
+            c,
+            p,
+            ratio: self.ratio,
+            fd: self.fd,
+        }
     }
 }
 
@@ -280,9 +325,12 @@ mod tests {
         assert_eq!(pts[0].p, 0.0, "unjammed before shear");
         let jam = pts.iter().find(|p| p.p > 0.0).unwrap();
         assert_eq!(jam.cycle, 0, "jams on the first loading");
-        // Just after the first reversal φ_J = φ_cr > φ: unjammed again.
+        // One sample (10⁻³) after the first reversal φ_J ≈ φ_cr > φ: unjammed again.
         let after = pts.iter().find(|p| p.cycle == 1).unwrap();
-        assert!((after.phi_j - m.k.phi_cr).abs() < 1e-12 && after.p == 0.0);
+        assert!(
+            (after.phi_j - m.k.phi_cr).abs() < 1e-5 && after.p == 0.0,
+            "{after:?}"
+        );
         // τ/p saturates with the half cycle's sign.
         let end0 = pts.iter().rfind(|p| p.cycle == 0).unwrap();
         let end1 = pts.iter().rfind(|p| p.cycle == 1).unwrap();

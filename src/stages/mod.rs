@@ -3,6 +3,7 @@
 
 pub mod analyse;
 pub mod fit;
+pub mod predict;
 pub mod scene;
 pub mod study;
 pub mod toy;
@@ -18,6 +19,7 @@ pub fn registry() -> Vec<&'static StageKind> {
         .iter()
         .chain(analyse::KINDS.iter())
         .chain(fit::KINDS.iter())
+        .chain(predict::KINDS.iter())
         .chain(toy::KINDS.iter())
         .collect()
 }

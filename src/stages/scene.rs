@@ -15,8 +15,9 @@
 //! Stages: `prepare@s{seed}`, `comp@s{seed}@{φmax}`, `relax@s{seed}@{φmax}@{φ}`,
 //! `shear@s{seed}@{φmax}@{φ}`, `analyse@s{seed}@{φmax}` (φ_J per unloading branch),
 //! `analyse@s{seed}@{φmax}@{φ}` (shear jamming of one shear experiment) and `fit` (every
-//! constant, from all of them); target groups `isotropic` (every overcompress), `shear`
-//! (every shear), `analysis`, `constants` (the fit) and `all`. Optional tables:
+//! constant, from all of them), `predict` (the model against one isotropic and one shear
+//! experiment); target groups `isotropic` (every overcompress), `shear`
+//! (every shear), `analysis`, `constants` (the fit), `models` (predict) and `all`. Optional tables:
 //! `shear_relax` (the saturation states' relaxation, default `relax`) and `fit` (parameters
 //! of the fit stage).
 
@@ -79,6 +80,9 @@ struct Scene {
     /// Parameters of the global fit stage (see `stages::fit::FitParams`).
     #[serde(default)]
     fit: Option<toml::Table>,
+    /// Parameters of the predict stage (see `stages::predict::Predict`).
+    #[serde(default)]
+    predict: Option<toml::Table>,
 }
 
 #[derive(Debug, Serialize, Deserialize)]
@@ -279,6 +283,43 @@ pub fn expand(table: &toml::Table) -> Result<Expanded, (String, String)> {
         inputs: fit_inputs,
     });
     groups.insert("constants".into(), vec!["fit".into()]);
+    // The model against the DEM (Fig. 11): the shear state nearest the paper's φ = 0.6584,
+    // and the isotropic cycles to φ_max = 0.73 (or that state's φ_max) of the same seed.
+    let seed = sc
+        .shear_seeds
+        .as_ref()
+        .and_then(|v| v.first())
+        .or(sc.seeds.first());
+    let nearest = sc
+        .shear
+        .iter()
+        .flat_map(|set| set.phi.iter().map(move |&p| (set.phi_max, p)))
+        .min_by(|a, b| (a.1 - 0.6584).abs().total_cmp(&(b.1 - 0.6584).abs()));
+    if let (Some(&seed), Some((pm, phi))) = (seed, nearest) {
+        let iso_pm = if sc.phi_max.contains(&0.73) { 0.73 } else { pm };
+        let params = match &sc.predict {
+            Some(t) => serde_json::to_value(t).map_err(|e| ("predict".into(), e.to_string()))?,
+            None => json!({}),
+        };
+        stages.push(GenStage {
+            name: "predict".into(),
+            kind: "predict".into(),
+            params,
+            inputs: BTreeMap::from([
+                ("constants".to_string(), "fit".to_string()),
+                ("iso".to_string(), format!("comp@s{seed}@{}", label(iso_pm))),
+                (
+                    "shear".to_string(),
+                    format!("shear@s{seed}@{}@{}", label(pm), label(phi)),
+                ),
+                (
+                    "start".to_string(),
+                    format!("analyse@s{seed}@{}", label(pm)),
+                ),
+            ]),
+        });
+        groups.insert("models".into(), vec!["predict".into()]);
+    }
     let all: Vec<String> = groups.values().flatten().cloned().collect();
     groups.insert("all".into(), all);
     Ok(Expanded { stages, groups })

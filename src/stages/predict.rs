@@ -1,0 +1,289 @@
+//! predict: section 5's model against our DEM (the paper's Fig. 11).
+//!
+//! Inputs: `constants` (a fit stage), `iso` (an overcompress stage), `shear` (a shear stage)
+//! and `start` (the analyse.iso of the shear state's source, whose first-cycle φ_J is the
+//! shear's initial φ_J). The model runs along each DEM series' own path — the same φ
+//! samples with their cycle and branch, the same ε_d samples with their half cycles — so
+//! every predicted quantity sits next to the measured one, and `rms` gives their RMS
+//! difference. `fig11_iso` is the model alone for M = 1 and M = `many` cycles to the same
+//! φ_max. The isotropic prediction starts from φ_J = φ_c (a freshly prepared state).
+//!
+//! `source`: `ours` (every constant from our fit; fails naming the missing ones), `paper`,
+//! or `ours_then_paper` (default: ours where fitted, the paper's for the rest, listed in the
+//! `constants_used` table).
+
+use serde::{Deserialize, Serialize};
+use serde_json::Value;
+
+use crate::model::constants::Constants;
+use crate::model::constitutive::{Model, Point, Shear};
+use crate::pipeline::stage::{no_cost, normalise, parse, Ctx, Params, StageError, StageKind};
+use crate::pipeline::table::Table;
+
+pub static KINDS: [StageKind; 1] = [StageKind {
+    name: "predict",
+    inputs: &["constants", "iso", "shear", "start"],
+    params: normalise::<Predict>,
+    run: predict,
+    cost: no_cost,
+}];
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Source {
+    Ours,
+    OursThenPaper,
+    Paper,
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Predict {
+    #[serde(default = "default_source")]
+    pub source: Source,
+    /// The "many cycles" curve of `fig11_iso` (the paper shows M = 300).
+    #[serde(default = "many")]
+    pub many: u64,
+}
+
+fn default_source() -> Source {
+    Source::OursThenPaper
+}
+fn many() -> u64 {
+    300
+}
+
+impl Params for Predict {
+    fn check(&self) -> Result<(), String> {
+        if self.many == 0 {
+            return Err("many must be at least 1".into());
+        }
+        Ok(())
+    }
+}
+
+fn rms(a: &[f64], b: &[f64]) -> (f64, u64) {
+    let d: Vec<f64> = a
+        .iter()
+        .zip(b)
+        .filter(|(x, y)| x.is_finite() && y.is_finite())
+        .map(|(x, y)| (x - y) * (x - y))
+        .collect();
+    if d.is_empty() {
+        (f64::NAN, 0)
+    } else {
+        (
+            (d.iter().sum::<f64>() / d.len() as f64).sqrt(),
+            d.len() as u64,
+        )
+    }
+}
+
+fn model_cols(t: Table, pts: &[Point], shear: bool) -> Table {
+    let col = |f: fn(&Point) -> f64| pts.iter().map(f).collect::<Vec<f64>>();
+    let t = t
+        .f64("phi_j_model", "1", col(|p| p.phi_j))
+        .f64("p_model", "1", col(|p| p.p))
+        .f64("c_star_model", "1", col(|p| p.c_star))
+        .f64("f_nr_model", "1", col(|p| p.f_nr));
+    if shear {
+        t.f64("tau_over_p_model", "1", col(|p| p.ratio))
+            .f64("fd_model", "1", col(|p| p.fd))
+    } else {
+        t
+    }
+}
+
+fn predict(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> {
+    let a: Predict = parse(v)?;
+    let table = ctx.input_table("constants", "constants")?;
+    let bad = |e: crate::model::constants::ConstantsError| StageError::Input(e.to_string());
+    let (k, borrowed) = match a.source {
+        Source::Paper => (Constants::paper(), Vec::new()),
+        Source::Ours => (Constants::from_table(&table).map_err(bad)?, Vec::new()),
+        Source::OursThenPaper => Constants::from_table_or_paper(&table).map_err(bad)?,
+    };
+    let m = Model::new(k.clone());
+    let mut rms_rows: Vec<(String, String, f64, u64)> = Vec::new();
+
+    // Isotropic: the overcompress series' own φ path.
+    let iso = ctx.input_table("iso", "series")?;
+    let (phi, cycle, branch) = (
+        iso.get_f64("phi")?,
+        iso.get_u64("cycle")?,
+        iso.get_i64("branch")?,
+    );
+    let mut phi_j = k.phi_c;
+    let pts: Vec<Point> = (0..phi.len())
+        .map(|i| {
+            if branch[i] == 1 {
+                phi_j = m.phi_j_loading(phi_j, phi[i], cycle[i]);
+            }
+            let (cs, f, c, p) = m.isotropic(phi[i], phi_j);
+            Point {
+                cycle: cycle[i],
+                branch: branch[i],
+                phi: phi[i],
+                eps_d: 0.0,
+                phi_j,
+                c_star: cs,
+                f_nr: f,
+                c,
+                p,
+                ratio: f64::NAN,
+                fd: 0.0,
+            }
+        })
+        .collect();
+    let dem = |t: &Table, n: &str| -> Result<Vec<f64>, StageError> { Ok(t.get_f64(n)?.to_vec()) };
+    let (p_d, cs_d, f_d) = (dem(&iso, "p")?, dem(&iso, "c_star")?, dem(&iso, "f_nr")?);
+    for (q, d, f) in [
+        ("p", &p_d, (|p: &Point| p.p) as fn(&Point) -> f64),
+        (
+            "c_star",
+            &cs_d,
+            |p: &Point| if p.p > 0.0 { p.c_star } else { f64::NAN },
+        ),
+        ("f_nr", &f_d, |p: &Point| p.f_nr),
+    ] {
+        let model: Vec<f64> = pts.iter().map(f).collect();
+        let (r, n) = rms(d, &model);
+        rms_rows.push(("isotropic".into(), q.into(), r, n));
+    }
+    let t = Table::new()
+        .f64("phi", "1", phi.to_vec())
+        .u64("cycle", "1", cycle.to_vec())
+        .i64("branch", "1", branch.to_vec())
+        .f64("p", "1", p_d)
+        .f64("c_star", "1", cs_d)
+        .f64("f_nr", "1", f_d);
+    ctx.write_table("iso", &model_cols(t, &pts, false))?;
+    // The model alone, M = 1 and M = many, between the series' φ_t and φ_max.
+    let (lo, hi) = phi
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| {
+            (a.min(x), b.max(x))
+        });
+    let mut fig: Vec<(u64, Point)> = Vec::new();
+    for mm in [1, a.many] {
+        let all = m.isotropic_cycles(lo, hi, mm, 1e-3, k.phi_c);
+        fig.extend(all.into_iter().filter(|p| p.cycle == mm).map(|p| (mm, p)));
+    }
+    let col = |f: fn(&Point) -> f64| fig.iter().map(|(_, p)| f(p)).collect::<Vec<f64>>();
+    ctx.write_table(
+        "fig11_iso",
+        &Table::new()
+            .u64("m", "1", fig.iter().map(|f| f.0).collect())
+            .i64("branch", "1", fig.iter().map(|f| f.1.branch).collect())
+            .f64("phi", "1", col(|p| p.phi))
+            .f64("phi_j", "1", col(|p| p.phi_j))
+            .f64("p", "1", col(|p| p.p))
+            .f64("c_star", "1", col(|p| p.c_star)),
+    )?;
+
+    // Shear: the series' own ε_d path, from the first-cycle φ_J of its source.
+    let start = ctx.input_table("start", "phi_j")?;
+    let (cy, ok, pj) = (
+        start.get_u64("cycle")?,
+        start.get_bool("converged")?,
+        start.get_f64("phi_j")?,
+    );
+    let phi_j0 = (0..start.rows())
+        .find(|&i| cy[i] == 1 && ok[i])
+        .map(|i| pj[i])
+        .ok_or_else(|| {
+            StageError::Input("the start input has no converged first-cycle φ_J".into())
+        })?;
+    let sh = ctx.input_table("shear", "series")?;
+    let (eps, scy, sbr) = (
+        sh.get_f64("eps_d")?,
+        sh.get_u64("cycle")?,
+        sh.get_i64("branch")?,
+    );
+    let sphi = sh.get_f64("phi")?[0];
+    let mut state = Shear::new(sphi, phi_j0);
+    let half = |i: usize| 2 * (scy[i] - 1) + u64::from(sbr[i] < 0);
+    let spts: Vec<Point> = (0..eps.len())
+        .map(|i| state.at(&m, half(i), eps[i]))
+        .collect();
+    let names = ["p", "c_star", "f_nr", "tau_over_p", "fd"];
+    let dems: Vec<Vec<f64>> = names
+        .iter()
+        .map(|n| dem(&sh, n))
+        .collect::<Result<_, _>>()?;
+    let getters: [fn(&Point) -> f64; 5] = [
+        |p| p.p,
+        |p| if p.p > 0.0 { p.c_star } else { f64::NAN },
+        |p| p.f_nr,
+        |p| p.ratio,
+        |p| p.fd,
+    ];
+    for ((q, d), g) in names.iter().zip(&dems).zip(getters) {
+        let model: Vec<f64> = spts.iter().map(g).collect();
+        let (r, n) = rms(d, &model);
+        rms_rows.push(("shear".into(), q.to_string(), r, n));
+    }
+    let mut t = Table::new()
+        .f64("eps_d", "1", eps.to_vec())
+        .u64("cycle", "1", scy.to_vec())
+        .i64("branch", "1", sbr.to_vec())
+        .f64("phi", "1", vec![sphi; eps.len()])
+        .f64("phi_j0", "1", vec![phi_j0; eps.len()]);
+    for (n, d) in names.iter().zip(dems) {
+        t = t.f64(n, "1", d);
+    }
+    ctx.write_table("shear", &model_cols(t, &spts, true))?;
+    ctx.write_table(
+        "rms",
+        &Table::new()
+            .str("protocol", rms_rows.iter().map(|r| r.0.clone()).collect())
+            .str("quantity", rms_rows.iter().map(|r| r.1.clone()).collect())
+            .f64("rms", "1", rms_rows.iter().map(|r| r.2).collect())
+            .u64("points", "1", rms_rows.iter().map(|r| r.3).collect()),
+    )?;
+    let used = [
+        ("phi_c", k.phi_c),
+        ("mu_i", k.mu),
+        ("beta_i", k.beta_i),
+        ("alpha_max", k.alpha_max),
+        ("beta", k.beta),
+        ("alpha", k.alpha),
+        ("eps0", k.eps0),
+        ("eps0_r", k.eps0_r),
+        ("phi_cr", k.phi_cr),
+        ("p0", k.p0),
+        ("gamma_p", k.gamma_p),
+        ("c1", k.c1),
+        ("theta", k.theta),
+        ("phi_c_fnr", k.fnr_a),
+        ("phi_v", k.fnr_v),
+    ];
+    let source = |n: &str| {
+        if a.source == Source::Paper || borrowed.iter().any(|b| b == n) {
+            "paper".to_string()
+        } else {
+            "ours".to_string()
+        }
+    };
+    let mut names: Vec<String> = used.iter().map(|u| u.0.to_string()).collect();
+    let mut values: Vec<f64> = used.iter().map(|u| u.1).collect();
+    for (b, q) in [
+        ("ratio_max", k.ratio_max),
+        ("beta_s", k.beta_s),
+        ("fd_max", k.fd_max),
+        ("beta_f", k.beta_f),
+    ] {
+        for (s, v) in [("qa", q.qa), ("qc", q.qc), ("psi", q.psi)] {
+            names.push(format!("{b}_{s}"));
+            values.push(v);
+        }
+    }
+    let sources: Vec<String> = names.iter().map(|n| source(n)).collect();
+    ctx.write_table(
+        "constants_used",
+        &Table::new()
+            .str("name", names)
+            .f64("value", "1", values)
+            .str("source", sources),
+    )
+}
