@@ -145,6 +145,32 @@ fn smoke_scene_constants() {
         let ours = c[n.as_str()]["value"].is_number();
         assert_eq!(src, if ours { "ours" } else { "paper" }, "{n}");
     }
+    // φ_J(H) extracted three ways from the same series: on the isotropic cycles each
+    // inversion is defined (the packing is compressed well past jamming), and where there is
+    // a reference (unloading fits, eq:scalejamming2) they agree with it to a few 10⁻².
+    let (_, _, files) = objs
+        .iter()
+        .find(|o| o.1 == "extract")
+        .expect("an extract stage");
+    let f = files.iter().find(|f| f.0 == "summary.parquet").unwrap();
+    let ex = Table::from_parquet(&f.1).unwrap();
+    let (defined, compared) = (
+        ex.get_u64("defined").unwrap(),
+        ex.get_u64("compared").unwrap(),
+    );
+    let rms_ref = ex.get_f64("rms_vs_reference").unwrap();
+    let protocol = ex.get_str("protocol").unwrap();
+    for k in 0..ex.rows() {
+        if protocol[k] == "isotropic" {
+            assert!(
+                defined[k] > 0,
+                "row {k}: no sample where the inversion is defined"
+            );
+        }
+        if compared[k] > 0 {
+            assert!(rms_ref[k] < 0.05, "row {k}: RMS {}", rms_ref[k]);
+        }
+    }
     insta::with_settings!({ snapshot_path => "../snapshots", prepend_module_to_snapshot => false }, {
         insta::assert_snapshot!("smoke_constants", snapshot_text(&c));
     });

@@ -18,6 +18,17 @@ impl QaQc {
     }
 }
 
+/// Where a model stage takes its constants from.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Source {
+    /// Every constant from our fit; a missing one is an error that names it.
+    Ours,
+    /// Ours where fitted, the paper's for the rest (named in the result).
+    OursThenPaper,
+    Paper,
+}
+
 /// Every parameter of section 5's model.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Constants {
@@ -137,6 +148,18 @@ impl Constants {
                 .find(|&k| name[k] == n && err[k].is_empty() && value[k].is_finite())
                 .map(|k| value[k])
         })
+    }
+
+    /// The constants `source` asks for, and the names taken from the paper.
+    pub fn select(source: Source, t: &Table) -> Result<(Constants, Vec<String>), ConstantsError> {
+        match source {
+            Source::Paper => Ok((
+                Constants::paper(),
+                NAMES.iter().map(|n| n.to_string()).collect(),
+            )),
+            Source::Ours => Ok((Constants::from_table(t)?, Vec::new())),
+            Source::OursThenPaper => Constants::from_table_or_paper(t),
+        }
     }
 
     /// Ours where fitted, the paper's for the rest, and the names taken from the paper.

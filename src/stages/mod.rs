@@ -2,6 +2,7 @@
 //! `closures.txt`).
 
 pub mod analyse;
+pub mod extract;
 pub mod fit;
 pub mod predict;
 pub mod scene;
@@ -20,6 +21,7 @@ pub fn registry() -> Vec<&'static StageKind> {
         .chain(analyse::KINDS.iter())
         .chain(fit::KINDS.iter())
         .chain(predict::KINDS.iter())
+        .chain(extract::KINDS.iter())
         .chain(toy::KINDS.iter())
         .collect()
 }

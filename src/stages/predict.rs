@@ -15,7 +15,7 @@
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
 
-use crate::model::constants::Constants;
+use crate::model::constants::{Constants, Source};
 use crate::model::constitutive::{Model, Point, Shear};
 use crate::pipeline::stage::{no_cost, normalise, parse, Ctx, Params, StageError, StageKind};
 use crate::pipeline::table::Table;
@@ -27,14 +27,6 @@ pub static KINDS: [StageKind; 1] = [StageKind {
     run: predict,
     cost: no_cost,
 }];
-
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Source {
-    Ours,
-    OursThenPaper,
-    Paper,
-}
 
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -98,11 +90,7 @@ fn predict(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> {
     let a: Predict = parse(v)?;
     let table = ctx.input_table("constants", "constants")?;
     let bad = |e: crate::model::constants::ConstantsError| StageError::Input(e.to_string());
-    let (k, borrowed) = match a.source {
-        Source::Paper => (Constants::paper(), Vec::new()),
-        Source::Ours => (Constants::from_table(&table).map_err(bad)?, Vec::new()),
-        Source::OursThenPaper => Constants::from_table_or_paper(&table).map_err(bad)?,
-    };
+    let (k, borrowed) = Constants::select(a.source, &table).map_err(bad)?;
     let m = Model::new(k.clone());
     let mut rms_rows: Vec<(String, String, f64, u64)> = Vec::new();
 
@@ -259,7 +247,7 @@ fn predict(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> {
         ("phi_v", k.fnr_v),
     ];
     let source = |n: &str| {
-        if a.source == Source::Paper || borrowed.iter().any(|b| b == n) {
+        if borrowed.iter().any(|b| b == n) {
             "paper".to_string()
         } else {
             "ours".to_string()

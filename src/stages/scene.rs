@@ -16,8 +16,8 @@
 //! `shear@s{seed}@{φmax}@{φ}`, `analyse@s{seed}@{φmax}` (φ_J per unloading branch),
 //! `analyse@s{seed}@{φmax}@{φ}` (shear jamming of one shear experiment) and `fit` (every
 //! constant, from all of them), `predict` (the model against one isotropic and one shear
-//! experiment); target groups `isotropic` (every overcompress), `shear`
-//! (every shear), `analysis`, `constants` (the fit), `models` (predict) and `all`. Optional tables:
+//! experiment) and `extract` (φ_J(H) from C*, f_NR and p of the same two); target groups `isotropic` (every overcompress), `shear`
+//! (every shear), `analysis`, `constants` (the fit), `models` (predict, extract) and `all`. Optional tables:
 //! `shear_relax` (the saturation states' relaxation, default `relax`) and `fit` (parameters
 //! of the fit stage).
 
@@ -318,7 +318,28 @@ pub fn expand(table: &toml::Table) -> Result<Expanded, (String, String)> {
                 ),
             ]),
         });
-        groups.insert("models".into(), vec!["predict".into()]);
+        stages.push(GenStage {
+            name: "extract".into(),
+            kind: "extract".into(),
+            params: json!({}),
+            inputs: BTreeMap::from([
+                ("constants".to_string(), "fit".to_string()),
+                ("iso".to_string(), format!("comp@s{seed}@{}", label(iso_pm))),
+                (
+                    "iso_fit".to_string(),
+                    format!("analyse@s{seed}@{}", label(iso_pm)),
+                ),
+                (
+                    "shear".to_string(),
+                    format!("shear@s{seed}@{}@{}", label(pm), label(phi)),
+                ),
+                (
+                    "start".to_string(),
+                    format!("analyse@s{seed}@{}", label(pm)),
+                ),
+            ]),
+        });
+        groups.insert("models".into(), vec!["predict".into(), "extract".into()]);
     }
     let all: Vec<String> = groups.values().flatten().cloned().collect();
     groups.insert("all".into(), all);
