@@ -167,9 +167,50 @@ fn smoke_scene_constants() {
                 "row {k}: no sample where the inversion is defined"
             );
         }
+        let method = &ex.get_str("method").unwrap()[k];
         if compared[k] > 0 {
-            assert!(rms_ref[k] < 0.05, "row {k}: RMS {}", rms_ref[k]);
+            assert!(rms_ref[k].is_finite(), "row {k}: RMS {}", rms_ref[k]);
+            if !method.contains('-') {
+                assert!(rms_ref[k] < 0.05, "row {k} ({method}): RMS {}", rms_ref[k]);
+            }
         }
+    }
+    // The landscape model: compaction slower than exponential with an exponent stable over
+    // seeds; shear undoing it faster than exponential, for every seed.
+    let (_, _, files) = objs.iter().find(|o| o.1 == "meso").expect("a meso stage");
+    let read = |n: &str| {
+        let f = files
+            .iter()
+            .find(|f| f.0 == format!("{n}.parquet"))
+            .unwrap();
+        Table::from_parquet(&f.1).unwrap()
+    };
+    let fits = read("fits");
+    let (seed, proto, name, value) = (
+        fits.get_u64("seed").unwrap(),
+        fits.get_str("protocol").unwrap(),
+        fits.get_str("name").unwrap(),
+        fits.get_f64("value").unwrap(),
+    );
+    let get = |s: u64, p: &str, n: &str| {
+        (0..fits.rows())
+            .find(|&k| seed[k] == s && proto[k] == p && name[k] == n)
+            .map(|k| value[k])
+            .unwrap_or_else(|| panic!("seed {s}: no {p} {n}"))
+    };
+    let seeds: std::collections::BTreeSet<u64> = seed.iter().copied().collect();
+    let betas: Vec<f64> = seeds
+        .iter()
+        .map(|&s| get(s, "compaction", "beta"))
+        .collect();
+    let mean = betas.iter().sum::<f64>() / betas.len() as f64;
+    for (&s, &b) in seeds.iter().zip(&betas) {
+        assert!(
+            b < 1.0 && (b - mean).abs() < 0.25 * mean,
+            "seed {s}: β = {b} (mean {mean})"
+        );
+        let a = get(s, "shear", "alpha");
+        assert!(a > 1.0, "seed {s}: shear exponent α = {a} not above 1");
     }
     insta::with_settings!({ snapshot_path => "../snapshots", prepend_module_to_snapshot => false }, {
         insta::assert_snapshot!("smoke_constants", snapshot_text(&c));

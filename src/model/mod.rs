@@ -5,3 +5,4 @@
 pub mod constants;
 pub mod constitutive;
 pub mod extract;
+pub mod meso;

@@ -7,7 +7,8 @@
 //! C* ≤ C₀, f_NR ≤ 1 − φ_c of f_NR, p ≤ 0 — marked in `defined_*` counts, not invented),
 //! and the references: the branch's fitted φ_J (isotropic unloading) or eq:scalejamming2
 //! (shear). `summary` gives, per protocol and method, how many samples it covers and the
-//! RMS difference from the reference.
+//! RMS difference from the reference, and for each pair of methods (`c_star-p`, …) the RMS
+//! difference between them where both are defined.
 
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
@@ -72,6 +73,25 @@ fn compare(got: &[f64], reference: &[f64]) -> (u64, f64) {
     (d.len() as u64, rms)
 }
 
+/// The three extractions against each other, where both are defined.
+fn pairwise(
+    summary: &mut Vec<(String, String, u64, u64, f64)>,
+    protocol: &str,
+    got: &[Vec<f64>; 3],
+) {
+    let names = ["c_star", "f_nr", "p"];
+    for (i, j) in [(0, 1), (0, 2), (1, 2)] {
+        let (n, rms) = compare(&got[i], &got[j]);
+        summary.push((
+            protocol.into(),
+            format!("{}-{}", names[i], names[j]),
+            n,
+            n,
+            rms,
+        ));
+    }
+}
+
 fn first_phi_j(t: &Table) -> Result<Vec<(u64, f64)>, StageError> {
     let (cy, ok, pj) = (
         t.get_u64("cycle")?,
@@ -112,6 +132,7 @@ fn extract(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> {
         let (n, rms) = compare(g, &reference);
         summary.push(("isotropic".into(), name.to_string(), defined, n, rms));
     }
+    pairwise(&mut summary, "isotropic", &got);
     let [a1, a2, a3] = got;
     ctx.write_table(
         "iso",
@@ -150,6 +171,7 @@ fn extract(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> {
         let (n, rms) = compare(g, &model);
         summary.push(("shear".into(), name.to_string(), defined, n, rms));
     }
+    pairwise(&mut summary, "shear", &got);
     let [b1, b2, b3] = got;
     ctx.write_table(
         "shear",

@@ -4,6 +4,7 @@
 pub mod analyse;
 pub mod extract;
 pub mod fit;
+pub mod meso;
 pub mod predict;
 pub mod scene;
 pub mod study;
@@ -22,6 +23,7 @@ pub fn registry() -> Vec<&'static StageKind> {
         .chain(fit::KINDS.iter())
         .chain(predict::KINDS.iter())
         .chain(extract::KINDS.iter())
+        .chain(meso::KINDS.iter())
         .chain(toy::KINDS.iter())
         .collect()
 }

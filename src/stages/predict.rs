@@ -6,7 +6,7 @@
 //! samples with their cycle and branch, the same ε_d samples with their half cycles — so
 //! every predicted quantity sits next to the measured one, and `rms` gives their RMS
 //! difference. `fig11_iso` is the model alone for M = 1 and M = `many` cycles to the same
-//! φ_max. The isotropic prediction starts from φ_J = φ_c (a freshly prepared state).
+//! φ_max, `fig11_shear` for three cycles at the shear series' φ and amplitude. The isotropic prediction starts from φ_J = φ_c (a freshly prepared state).
 //!
 //! `source`: `ours` (every constant from our fit; fails naming the missing ones), `paper`,
 //! or `ours_then_paper` (default: ours where fitted, the paper's for the rest, listed in the
@@ -221,6 +221,22 @@ fn predict(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> {
         t = t.f64(n, "1", d);
     }
     ctx.write_table("shear", &model_cols(t, &spts, true))?;
+    // The model alone: three cycles at the series' amplitude (the paper's Fig. 11c).
+    let amplitude = eps.iter().fold(0.0f64, |a, e| a.max(e.abs()));
+    let f11 = m.shear_cycles(sphi, phi_j0, amplitude, 3, 1e-3);
+    let col = |f: fn(&Point) -> f64| f11.iter().map(f).collect::<Vec<f64>>();
+    ctx.write_table(
+        "fig11_shear",
+        &Table::new()
+            .u64("half", "1", f11.iter().map(|p| p.cycle).collect())
+            .f64("eps_d", "1", col(|p| p.eps_d))
+            .f64("phi_j", "1", col(|p| p.phi_j))
+            .f64("p", "1", col(|p| p.p))
+            .f64("c_star", "1", col(|p| p.c_star))
+            .f64("f_nr", "1", col(|p| p.f_nr))
+            .f64("tau_over_p", "1", col(|p| p.ratio))
+            .f64("fd", "1", col(|p| p.fd)),
+    )?;
     ctx.write_table(
         "rms",
         &Table::new()

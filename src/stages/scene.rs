@@ -16,8 +16,9 @@
 //! `shear@s{seed}@{φmax}@{φ}`, `analyse@s{seed}@{φmax}` (φ_J per unloading branch),
 //! `analyse@s{seed}@{φmax}@{φ}` (shear jamming of one shear experiment) and `fit` (every
 //! constant, from all of them), `predict` (the model against one isotropic and one shear
-//! experiment) and `extract` (φ_J(H) from C*, f_NR and p of the same two); target groups `isotropic` (every overcompress), `shear`
-//! (every shear), `analysis`, `constants` (the fit), `models` (predict, extract) and `all`. Optional tables:
+//! experiment; `predict@paper` the same with the paper's constants), `extract` (φ_J(H) from C*, f_NR and p of the same two) and `meso` (the
+//! landscape model); target groups `isotropic` (every overcompress), `shear`
+//! (every shear), `analysis`, `constants` (the fit), `models` (meso, predict, extract) and `all`. Optional tables:
 //! `shear_relax` (the saturation states' relaxation, default `relax`) and `fit` (parameters
 //! of the fit stage).
 
@@ -83,6 +84,9 @@ struct Scene {
     /// Parameters of the predict stage (see `stages::predict::Predict`).
     #[serde(default)]
     predict: Option<toml::Table>,
+    /// Parameters of the meso-scale landscape model (see `stages::meso::Meso`).
+    #[serde(default)]
+    meso: Option<toml::Table>,
 }
 
 #[derive(Debug, Serialize, Deserialize)]
@@ -283,6 +287,18 @@ pub fn expand(table: &toml::Table) -> Result<Expanded, (String, String)> {
         inputs: fit_inputs,
     });
     groups.insert("constants".into(), vec!["fit".into()]);
+    // The landscape model needs no DEM input.
+    let meso = match &sc.meso {
+        Some(t) => serde_json::to_value(t).map_err(|e| ("meso".into(), e.to_string()))?,
+        None => json!({}),
+    };
+    stages.push(GenStage {
+        name: "meso".into(),
+        kind: "meso".into(),
+        params: meso,
+        inputs: BTreeMap::new(),
+    });
+    groups.insert("models".into(), vec!["meso".into()]);
     // The model against the DEM (Fig. 11): the shear state nearest the paper's φ = 0.6584,
     // and the isotropic cycles to φ_max = 0.73 (or that state's φ_max) of the same seed.
     let seed = sc
@@ -318,6 +334,17 @@ pub fn expand(table: &toml::Table) -> Result<Expanded, (String, String)> {
                 ),
             ]),
         });
+        // The paper's model against the same DEM, for comparison.
+        let ours = stages.last().expect("just pushed");
+        let mut params = ours.params.clone();
+        params["source"] = json!("paper");
+        let paper = GenStage {
+            name: "predict@paper".into(),
+            kind: "predict".into(),
+            params,
+            inputs: ours.inputs.clone(),
+        };
+        stages.push(paper);
         stages.push(GenStage {
             name: "extract".into(),
             kind: "extract".into(),
@@ -339,7 +366,10 @@ pub fn expand(table: &toml::Table) -> Result<Expanded, (String, String)> {
                 ),
             ]),
         });
-        groups.insert("models".into(), vec!["predict".into(), "extract".into()]);
+        groups
+            .entry("models".into())
+            .or_default()
+            .extend(["predict", "predict@paper", "extract"].map(String::from));
     }
     let all: Vec<String> = groups.values().flatten().cloned().collect();
     groups.insert("all".into(), all);

@@ -51,11 +51,15 @@ fn pick_state(ctx: &Ctx, input: &str, phi: Option<f64>) -> Result<State, StageEr
 
 pub(super) fn relax(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> {
     let p: Relax = parse(v)?;
+    // The step the relaxation started from travels in the checkpoint: a resumed run must
+    // report the steps of the whole relaxation, not of its last part.
     let (mut run, mut e) = Runner::start(ctx, &p.engine, |ctx| {
-        Ok((pick_state(ctx, "source", p.phi)?, json!({})))
+        let s = pick_state(ctx, "source", p.phi)?;
+        let step = s.step;
+        Ok((s, step))
     })?;
     run.phases = 1;
-    let start_step = e.state().step;
+    let start_step = run.extra;
     let m = e.state().material.clone();
     let r = leg(
         &mut run,
