@@ -101,6 +101,16 @@ enum Cmd {
         #[command(flatten)]
         store: StoreArg,
     },
+    /// The constitutive model against the DEM: the RMS difference per quantity of the
+    /// pipeline's `predict` stage (our constants) or `predict@paper` (the paper's).
+    Predict {
+        pipeline: PathBuf,
+        /// ours (our fit, the paper's where ours are missing) or paper.
+        #[arg(long, default_value = "ours")]
+        constants: String,
+        #[command(flatten)]
+        store: StoreArg,
+    },
     /// Which part of a stage's key changed since its last run.
     Why {
         pipeline: PathBuf,
@@ -320,6 +330,27 @@ fn constants_table(plan: &Plan, store: &Store, stage: Option<&str>) -> Result<Ta
     Table::from_parquet(&bytes).map_err(|e| Failure::Run(e.to_string()))
 }
 
+/// A table of a pipeline stage's stored output under its current key.
+fn stored_table(plan: &Plan, store: &Store, stage: &str, table: &str) -> Result<Table, Failure> {
+    if plan.get(stage).is_none() {
+        return Err(Failure::Input(format!(
+            "pipeline '{}' has no stage '{stage}'",
+            plan.name
+        )));
+    }
+    let (_, stored) = queries::current_keys(plan, store, &|k: &str| stages::code_hash(k));
+    let m = stored.get(stage).ok_or_else(|| {
+        Failure::Run(format!(
+            "stage '{stage}' is not in the store with its current key: run the pipeline first \
+             (memjam run PIPELINE --target {stage})"
+        ))
+    })?;
+    let bytes = store
+        .read_file(&m.key, &format!("{table}.parquet"))
+        .map_err(|e| Failure::Run(e.to_string()))?;
+    Table::from_parquet(&bytes).map_err(|e| Failure::Run(e.to_string()))
+}
+
 fn read_events(store: &Store) -> Vec<memjam::pipeline::events::Event> {
     events::read_all(store, &mut |w| eprintln!("memjam: warning: {w}"))
 }
@@ -513,6 +544,45 @@ fn pipeline_cmd(cmd: Cmd) -> Result<(), Failure> {
                 print!(
                     "{}",
                     constants_text(&t).map_err(|e| Failure::Run(e.to_string()))?
+                );
+            }
+            Ok(())
+        }
+        Cmd::Predict {
+            pipeline,
+            constants,
+            store,
+        } => {
+            let stage = match constants.as_str() {
+                "ours" => "predict",
+                "paper" => "predict@paper",
+                other => {
+                    return Err(Failure::Input(format!(
+                        "--constants {other}: choose ours or paper"
+                    )))
+                }
+            };
+            let plan = load_plan(&pipeline)?;
+            let store = open_store(&store)?;
+            let t = stored_table(&plan, &store, stage, "rms")?;
+            let (proto, qty) = (
+                t.get_str("protocol")
+                    .map_err(|e| Failure::Run(e.to_string()))?,
+                t.get_str("quantity")
+                    .map_err(|e| Failure::Run(e.to_string()))?,
+            );
+            let rms = t.get_f64("rms").map_err(|e| Failure::Run(e.to_string()))?;
+            let n = t
+                .get_u64("points")
+                .map_err(|e| Failure::Run(e.to_string()))?;
+            println!("{stage}: model − DEM, RMS per quantity");
+            for k in 0..t.rows() {
+                println!(
+                    "{:<10} {:<11} {:>12} over {} samples",
+                    proto[k],
+                    qty[k],
+                    memjam::report::constants::num(rms[k]),
+                    n[k]
                 );
             }
             Ok(())

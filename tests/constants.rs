@@ -175,6 +175,26 @@ fn smoke_scene_constants() {
             }
         }
     }
+    // `memjam predict` prints the RMS table of either prediction.
+    for which in ["ours", "paper"] {
+        let o = Command::new(BIN)
+            .args(["predict", "--constants", which])
+            .arg(smoke())
+            .arg("--store")
+            .arg(&*store)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        assert!(String::from_utf8_lossy(&o.stdout).contains("isotropic  p"));
+    }
+    let o = Command::new(BIN)
+        .args(["predict", "--constants", "mine"])
+        .arg(smoke())
+        .arg("--store")
+        .arg(&*store)
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
     // The landscape model: compaction slower than exponential with an exponent stable over
     // seeds; shear undoing it faster than exponential, for every seed.
     let (_, _, files) = objs.iter().find(|o| o.1 == "meso").expect("a meso stage");

@@ -78,7 +78,7 @@ impl Params for Meso {
         }
         let pos = [self.hurst, self.g, self.deps, self.strain];
         if pos.iter().any(|v| !(v.is_finite() && *v > 0.0))
-            || self.amplitudes.iter().any(|a| !(*a > 0.0))
+            || self.amplitudes.iter().any(|a| a.is_nan() || *a <= 0.0)
         {
             return Err("hurst, g, deps, strain and the amplitudes must be positive".into());
         }
