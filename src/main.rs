@@ -317,17 +317,7 @@ fn constants_table(plan: &Plan, store: &Store, stage: Option<&str>) -> Result<Ta
             )))
         }
     };
-    let (_, stored) = queries::current_keys(plan, store, &|k: &str| stages::code_hash(k));
-    let m = stored.get(name).ok_or_else(|| {
-        Failure::Run(format!(
-            "stage '{name}' is not in the store with its current key: run the pipeline first \
-             (memjam run PIPELINE --target {name})"
-        ))
-    })?;
-    let bytes = store
-        .read_file(&m.key, "constants.parquet")
-        .map_err(|e| Failure::Run(e.to_string()))?;
-    Table::from_parquet(&bytes).map_err(|e| Failure::Run(e.to_string()))
+    stored_table(plan, store, name, "constants")
 }
 
 /// A table of a pipeline stage's stored output under its current key.

@@ -60,6 +60,24 @@ impl Model {
         (cs, f, c, pressure(k.p0, k.gamma_p, phi, c, phi_j))
     }
 
+    /// The model's point at φ with jamming density φ_J on an isotropic branch.
+    pub fn isotropic_point(&self, phi: f64, phi_j: f64, cycle: u64, branch: i64) -> Point {
+        let (c_star, f_nr, c, p) = self.isotropic(phi, phi_j);
+        Point {
+            cycle,
+            branch,
+            phi,
+            eps_d: 0.0,
+            phi_j,
+            c_star,
+            f_nr,
+            c,
+            p,
+            ratio: f64::NAN,
+            fd: 0.0,
+        }
+    }
+
     /// φ_J after loading cycle M has reached φ (from φ_J before it).
     pub fn phi_j_loading(&self, phi_j: f64, phi: f64, m: u64) -> f64 {
         let k = &self.k;
@@ -105,20 +123,7 @@ impl Model {
                     if branch == 1 {
                         phi_j = self.phi_j_loading(phi_j, phi, m);
                     }
-                    let (cs, f, c, p) = self.isotropic(phi, phi_j);
-                    out.push(Point {
-                        cycle: m,
-                        branch,
-                        phi,
-                        eps_d: 0.0,
-                        phi_j,
-                        c_star: cs,
-                        f_nr: f,
-                        c,
-                        p,
-                        ratio: f64::NAN,
-                        fd: 0.0,
-                    });
+                    out.push(self.isotropic_point(phi, phi_j, m, branch));
                 }
             }
         }

@@ -107,20 +107,7 @@ fn predict(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> {
             if branch[i] == 1 {
                 phi_j = m.phi_j_loading(phi_j, phi[i], cycle[i]);
             }
-            let (cs, f, c, p) = m.isotropic(phi[i], phi_j);
-            Point {
-                cycle: cycle[i],
-                branch: branch[i],
-                phi: phi[i],
-                eps_d: 0.0,
-                phi_j,
-                c_star: cs,
-                f_nr: f,
-                c,
-                p,
-                ratio: f64::NAN,
-                fd: 0.0,
-            }
+            m.isotropic_point(phi[i], phi_j, cycle[i], branch[i])
         })
         .collect();
     let dem = |t: &Table, n: &str| -> Result<Vec<f64>, StageError> { Ok(t.get_f64(n)?.to_vec()) };
