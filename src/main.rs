@@ -111,6 +111,22 @@ enum Cmd {
         #[command(flatten)]
         store: StoreArg,
     },
+    /// A stored particle state for ParaView (vtu; network: the strong-force network as
+    /// polylines) or OVITO (xyz).
+    Export {
+        /// An object (key prefix or a path inside the store).
+        object: String,
+        #[arg(long, default_value = "vtu")]
+        format: String,
+        /// Which state of the object (its NAME.json).
+        #[arg(long, default_value = "state")]
+        state: String,
+        /// Output file (default: standard output).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        #[command(flatten)]
+        store: StoreArg,
+    },
     /// Which part of a stage's key changed since its last run.
     Why {
         pipeline: PathBuf,
@@ -318,6 +334,18 @@ fn constants_table(plan: &Plan, store: &Store, stage: Option<&str>) -> Result<Ta
         }
     };
     stored_table(plan, store, name, "constants")
+}
+
+/// A key prefix, or the object folder named in a path inside the store.
+fn object_prefix(object: &str) -> String {
+    Path::new(object)
+        .components()
+        .rev()
+        .find_map(|c| {
+            let s = c.as_os_str().to_str()?;
+            (s.len() == 64 && s.chars().all(|ch| ch.is_ascii_hexdigit())).then(|| s.to_string())
+        })
+        .unwrap_or_else(|| object.to_string())
 }
 
 /// A table of a pipeline stage's stored output under its current key.
@@ -577,6 +605,34 @@ fn pipeline_cmd(cmd: Cmd) -> Result<(), Failure> {
             }
             Ok(())
         }
+        Cmd::Export {
+            object,
+            format,
+            state,
+            out,
+            store,
+        } => {
+            let format: memjam::report::export::Format = format.parse().map_err(Failure::Input)?;
+            let store = open_store(&store)?;
+            let key = store.resolve(&object_prefix(&object))?;
+            let bytes = store
+                .read_file(&key, &format!("{state}.json"))
+                .map_err(|e| Failure::Input(format!("object {}: {e}", &key[..12])))?;
+            let text = String::from_utf8_lossy(&bytes);
+            let s = memjam::dem::State::from_json(&text).map_err(|e| {
+                Failure::Input(format!("{state}.json is not a particle state: {e}"))
+            })?;
+            let mut e = memjam::dem::Engine::new(s, EngineConfig::default())
+                .map_err(|e| Failure::Run(e.to_string()))?;
+            let contacts = e.contacts().map_err(|e| Failure::Run(e.to_string()))?;
+            let doc = memjam::report::export::export(e.state(), &contacts, format, 2.2);
+            match out {
+                Some(f) => std::fs::write(&f, doc)
+                    .map_err(|e| Failure::Run(format!("{}: {e}", f.display())))?,
+                None => print!("{doc}"),
+            }
+            Ok(())
+        }
         Cmd::Why {
             pipeline,
             stage,
@@ -592,14 +648,7 @@ fn pipeline_cmd(cmd: Cmd) -> Result<(), Failure> {
         Cmd::Provenance { object, store } => {
             let store = open_store(&store)?;
             // A path inside the store names its object folder.
-            let prefix = match Path::new(&object).components().rev().find_map(|c| {
-                let s = c.as_os_str().to_str()?;
-                (s.len() == 64 && s.chars().all(|ch| ch.is_ascii_hexdigit())).then(|| s.to_string())
-            }) {
-                Some(k) => k,
-                None => object.clone(),
-            };
-            let key = store.resolve(&prefix)?;
+            let key = store.resolve(&object_prefix(&object))?;
             for line in queries::provenance(&store, &key)? {
                 println!("{line}");
             }

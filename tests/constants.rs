@@ -195,6 +195,70 @@ fn smoke_scene_constants() {
         .output()
         .unwrap();
     assert_eq!(o.status.code(), Some(2));
+    // A stored state for ParaView and OVITO: counts and radii read back exactly.
+    let (key, _, files) = objs.iter().find(|o| o.1 == "relax").expect("a relax stage");
+    let state: memjam::dem::State =
+        serde_json::from_slice(&files.iter().find(|f| f.0 == "state.json").unwrap().1).unwrap();
+    let export = |format: &str| {
+        let o = Command::new(BIN)
+            .args(["export", &key[..16], "--format", format, "--store"])
+            .arg(&*store)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        String::from_utf8(o.stdout).unwrap()
+    };
+    let n = state.len();
+    let xyz = export("xyz");
+    let lines: Vec<&str> = xyz.lines().collect();
+    assert_eq!(lines[0], n.to_string());
+    assert_eq!(lines.len(), n + 2);
+    for (k, l) in lines[2..].iter().enumerate() {
+        let radius: f64 = l.split_whitespace().nth(4).unwrap().parse().unwrap();
+        assert_eq!(radius, state.pos[k][3], "particle {k}");
+    }
+    let vtu = export("vtu");
+    assert!(vtu.contains(&format!("NumberOfPoints=\"{n}\"")));
+    let radii: Vec<f64> = vtu
+        .split("Name=\"radius\"")
+        .nth(1)
+        .unwrap()
+        .lines()
+        .skip(1)
+        .take(n)
+        .map(|l| l.trim().parse().unwrap())
+        .collect();
+    assert_eq!(radii, state.pos.iter().map(|p| p[3]).collect::<Vec<_>>());
+    let net = export("network");
+    let pts: Vec<[f64; 3]> = net
+        .split("Name=\"Points\"")
+        .nth(1)
+        .unwrap()
+        .lines()
+        .skip(1)
+        .take_while(|l| !l.contains("</DataArray>"))
+        .map(|l| {
+            let v: Vec<f64> = l.split_whitespace().map(|x| x.parse().unwrap()).collect();
+            [v[0], v[1], v[2]]
+        })
+        .collect();
+    assert!(
+        !pts.is_empty() && pts.len() % 2 == 0,
+        "{} points",
+        pts.len()
+    );
+    let r_max = state.pos.iter().map(|p| p[3]).fold(0.0, f64::max);
+    for seg in pts.chunks(2) {
+        let d = ((seg[0][0] - seg[1][0]).powi(2)
+            + (seg[0][1] - seg[1][1]).powi(2)
+            + (seg[0][2] - seg[1][2]).powi(2))
+        .sqrt();
+        assert!(
+            d > 0.0 && d < 2.0 * r_max,
+            "a contact segment of length {d}"
+        );
+    }
+    assert!(net.contains(&format!("NumberOfLines=\"{}\"", pts.len() / 2)));
     // The landscape model: compaction slower than exponential with an exponent stable over
     // seeds; shear undoing it faster than exponential, for every seed.
     let (_, _, files) = objs.iter().find(|o| o.1 == "meso").expect("a meso stage");

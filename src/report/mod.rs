@@ -2,3 +2,4 @@
 //! come with issue 8).
 
 pub mod constants;
+pub mod export;
