@@ -110,10 +110,19 @@ fn smoke_scene_constants() {
     assert_ne!(c["phi_c"]["value"], c["phi_c"]["paper"]);
     // The model against the DEM: an RMS per quantity, and which constants were borrowed.
     let objs = objects(&store);
+    // Two predict objects (ours and predict@paper): take ours by its parameters.
+    let source_of = |key: &str| -> String {
+        let m = fs::read(store.join("objects").join(key).join("manifest.json")).unwrap();
+        let m: Value = serde_json::from_slice(&m).unwrap();
+        m["params"]["source"]
+            .as_str()
+            .unwrap_or_default()
+            .to_string()
+    };
     let (_, _, files) = objs
         .iter()
-        .find(|o| o.1 == "predict")
-        .expect("a predict stage");
+        .find(|o| o.1 == "predict" && source_of(&o.0) == "ours_then_paper")
+        .expect("a predict stage with our constants");
     let table = |name: &str| {
         let f = files
             .iter()

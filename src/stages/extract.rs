@@ -16,6 +16,7 @@ use serde_json::Value;
 use crate::model::constants::{Constants, Source};
 use crate::model::constitutive::Model;
 use crate::model::extract::{from_c_star, from_f_nr, from_pressure};
+use crate::model::rms_difference;
 use crate::pipeline::stage::{no_cost, normalise, parse, Ctx, Params, StageError, StageKind};
 use crate::pipeline::table::Table;
 
@@ -58,19 +59,10 @@ fn invert(k: &Constants, t: &Table) -> Result<[Vec<f64>; 3], StageError> {
     ])
 }
 
+/// (samples compared, RMS difference).
 fn compare(got: &[f64], reference: &[f64]) -> (u64, f64) {
-    let d: Vec<f64> = got
-        .iter()
-        .zip(reference)
-        .filter(|(a, b)| a.is_finite() && b.is_finite())
-        .map(|(a, b)| (a - b) * (a - b))
-        .collect();
-    let rms = if d.is_empty() {
-        f64::NAN
-    } else {
-        (d.iter().sum::<f64>() / d.len() as f64).sqrt()
-    };
-    (d.len() as u64, rms)
+    let (rms, n) = rms_difference(got, reference);
+    (n, rms)
 }
 
 /// The three extractions against each other, where both are defined.

@@ -17,6 +17,7 @@ use serde_json::Value;
 
 use crate::model::constants::{Constants, Source};
 use crate::model::constitutive::{Model, Point, Shear};
+use crate::model::rms_difference;
 use crate::pipeline::stage::{no_cost, normalise, parse, Ctx, Params, StageError, StageKind};
 use crate::pipeline::table::Table;
 
@@ -51,23 +52,6 @@ impl Params for Predict {
             return Err("many must be at least 1".into());
         }
         Ok(())
-    }
-}
-
-fn rms(a: &[f64], b: &[f64]) -> (f64, u64) {
-    let d: Vec<f64> = a
-        .iter()
-        .zip(b)
-        .filter(|(x, y)| x.is_finite() && y.is_finite())
-        .map(|(x, y)| (x - y) * (x - y))
-        .collect();
-    if d.is_empty() {
-        (f64::NAN, 0)
-    } else {
-        (
-            (d.iter().sum::<f64>() / d.len() as f64).sqrt(),
-            d.len() as u64,
-        )
     }
 }
 
@@ -122,7 +106,7 @@ fn predict(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> {
         ("f_nr", &f_d, |p: &Point| p.f_nr),
     ] {
         let model: Vec<f64> = pts.iter().map(f).collect();
-        let (r, n) = rms(d, &model);
+        let (r, n) = rms_difference(d, &model);
         rms_rows.push(("isotropic".into(), q.into(), r, n));
     }
     let t = Table::new()
@@ -195,7 +179,7 @@ fn predict(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> {
     ];
     for ((q, d), g) in names.iter().zip(&dems).zip(getters) {
         let model: Vec<f64> = spts.iter().map(g).collect();
-        let (r, n) = rms(d, &model);
+        let (r, n) = rms_difference(d, &model);
         rms_rows.push(("shear".into(), q.to_string(), r, n));
     }
     let mut t = Table::new()
