@@ -139,3 +139,17 @@ pub(crate) fn statistics<M: Model>(model: &M, theta: Vec<f64>) -> Result<FitResu
         n,
     })
 }
+
+/// Mean and sample standard deviation (NaN where undefined).
+pub fn mean_sd(v: &[f64]) -> (f64, f64) {
+    if v.is_empty() {
+        return (f64::NAN, f64::NAN);
+    }
+    let n = v.len() as f64;
+    let m = v.iter().sum::<f64>() / n;
+    if v.len() < 2 {
+        return (m, f64::NAN);
+    }
+    let var = v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1.0);
+    (m, var.sqrt())
+}

@@ -65,13 +65,20 @@ fn compare(got: &[f64], reference: &[f64]) -> (u64, f64) {
     (n, rms)
 }
 
-/// The three extractions against each other, where both are defined.
-fn pairwise(
+/// Per method: samples where it is defined, and its RMS difference from `reference`; then
+/// each pair of methods against each other where both are defined.
+fn score(
     summary: &mut Vec<(String, String, u64, u64, f64)>,
     protocol: &str,
     got: &[Vec<f64>; 3],
+    reference: &[f64],
 ) {
     let names = ["c_star", "f_nr", "p"];
+    for (name, g) in names.iter().zip(got) {
+        let defined = g.iter().filter(|x| x.is_finite()).count() as u64;
+        let (n, rms) = compare(g, reference);
+        summary.push((protocol.into(), name.to_string(), defined, n, rms));
+    }
     for (i, j) in [(0, 1), (0, 2), (1, 2)] {
         let (n, rms) = compare(&got[i], &got[j]);
         summary.push((
@@ -103,7 +110,6 @@ fn extract(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> {
         Constants::select(a.source, &table).map_err(|e| StageError::Input(e.to_string()))?;
     let m = Model::new(k.clone());
     let mut summary: Vec<(String, String, u64, u64, f64)> = Vec::new();
-    let methods = ["c_star", "f_nr", "p"];
 
     let iso = ctx.input_table("iso", "series")?;
     let fits = first_phi_j(&ctx.input_table("iso_fit", "phi_j")?)?;
@@ -119,12 +125,7 @@ fn extract(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> {
         })
         .collect();
     let got = invert(&k, &iso)?;
-    for (name, g) in methods.iter().zip(&got) {
-        let defined = g.iter().filter(|x| x.is_finite()).count() as u64;
-        let (n, rms) = compare(g, &reference);
-        summary.push(("isotropic".into(), name.to_string(), defined, n, rms));
-    }
-    pairwise(&mut summary, "isotropic", &got);
+    score(&mut summary, "isotropic", &got, &reference);
     let [a1, a2, a3] = got;
     ctx.write_table(
         "iso",
@@ -158,12 +159,7 @@ fn extract(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> {
         })
         .collect();
     let got = invert(&k, &sh)?;
-    for (name, g) in methods.iter().zip(&got) {
-        let defined = g.iter().filter(|x| x.is_finite()).count() as u64;
-        let (n, rms) = compare(g, &model);
-        summary.push(("shear".into(), name.to_string(), defined, n, rms));
-    }
-    pairwise(&mut summary, "shear", &got);
+    score(&mut summary, "shear", &got, &model);
     let [b1, b2, b3] = got;
     ctx.write_table(
         "shear",

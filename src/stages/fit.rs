@@ -26,13 +26,12 @@ use serde::{Deserialize, Serialize};
 use serde_json::Value;
 use std::collections::{BTreeMap, BTreeSet};
 
-use super::analyse::shear::mean_sd;
 use crate::fit::paper::reference;
 use crate::fit::relations::{
     fit_asymptotic, fit_c_star, fit_f_nr, fit_master_curve, fit_pressure, fit_qaqc, fit_reversal,
     fit_strexp, fit_zero_crossing, scaled, StrexpData,
 };
-use crate::fit::{FitError, FitResult};
+use crate::fit::{mean_sd, FitError, FitResult};
 use crate::pipeline::stage::{no_cost, normalise, parse, Ctx, Params, StageError, StageKind};
 use crate::pipeline::table::Table;
 

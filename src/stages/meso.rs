@@ -15,11 +15,10 @@ use serde_json::Value;
 
 use crate::fit::curve::{fit_curve, Param};
 use crate::fit::relations::{fit_strexp, StrexpData};
-use crate::fit::FitResult;
+use crate::fit::{mean_sd, FitResult};
 use crate::model::meso::{Ensemble, Landscape};
 use crate::pipeline::stage::{no_cost, normalise, parse, Ctx, Params, StageError, StageKind};
 use crate::pipeline::table::Table;
-use crate::stages::analyse::shear::mean_sd;
 
 pub static KINDS: [StageKind; 1] = [StageKind {
     name: "meso",

@@ -12,7 +12,7 @@
 use serde::{Deserialize, Serialize};
 
 mod iso;
-pub(crate) mod shear;
+mod shear;
 
 pub use iso::AnalyseIso;
 pub use shear::AnalyseShear;

@@ -19,7 +19,7 @@ use serde_json::Value;
 use super::Labels;
 use crate::fit::crossing::{running_mean, stays_above};
 use crate::fit::relations::fit_approach;
-use crate::fit::FitResult;
+use crate::fit::{mean_sd, FitResult};
 use crate::pipeline::stage::{parse, Ctx, Params, StageError};
 use crate::pipeline::table::Table;
 
@@ -260,18 +260,4 @@ pub(super) fn analyse_shear(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> 
         .f64("beta_f_se", "1", vec![val(&g_fd, 2, true)])
         .str("fd_error", vec![err(&g_fd)]);
     ctx.write_table("summary", &summary)
-}
-
-/// Mean and sample standard deviation (NaN where undefined).
-pub(crate) fn mean_sd(v: &[f64]) -> (f64, f64) {
-    if v.is_empty() {
-        return (f64::NAN, f64::NAN);
-    }
-    let n = v.len() as f64;
-    let m = v.iter().sum::<f64>() / n;
-    if v.len() < 2 {
-        return (m, f64::NAN);
-    }
-    let var = v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1.0);
-    (m, var.sqrt())
 }
