@@ -10,7 +10,7 @@ use memjam::material::{Derived, Material};
 use memjam::pipeline::events::{self, EventLog};
 use memjam::pipeline::plan::Plan;
 use memjam::pipeline::queries;
-use memjam::pipeline::run::RunOptions;
+use memjam::pipeline::run::{RunOptions, RunSummary};
 use memjam::pipeline::store::Store;
 use memjam::pipeline::table::Table;
 use memjam::report::constants::{constants_json, constants_text};
@@ -108,6 +108,22 @@ enum Cmd {
         /// ours (our fit, the paper's where ours are missing) or paper.
         #[arg(long, default_value = "ours")]
         constants: String,
+        #[command(flatten)]
+        store: StoreArg,
+    },
+    /// The paper's figures and tables from a pipeline's runs: runs what its report stage
+    /// needs (cached stages are not run again), then writes DIR/index.html, DIR/README.md and
+    /// the figures (SVG and PNG) beside them.
+    Report {
+        /// A pipeline file (default: the embedded pipelines/quick.toml).
+        pipeline: Option<PathBuf>,
+        #[arg(long, default_value = "report")]
+        out: PathBuf,
+        /// The report stage (default: the pipeline's only one).
+        #[arg(long)]
+        stage: Option<String>,
+        #[arg(long, default_value_t = 0)]
+        jobs: usize,
         #[command(flatten)]
         store: StoreArg,
     },
@@ -309,6 +325,15 @@ fn load_plan(file: &Path) -> Result<Plan, Failure> {
     Plan::load(file, &stages::Stages).map_err(|e| Failure::Input(e.to_string()))
 }
 
+/// A pipeline file, or the embedded quick scene.
+fn plan_or_quick(file: Option<&Path>) -> Result<Plan, Failure> {
+    match file {
+        Some(p) => load_plan(p),
+        None => Plan::parse(Path::new("pipelines/quick.toml (embedded)"), QUICK, &stages::Stages)
+            .map_err(|e| Failure::Input(e.to_string())),
+    }
+}
+
 /// The stored `constants` table of the pipeline's fit stage.
 fn constants_table(plan: &Plan, store: &Store, stage: Option<&str>) -> Result<Table, Failure> {
     let fits: Vec<&str> = plan
@@ -374,7 +399,7 @@ fn read_events(store: &Store) -> Vec<memjam::pipeline::events::Event> {
 }
 
 /// Runs a plan into the store and prints the closing summary line.
-fn run_plan(plan: &Plan, store: &StoreArg, opts: &RunOptions) -> Result<(), Failure> {
+fn run_plan(plan: &Plan, store: &StoreArg, opts: &RunOptions) -> Result<RunSummary, Failure> {
     let store = open_store(store)?;
     let log = EventLog::create(&store).map_err(|e| Failure::Run(e.to_string()))?;
     install_sigterm_handler();
@@ -382,7 +407,7 @@ fn run_plan(plan: &Plan, store: &StoreArg, opts: &RunOptions) -> Result<(), Fail
     let summary = pipeline::run::run(plan, &store, &log, &code_hash, opts)?;
     println!("{}", summary.line());
     if summary.ok() {
-        Ok(())
+        Ok(summary)
     } else {
         Err(Failure::Run(format!(
             "pipeline '{}' did not complete",
@@ -409,22 +434,14 @@ fn pipeline_cmd(cmd: Cmd) -> Result<(), Failure> {
                 jobs,
                 verbose: true,
             };
-            run_plan(&load_plan(&pipeline)?, &store, &opts)
+            run_plan(&load_plan(&pipeline)?, &store, &opts).map(|_| ())
         }
         Cmd::ReproduceAll {
             pipeline,
             jobs,
             store,
         } => {
-            let plan = match &pipeline {
-                Some(p) => load_plan(p)?,
-                None => Plan::parse(
-                    Path::new("pipelines/quick.toml (embedded)"),
-                    QUICK,
-                    &stages::Stages,
-                )
-                .map_err(|e| Failure::Input(e.to_string()))?,
-            };
+            let plan = plan_or_quick(pipeline.as_deref())?;
             let opts = RunOptions {
                 jobs,
                 verbose: true,
@@ -603,6 +620,33 @@ fn pipeline_cmd(cmd: Cmd) -> Result<(), Failure> {
                     n[k]
                 );
             }
+            Ok(())
+        }
+        Cmd::Report {
+            pipeline,
+            out,
+            stage,
+            jobs,
+            store,
+        } => {
+            let plan = plan_or_quick(pipeline.as_deref())?;
+            let reports: Vec<&str> = plan
+                .instances
+                .iter()
+                .filter(|i| i.kind.name == "report" && stage.as_deref().is_none_or(|s| s == i.name))
+                .map(|i| i.name.as_str())
+                .collect();
+            let name = match reports.as_slice() {
+                [one] => one.to_string(),
+                [] => return Err(Failure::Input(format!("pipeline '{}' has no report stage{}", plan.name, stage.map(|s| format!(" named '{s}'")).unwrap_or_default()))),
+                many => return Err(Failure::Input(format!("pipeline '{}' has several report stages ({}): choose one with --stage", plan.name, many.join(", ")))),
+            };
+            let opts = RunOptions { targets: vec![name.clone()], jobs, verbose: true, ..RunOptions::default() };
+            let summary = run_plan(&plan, &store, &opts)?;
+            let st = open_store(&store)?;
+            let w = memjam::report::assemble::write(&plan, &st, &read_events(&st), &code_hash, &summary, &name, &out)
+                .map_err(Failure::Run)?;
+            println!("wrote {} ({} figures, {} constants)", w.index.display(), w.figures, w.constants);
             Ok(())
         }
         Cmd::Export {

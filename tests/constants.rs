@@ -308,6 +308,7 @@ fn smoke_scene_constants() {
     insta::with_settings!({ snapshot_path => "../snapshots", prepend_module_to_snapshot => false }, {
         insta::assert_snapshot!("smoke_constants", snapshot_text(&c));
     });
+    check_report(&store, c.as_object().unwrap().len());
 
     // Another polydispersity, otherwise the same scene: the data move, and φ_c with them.
     let dir = scratch("constants", "w2");
@@ -359,4 +360,97 @@ fn constants_explains_what_is_missing() {
         .unwrap();
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("no fit stage"));
+}
+
+/// A headless Chromium: `MEMJAM_CHROMIUM`, else `chromium` or `chromium-browser` on PATH.
+fn chromium() -> Option<std::path::PathBuf> {
+    if let Some(p) = std::env::var_os("MEMJAM_CHROMIUM") {
+        return Some(p.into());
+    }
+    let path = std::env::var_os("PATH")?;
+    std::env::split_paths(&path)
+        .flat_map(|d| [d.join("chromium"), d.join("chromium-browser")])
+        .find(|p| p.is_file())
+}
+
+/// `memjam report` on the smoke store: every figure as SVG and PNG, the page in a real
+/// browser with every image loaded and a row per constant, and the same bytes again.
+fn check_report(store: &std::path::Path, constants: usize) {
+    let out = store.join("report-out");
+    let report = |dir: &std::path::Path| {
+        let o = Command::new(BIN)
+            .arg("report")
+            .arg(smoke())
+            .arg("--store")
+            .arg(store)
+            .arg("--out")
+            .arg(dir)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "memjam report: {}", String::from_utf8_lossy(&o.stderr));
+        String::from_utf8(o.stdout).unwrap()
+    };
+    let said = report(&out);
+    // The smoke run made the report already: this is a cache hit.
+    assert!(said.contains("ran 0,"), "{said}");
+    let objs = objects(store);
+    let (_, _, files) = objs.iter().find(|o| o.1 == "report").expect("a report object");
+    let list: Value = serde_json::from_slice(&files.iter().find(|f| f.0 == "figures.json").unwrap().1).unwrap();
+    let figs = list["figures"].as_array().unwrap();
+    let ids: Vec<&str> = figs.iter().map(|f| f["id"].as_str().unwrap()).collect();
+    // The smoke scene has isotropic cycles, shear states, the fit and the models.
+    for id in ["fig1a", "fig1b", "fig2a", "fig2b", "fig5", "fig6a", "fig8a", "fig11a", "fig11c", "fig12", "fig13"] {
+        assert!(ids.contains(&id), "no {id} in {ids:?}");
+    }
+    for f in figs {
+        let id = f["id"].as_str().unwrap();
+        assert!(f["caption"].as_str().unwrap().contains("N = 300"), "{id}: the caption names the scene");
+        let drawn: u64 = f["panels"].as_array().unwrap().iter().map(|p| p["points"].as_u64().unwrap()).sum();
+        assert!(drawn > 0, "{id} draws no data");
+        let png = fs::read(out.join(format!("{id}.png"))).unwrap();
+        assert_eq!(&png[1..4], b"PNG", "{id}.png");
+        let w = u32::from_be_bytes(png[16..20].try_into().unwrap());
+        assert!(w >= 560 && w % 560 == 0, "{id}.png is {w} px wide");
+        let svg = fs::read_to_string(out.join(format!("{id}.svg"))).unwrap();
+        assert!(svg.starts_with("<svg") && svg.trim_end().ends_with("</svg>"), "{id}.svg");
+    }
+    let html = fs::read_to_string(out.join("index.html")).unwrap();
+    assert_eq!(html.matches("<tr class=\"constant\"").count(), constants);
+    assert!(fs::read_to_string(out.join("README.md")).unwrap().contains("| phi_c |"));
+    // Written again elsewhere: the figures are the same bytes.
+    let again = store.join("report-again");
+    report(&again);
+    for id in &ids {
+        for ext in ["svg", "png"] {
+            let name = format!("{id}.{ext}");
+            assert!(fs::read(out.join(&name)).unwrap() == fs::read(again.join(&name)).unwrap(), "{name} differs");
+        }
+    }
+    let Some(browser) = chromium() else {
+        assert!(
+            std::env::var_os("MEMJAM_REQUIRE_BROWSER").is_none(),
+            "MEMJAM_REQUIRE_BROWSER is set but no chromium is on PATH (apt-get install chromium)"
+        );
+        eprintln!("warning: no chromium on PATH: the report page was not checked in a browser");
+        return;
+    };
+    let profile = store.join("chromium-profile");
+    let o = Command::new(&browser)
+        .args(["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run"])
+        .args(["--disable-background-networking", "--disable-component-update", "--disable-sync"])
+        .arg(format!("--user-data-dir={}", profile.display()))
+        .args(["--virtual-time-budget=10000", "--dump-dom"])
+        .arg(format!("file://{}", out.join("index.html").display()))
+        .output()
+        .unwrap();
+    let dom = String::from_utf8_lossy(&o.stdout);
+    let check = dom
+        .split("<pre id=\"check\">")
+        .nth(1)
+        .and_then(|r| r.split("</pre>").next())
+        .unwrap_or_else(|| panic!("{} printed no page: {}", browser.display(), String::from_utf8_lossy(&o.stderr)));
+    let v: Value = serde_json::from_str(check).unwrap_or_else(|e| panic!("the page's check '{check}': {e}"));
+    assert_eq!(v["images"].as_u64(), Some(ids.len() as u64), "{v}");
+    assert_eq!(v["broken"].as_array().map(Vec::len), Some(0), "images that did not load: {v}");
+    assert_eq!(v["constants"].as_u64(), Some(constants as u64), "{v}");
 }

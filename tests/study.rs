@@ -153,7 +153,7 @@ fn every_output_byte_is_the_same_on_one_and_two_threads() {
     run(&smoke(), &a, &["--jobs", "1"]);
     run(&smoke(), &b, &["--jobs", "2"]);
     let (oa, ob) = (objects(&a), objects(&b));
-    assert_eq!(oa.len(), 19);
+    assert_eq!(oa.len(), 20);
     assert_eq!(oa, ob, "same keys and same bytes");
 }
 
@@ -240,13 +240,15 @@ fn a_scene_runs_only_what_its_targets_need() {
         .filter(|e| e.event == EventKind::Finished)
         .map(|e| e.stage.as_str())
         .collect();
-    // The shear stages, their analyses, the fit and the models; nothing upstream.
+    // The shear stages, their analyses, the fit, the models and the figures; nothing
+    // upstream.
     assert!(
         finished.iter().all(|s| s.starts_with("shear@")
             || s.starts_with("analyse@s1@0.8@")
             || *s == "fit"
             || s.starts_with("predict")
-            || *s == "extract"),
+            || *s == "extract"
+            || *s == "report"),
         "{finished:?}"
     );
     assert_eq!(

@@ -153,3 +153,10 @@ pub fn mean_sd(v: &[f64]) -> (f64, f64) {
     let var = v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1.0);
     (m, var.sqrt())
 }
+
+/// A number as it appears in stage and constant names (`phi_j_first@0.82`): at most six
+/// decimals, no trailing zeros.
+pub fn label(x: f64) -> String {
+    let s = format!("{x:.6}");
+    s.trim_end_matches('0').trim_end_matches('.').to_string()
+}

@@ -133,6 +133,24 @@ impl Ctx<'_> {
         Ok(Table::from_parquet(&bytes)?)
     }
 
+    /// The stage kind of an input's object.
+    pub fn input_kind(&self, input: &str) -> Result<&str, StageError> {
+        Ok(&self.input(input)?.kind)
+    }
+
+    /// Every table of an input, by name.
+    pub fn input_tables(&self, input: &str) -> Result<BTreeMap<String, Table>, StageError> {
+        let m = self.input(input)?;
+        let mut out = BTreeMap::new();
+        for f in &m.files {
+            if let Some(name) = f.name.strip_suffix(".parquet") {
+                let bytes = self.store.read_file(&m.key, &f.name)?;
+                out.insert(name.to_string(), Table::from_parquet(&bytes)?);
+            }
+        }
+        Ok(out)
+    }
+
     pub fn input_json(&self, input: &str, doc: &str) -> Result<Value, StageError> {
         let m = self.input(input)?;
         let bytes = self.store.read_file(&m.key, &format!("{doc}.json"))?;
@@ -167,6 +185,20 @@ impl Ctx<'_> {
         let mut text = serde_json::to_string_pretty(v).expect("JSON serialises");
         text.push('\n');
         self.add_file(format!("{name}.json"), text.as_bytes(), Vec::new())
+    }
+
+    /// Any other output (a figure): a plain file name with an extension.
+    pub fn write_file(&mut self, name: &str, bytes: &[u8]) -> Result<(), StageError> {
+        let plain = !name.is_empty()
+            && name.contains('.')
+            && !name.starts_with('.')
+            && name.chars().all(|c| c.is_ascii_alphanumeric() || "._-@".contains(c));
+        if !plain || name.ends_with(".parquet") || name == "manifest.json" {
+            return Err(StageError::Failed(format!(
+                "output name '{name}' is not a plain file name (letters, digits, . _ - @; tables go through write_table)"
+            )));
+        }
+        self.add_file(name.to_string(), bytes, Vec::new())
     }
 
     /// The checkpoint left by an earlier, interrupted run of this key.

@@ -31,7 +31,7 @@ use crate::fit::relations::{
     fit_asymptotic, fit_c_star, fit_f_nr, fit_master_curve, fit_pressure, fit_qaqc, fit_reversal,
     fit_strexp, fit_zero_crossing, scaled, StrexpData,
 };
-use crate::fit::{mean_sd, FitError, FitResult};
+use crate::fit::{label, mean_sd, FitError, FitResult};
 use crate::pipeline::stage::{no_cost, normalise, parse, Ctx, Params, StageError, StageKind};
 use crate::pipeline::table::Table;
 
@@ -344,11 +344,6 @@ impl Out {
             }
         }
     }
-}
-
-fn label(x: f64) -> String {
-    let s = format!("{x:.6}");
-    s.trim_end_matches('0').trim_end_matches('.').to_string()
 }
 
 fn compute(d: &Data, p: &FitParams) -> Out {

@@ -6,6 +6,7 @@ pub mod extract;
 pub mod fit;
 pub mod meso;
 pub mod predict;
+pub mod report;
 pub mod scene;
 pub mod study;
 pub mod toy;
@@ -24,6 +25,7 @@ pub fn registry() -> Vec<&'static StageKind> {
         .chain(predict::KINDS.iter())
         .chain(extract::KINDS.iter())
         .chain(meso::KINDS.iter())
+        .chain(report::KINDS.iter())
         .chain(toy::KINDS.iter())
         .collect()
 }

@@ -112,11 +112,7 @@ fn four() -> u64 {
     4
 }
 
-/// A number as it appears in a stage name (no trailing zeros).
-fn label(x: f64) -> String {
-    let s = format!("{x:.6}");
-    s.trim_end_matches('0').trim_end_matches('.').to_string()
-}
+use crate::fit::label;
 
 /// The scene in one line, for the constants table.
 fn describe(sc: &Scene) -> String {
@@ -371,6 +367,32 @@ pub fn expand(table: &toml::Table) -> Result<Expanded, (String, String)> {
             .or_default()
             .extend(["predict", "predict@paper", "extract"].map(String::from));
     }
+    // The figures: every experiment and model above, by family.
+    let mut report_inputs: BTreeMap<String, String> = BTreeMap::new();
+    for st in &stages {
+        let family = match (st.kind.as_str(), st.name.split_once('@')) {
+            ("overcompress", Some((_, rest))) => format!("comp/{rest}"),
+            ("analyse.iso", Some((_, rest))) => format!("iso/{rest}"),
+            ("shear", Some((_, rest))) => format!("shear/{rest}"),
+            ("analyse.shear", Some((_, rest))) => format!("sheared/{rest}"),
+            ("fit", _) => format!("fit/{}", st.name),
+            ("extract" | "meso", _) => format!("model/{}", st.name),
+            ("predict", _) if st.name == "predict" => "model/predict".into(),
+            _ => continue,
+        };
+        report_inputs.insert(family, st.name.clone());
+    }
+    let focus = match (seed, nearest) {
+        (Some(&seed), Some((pm, phi))) => json!({ "seed": seed, "phi_max": pm, "phi": phi }),
+        _ => Value::Null,
+    };
+    stages.push(GenStage {
+        name: "report".into(),
+        kind: "report".into(),
+        params: json!({ "scene": describe(&sc), "focus": focus }),
+        inputs: report_inputs,
+    });
+    groups.insert("report".into(), vec!["report".into()]);
     let all: Vec<String> = groups.values().flatten().cloned().collect();
     groups.insert("all".into(), all);
     Ok(Expanded { stages, groups })

@@ -1,0 +1,140 @@
+//! `memjam report`: the report stage's figures copied out of the store, with the page
+//! around them (constants, protocol, run costs, keys).
+
+use serde_json::Value;
+use std::collections::HashMap;
+use std::fs;
+use std::path::Path;
+
+use super::page::{html, markdown, CostRow, Page};
+use crate::pipeline::events::{Event, EventKind};
+use crate::pipeline::plan::Plan;
+use crate::pipeline::queries;
+use crate::pipeline::run::{Outcome, RunSummary};
+use crate::pipeline::store::Store;
+use crate::pipeline::table::Table;
+
+pub struct Written {
+    pub index: std::path::PathBuf,
+    pub figures: usize,
+    pub constants: usize,
+}
+
+fn param(plan: &Plan, kind: &str, name: &str) -> Option<Value> {
+    plan.instances.iter().find(|i| i.kind.name == kind).and_then(|i| i.params.get(name).cloned())
+}
+
+fn show(v: Option<Value>) -> String {
+    match v {
+        Some(Value::Number(n)) => n.to_string(),
+        Some(Value::String(s)) => s,
+        Some(v) => v.to_string(),
+        None => "—".into(),
+    }
+}
+
+/// The protocol's settings next to the paper's (§2 and constants.md).
+fn settings(plan: &Plan) -> Vec<(String, String, String)> {
+    let seeds = plan.instances.iter().filter(|i| i.kind.name == "prepare").count();
+    let mut pm: Vec<f64> = plan
+        .instances
+        .iter()
+        .filter(|i| i.kind.name == "overcompress")
+        .filter_map(|i| i.params.get("phi_max")?.as_f64())
+        .collect();
+    pm.sort_by(f64::total_cmp);
+    pm.dedup();
+    let shears = plan.instances.iter().filter(|i| i.kind.name == "shear").count();
+    vec![
+        ("N (particles)".into(), show(param(plan, "prepare", "n")), "9261".into()),
+        ("packings (seeds)".into(), seeds.to_string(), "1 (not stated)".into()),
+        ("peak ε̇·t_c, isotropic".into(), show(param(plan, "overcompress", "rate_tc")), "< 3·10⁻⁶".into()),
+        ("rate profile".into(), show(param(plan, "overcompress", "profile")), "cosine (walls)".into()),
+        ("cycles M".into(), show(param(plan, "overcompress", "cycles")), "up to 100".into()),
+        ("φ_max".into(), pm.iter().map(|x| x.to_string()).collect::<Vec<_>>().join(", "), "0.66 … 0.90".into()),
+        ("shear states".into(), shears.to_string(), "many, φ_t … φ_J".into()),
+        ("peak ε̇·t_c, shear".into(), show(param(plan, "shear", "rate_tc")), "< 3·10⁻⁶".into()),
+        ("shear amplitude ε_d".into(), show(param(plan, "shear", "amplitude")), "not stated".into()),
+        ("shear cycles".into(), show(param(plan, "shear", "cycles")), "4".into()),
+    ]
+}
+
+/// Writes `out/index.html`, `out/README.md` and the figures of report stage `stage`.
+pub fn write(
+    plan: &Plan,
+    store: &Store,
+    events: &[Event],
+    code_hash: &dyn Fn(&str) -> String,
+    summary: &RunSummary,
+    stage: &str,
+    out: &Path,
+) -> Result<Written, String> {
+    let (keys, stored) = queries::current_keys(plan, store, code_hash);
+    let manifest = stored
+        .get(stage)
+        .ok_or_else(|| format!("the report stage '{stage}' is not stored (did its run fail?)"))?;
+    let io = |e: std::io::Error| format!("{}: {e}", out.display());
+    fs::create_dir_all(out).map_err(io)?;
+    let read = |key: &str, name: &str| store.read_file(key, name).map_err(|e| e.to_string());
+    let figures: Value = serde_json::from_slice(&read(&manifest.key, "figures.json")?)
+        .map_err(|e| format!("figures.json of {}: {e}", &manifest.key[..12]))?;
+    let mut copied = 0;
+    for f in manifest.files.iter().filter(|f| f.name.ends_with(".svg") || f.name.ends_with(".png")) {
+        fs::write(out.join(&f.name), read(&manifest.key, &f.name)?).map_err(io)?;
+        copied += 1;
+    }
+    // The constants of the fit the report drew from.
+    let inst = plan.get(stage).ok_or_else(|| format!("no stage '{stage}'"))?;
+    let fit = inst.inputs.values().find(|u| plan.get(u).is_some_and(|i| i.kind.name == "fit"));
+    let fit_key = fit.and_then(|f| keys.get(f).cloned());
+    let constants: Option<Table> = match fit.and_then(|f| stored.get(f)) {
+        Some(m) => Some(Table::from_parquet(&read(&m.key, "constants.parquet")?).map_err(|e| e.to_string())?),
+        None => None,
+    };
+    // Cost of each stage: from the run that computed its object.
+    let mut finished: HashMap<&str, &Event> = HashMap::new();
+    for e in events.iter().filter(|e| e.event == EventKind::Finished) {
+        finished.insert(&e.key, e);
+    }
+    let costs = summary
+        .results
+        .iter()
+        .map(|r| {
+            let ev = r.key.as_deref().and_then(|k| finished.get(k));
+            CostRow {
+                stage: r.name.clone(),
+                kind: r.kind.clone(),
+                key: r.key.clone(),
+                code_hash: stored.get(&r.name).map(|m| m.code_hash.clone()),
+                outcome: match &r.outcome {
+                    Outcome::Ran { resumed: true, .. } => "ran (resumed)".into(),
+                    Outcome::Ran { .. } => "ran".into(),
+                    Outcome::Cached => "cache hit".into(),
+                    Outcome::Failed(e) => format!("failed: {e}"),
+                    Outcome::Skipped(e) => format!("skipped: {e}"),
+                },
+                seconds: ev.and_then(|e| e.seconds),
+                work: ev.and_then(|e| e.work),
+            }
+        })
+        .collect();
+    let scene = figures.get("scene").and_then(Value::as_str).unwrap_or("").to_string();
+    let page = Page {
+        pipeline: plan.name.clone(),
+        scene,
+        figures: &figures,
+        report_key: manifest.key.clone(),
+        fit_key,
+        constants: constants.as_ref(),
+        costs,
+        settings: settings(plan),
+    };
+    let index = out.join("index.html");
+    fs::write(&index, html(&page).map_err(|e| e.to_string())?).map_err(io)?;
+    fs::write(out.join("README.md"), markdown(&page).map_err(|e| e.to_string())?).map_err(io)?;
+    Ok(Written {
+        index,
+        figures: copied / 2,
+        constants: constants.map_or(0, |t| t.rows()),
+    })
+}

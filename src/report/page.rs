@@ -1,0 +1,298 @@
+//! The report page: `index.html` and `README.md` beside the figures.
+//!
+//! Built from the report stage's `figures.json`, the fit's constants table, and the run
+//! costs and keys gathered by `memjam report` (wall times are not content, so the page lives
+//! outside the store). Every number names the object it came from, for `memjam provenance`.
+
+use serde_json::Value;
+use std::fmt::Write;
+
+use super::constants::num;
+use crate::pipeline::table::{Table, TableError};
+
+/// One stage's cost and identity.
+#[derive(Clone, Debug)]
+pub struct CostRow {
+    pub stage: String,
+    pub kind: String,
+    pub key: Option<String>,
+    pub code_hash: Option<String>,
+    /// What this invocation did: "ran", "cache hit", or the stage's stored state.
+    pub outcome: String,
+    /// Wall time of the run that computed it [s].
+    pub seconds: Option<f64>,
+    /// Particle-steps of that run (DEM stages).
+    pub work: Option<f64>,
+}
+
+pub struct Page<'a> {
+    pub pipeline: String,
+    pub scene: String,
+    /// The report stage's `figures.json`.
+    pub figures: &'a Value,
+    pub report_key: String,
+    pub fit_key: Option<String>,
+    pub constants: Option<&'a Table>,
+    pub costs: Vec<CostRow>,
+    /// (what, ours, the paper's) for the protocol's settings.
+    pub settings: Vec<(String, String, String)>,
+}
+
+fn esc(s: &str) -> String {
+    s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;").replace('"', "&quot;")
+}
+
+fn short(k: &Option<String>) -> String {
+    k.as_deref().map(|k| k[..k.len().min(12)].to_string()).unwrap_or_else(|| "—".into())
+}
+
+/// One row per constant: name, ours, ± error, seed spread, the paper's, Δ/σ, equation, or
+/// the reason it was not fitted.
+pub struct ConstantRow {
+    pub name: String,
+    pub value: String,
+    pub stderr: String,
+    pub spread: String,
+    pub paper: String,
+    pub diff_sigma: Option<f64>,
+    pub equation: String,
+    pub error: String,
+}
+
+pub fn constant_rows(t: &Table) -> Result<Vec<ConstantRow>, TableError> {
+    let name = t.get_str("name")?;
+    let eq = t.get_str("equation")?;
+    let err = t.get_str("error")?;
+    let (v, se, sp) = (t.get_f64("value")?, t.get_f64("stderr")?, t.get_f64("seed_spread")?);
+    let (pa, pm, ds) = (t.get_f64("paper")?, t.get_f64("paper_pm")?, t.get_f64("diff_sigma")?);
+    Ok((0..t.rows())
+        .map(|i| ConstantRow {
+            name: name[i].clone(),
+            value: if err[i].is_empty() { num(v[i]) } else { "not fitted".into() },
+            stderr: num(se[i]),
+            spread: num(sp[i]),
+            paper: if pm[i].is_finite() { format!("{} ± {}", num(pa[i]), num(pm[i])) } else { num(pa[i]) },
+            diff_sigma: ds[i].is_finite().then_some(ds[i]),
+            equation: eq[i].clone(),
+            error: err[i].clone(),
+        })
+        .collect())
+}
+
+/// The constants more than `sigmas` of our errors from the paper's value, largest first.
+pub fn differences(rows: &[ConstantRow], sigmas: f64) -> Vec<String> {
+    let mut far: Vec<&ConstantRow> = rows.iter().filter(|r| r.diff_sigma.is_some_and(|d| d.abs() > sigmas)).collect();
+    far.sort_by(|a, b| b.diff_sigma.unwrap_or(0.0).abs().total_cmp(&a.diff_sigma.unwrap_or(0.0).abs()));
+    far.iter()
+        .map(|r| {
+            format!(
+                "{} ({}): ours {} ± {}, the paper's {} — {:+.1} σ",
+                r.name, r.equation, r.value, r.stderr, r.paper, r.diff_sigma.unwrap_or(0.0)
+            )
+        })
+        .collect()
+}
+
+fn figures<'a>(p: &Page<'a>) -> Vec<&'a Value> {
+    p.figures.get("figures").and_then(Value::as_array).map(|a| a.iter().collect()).unwrap_or_default()
+}
+
+fn field<'v>(v: &'v Value, k: &str) -> &'v str {
+    v.get(k).and_then(Value::as_str).unwrap_or("")
+}
+
+const WHY: &str = "Where our numbers differ from the paper's, the protocol differs first: the \
+settings table above lists each one. Which setting moves which constant, and by how much, \
+is what `memjam bench accuracy` measures (issue 9); until its figures are in, the list \
+below states the differences without assigning causes.";
+
+pub fn html(p: &Page) -> Result<String, TableError> {
+    let rows = match p.constants {
+        Some(t) => constant_rows(t)?,
+        None => Vec::new(),
+    };
+    let mut h = String::new();
+    let _ = write!(
+        h,
+        "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">\n<title>memjam report: {}</title>\n<style>\n\
+body{{font-family:sans-serif;max-width:1200px;margin:2em auto;padding:0 1em;color:#222}}\n\
+table{{border-collapse:collapse;font-size:0.9em}} td,th{{border:1px solid #ccc;padding:2px 6px;text-align:right}}\n\
+td:first-child,th:first-child{{text-align:left}} .far{{background:#fde}} .nf{{color:#888}}\n\
+figure{{margin:2em 0}} figure img{{max-width:100%;border:1px solid #eee}} figcaption{{font-size:0.9em}}\n\
+code{{font-size:0.9em}}\n</style></head><body>\n",
+        esc(&p.pipeline)
+    );
+    let _ = write!(
+        h,
+        "<h1>Memory of jamming — our reproduction</h1>\n<p>Pipeline <code>{}</code>. Scene: {}.</p>\n\
+<p>Report object <code>{}</code>{}: trace any figure or number with <code>memjam provenance KEY</code>.</p>\n",
+        esc(&p.pipeline),
+        esc(&p.scene),
+        esc(&p.report_key[..p.report_key.len().min(16)]),
+        p.fit_key.as_ref().map(|k| format!(", constants from the fit object <code>{}</code>", esc(&k[..k.len().min(16)]))).unwrap_or_default()
+    );
+    h.push_str("<h2>Protocol: ours and the paper's</h2>\n<table><tr><th>setting</th><th>ours</th><th>paper</th></tr>\n");
+    for (a, b, c) in &p.settings {
+        let _ = writeln!(h, "<tr><td>{}</td><td>{}</td><td>{}</td></tr>", esc(a), esc(b), esc(c));
+    }
+    h.push_str("</table>\n<h2>Constants</h2>\n");
+    h.push_str("<table id=\"constants\"><tr><th>name</th><th>ours</th><th>± error</th><th>seed spread</th><th>paper</th><th>Δ/σ</th><th>equation</th></tr>\n");
+    for r in &rows {
+        let cls = if !r.error.is_empty() {
+            " class=\"nf\""
+        } else if r.diff_sigma.is_some_and(|d| d.abs() > 3.0) {
+            " class=\"far\""
+        } else {
+            ""
+        };
+        let ds = r.diff_sigma.map(|d| format!("{d:+.1}")).unwrap_or_else(|| "—".into());
+        let title = if r.error.is_empty() { String::new() } else { format!(" title=\"{}\"", esc(&r.error)) };
+        let _ = writeln!(
+            h,
+            "<tr class=\"constant\"{title}><td>{}</td><td{cls}>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{ds}</td><td>{}</td></tr>",
+            esc(&r.name), esc(&r.value), esc(&r.stderr), esc(&r.spread), esc(&r.paper), esc(&r.equation)
+        );
+    }
+    h.push_str("</table>\n<p>Not fitted: hover for the reason (also in <code>memjam constants</code>).</p>\n");
+    let _ = write!(h, "<h2>Where we differ from the paper</h2>\n<p>{}</p>\n<ul>\n", esc(WHY));
+    for d in differences(&rows, 3.0) {
+        let _ = writeln!(h, "<li>{}</li>", esc(&d));
+    }
+    h.push_str("</ul>\n<h2>Figures</h2>\n");
+    for f in figures(p) {
+        let _ = write!(
+            h,
+            "<figure id=\"{id}\"><h3>{t}</h3><img src=\"{png}\" alt=\"{t}\"><figcaption>{c} <a href=\"{svg}\">SVG</a></figcaption></figure>\n",
+            id = esc(field(f, "id")),
+            t = esc(field(f, "title")),
+            png = esc(field(f, "png")),
+            svg = esc(field(f, "svg")),
+            c = esc(field(f, "caption")),
+        );
+    }
+    h.push_str("<h2>Run cost and keys</h2>\n<table id=\"costs\"><tr><th>stage</th><th>kind</th><th>this run</th><th>wall time [s]</th><th>particle-steps</th><th>key</th><th>code hash</th></tr>\n");
+    let (mut secs, mut work) = (0.0, 0.0);
+    for c in &p.costs {
+        secs += c.seconds.unwrap_or(0.0);
+        work += c.work.unwrap_or(0.0);
+        let _ = writeln!(
+            h,
+            "<tr><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td><code>{}</code></td><td><code>{}</code></td></tr>",
+            esc(&c.stage), esc(&c.kind), esc(&c.outcome),
+            c.seconds.map(|s| format!("{s:.2}")).unwrap_or_else(|| "—".into()),
+            c.work.map(|w| format!("{w:.3e}")).unwrap_or_else(|| "—".into()),
+            short(&c.key), short(&c.code_hash)
+        );
+    }
+    let _ = write!(
+        h,
+        "<tr><td>total</td><td></td><td></td><td>{secs:.1}</td><td>{work:.3e}</td><td></td><td></td></tr>\n</table>\n\
+<p>Wall times are those of the run that computed each object (cache hits cost nothing now).</p>\n"
+    );
+    // The page checks itself: headless browsers (and the test) read the verdict from #check.
+    h.push_str(
+        "<pre id=\"check\"></pre>\n<script>\n\
+window.addEventListener('load', function () {\n\
+  var imgs = Array.prototype.slice.call(document.images);\n\
+  var broken = imgs.filter(function (i) { return !(i.complete && i.naturalWidth > 0); }).map(function (i) { return i.getAttribute('src'); });\n\
+  var rows = document.querySelectorAll('#constants tr.constant').length;\n\
+  document.getElementById('check').textContent = JSON.stringify({ images: imgs.length, broken: broken, constants: rows });\n\
+});\n</script>\n</body></html>\n",
+    );
+    Ok(h)
+}
+
+pub fn markdown(p: &Page) -> Result<String, TableError> {
+    let rows = match p.constants {
+        Some(t) => constant_rows(t)?,
+        None => Vec::new(),
+    };
+    let mut m = String::new();
+    let _ = write!(
+        m,
+        "# Memory of jamming — our reproduction\n\nPipeline `{}`. Scene: {}.\n\nReport object `{}`{}; trace any number with `memjam provenance KEY`.\n\n## Protocol: ours and the paper's\n\n| setting | ours | paper |\n|---|---|---|\n",
+        p.pipeline,
+        p.scene,
+        &p.report_key[..p.report_key.len().min(16)],
+        p.fit_key.as_ref().map(|k| format!(", constants from the fit object `{}`", &k[..k.len().min(16)])).unwrap_or_default()
+    );
+    for (a, b, c) in &p.settings {
+        let _ = writeln!(m, "| {a} | {b} | {c} |");
+    }
+    m.push_str("\n## Constants\n\n| name | ours | ± error | seed spread | paper | Δ/σ | equation |\n|---|---:|---:|---:|---:|---:|---|\n");
+    for r in &rows {
+        let ds = r.diff_sigma.map(|d| format!("{d:+.1}")).unwrap_or_else(|| "—".into());
+        let v = if r.error.is_empty() { r.value.clone() } else { format!("not fitted: {}", r.error.replace('|', "/")) };
+        let _ = writeln!(m, "| {} | {v} | {} | {} | {} | {ds} | {} |", r.name, r.stderr, r.spread, r.paper, r.equation);
+    }
+    let _ = write!(m, "\n## Where we differ from the paper\n\n{WHY}\n\n");
+    for d in differences(&rows, 3.0) {
+        let _ = writeln!(m, "- {d}");
+    }
+    m.push_str("\n## Figures\n\n");
+    for f in figures(p) {
+        let _ = write!(m, "### {}\n\n![{}]({})\n\n{} ([SVG]({}))\n\n", field(f, "title"), field(f, "id"), field(f, "png"), field(f, "caption"), field(f, "svg"));
+    }
+    m.push_str("## Run cost and keys\n\n| stage | kind | this run | wall time [s] | particle-steps | key | code hash |\n|---|---|---|---:|---:|---|---|\n");
+    for c in &p.costs {
+        let _ = writeln!(
+            m,
+            "| {} | {} | {} | {} | {} | `{}` | `{}` |",
+            c.stage, c.kind, c.outcome,
+            c.seconds.map(|s| format!("{s:.2}")).unwrap_or_else(|| "—".into()),
+            c.work.map(|w| format!("{w:.3e}")).unwrap_or_else(|| "—".into()),
+            short(&c.key), short(&c.code_hash)
+        );
+    }
+    Ok(m)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use serde_json::json;
+
+    fn table() -> Table {
+        Table::new()
+            .str("name", vec!["phi_c".into(), "beta".into(), "eps0".into()])
+            .str("equation", vec!["§3".into(), "eq:a".into(), "eq:b".into()])
+            .f64("value", "1", vec![0.6558, 0.44, f64::NAN])
+            .f64("stderr", "1", vec![0.0004, 0.1, f64::NAN])
+            .f64("seed_spread", "1", vec![f64::NAN; 3])
+            .f64("paper", "1", vec![0.6567, 0.3, 0.102])
+            .f64("paper_pm", "1", vec![0.0005, f64::NAN, f64::NAN])
+            .f64("diff_sigma", "1", vec![-2.25, 1.4, f64::NAN])
+            .str("error", vec![String::new(), String::new(), "fit: 1 point <2".into()])
+    }
+
+    #[test]
+    fn the_page_lists_every_constant_figure_and_stage() {
+        let t = table();
+        let figs = json!({ "figures": [{ "id": "fig1a", "title": "Fig. 1a", "caption": "p & φ", "png": "fig1a.png", "svg": "fig1a.svg" }] });
+        let page = Page {
+            pipeline: "smoke".into(),
+            scene: "N = 300".into(),
+            figures: &figs,
+            report_key: "ab".repeat(32),
+            fit_key: Some("cd".repeat(32)),
+            constants: Some(&t),
+            costs: vec![CostRow { stage: "fit".into(), kind: "fit".into(), key: Some("cd".repeat(32)), code_hash: None, outcome: "ran".into(), seconds: Some(0.2), work: None }],
+            settings: vec![("N".into(), "300".into(), "9261".into())],
+        };
+        let h = html(&page).unwrap();
+        assert_eq!(h.matches("<tr class=\"constant\"").count(), 3);
+        assert!(h.contains("src=\"fig1a.png\"") && h.contains("p &amp; φ") && h.contains("title=\"fit: 1 point &lt;2\""));
+        assert!(h.contains("<code>cdcdcdcdcdcd</code>"));
+        let m = markdown(&page).unwrap();
+        assert!(m.contains("| eps0 | not fitted: fit: 1 point <2 |") && m.contains("![fig1a](fig1a.png)"));
+    }
+
+    #[test]
+    fn differences_are_those_beyond_the_threshold_largest_first() {
+        let rows = constant_rows(&table()).unwrap();
+        assert!(differences(&rows, 3.0).is_empty());
+        let d = differences(&rows, 1.0);
+        assert_eq!(d.len(), 2);
+        assert!(d[0].starts_with("phi_c") && d[1].starts_with("beta"));
+    }
+}

@@ -1,0 +1,131 @@
+//! report: the paper's figures from the study's stored tables, one SVG and one PNG each,
+//! and `figures.json` (id, title, caption, files, and what each panel shows).
+//!
+//! Inputs are families, so a scene without shear (or without models) still gets the
+//! figures its data can make: `comp/…` (overcompress), `iso/…` (analyse.iso), `shear/…`
+//! (shear), `sheared/…` (analyse.shear), whose names after the family prefix are
+//! `s{seed}@{φ_max}[@{φ}]`, and `fit/…`, `model/…` (fit, predict, extract, meso — told
+//! apart by their kind). Everything here is content: the HTML page with run costs and
+//! provenance is assembled outside the store by `memjam report`, since wall times are not.
+
+use serde::{Deserialize, Serialize};
+use serde_json::{json, Value};
+
+use crate::pipeline::stage::{no_cost, normalise, parse, Ctx, Params, StageError, StageKind};
+use crate::report::figures::{self, Data, Focus, Run};
+
+pub static KINDS: [StageKind; 1] = [StageKind {
+    name: "report",
+    inputs: &["comp/*", "iso/*", "shear/*", "sheared/*", "fit/*", "model/*"],
+    params: normalise::<Report>,
+    run: report,
+    cost: no_cost,
+}];
+
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Report {
+    /// The scene in one line; every caption starts with it.
+    #[serde(default)]
+    pub scene: String,
+    /// The shear state Figs. 3b, 4, 11c and 13 follow.
+    #[serde(default)]
+    pub focus: Option<Focus>,
+}
+
+impl Params for Report {}
+
+/// `s1@0.82@0.6584` → (1, 0.82, 0.6584); φ is NaN when absent.
+fn labels(name: &str) -> Option<(u64, f64, f64)> {
+    let mut it = name.split('@');
+    let seed = it.next()?.strip_prefix('s')?.parse().ok()?;
+    let pm = it.next()?.parse().ok()?;
+    let phi = match it.next() {
+        Some(p) => p.parse().ok()?,
+        None => f64::NAN,
+    };
+    it.next().is_none().then_some((seed, pm, phi))
+}
+
+fn runs(ctx: &Ctx, family: &str) -> Result<Vec<Run>, StageError> {
+    let mut out = Vec::new();
+    for input in ctx.inputs_with_prefix(family) {
+        let rest = &input[family.len()..];
+        let (seed, phi_max, phi) = labels(rest).ok_or_else(|| {
+            StageError::Input(format!(
+                "input '{input}': the name after '{family}' must be s{{seed}}@{{φ_max}}[@{{φ}}]"
+            ))
+        })?;
+        out.push(Run { seed, phi_max, phi, tables: ctx.input_tables(&input)? });
+    }
+    Ok(out)
+}
+
+fn report(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> {
+    let r: Report = parse(v)?;
+    let mut d = Data {
+        scene: r.scene.clone(),
+        focus: r.focus,
+        comp: runs(ctx, "comp/")?,
+        iso: runs(ctx, "iso/")?,
+        shear: runs(ctx, "shear/")?,
+        sheared: runs(ctx, "sheared/")?,
+        ..Data::default()
+    };
+    for input in ctx.inputs_with_prefix("fit/").into_iter().chain(ctx.inputs_with_prefix("model/")) {
+        let slot = match ctx.input_kind(&input)? {
+            "fit" => &mut d.fit,
+            "predict" => &mut d.predict,
+            "extract" => &mut d.extract,
+            "meso" => &mut d.meso,
+            other => {
+                return Err(StageError::Input(format!(
+                    "input '{input}' is a {other} stage; fit/ and model/ take fit, predict, extract and meso"
+                )))
+            }
+        };
+        if slot.is_some() {
+            return Err(StageError::Input(format!("input '{input}': a second {} input", ctx.input_kind(&input)?)));
+        }
+        *slot = Some(ctx.input_tables(&input)?);
+    }
+    let mut list = Vec::new();
+    for f in figures::all(&d) {
+        let svg = f.svg().map_err(|e| StageError::Failed(e.to_string()))?;
+        let png = f.png().map_err(|e| StageError::Failed(e.to_string()))?;
+        ctx.write_file(&format!("{}.svg", f.id), svg.as_bytes())?;
+        ctx.write_file(&format!("{}.png", f.id), &png)?;
+        let panels: Vec<Value> = f
+            .panels
+            .iter()
+            .map(|p| {
+                json!({
+                    "title": p.title, "x": p.x_label, "y": p.y_label, "points": p.points(),
+                    "series": p.series.iter().filter(|s| !s.name.is_empty())
+                        .map(|s| json!({ "name": s.name, "points": s.points.len() })).collect::<Vec<_>>(),
+                })
+            })
+            .collect();
+        list.push(json!({
+            "id": f.id, "title": f.title, "caption": f.caption,
+            "svg": format!("{}.svg", f.id), "png": format!("{}.png", f.id), "panels": panels,
+        }));
+    }
+    ctx.write_json("figures", &json!({ "scene": r.scene, "figures": list }))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::labels;
+
+    #[test]
+    fn labels_parse_from_input_names() {
+        let (seed, pm, phi) = labels("s1@0.82").unwrap();
+        assert_eq!((seed, pm), (1, 0.82));
+        assert!(phi.is_nan());
+        assert_eq!(labels("s12@0.73@0.6584"), Some((12, 0.73, 0.6584)));
+        assert_eq!(labels("x1@0.8"), None);
+        assert_eq!(labels("s1@0.8@0.6@1"), None);
+        assert_eq!(labels("s1"), None);
+    }
+}
