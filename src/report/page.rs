@@ -160,9 +160,9 @@ code{{font-size:0.9em}}\n</style></head><body>\n",
     }
     h.push_str("</ul>\n<h2>Figures</h2>\n");
     for f in figures(p) {
-        let _ = write!(
+        let _ = writeln!(
             h,
-            "<figure id=\"{id}\"><h3>{t}</h3><img src=\"{png}\" alt=\"{t}\"><figcaption>{c} <a href=\"{svg}\">SVG</a></figcaption></figure>\n",
+            "<figure id=\"{id}\"><h3>{t}</h3><img src=\"{png}\" alt=\"{t}\"><figcaption>{c} <a href=\"{svg}\">SVG</a></figcaption></figure>",
             id = esc(field(f, "id")),
             t = esc(field(f, "title")),
             png = esc(field(f, "png")),

@@ -5,7 +5,8 @@
 //! figures its data can make: `comp/…` (overcompress), `iso/…` (analyse.iso), `shear/…`
 //! (shear), `sheared/…` (analyse.shear), whose names after the family prefix are
 //! `s{seed}@{φ_max}[@{φ}]`, and `fit/…`, `model/…` (fit, predict, extract, meso — told
-//! apart by their kind). Everything here is content: the HTML page with run costs and
+//! apart by their kind; a predict input whose name ends in `@paper` is the prediction with
+//! the paper's constants). Everything here is content: the HTML page with run costs and
 //! provenance is assembled outside the store by `memjam report`, since wall times are not.
 
 use serde::{Deserialize, Serialize};
@@ -75,6 +76,7 @@ fn report(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> {
     for input in ctx.inputs_with_prefix("fit/").into_iter().chain(ctx.inputs_with_prefix("model/")) {
         let slot = match ctx.input_kind(&input)? {
             "fit" => &mut d.fit,
+            "predict" if input.ends_with("@paper") => &mut d.predict_paper,
             "predict" => &mut d.predict,
             "extract" => &mut d.extract,
             "meso" => &mut d.meso,

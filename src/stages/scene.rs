@@ -377,7 +377,7 @@ pub fn expand(table: &toml::Table) -> Result<Expanded, (String, String)> {
             ("analyse.shear", Some((_, rest))) => format!("sheared/{rest}"),
             ("fit", _) => format!("fit/{}", st.name),
             ("extract" | "meso", _) => format!("model/{}", st.name),
-            ("predict", _) if st.name == "predict" => "model/predict".into(),
+            ("predict", _) => format!("model/{}", st.name),
             _ => continue,
         };
         report_inputs.insert(family, st.name.clone());

@@ -49,6 +49,8 @@ pub struct Data {
     pub sheared: Vec<Run>,
     pub fit: Option<Tables>,
     pub predict: Option<Tables>,
+    /// The same prediction with the paper's constants.
+    pub predict_paper: Option<Tables>,
     pub extract: Option<Tables>,
     pub meso: Option<Tables>,
 }

@@ -111,6 +111,12 @@ fn predict_iso(d: &Data, quantity: &str, ylab: &str, id: &str, title: &str) -> O
             p.push(Series::new("", xy(t, "phi", &format!("{quantity}_model"), on(t, c, b)), Mark::Line, col));
         }
     }
+    if let Some(pp) = d.predict_paper.as_ref().and_then(|t| t.get("iso")) {
+        for b in [1, -1] {
+            let name = if b == 1 { format!("model, the paper's constants, M = {last}") } else { String::new() };
+            p.push(Series::new(name, xy(pp, "phi", &format!("{quantity}_model"), on(pp, last, b)), Mark::Dashed, 4));
+        }
+    }
     let fm = f.get_u64("m").ok()?;
     let many = fm.iter().copied().max().unwrap_or(1);
     if many > last {
@@ -122,7 +128,7 @@ fn predict_iso(d: &Data, quantity: &str, ylab: &str, id: &str, title: &str) -> O
         id: id.into(),
         title: format!("Fig. {} — model against DEM, isotropic cycles", &id[3..]),
         caption: d.caption(&format!(
-            "{ylab} against φ over isotropic cycles to φ_max = {}: DEM (symbols; small loading, big unloading) for M = 1 and M = {last}, and the constitutive model along the same path (lines) from φ_J = φ_c; dashed: the model after M = {many} cycles.",
+            "{ylab} against φ over isotropic cycles to φ_max = {}: DEM (symbols; small loading, big unloading) for M = 1 and M = {last}, and the constitutive model along the same path from φ_J = φ_c, with our constants (solid; dashed orange: the paper's constants, cycle {last}); dashed purple: ours after M = {many} cycles.",
             num(top)
         )),
         panels: vec![p],
@@ -146,6 +152,9 @@ pub fn fig11c(d: &Data) -> Option<Figure> {
         let mut p = Panel::new(lab, "ε_d", lab);
         p.push(Series::new("DEM", xy(t, "eps_d", q, |_| true), Mark::Circle, 0).size(2));
         p.push(Series::new("model", xy(t, "eps_d", &format!("{q}_model"), |_| true), Mark::Line, 1));
+        if let Some(pp) = d.predict_paper.as_ref().and_then(|t| t.get("shear")) {
+            p.push(Series::new("model, the paper's constants", xy(pp, "eps_d", &format!("{q}_model"), |_| true), Mark::Dashed, 4));
+        }
         panels.push(p);
     }
     let mut p = Panel::new("φ_J(H)", "ε_d", "φ_J");
@@ -153,6 +162,9 @@ pub fn fig11c(d: &Data) -> Option<Figure> {
         p.push(Series::new("DEM, from C*", xy(e, "eps_d", "phi_j_c_star", |_| true), Mark::Circle, 0).size(2));
     }
     p.push(Series::new("model", xy(t, "eps_d", "phi_j_model", |_| true), Mark::Line, 1));
+    if let Some(pp) = d.predict_paper.as_ref().and_then(|t| t.get("shear")) {
+        p.push(Series::new("model, the paper's constants", xy(pp, "eps_d", "phi_j_model", |_| true), Mark::Dashed, 4));
+    }
     if let Some(phi) = t.get_f64("phi").ok().and_then(|v| v.first().copied()) {
         p.guide(Guide::H { y: phi, label: format!("φ = {}", num(phi)) });
     }
@@ -161,7 +173,7 @@ pub fn fig11c(d: &Data) -> Option<Figure> {
         id: "fig11c".into(),
         title: "Fig. 11c — model against DEM over shear cycles".into(),
         caption: d.caption(&format!(
-            "τ/p, F_d, f_NR, C*, p and φ_J(H) against ε_d over the shear cycles of {}: DEM (symbols; φ_J from C* by eq:cstareqn) and the constitutive model along the same strain path (lines).",
+            "τ/p, F_d, f_NR, C*, p and φ_J(H) against ε_d over the shear cycles of {}: DEM (symbols; φ_J from C* by eq:cstareqn) and the constitutive model along the same strain path, with our constants (solid) and with the paper's (dashed).",
             d.focus.map(|f| format!("the state at φ = {} from φ_max = {}", f.phi, f.phi_max)).unwrap_or_else(|| "the focus state".into())
         )),
         panels,

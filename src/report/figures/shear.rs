@@ -160,8 +160,11 @@ pub fn fig5(d: &Data) -> Option<Figure> {
     })
 }
 
+/// (seed, φ_max, φ, ε_SJ, jammed before shear) of one shear experiment.
+type Jamming = (u64, f64, f64, f64, bool);
+
 /// Each shear experiment's first-loading ε_SJ by one criterion (NaN where it did not jam).
-fn eps_sj(d: &Data, column: &str) -> Vec<(u64, f64, f64, f64, bool)> {
+fn eps_sj(d: &Data, column: &str) -> Vec<Jamming> {
     d.sheared
         .iter()
         .filter_map(|r| {
@@ -182,7 +185,7 @@ pub fn fig6a(d: &Data) -> Option<Figure> {
     let pm = d.focus.map(|f| f.phi_max).unwrap_or_else(|| rows.iter().map(|r| r.1).fold(0.0, f64::max));
     let amplitude = d.shear.iter().filter_map(|r| r.tables.get("series")?.get_f64("eps_d").ok().map(|e| e.iter().fold(0.0f64, |a, b| a.max(b.abs())))).fold(0.0, f64::max);
     let mut p = Panel::new("(a) phase diagram", "φ", "ε_d").legend_at(Corner::UpperRight);
-    let pick = |f: &dyn Fn(&(u64, f64, f64, f64, bool)) -> bool, y: &dyn Fn(f64) -> f64| -> Vec<(f64, f64)> {
+    let pick = |f: &dyn Fn(&Jamming) -> bool, y: &dyn Fn(f64) -> f64| -> Vec<(f64, f64)> {
         rows.iter().filter(|r| r.1 == pm && f(r)).map(|r| (r.2, y(r.3))).collect()
     };
     p.push(Series::new("shear jammed from ε_SJ (C* ≥ 6)", pick(&|r| !r.4 && r.3.is_finite(), &|e| e), Mark::Circle, 0).size(4));
