@@ -71,6 +71,38 @@ enum Cmd {
         /// (measured: README, Performance).
         #[arg(long, default_value_t = 1.7e7)]
         throughput: f64,
+        /// Write the missing stages as Slurm job arrays (`slurm`) into --out.
+        #[arg(long)]
+        emit: Option<String>,
+        /// Where the sbatch scripts and submit.sh go (with --emit).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Only what these stages or groups need (default: the pipeline's targets).
+        #[arg(long = "target")]
+        targets: Vec<String>,
+        #[arg(long)]
+        partition: Option<String>,
+        #[arg(long)]
+        account: Option<String>,
+        /// Array tasks of one script running at once.
+        #[arg(long, default_value_t = 8)]
+        max_parallel: usize,
+        /// CPUs of each DEM task (analysis tasks get one).
+        #[arg(long, default_value_t = 2)]
+        cpus_per_task: usize,
+        /// Time limit = safety × the cost model's estimate (at least --min-minutes).
+        #[arg(long, default_value_t = 3.0)]
+        safety: f64,
+        #[arg(long, default_value_t = 10.0)]
+        min_minutes: f64,
+        #[command(flatten)]
+        store: StoreArg,
+    },
+    /// The Slurm worker: compute one planned stage (from `plan --emit slurm`), or take the
+    /// cache hit if another worker was first.
+    RunKey {
+        /// A planned id (or a unique prefix of one).
+        key: String,
         #[command(flatten)]
         store: StoreArg,
     },
@@ -462,10 +494,56 @@ fn pipeline_cmd(cmd: Cmd) -> Result<(), Failure> {
         Cmd::Plan {
             pipeline,
             throughput,
+            emit,
+            out,
+            targets,
+            partition,
+            account,
+            max_parallel,
+            cpus_per_task,
+            safety,
+            min_minutes,
             store,
         } => {
             let plan = load_plan(&pipeline)?;
             let store = open_store(&store)?;
+            if let Some(what) = emit {
+                if what != "slurm" {
+                    return Err(Failure::Input(format!("--emit {what}: the one emitter is 'slurm'")));
+                }
+                let out = out.ok_or_else(|| Failure::Input("--emit slurm needs --out DIR".into()))?;
+                if !(safety >= 1.0 && min_minutes > 0.0 && throughput > 0.0) {
+                    return Err(Failure::Input("--safety must be ≥ 1, --min-minutes and --throughput > 0".into()));
+                }
+                let text = std::fs::read_to_string(&pipeline)
+                    .map_err(|e| Failure::Input(format!("{}: {e}", pipeline.display())))?;
+                let binary = std::env::current_exe()
+                    .map_err(|e| Failure::Run(format!("cannot locate this binary: {e}")))?;
+                let opts = memjam::pipeline::slurm::SlurmOptions {
+                    out,
+                    partition,
+                    account,
+                    max_parallel,
+                    cpus: cpus_per_task,
+                    throughput,
+                    safety,
+                    floor_minutes: min_minutes,
+                    binary,
+                };
+                let e = memjam::pipeline::slurm::emit(&plan, &text, &targets, &store, &code_hash, &opts)
+                    .map_err(Failure::Input)?;
+                println!(
+                    "plan {} : {} missing stages in {} job arrays; submit with {}",
+                    &e.plan[..12],
+                    e.missing,
+                    e.scripts.len(),
+                    e.submit.display()
+                );
+                for s in &e.scripts {
+                    println!("  {}", s.display());
+                }
+                return Ok(());
+            }
             let st = queries::status(&plan, &store, &read_events(&store), &code_hash);
             println!(
                 "pipeline {} ({}): {} stages",
@@ -621,6 +699,19 @@ fn pipeline_cmd(cmd: Cmd) -> Result<(), Failure> {
                 );
             }
             Ok(())
+        }
+        Cmd::RunKey { key, store } => {
+            let st = open_store(&store)?;
+            let log = EventLog::create(&st).map_err(|e| Failure::Run(e.to_string()))?;
+            install_sigterm_handler();
+            let summary = memjam::pipeline::slurm::run_key(&st, &key, &stages::Stages, &code_hash, &log)
+                .map_err(Failure::Run)?;
+            println!("{}", summary.line());
+            if summary.ok() {
+                Ok(())
+            } else {
+                Err(Failure::Run(format!("planned stage {key} did not complete")))
+            }
         }
         Cmd::Report {
             pipeline,

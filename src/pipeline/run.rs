@@ -87,6 +87,16 @@ enum Slot {
     Bad,
 }
 
+/// The cores this process may use: Slurm's allocation (`SLURM_CPUS_PER_TASK`) when inside a
+/// job, else what the OS gives it.
+pub fn cores() -> usize {
+    std::env::var("SLURM_CPUS_PER_TASK")
+        .ok()
+        .and_then(|s| s.trim().parse::<usize>().ok())
+        .filter(|&n| n > 0)
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+}
+
 pub fn run(
     plan: &Plan,
     store: &Store,
@@ -116,7 +126,7 @@ pub fn run(
             ));
         }
     }
-    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let cores = cores();
     let jobs = if opts.jobs == 0 { cores } else { opts.jobs }.max(1);
     let threads = (cores / jobs).max(1);
     let index: HashMap<&str, usize> = needed
