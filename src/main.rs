@@ -244,6 +244,39 @@ enum BenchCmd {
         #[arg(long)]
         json: bool,
     },
+    /// Run time against error: one over-compression cycle with one knob at a time varied
+    /// (dt, rate, N and seeds, profile, skin), run through the pipeline into the store.
+    Accuracy {
+        /// Stop starting new runs once this much wall time is spent [minutes].
+        #[arg(long, default_value_t = 20.0)]
+        budget: f64,
+        /// Seeds at each N.
+        #[arg(long, default_value_t = 3)]
+        seeds: u64,
+        /// Where accuracy.parquet and the plot go.
+        #[arg(long, default_value = "bench-accuracy")]
+        out: PathBuf,
+        /// Tolerances for the summary: φ_J, p(φ_max) relative, C*(φ_max).
+        #[arg(long, default_value_t = 1e-3)]
+        tol_phi_j: f64,
+        #[arg(long, default_value_t = 0.02)]
+        tol_p: f64,
+        #[arg(long, default_value_t = 0.05)]
+        tol_c_star: f64,
+        #[arg(long)]
+        json: bool,
+        #[command(flatten)]
+        store: StoreArg,
+    },
+    /// The engine under stress: dt up to past the stability limit (energy error and order),
+    /// extreme compression and rates, tiny systems, a long isochoric shear.
+    Stability {
+        /// Steps of the long isochoric shear (the issue asks for 10⁷; a minute per 10⁶ here).
+        #[arg(long, default_value_t = 1_000_000)]
+        shear_steps: u64,
+        #[arg(long)]
+        json: bool,
+    },
     /// Cost of each observable relative to one engine step, on a jammed packing.
     Observables {
         #[arg(long, default_value_t = 9261)]
@@ -887,8 +920,108 @@ fn check_bench_phi(phi: f64) -> Result<(), String> {
     }
 }
 
+fn bench_accuracy(
+    budget: f64,
+    seeds: u64,
+    out: &Path,
+    tol: (f64, f64, f64),
+    json: bool,
+    store: &StoreArg,
+) -> Result<(), String> {
+    use memjam::bench::accuracy;
+    if !(budget > 0.0) || seeds == 0 || !(tol.0 > 0.0 && tol.1 > 0.0 && tol.2 > 0.0) {
+        return Err("--budget, --seeds and the tolerances must be positive".into());
+    }
+    let st = Store::open(Store::default_root(store.store.as_deref())).map_err(|e| e.to_string())?;
+    let opts = accuracy::Options { budget_minutes: budget, seeds, throughput: 1.7e7 };
+    let rows = accuracy::sweep(&st, &opts, &mut |o| {
+        let s = &o.setting;
+        match &o.skipped {
+            Some(why) => eprintln!("skip {:<9} {:>8} ({why})", s.knob, s.value()),
+            None => eprintln!(
+                "{:<9} {:>8} n={:<5} seed={} φ_J={:.5} p={:.4e} C*={:.3} {:.1} s",
+                s.knob, s.value(), s.n, s.seed, o.phi_j, o.p_max, o.c_star_max, o.seconds
+            ),
+        }
+    })?;
+    std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
+    let t = accuracy::table(&rows);
+    let w = |name: &str, bytes: &[u8]| std::fs::write(out.join(name), bytes).map_err(|e| format!("{}: {e}", out.join(name).display()));
+    w("accuracy.parquet", &t.to_parquet().map_err(|e| e.to_string())?)?;
+    let fig = accuracy::figure(&rows);
+    w("accuracy.svg", fig.svg().map_err(|e| e.to_string())?.as_bytes())?;
+    w("accuracy.png", &fig.png().map_err(|e| e.to_string())?)?;
+    let cheapest = accuracy::cheapest(&rows, tol);
+    // Seed spread of φ_J at each N (the reference is seed 1 at its N).
+    let mut by_n: std::collections::BTreeMap<usize, Vec<f64>> = Default::default();
+    for o in rows.iter().filter(|o| o.skipped.is_none() && (o.setting.knob == "n" || o.setting.knob == "reference")) {
+        by_n.entry(o.setting.n).or_default().push(o.phi_j);
+    }
+    let spread: Vec<(usize, usize, f64)> = by_n
+        .iter()
+        .filter(|(_, v)| v.len() > 1)
+        .map(|(n, v)| {
+            let m = v.iter().sum::<f64>() / v.len() as f64;
+            (*n, v.len(), (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (v.len() - 1) as f64).sqrt())
+        })
+        .collect();
+    if json {
+        let v = serde_json::json!({ "runs": rows, "cheapest": cheapest,
+            "seed_spread_phi_j": spread.iter().map(|(n, k, sd)| serde_json::json!({"n": n, "seeds": k, "sd": sd})).collect::<Vec<_>>() });
+        println!("{}", serde_json::to_string(&v).map_err(|e| e.to_string())?);
+        return Ok(());
+    }
+    println!("{:<9} {:>8} {:>5} {:>4} {:>9} {:>10} {:>7} {:>9} {:>9} {:>9} {:>9} {:>9}", "knob", "value", "n", "seed", "φ_J", "p(φmax)", "C*", "seconds", "p-steps", "|Δφ_J|", "|Δp|/p", "|ΔC*|");
+    for o in &rows {
+        let s = &o.setting;
+        if let Some(why) = &o.skipped {
+            println!("{:<9} {:>8} {:>5} {:>4} skipped: {why}", s.knob, s.value(), s.n, s.seed);
+            continue;
+        }
+        println!(
+            "{:<9} {:>8} {:>5} {:>4} {:>9.5} {:>10.4e} {:>7.3} {:>9.1} {:>9.2e} {:>9.1e} {:>9.1e} {:>9.1e} {}",
+            s.knob, s.value(), s.n, s.seed, o.phi_j, o.p_max, o.c_star_max, o.seconds, o.particle_steps, o.err_phi_j, o.err_p, o.err_c_star, o.note
+        );
+    }
+    println!();
+    for (n, k, sd) in &spread {
+        println!("seed spread of φ_J at N = {n}: {sd:.2e} ({k} seeds)");
+    }
+    for l in &cheapest {
+        println!("{l}");
+    }
+    println!("wrote {}/accuracy.parquet, accuracy.svg, accuracy.png", out.display());
+    Ok(())
+}
+
 fn run(cli: Cli) -> Result<(), String> {
     match cli.cmd {
+        Cmd::Bench {
+            which:
+                BenchCmd::Accuracy {
+                    budget,
+                    seeds,
+                    out,
+                    tol_phi_j,
+                    tol_p,
+                    tol_c_star,
+                    json,
+                    store,
+                },
+        } => bench_accuracy(budget, seeds, &out, (tol_phi_j, tol_p, tol_c_star), json, &store),
+        Cmd::Bench {
+            which: BenchCmd::Stability { shear_steps, json },
+        } => {
+            let cases = memjam::bench::stability::run(shear_steps, &mut |c| {
+                if !json {
+                    println!("{:<12} {:<55} {:>9} steps {:>7.1} s  {}", c.group, c.name, c.steps, c.seconds, c.outcome);
+                }
+            });
+            if json {
+                println!("{}", serde_json::to_string(&cases).map_err(|e| e.to_string())?);
+            }
+            Ok(())
+        }
         Cmd::Bench {
             which:
                 BenchCmd::Observables {

@@ -2,3 +2,5 @@
 
 pub mod dem;
 pub mod observables;
+pub mod accuracy;
+pub mod stability;

@@ -1,0 +1,216 @@
+//! `memjam bench stability`: the engine where DEM codes break.
+//!
+//! - dt from t_c/200 to past the stability limit on an undamped dense gas: the energy error
+//!   and its order of convergence; past the limit, where the run is stopped and how.
+//! - extreme over-compression (φ_max up to 0.95), very fast rates: finished, or the error
+//!   that stopped it and at which step.
+//! - tiny and odd systems (N = 1, 2, 7).
+//! - a long isochoric shear: drift of the volume and growth of the momentum.
+//!
+//! Every case reports what happened; nothing here panics on a physics failure.
+
+use serde::Serialize;
+use std::time::Instant;
+
+use crate::dem::drive::{Profile, Sampler};
+use crate::dem::init::{random_gas, GasSpec};
+use crate::dem::{Engine, EngineConfig};
+use crate::material::Material;
+
+#[derive(Clone, Debug, Serialize)]
+pub struct Case {
+    pub group: &'static str,
+    pub name: String,
+    /// What was measured, or the error that stopped the run.
+    pub outcome: String,
+    /// Steps run (until the error, if any).
+    pub steps: u64,
+    pub value: f64,
+    pub seconds: f64,
+}
+
+fn gas(m: &Material, n: usize, phi: f64, seed: u64, v0: f64) -> Result<Engine, String> {
+    let s = random_gas(m, &GasSpec { n, phi, seed, v0 }).map_err(|e| e.to_string())?;
+    Engine::new(s, EngineConfig::default()).map_err(|e| e.to_string())
+}
+
+/// Relative energy error over a fixed physical time, per dt/t_c.
+fn energy_vs_dt(out: &mut Vec<Case>) {
+    let m0 = Material { gamma: 0.0, gamma_b: 0.0, ..Material::default() };
+    let limit = m0.stability_limit() / m0.contact_time();
+    let horizon = 400.0; // contact times
+    let mut factors: Vec<f64> = vec![1.0 / 200.0, 1.0 / 100.0, 1.0 / 50.0, 1.0 / 20.0, 1.0 / 10.0, 1.0 / 5.0];
+    factors.extend([0.9 * limit, 1.1 * limit, 2.0 * limit]);
+    let mut prev: Option<(f64, f64)> = None;
+    let mut curve: Vec<(f64, f64)> = Vec::new();
+    for f in factors {
+        let m = Material { dt_over_tc: f, ..m0.clone() };
+        let t0 = Instant::now();
+        let name = format!("dt = {f:.4} t_c ({:.2} of the stability limit)", f / limit);
+        let mut e = match gas(&m, 400, 0.4, 3, 2.0) {
+            Ok(e) => e,
+            Err(err) => {
+                out.push(Case { group: "dt", name, outcome: format!("rejected before step 1: {err}"), steps: 0, value: f64::NAN, seconds: 0.0 });
+                continue;
+            }
+        };
+        let energy = |e: &mut Engine| e.kinetic_energy() + e.elastic_energy().unwrap_or(f64::NAN);
+        let e0 = energy(&mut e);
+        let steps = (horizon / f).ceil() as u64;
+        let l = e.state().pbox.l;
+        let mut worst: f64 = 0.0;
+        let mut failed = None;
+        for k in 0..steps {
+            if let Err(err) = e.step_to(l) {
+                failed = Some((k, err.to_string()));
+                break;
+            }
+            if k % 100 == 99 {
+                worst = worst.max((energy(&mut e) / e0 - 1.0).abs());
+            }
+        }
+        let seconds = t0.elapsed().as_secs_f64();
+        let case = match failed {
+            Some((k, err)) => Case { group: "dt", name, outcome: format!("stopped at step {k}: {err}"), steps: k, value: f64::NAN, seconds },
+            None => {
+                let order = prev
+                    .filter(|p| p.1 > 0.0 && worst > 0.0)
+                    .map(|(pf, pe)| (worst / pe).ln() / (f / pf).ln());
+                prev = Some((f, worst));
+                if worst > 0.0 {
+                    curve.push((f.ln(), worst.ln()));
+                }
+                Case {
+                    group: "dt",
+                    name,
+                    outcome: format!(
+                        "max |E/E₀ − 1| = {worst:.2e} over {horizon} t_c{}",
+                        order.map(|o| format!("; order {o:.2} from the previous dt")).unwrap_or_default()
+                    ),
+                    steps,
+                    value: worst,
+                    seconds,
+                }
+            }
+        };
+        out.push(case);
+    }
+    // The order over the whole range: the slope of ln error against ln dt (least squares).
+    if curve.len() >= 3 {
+        let k = curve.len() as f64;
+        let (mx, my) = (curve.iter().map(|c| c.0).sum::<f64>() / k, curve.iter().map(|c| c.1).sum::<f64>() / k);
+        let sxy: f64 = curve.iter().map(|c| (c.0 - mx) * (c.1 - my)).sum();
+        let sxx: f64 = curve.iter().map(|c| (c.0 - mx).powi(2)).sum();
+        out.push(Case {
+            group: "dt",
+            name: format!("order of convergence over {} dt", curve.len()),
+            outcome: format!("energy error ∝ dt^{:.2} (velocity Verlet: 2)", sxy / sxx),
+            steps: 0,
+            value: sxy / sxx,
+            seconds: 0.0,
+        });
+    }
+}
+
+/// Compression to high φ and at high rates: the run either finishes or stops with the
+/// engine's named error.
+fn compression(out: &mut Vec<Case>) {
+    let m = Material::default();
+    let tc = m.contact_time();
+    for (phi, rate) in [(0.82, 1e-3), (0.9, 1e-3), (0.95, 1e-3), (0.7, 1e-1), (0.7, 1.0)] {
+        let name = format!("φ → {phi} at ε̇·t_c = {rate:e}");
+        let t0 = Instant::now();
+        let r = gas(&m, 500, 0.3, 1, 0.01).and_then(|mut e| {
+            let s0 = e.state().step;
+            let res = e.isotropic_to(phi, rate / tc, Profile::Cosine, &mut Sampler::none());
+            let steps = e.state().step - s0;
+            match res {
+                Ok(_) => {
+                    let c = e.contacts().map_err(|x| x.to_string())?;
+                    let worst = c.iter().map(|c| c.overlap).fold(0.0, f64::max) / m.r_min();
+                    Ok((steps, format!("finished at φ = {:.4}; largest overlap {worst:.3} r_min", e.state().volume_fraction()), worst))
+                }
+                Err(err) => Ok((steps, format!("stopped at step {steps}: {err}"), f64::NAN)),
+            }
+        });
+        let seconds = t0.elapsed().as_secs_f64();
+        out.push(match r {
+            Ok((steps, outcome, v)) => Case { group: "compression", name, outcome, steps, value: v, seconds },
+            Err(err) => Case { group: "compression", name, outcome: format!("rejected: {err}"), steps: 0, value: f64::NAN, seconds },
+        });
+    }
+}
+
+fn small_systems(out: &mut Vec<Case>) {
+    let m = Material::default();
+    let tc = m.contact_time();
+    for n in [0usize, 1, 2, 7] {
+        let name = format!("N = {n}: gas → φ = 0.5, relax");
+        let r = gas(&m, n, 0.3, 1, 0.01).and_then(|mut e| {
+            e.isotropic_to(0.5, 1e-3 / tc, Profile::Cosine, &mut Sampler::none()).map_err(|x| x.to_string())?;
+            let rep = e.relax(1e-20, 2000, 100, &mut Sampler::none()).map_err(|x| x.to_string())?;
+            Ok(format!("finished at φ = {:.4} after {} steps (relaxed: {:?})", e.state().volume_fraction(), e.state().step, rep.converged))
+        });
+        out.push(Case {
+            group: "small",
+            name,
+            outcome: r.unwrap_or_else(|err| format!("rejected: {err}")),
+            steps: 0,
+            value: f64::NAN,
+            seconds: 0.0,
+        });
+    }
+}
+
+/// A jammed packing sheared back and forth for `steps` steps: volume drift and momentum.
+/// Without background damping (γ_b acts against the affine flow, which carries momentum), so
+/// that the contact forces alone must conserve it.
+fn long_shear(out: &mut Vec<Case>, steps: u64) {
+    let m = Material { gamma_b: 0.0, ..Material::default() };
+    let tc = m.contact_time();
+    let t0 = Instant::now();
+    let r = gas(&m, 300, 0.3, 1, 0.01).and_then(|mut e| {
+        e.isotropic_to(0.7, 1e-3 / tc, Profile::Cosine, &mut Sampler::none()).map_err(|x| x.to_string())?;
+        e.begin_shear();
+        let v0 = e.state().pbox.volume();
+        let s0 = e.state().step;
+        let scale = |e: &Engine| e.state().vel.iter().zip(&e.state().mass).map(|(v, m)| m * v.iter().map(|c| c.abs()).sum::<f64>()).sum::<f64>();
+        let mut p_scale = scale(&e).max(1e-30);
+        let (mut worst_v, mut worst_p): (f64, f64) = (0.0, 0.0);
+        let mut target = 0.1;
+        while e.state().step - s0 < steps {
+            e.shear_to(target, 1e-3 / tc, Profile::Cosine, &mut Sampler::none()).map_err(|x| x.to_string())?;
+            worst_v = worst_v.max((e.state().pbox.volume() / v0 - 1.0).abs());
+            let p = e.momentum();
+            p_scale = p_scale.max(scale(&e));
+            worst_p = worst_p.max(p.iter().map(|c| c.abs()).fold(0.0, f64::max) / p_scale);
+            target = -target;
+        }
+        Ok((e.state().step - s0, worst_v, worst_p))
+    });
+    let seconds = t0.elapsed().as_secs_f64();
+    out.push(match r {
+        Ok((n, v, p)) => Case {
+            group: "shear",
+            name: format!("isochoric shear ±0.1 at φ = 0.7, N = 300, γ_b = 0, {n} steps"),
+            outcome: format!("max |V/V₀ − 1| = {v:.2e}; max |Σ m v| / max Σ m|v| = {p:.2e}"),
+            steps: n,
+            value: v,
+            seconds,
+        },
+        Err(err) => Case { group: "shear", name: "isochoric shear".into(), outcome: format!("stopped: {err}"), steps: 0, value: f64::NAN, seconds },
+    });
+}
+
+pub fn run(shear_steps: u64, progress: &mut dyn FnMut(&Case)) -> Vec<Case> {
+    let mut out = Vec::new();
+    let stages: [&dyn Fn(&mut Vec<Case>); 4] = [&energy_vs_dt, &compression, &small_systems, &|o| long_shear(o, shear_steps)];
+    for f in stages {
+        let before = out.len();
+        f(&mut out);
+        for c in &out[before..] {
+            progress(c);
+        }
+    }
+    out
+}
