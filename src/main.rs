@@ -154,6 +154,9 @@ enum Cmd {
         /// The report stage (default: the pipeline's only one).
         #[arg(long)]
         stage: Option<String>,
+        /// Include `memjam bench accuracy`'s results (its --out folder).
+        #[arg(long)]
+        accuracy: Option<PathBuf>,
         #[arg(long, default_value_t = 0)]
         jobs: usize,
         #[command(flatten)]
@@ -750,6 +753,7 @@ fn pipeline_cmd(cmd: Cmd) -> Result<(), Failure> {
             pipeline,
             out,
             stage,
+            accuracy,
             jobs,
             store,
         } => {
@@ -768,7 +772,7 @@ fn pipeline_cmd(cmd: Cmd) -> Result<(), Failure> {
             let opts = RunOptions { targets: vec![name.clone()], jobs, verbose: true, ..RunOptions::default() };
             let summary = run_plan(&plan, &store, &opts)?;
             let st = open_store(&store)?;
-            let w = memjam::report::assemble::write(&plan, &st, &read_events(&st), &code_hash, &summary, &name, &out)
+            let w = memjam::report::assemble::write(&plan, &st, &read_events(&st), &code_hash, &summary, &name, &out, accuracy.as_deref())
                 .map_err(Failure::Run)?;
             println!("wrote {} ({} figures, {} constants)", w.index.display(), w.figures, w.constants);
             Ok(())
@@ -929,7 +933,9 @@ fn bench_accuracy(
     store: &StoreArg,
 ) -> Result<(), String> {
     use memjam::bench::accuracy;
-    if !(budget > 0.0) || seeds == 0 || !(tol.0 > 0.0 && tol.1 > 0.0 && tol.2 > 0.0) {
+    // Written so that NaN fails too.
+    let positive = |x: f64| x > 0.0;
+    if !positive(budget) || seeds == 0 || ![tol.0, tol.1, tol.2].into_iter().all(positive) {
         return Err("--budget, --seeds and the tolerances must be positive".into());
     }
     let st = Store::open(Store::default_root(store.store.as_deref())).map_err(|e| e.to_string())?;

@@ -42,7 +42,7 @@ impl Setting {
             "dt" => self.dt_over_tc,
             "rate" => self.rate_tc,
             "n" => self.n as f64,
-            "profile" => if self.profile == "cosine" { 1.0 } else { 0.0 },
+            "profile" => f64::from(u8::from(self.profile == "cosine")),
             "skin" => self.skin,
             _ => 0.0,
         }
@@ -255,6 +255,9 @@ pub fn table(out: &[Outcome]) -> Table {
         .str("note", out.iter().map(|o| o.note.clone()).collect())
 }
 
+/// One measured output of a run.
+type Output = fn(&Outcome) -> f64;
+
 /// Points not beaten in both cost and error by another (the Pareto front), by cost.
 pub fn pareto(points: &[(f64, f64)]) -> Vec<(f64, f64)> {
     let mut v: Vec<(f64, f64)> = points.iter().copied().filter(|p| p.0.is_finite() && p.1.is_finite()).collect();
@@ -270,7 +273,7 @@ pub fn pareto(points: &[(f64, f64)]) -> Vec<(f64, f64)> {
 
 /// Error against particle-steps per output, one series per knob, with the Pareto front.
 pub fn figure(out: &[Outcome]) -> Figure {
-    let outputs: [(&str, fn(&Outcome) -> f64); 3] = [
+    let outputs: [(&str, Output); 3] = [
         ("|Δφ_J|", |o| o.err_phi_j),
         ("|Δp|/p at φ_max", |o| o.err_p),
         ("|ΔC*| at φ_max", |o| o.err_c_star),
@@ -305,7 +308,7 @@ pub fn figure(out: &[Outcome]) -> Figure {
 /// For each output and tolerance: the cheapest run (particle-steps) within it, per knob.
 pub fn cheapest(out: &[Outcome], tol: (f64, f64, f64)) -> Vec<String> {
     let mut lines = Vec::new();
-    let outputs: [(&str, f64, fn(&Outcome) -> f64); 3] = [
+    let outputs: [(&str, f64, Output); 3] = [
         ("φ_J", tol.0, |o| o.err_phi_j),
         ("p(φ_max) (relative)", tol.1, |o| o.err_p),
         ("C*(φ_max)", tol.2, |o| o.err_c_star),

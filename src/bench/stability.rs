@@ -204,7 +204,8 @@ fn long_shear(out: &mut Vec<Case>, steps: u64) {
 
 pub fn run(shear_steps: u64, progress: &mut dyn FnMut(&Case)) -> Vec<Case> {
     let mut out = Vec::new();
-    let stages: [&dyn Fn(&mut Vec<Case>); 4] = [&energy_vs_dt, &compression, &small_systems, &|o| long_shear(o, shear_steps)];
+    type Group<'a> = &'a dyn Fn(&mut Vec<Case>);
+    let stages: [Group; 4] = [&energy_vs_dt, &compression, &small_systems, &|o| long_shear(o, shear_steps)];
     for f in stages {
         let before = out.len();
         f(&mut out);

@@ -59,6 +59,7 @@ fn settings(plan: &Plan) -> Vec<(String, String, String)> {
     ]
 }
 
+#[allow(clippy::too_many_arguments)]
 /// Writes `out/index.html`, `out/README.md` and the figures of report stage `stage`.
 pub fn write(
     plan: &Plan,
@@ -68,6 +69,7 @@ pub fn write(
     summary: &RunSummary,
     stage: &str,
     out: &Path,
+    accuracy: Option<&Path>,
 ) -> Result<Written, String> {
     let (keys, stored) = queries::current_keys(plan, store, code_hash);
     let manifest = stored
@@ -118,6 +120,17 @@ pub fn write(
             }
         })
         .collect();
+    // The accuracy bench's table and plot, when given.
+    let accuracy = match accuracy {
+        Some(dir) => {
+            let t = fs::read(dir.join("accuracy.parquet")).map_err(|e| format!("{}: {e} (run memjam bench accuracy --out {})", dir.join("accuracy.parquet").display(), dir.display()))?;
+            for f in ["accuracy.png", "accuracy.svg"] {
+                fs::copy(dir.join(f), out.join(f)).map_err(|e| format!("{}: {e}", dir.join(f).display()))?;
+            }
+            Some(Table::from_parquet(&t).map_err(|e| e.to_string())?)
+        }
+        None => None,
+    };
     let scene = figures.get("scene").and_then(Value::as_str).unwrap_or("").to_string();
     let page = Page {
         pipeline: plan.name.clone(),
@@ -128,6 +141,7 @@ pub fn write(
         constants: constants.as_ref(),
         costs,
         settings: settings(plan),
+        accuracy: accuracy.as_ref(),
     };
     let index = out.join("index.html");
     fs::write(&index, html(&page).map_err(|e| e.to_string())?).map_err(io)?;

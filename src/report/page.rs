@@ -36,7 +36,42 @@ pub struct Page<'a> {
     pub costs: Vec<CostRow>,
     /// (what, ours, the paper's) for the protocol's settings.
     pub settings: Vec<(String, String, String)>,
+    /// `memjam bench accuracy`'s table, when given (its plot is accuracy.png beside).
+    pub accuracy: Option<&'a Table>,
 }
+
+/// The accuracy bench's rows that ran: (knob, value, N, seed, φ_J, |Δφ_J|, p, |Δp|/p, C*,
+/// |ΔC*|, particle-steps).
+fn accuracy_rows(t: &Table) -> Result<Vec<[String; 11]>, TableError> {
+    let knob = t.get_str("knob")?;
+    let skipped = t.get_str("skipped")?;
+    let (n, seed) = (t.get_u64("n")?, t.get_u64("seed")?);
+    let f = |c: &str| t.get_f64(c);
+    let (dt, rate, skin, prof) = (f("dt_over_tc")?, f("rate_tc")?, f("skin")?, t.get_str("profile")?);
+    let (pj, ep, p, epr, c, ec, w) = (f("phi_j")?, f("err_phi_j")?, f("p_max")?, f("err_p_rel")?, f("c_star_max")?, f("err_c_star")?, f("particle_steps")?);
+    let e = |x: f64| if x.is_finite() { format!("{x:.1e}") } else { "—".into() };
+    Ok((0..t.rows())
+        .filter(|&i| skipped[i].is_empty())
+        .map(|i| {
+            let value = match knob[i].as_str() {
+                "dt" | "reference" => format!("dt = {} t_c", num(dt[i])),
+                "rate" => format!("ε̇·t_c = {:e}", rate[i]),
+                "n" => format!("N = {}", n[i]),
+                "profile" => prof[i].clone(),
+                "skin" => format!("skin {}", num(skin[i])),
+                _ => String::new(),
+            };
+            [knob[i].clone(), value, n[i].to_string(), seed[i].to_string(), num(pj[i]), e(ep[i]), num(p[i]), e(epr[i]), num(c[i]), e(ec[i]), format!("{:.2e}", w[i])]
+        })
+        .collect())
+}
+
+const ACCURACY_HEAD: [&str; 11] = ["knob", "setting", "N", "seed", "φ_J", "|Δφ_J|", "p(φ_max)", "|Δp|/p", "C*(φ_max)", "|ΔC*|", "particle-steps"];
+const ACCURACY_NOTE: &str = "One over-compression cycle to φ_max = 0.82, one knob at a time around \
+N = 1000, dt = t_c/50, ε̇·t_c = 10⁻⁴, cosine profile, skin 0.1; errors against the knob's most \
+converged run (smallest dt, slowest rate, largest N as a seed mean). Differences between runs \
+that only change dt or N mix the systematic effect with realisation noise of the size of the \
+seed spread.";
 
 fn esc(s: &str) -> String {
     s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;").replace('"', "&quot;")
@@ -102,9 +137,9 @@ fn field<'v>(v: &'v Value, k: &str) -> &'v str {
 }
 
 const WHY: &str = "Where our numbers differ from the paper's, the protocol differs first: the \
-settings table above lists each one. Which setting moves which constant, and by how much, \
-is what `memjam bench accuracy` measures (issue 9); until its figures are in, the list \
-below states the differences without assigning causes.";
+settings table above lists each one. Which setting moves which output, and by how much, is \
+what `memjam bench accuracy` measures (the table after this list, when the report is written \
+with --accuracy DIR); the list states the differences, the table the measured effects.";
 
 pub fn html(p: &Page) -> Result<String, TableError> {
     let rows = match p.constants {
@@ -158,7 +193,23 @@ code{{font-size:0.9em}}\n</style></head><body>\n",
     for d in differences(&rows, 3.0) {
         let _ = writeln!(h, "<li>{}</li>", esc(&d));
     }
-    h.push_str("</ul>\n<h2>Figures</h2>\n");
+    h.push_str("</ul>\n");
+    if let Some(t) = p.accuracy {
+        let _ = write!(h, "<h2>Measured: what each setting changes</h2>\n<p>{}</p>\n<table id=\"accuracy\"><tr>", esc(ACCURACY_NOTE));
+        for c in ACCURACY_HEAD {
+            let _ = write!(h, "<th>{}</th>", esc(c));
+        }
+        h.push_str("</tr>\n");
+        for r in accuracy_rows(t)? {
+            h.push_str("<tr>");
+            for c in r {
+                let _ = write!(h, "<td>{}</td>", esc(&c));
+            }
+            h.push_str("</tr>\n");
+        }
+        h.push_str("</table>\n<figure><img src=\"accuracy.png\" alt=\"run time against error\"></figure>\n");
+    }
+    h.push_str("<h2>Figures</h2>\n");
     for f in figures(p) {
         let _ = writeln!(
             h,
@@ -229,6 +280,13 @@ pub fn markdown(p: &Page) -> Result<String, TableError> {
     for d in differences(&rows, 3.0) {
         let _ = writeln!(m, "- {d}");
     }
+    if let Some(t) = p.accuracy {
+        let _ = write!(m, "\n## Measured: what each setting changes\n\n{ACCURACY_NOTE}\n\n| {} |\n|{}\n", ACCURACY_HEAD.join(" | "), "---|".repeat(ACCURACY_HEAD.len()));
+        for r in accuracy_rows(t)? {
+            let _ = writeln!(m, "| {} |", r.join(" | "));
+        }
+        m.push_str("\n![run time against error](accuracy.png)\n");
+    }
     m.push_str("\n## Figures\n\n");
     for f in figures(p) {
         let _ = write!(m, "### {}\n\n![{}]({})\n\n{} ([SVG]({}))\n\n", field(f, "title"), field(f, "id"), field(f, "png"), field(f, "caption"), field(f, "svg"));
@@ -278,6 +336,7 @@ mod tests {
             constants: Some(&t),
             costs: vec![CostRow { stage: "fit".into(), kind: "fit".into(), key: Some("cd".repeat(32)), code_hash: None, outcome: "ran".into(), seconds: Some(0.2), work: None }],
             settings: vec![("N".into(), "300".into(), "9261".into())],
+            accuracy: None,
         };
         let h = html(&page).unwrap();
         assert_eq!(h.matches("<tr class=\"constant\"").count(), 3);
