@@ -305,30 +305,53 @@ pub fn figure(out: &[Outcome]) -> Figure {
     }
 }
 
-/// For each output and tolerance: the cheapest run (particle-steps) within it, per knob.
+/// For each output and tolerance: the cheapest setting within it, per knob. For N the
+/// error is that of the seed mean at each N (single runs differ by realisation noise).
 pub fn cheapest(out: &[Outcome], tol: (f64, f64, f64)) -> Vec<String> {
     let mut lines = Vec::new();
-    let outputs: [(&str, f64, Output); 3] = [
-        ("φ_J", tol.0, |o| o.err_phi_j),
-        ("p(φ_max) (relative)", tol.1, |o| o.err_p),
-        ("C*(φ_max)", tol.2, |o| o.err_c_star),
+    let outputs: [(&str, f64, Output, Output); 3] = [
+        ("φ_J", tol.0, |o| o.err_phi_j, |o| o.phi_j),
+        ("p(φ_max) (relative)", tol.1, |o| o.err_p, |o| o.p_max),
+        ("C*(φ_max)", tol.2, |o| o.err_c_star, |o| o.c_star_max),
     ];
-    for (name, t, f) in outputs {
-        for knob in ["dt", "rate", "n"] {
+    let refs = references(out);
+    for (name, t, err, val) in outputs {
+        for knob in ["dt", "rate"] {
             let best = out
                 .iter()
-                .filter(|o| o.setting.knob == knob && f(o).is_finite() && f(o) <= t)
+                // The knob's most converged run has error 0 by definition: it does not count.
+                .filter(|o| o.setting.knob == knob && err(o).is_finite() && err(o) > 0.0 && err(o) <= t)
                 .min_by(|a, b| a.particle_steps.total_cmp(&b.particle_steps));
             lines.push(match best {
                 Some(o) => format!(
                     "{name} within {t:e}: cheapest {knob} = {} ({:.2e} particle-steps, error {:.2e})",
                     o.setting.value(),
                     o.particle_steps,
-                    f(o)
+                    err(o)
                 ),
-                None => format!("{name} within {t:e}: no {knob} setting measured meets it"),
+                None => format!("{name} within {t:e}: no {knob} setting but the most converged meets it: not converged in {knob}"),
             });
         }
+        // N: the seed mean at each N against the mean at the largest N.
+        let Some(&(r_pj, r_p, r_c)) = refs.get("n") else { continue };
+        let reference = match name {
+            "φ_J" => r_pj,
+            "C*(φ_max)" => r_c,
+            _ => r_p,
+        };
+        let mut by_n: BTreeMap<usize, (Vec<f64>, f64)> = BTreeMap::new();
+        for o in out.iter().filter(|o| o.skipped.is_none() && (o.setting.knob == "n" || o.setting.knob == "reference")) {
+            let e = by_n.entry(o.setting.n).or_default();
+            e.0.push(val(o));
+            e.1 = e.1.max(o.particle_steps);
+        }
+        let top = by_n.keys().max().copied();
+        let pick = by_n.iter().filter(|(n, _)| Some(**n) != top).find_map(|(n, (v, cost))| {
+            let m = v.iter().sum::<f64>() / v.len() as f64;
+            let e = if name.starts_with('p') { ((m - reference) / reference).abs() } else { (m - reference).abs() };
+            (e <= t).then(|| format!("{name} within {t:e}: cheapest n = {n} (seed mean of {}; {cost:.2e} particle-steps per run, error {e:.2e})", v.len()))
+        });
+        lines.push(pick.unwrap_or_else(|| format!("{name} within {t:e}: no smaller N's seed mean meets it")));
     }
     lines
 }
