@@ -218,7 +218,6 @@ pub fn sweep(store: &Store, opts: &Options, progress: &mut dyn FnMut(&Outcome)) 
         out.push(o);
     }
     let refs = references(&out);
-    let reference = out.iter().find(|o| o.setting.knob == "reference").cloned();
     for o in out.iter_mut().filter(|o| o.skipped.is_none()) {
         let knob = o.setting.knob;
         // The reference run belongs to every family; its row carries the dt family's error.
@@ -229,7 +228,6 @@ pub fn sweep(store: &Store, opts: &Options, progress: &mut dyn FnMut(&Outcome)) 
             o.err_c_star = (o.c_star_max - c).abs();
         }
     }
-    let _ = reference;
     Ok(out)
 }
 

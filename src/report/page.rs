@@ -141,11 +141,26 @@ settings table above lists each one. Which setting moves which output, and by ho
 what `memjam bench accuracy` measures (the table after this list, when the report is written \
 with --accuracy DIR); the list states the differences, the table the measured effects.";
 
+/// The cells of one run-cost row: stage, kind, this run, wall time, particle-steps, key,
+/// code hash.
+fn cost_cells(c: &CostRow) -> [String; 7] {
+    [
+        c.stage.clone(),
+        c.kind.clone(),
+        c.outcome.clone(),
+        c.seconds.map(|s| format!("{s:.2}")).unwrap_or_else(|| "—".into()),
+        c.work.map(|w| format!("{w:.3e}")).unwrap_or_else(|| "—".into()),
+        short(&c.key),
+        short(&c.code_hash),
+    ]
+}
+
+fn rows_of(p: &Page) -> Result<Vec<ConstantRow>, TableError> {
+    p.constants.map_or(Ok(Vec::new()), constant_rows)
+}
+
 pub fn html(p: &Page) -> Result<String, TableError> {
-    let rows = match p.constants {
-        Some(t) => constant_rows(t)?,
-        None => Vec::new(),
-    };
+    let rows = rows_of(p)?;
     let mut h = String::new();
     let _ = write!(
         h,
@@ -226,13 +241,10 @@ code{{font-size:0.9em}}\n</style></head><body>\n",
     for c in &p.costs {
         secs += c.seconds.unwrap_or(0.0);
         work += c.work.unwrap_or(0.0);
+        let [stage, kind, outcome, secs_cell, work_cell, key, code] = cost_cells(c).map(|x| esc(&x));
         let _ = writeln!(
             h,
-            "<tr><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td><code>{}</code></td><td><code>{}</code></td></tr>",
-            esc(&c.stage), esc(&c.kind), esc(&c.outcome),
-            c.seconds.map(|s| format!("{s:.2}")).unwrap_or_else(|| "—".into()),
-            c.work.map(|w| format!("{w:.3e}")).unwrap_or_else(|| "—".into()),
-            short(&c.key), short(&c.code_hash)
+            "<tr><td>{stage}</td><td>{kind}</td><td>{outcome}</td><td>{secs_cell}</td><td>{work_cell}</td><td><code>{key}</code></td><td><code>{code}</code></td></tr>"
         );
     }
     let _ = write!(
@@ -254,10 +266,7 @@ window.addEventListener('load', function () {\n\
 }
 
 pub fn markdown(p: &Page) -> Result<String, TableError> {
-    let rows = match p.constants {
-        Some(t) => constant_rows(t)?,
-        None => Vec::new(),
-    };
+    let rows = rows_of(p)?;
     let mut m = String::new();
     let _ = write!(
         m,
@@ -293,14 +302,8 @@ pub fn markdown(p: &Page) -> Result<String, TableError> {
     }
     m.push_str("## Run cost and keys\n\n| stage | kind | this run | wall time [s] | particle-steps | key | code hash |\n|---|---|---|---:|---:|---|---|\n");
     for c in &p.costs {
-        let _ = writeln!(
-            m,
-            "| {} | {} | {} | {} | {} | `{}` | `{}` |",
-            c.stage, c.kind, c.outcome,
-            c.seconds.map(|s| format!("{s:.2}")).unwrap_or_else(|| "—".into()),
-            c.work.map(|w| format!("{w:.3e}")).unwrap_or_else(|| "—".into()),
-            short(&c.key), short(&c.code_hash)
-        );
+        let [stage, kind, outcome, secs, work, key, code] = cost_cells(c);
+        let _ = writeln!(m, "| {stage} | {kind} | {outcome} | {secs} | {work} | `{key}` | `{code}` |");
     }
     Ok(m)
 }
