@@ -202,10 +202,93 @@ fn long_shear(out: &mut Vec<Case>, steps: u64) {
     });
 }
 
+/// Energy bookkeeping under isochoric shear of a jammed, damped packing: the change of
+/// kinetic + elastic energy against the work the box does on the contacts minus what the
+/// dashpots and the background damping dissipate, integrated (trapezoid) step by step.
+///   P_box = Σ_c f_c·δ̇_affine (δ̇_affine = −(ε̇ ⊙ d)·n),
+///   P_diss = Σ_c γ δ̇² (δ̇ = (f − kδ)/γ, the full approach rate) + Σ_i γ_b |v_i|².
+fn energy_balance(out: &mut Vec<Case>, steps: u64) {
+    // The same physical time at two time steps: a discretisation residual shrinks with dt.
+    for (f, k) in [(1.0 / 50.0, 1), (1.0 / 100.0, 2)] {
+        energy_balance_at(out, Material { dt_over_tc: f, ..Material::default() }, steps * k);
+    }
+}
+
+fn energy_balance_at(out: &mut Vec<Case>, m: Material, steps: u64) {
+    let tc = m.contact_time();
+    let t0 = Instant::now();
+    let r = gas(&m, 300, 0.3, 2, 0.01).and_then(|mut e| {
+        e.isotropic_to(0.68, 1e-3 / tc, Profile::Cosine, &mut Sampler::none()).map_err(|x| x.to_string())?;
+        e.begin_shear();
+        let power = |e: &mut Engine| -> Result<(f64, f64, f64), String> {
+            let rate = e.state().strain_rate;
+            let c = e.contacts().map_err(|x| x.to_string())?;
+            let (mut pb, mut pd, mut el) = (0.0, 0.0, 0.0);
+            for c in &c {
+                let d = c.branch;
+                let dist = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+                let affine = -(rate[0] * d[0] * d[0] + rate[1] * d[1] * d[1] + rate[2] * d[2] * d[2]) / dist;
+                pb += c.fnorm * affine;
+                if m.gamma > 0.0 {
+                    let visc = c.fnorm - m.k * c.overlap;
+                    pd += visc * visc / m.gamma;
+                }
+                el += 0.5 * m.k * c.overlap * c.overlap;
+            }
+            let st = e.state();
+            pd += st.vel.iter().map(|v| m.gamma_b * (v[0] * v[0] + v[1] * v[1] + v[2] * v[2])).sum::<f64>();
+            Ok((pb, pd, el + e.kinetic_energy()))
+        };
+        let dt = e.dt();
+        let target = 0.05;
+        let rate = 1e-3 / tc;
+        let (mut w, mut dis) = (0.0, 0.0);
+        let (mut pb0, mut pd0, e0) = power(&mut e)?;
+        let mut n = 0u64;
+        let mut dir = 1.0;
+        let s0 = e.state().step;
+        while n < steps {
+            // One step at a time, so that the powers are sampled every step.
+            let l = e.state().pbox.l;
+            let f = (rate * dt * dir).exp();
+            e.step_to([l[0] * f, l[1] / f, l[2]]).map_err(|x| x.to_string())?;
+            let (pb, pd, _) = power(&mut e)?;
+            w += 0.5 * (pb0 + pb) * dt;
+            dis += 0.5 * (pd0 + pd) * dt;
+            (pb0, pd0) = (pb, pd);
+            n = e.state().step - s0;
+            let eps = (e.state().pbox.l[0] / e.state().shear_origin[0]).ln();
+            if eps.abs() > target && eps.signum() == dir {
+                dir = -dir;
+            }
+        }
+        let (_, _, e1) = power(&mut e)?;
+        Ok((n, e1 - e0, w, dis))
+    });
+    let seconds = t0.elapsed().as_secs_f64();
+    out.push(match r {
+        Ok((n, de, w, d)) => {
+            let residual = de - (w - d);
+            Case {
+                group: "energy",
+                name: format!("bookkeeping, shear ±0.05, φ = 0.68, N = 300, dt = t_c/{:.0}", 1.0 / m.dt_over_tc),
+                outcome: format!(
+                    "ΔE = {de:.4e} J, box work {w:.4e} J, dissipated {d:.4e} J: residual {residual:.2e} J = {:.2e} of the work",
+                    (residual / w).abs()
+                ),
+                steps: n,
+                value: (residual / w).abs(),
+                seconds,
+            }
+        }
+        Err(err) => Case { group: "energy", name: "bookkeeping".into(), outcome: format!("stopped: {err}"), steps: 0, value: f64::NAN, seconds },
+    });
+}
+
 pub fn run(shear_steps: u64, progress: &mut dyn FnMut(&Case)) -> Vec<Case> {
     let mut out = Vec::new();
     type Group<'a> = &'a dyn Fn(&mut Vec<Case>);
-    let stages: [Group; 4] = [&energy_vs_dt, &compression, &small_systems, &|o| long_shear(o, shear_steps)];
+    let stages: [Group; 5] = [&energy_vs_dt, &compression, &small_systems, &|o| long_shear(o, shear_steps), &|o| energy_balance(o, 100_000)];
     for f in stages {
         let before = out.len();
         f(&mut out);
