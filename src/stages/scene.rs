@@ -17,8 +17,9 @@
 //! `analyse@s{seed}@{φmax}@{φ}` (shear jamming of one shear experiment) and `fit` (every
 //! constant, from all of them), `predict` (the model against one isotropic and one shear
 //! experiment; `predict@paper` the same with the paper's constants), `extract` (φ_J(H) from C*, f_NR and p of the same two) and `meso` (the
-//! landscape model); target groups `isotropic` (every overcompress), `shear`
-//! (every shear), `analysis`, `constants` (the fit), `models` (meso, predict, extract) and `all`. Optional tables:
+//! landscape model), `report` (the figures of all of them); target groups `isotropic` (every
+//! overcompress), `shear` (every shear), `analysis`, `constants` (the fit), `models` (meso,
+//! predict, extract), `report` and `all`. Optional tables:
 //! `shear_relax` (the saturation states' relaxation, default `relax`) and `fit` (parameters
 //! of the fit stage).
 
@@ -28,6 +29,7 @@ use std::collections::BTreeMap;
 
 use crate::dem::drive::Profile;
 use crate::dem::EngineConfig;
+use crate::fit::label;
 use crate::pipeline::plan::{Expanded, GenStage};
 
 use super::study::RelaxSpec;
@@ -111,8 +113,6 @@ fn amplitude() -> f64 {
 fn four() -> u64 {
     4
 }
-
-use crate::fit::label;
 
 /// The scene in one line, for the constants table.
 fn describe(sc: &Scene) -> String {
@@ -376,8 +376,7 @@ pub fn expand(table: &toml::Table) -> Result<Expanded, (String, String)> {
             ("shear", Some((_, rest))) => format!("shear/{rest}"),
             ("analyse.shear", Some((_, rest))) => format!("sheared/{rest}"),
             ("fit", _) => format!("fit/{}", st.name),
-            ("extract" | "meso", _) => format!("model/{}", st.name),
-            ("predict", _) => format!("model/{}", st.name),
+            ("extract" | "meso" | "predict", _) => format!("model/{}", st.name),
             _ => continue,
         };
         report_inputs.insert(family, st.name.clone());
