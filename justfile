@@ -25,3 +25,17 @@ bench-observables n="9261":
 
 material:
     cargo run --release -- material
+
+# The figures and the report page (report/index.html), with the accuracy bench's results.
+report pipeline="pipelines/quick.toml":
+    cargo run --release -- report {{pipeline}} --out report --accuracy bench-accuracy
+
+bench-accuracy budget="35":
+    cargo run --release -- bench accuracy --budget {{budget}} --out bench-accuracy
+
+bench-stability shear_steps="1000000":
+    cargo run --release -- bench stability --shear-steps {{shear_steps}}
+
+# The missing stages as Slurm job arrays (submit with bash jobs/submit.sh).
+slurm pipeline="pipelines/paper.toml" out="jobs":
+    cargo run --release -- plan {{pipeline}} --emit slurm --out {{out}}
