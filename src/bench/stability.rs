@@ -4,7 +4,7 @@
 //!   and its order of convergence; past the limit, where the run is stopped and how.
 //! - extreme over-compression (φ_max up to 0.95), very fast rates: finished, or the error
 //!   that stopped it and at which step.
-//! - tiny and odd systems (N = 1, 2, 7).
+//! - tiny and odd systems (N = 1, 2, 7), and boxes sheared until much longer than wide.
 //! - a long isochoric shear: drift of the volume and growth of the momentum.
 //!
 //! Every case reports what happened; nothing here panics on a physics failure.
@@ -162,6 +162,36 @@ fn small_systems(out: &mut Vec<Case>) {
     }
 }
 
+/// A box much longer than wide, reached the way a study would: pure shear to large ε_d
+/// stretches x and shrinks y (L_x/L_y = exp(2ε_d/√3)); the run either goes on with the
+/// volume kept or stops where the short edge gets shorter than twice the interaction range.
+fn long_box(out: &mut Vec<Case>) {
+    let m = Material::default();
+    let tc = m.contact_time();
+    for (n, eps) in [(1000usize, 1.0), (1000, 2.0), (4000, 2.0)] {
+        let t0 = Instant::now();
+        let r = gas(&m, n, 0.3, 1, 0.01).and_then(|mut e| {
+            e.isotropic_to(0.7, 1e-3 / tc, Profile::Cosine, &mut Sampler::none()).map_err(|x| x.to_string())?;
+            e.begin_shear();
+            let v0 = e.state().pbox.volume();
+            let s0 = e.state().step;
+            let res = e.shear_to(eps, 1e-2 / tc, Profile::Cosine, &mut Sampler::none());
+            let l = e.state().pbox.l;
+            let steps = e.state().step - s0;
+            let shape = format!("L_x/L_y = {:.2}, L_z/L_y = {:.2}", l[0] / l[1], l[2] / l[1]);
+            Ok(match res {
+                Ok(_) => (steps, format!("finished: {shape}; |V/V₀ − 1| = {:.1e}", (e.state().pbox.volume() / v0 - 1.0).abs())),
+                Err(err) => (steps, format!("stopped at step {steps} with {shape}: {err}")),
+            })
+        });
+        let seconds = t0.elapsed().as_secs_f64();
+        out.push(match r {
+            Ok((steps, outcome)) => Case { group: "long box", name: format!("N = {n}, φ = 0.7, pure shear to ε_d = {eps}"), outcome, steps, value: f64::NAN, seconds },
+            Err(err) => Case { group: "long box", name: format!("N = {n}"), outcome: format!("rejected: {err}"), steps: 0, value: f64::NAN, seconds },
+        });
+    }
+}
+
 /// A jammed packing sheared back and forth for `steps` steps: volume drift and momentum.
 /// Without background damping (γ_b acts against the affine flow, which carries momentum), so
 /// that the contact forces alone must conserve it.
@@ -288,7 +318,7 @@ fn energy_balance_at(out: &mut Vec<Case>, m: Material, steps: u64) {
 pub fn run(shear_steps: u64, progress: &mut dyn FnMut(&Case)) -> Vec<Case> {
     let mut out = Vec::new();
     type Group<'a> = &'a dyn Fn(&mut Vec<Case>);
-    let stages: [Group; 5] = [&energy_vs_dt, &compression, &small_systems, &|o| long_shear(o, shear_steps), &|o| energy_balance(o, 100_000)];
+    let stages: [Group; 6] = [&energy_vs_dt, &compression, &small_systems, &long_box, &|o| long_shear(o, shear_steps), &|o| energy_balance(o, 100_000)];
     for f in stages {
         let before = out.len();
         f(&mut out);
