@@ -244,10 +244,12 @@ fn energy_balance(out: &mut Vec<Case>, steps: u64) {
     }
 }
 
-fn energy_balance_at(out: &mut Vec<Case>, m: Material, steps: u64) {
+/// (steps, ΔE, box work, dissipated) over `steps` steps of isochoric shear ±0.05 of a
+/// 300-particle packing at φ = 0.68 (see `energy_balance`).
+pub fn energy_budget(m: &Material, steps: u64) -> Result<(u64, f64, f64, f64), String> {
+    let m = m.clone();
     let tc = m.contact_time();
-    let t0 = Instant::now();
-    let r = gas(&m, 300, 0.3, 2, 0.01).and_then(|mut e| {
+    gas(&m, 300, 0.3, 2, 0.01).and_then(|mut e| {
         e.isotropic_to(0.68, 1e-3 / tc, Profile::Cosine, &mut Sampler::none()).map_err(|x| x.to_string())?;
         e.begin_shear();
         let power = |e: &mut Engine| -> Result<(f64, f64, f64), String> {
@@ -294,7 +296,12 @@ fn energy_balance_at(out: &mut Vec<Case>, m: Material, steps: u64) {
         }
         let (_, _, e1) = power(&mut e)?;
         Ok((n, e1 - e0, w, dis))
-    });
+    })
+}
+
+fn energy_balance_at(out: &mut Vec<Case>, m: Material, steps: u64) {
+    let t0 = Instant::now();
+    let r = energy_budget(&m, steps);
     let seconds = t0.elapsed().as_secs_f64();
     out.push(match r {
         Ok((n, de, w, d)) => {
