@@ -397,8 +397,12 @@ fn load_plan(file: &Path) -> Result<Plan, Failure> {
 fn plan_or_quick(file: Option<&Path>) -> Result<Plan, Failure> {
     match file {
         Some(p) => load_plan(p),
-        None => Plan::parse(Path::new("pipelines/quick.toml (embedded)"), QUICK, &stages::Stages)
-            .map_err(|e| Failure::Input(e.to_string())),
+        None => Plan::parse(
+            Path::new("pipelines/quick.toml (embedded)"),
+            QUICK,
+            &stages::Stages,
+        )
+        .map_err(|e| Failure::Input(e.to_string())),
     }
 }
 
@@ -545,11 +549,16 @@ fn pipeline_cmd(cmd: Cmd) -> Result<(), Failure> {
             let store = open_store(&store)?;
             if let Some(what) = emit {
                 if what != "slurm" {
-                    return Err(Failure::Input(format!("--emit {what}: the one emitter is 'slurm'")));
+                    return Err(Failure::Input(format!(
+                        "--emit {what}: the one emitter is 'slurm'"
+                    )));
                 }
-                let out = out.ok_or_else(|| Failure::Input("--emit slurm needs --out DIR".into()))?;
+                let out =
+                    out.ok_or_else(|| Failure::Input("--emit slurm needs --out DIR".into()))?;
                 if !(safety >= 1.0 && min_minutes > 0.0 && throughput > 0.0) {
-                    return Err(Failure::Input("--safety must be ≥ 1, --min-minutes and --throughput > 0".into()));
+                    return Err(Failure::Input(
+                        "--safety must be ≥ 1, --min-minutes and --throughput > 0".into(),
+                    ));
                 }
                 let text = std::fs::read_to_string(&pipeline)
                     .map_err(|e| Failure::Input(format!("{}: {e}", pipeline.display())))?;
@@ -566,8 +575,10 @@ fn pipeline_cmd(cmd: Cmd) -> Result<(), Failure> {
                     floor_minutes: min_minutes,
                     binary,
                 };
-                let e = memjam::pipeline::slurm::emit(&plan, &text, &targets, &store, &code_hash, &opts)
-                    .map_err(Failure::Input)?;
+                let e = memjam::pipeline::slurm::emit(
+                    &plan, &text, &targets, &store, &code_hash, &opts,
+                )
+                .map_err(Failure::Input)?;
                 println!(
                     "plan {} : {} missing stages in {} job arrays; submit with {}",
                     &e.plan[..12],
@@ -740,13 +751,16 @@ fn pipeline_cmd(cmd: Cmd) -> Result<(), Failure> {
             let st = open_store(&store)?;
             let log = EventLog::create(&st).map_err(|e| Failure::Run(e.to_string()))?;
             install_sigterm_handler();
-            let summary = memjam::pipeline::slurm::run_key(&st, &key, &stages::Stages, &code_hash, &log)
-                .map_err(Failure::Run)?;
+            let summary =
+                memjam::pipeline::slurm::run_key(&st, &key, &stages::Stages, &code_hash, &log)
+                    .map_err(Failure::Run)?;
             println!("{}", summary.line());
             if summary.ok() {
                 Ok(())
             } else {
-                Err(Failure::Run(format!("planned stage {key} did not complete")))
+                Err(Failure::Run(format!(
+                    "planned stage {key} did not complete"
+                )))
             }
         }
         Cmd::Report {
@@ -766,15 +780,46 @@ fn pipeline_cmd(cmd: Cmd) -> Result<(), Failure> {
                 .collect();
             let name = match reports.as_slice() {
                 [one] => one.to_string(),
-                [] => return Err(Failure::Input(format!("pipeline '{}' has no report stage{}", plan.name, stage.map(|s| format!(" named '{s}'")).unwrap_or_default()))),
-                many => return Err(Failure::Input(format!("pipeline '{}' has several report stages ({}): choose one with --stage", plan.name, many.join(", ")))),
+                [] => {
+                    return Err(Failure::Input(format!(
+                        "pipeline '{}' has no report stage{}",
+                        plan.name,
+                        stage.map(|s| format!(" named '{s}'")).unwrap_or_default()
+                    )))
+                }
+                many => {
+                    return Err(Failure::Input(format!(
+                        "pipeline '{}' has several report stages ({}): choose one with --stage",
+                        plan.name,
+                        many.join(", ")
+                    )))
+                }
             };
-            let opts = RunOptions { targets: vec![name.clone()], jobs, verbose: true, ..RunOptions::default() };
+            let opts = RunOptions {
+                targets: vec![name.clone()],
+                jobs,
+                verbose: true,
+                ..RunOptions::default()
+            };
             let summary = run_plan(&plan, &store, &opts)?;
             let st = open_store(&store)?;
-            let w = memjam::report::assemble::write(&plan, &st, &read_events(&st), &code_hash, &summary, &name, &out, accuracy.as_deref())
-                .map_err(Failure::Run)?;
-            println!("wrote {} ({} figures, {} constants)", w.index.display(), w.figures, w.constants);
+            let w = memjam::report::assemble::write(
+                &plan,
+                &st,
+                &read_events(&st),
+                &code_hash,
+                &summary,
+                &name,
+                &out,
+                accuracy.as_deref(),
+            )
+            .map_err(Failure::Run)?;
+            println!(
+                "wrote {} ({} figures, {} constants)",
+                w.index.display(),
+                w.figures,
+                w.constants
+            );
             Ok(())
         }
         Cmd::Export {
@@ -939,28 +984,51 @@ fn bench_accuracy(
         return Err("--budget, --seeds and the tolerances must be positive".into());
     }
     let st = Store::open(Store::default_root(store.store.as_deref())).map_err(|e| e.to_string())?;
-    let opts = accuracy::Options { budget_minutes: budget, seeds, throughput: 1.7e7 };
+    let opts = accuracy::Options {
+        budget_minutes: budget,
+        seeds,
+        throughput: 1.7e7,
+    };
     let rows = accuracy::sweep(&st, &opts, &mut |o| {
         let s = &o.setting;
         match &o.skipped {
             Some(why) => eprintln!("skip {:<9} {:>8} ({why})", s.knob, s.value()),
             None => eprintln!(
                 "{:<9} {:>8} n={:<5} seed={} φ_J={:.5} p={:.4e} C*={:.3} {:.1} s",
-                s.knob, s.value(), s.n, s.seed, o.phi_j, o.p_max, o.c_star_max, o.seconds
+                s.knob,
+                s.value(),
+                s.n,
+                s.seed,
+                o.phi_j,
+                o.p_max,
+                o.c_star_max,
+                o.seconds
             ),
         }
     })?;
     std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
     let t = accuracy::table(&rows);
-    let w = |name: &str, bytes: &[u8]| std::fs::write(out.join(name), bytes).map_err(|e| format!("{}: {e}", out.join(name).display()));
-    w("accuracy.parquet", &t.to_parquet().map_err(|e| e.to_string())?)?;
+    let w = |name: &str, bytes: &[u8]| {
+        std::fs::write(out.join(name), bytes)
+            .map_err(|e| format!("{}: {e}", out.join(name).display()))
+    };
+    w(
+        "accuracy.parquet",
+        &t.to_parquet().map_err(|e| e.to_string())?,
+    )?;
     let fig = accuracy::figure(&rows);
-    w("accuracy.svg", fig.svg().map_err(|e| e.to_string())?.as_bytes())?;
+    w(
+        "accuracy.svg",
+        fig.svg().map_err(|e| e.to_string())?.as_bytes(),
+    )?;
     w("accuracy.png", &fig.png().map_err(|e| e.to_string())?)?;
     let cheapest = accuracy::cheapest(&rows, tol);
     // Seed spread of φ_J at each N (the reference is seed 1 at its N).
     let mut by_n: std::collections::BTreeMap<usize, Vec<f64>> = Default::default();
-    for o in rows.iter().filter(|o| o.skipped.is_none() && (o.setting.knob == "n" || o.setting.knob == "reference")) {
+    for o in rows
+        .iter()
+        .filter(|o| o.skipped.is_none() && (o.setting.knob == "n" || o.setting.knob == "reference"))
+    {
         by_n.entry(o.setting.n).or_default().push(o.phi_j);
     }
     let spread: Vec<(usize, usize, f64)> = by_n
@@ -968,7 +1036,11 @@ fn bench_accuracy(
         .filter(|(_, v)| v.len() > 1)
         .map(|(n, v)| {
             let m = v.iter().sum::<f64>() / v.len() as f64;
-            (*n, v.len(), (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (v.len() - 1) as f64).sqrt())
+            (
+                *n,
+                v.len(),
+                (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (v.len() - 1) as f64).sqrt(),
+            )
         })
         .collect();
     if json {
@@ -977,11 +1049,31 @@ fn bench_accuracy(
         println!("{}", serde_json::to_string(&v).map_err(|e| e.to_string())?);
         return Ok(());
     }
-    println!("{:<9} {:>8} {:>5} {:>4} {:>9} {:>10} {:>7} {:>9} {:>9} {:>9} {:>9} {:>9}", "knob", "value", "n", "seed", "φ_J", "p(φmax)", "C*", "seconds", "p-steps", "|Δφ_J|", "|Δp|/p", "|ΔC*|");
+    println!(
+        "{:<9} {:>8} {:>5} {:>4} {:>9} {:>10} {:>7} {:>9} {:>9} {:>9} {:>9} {:>9}",
+        "knob",
+        "value",
+        "n",
+        "seed",
+        "φ_J",
+        "p(φmax)",
+        "C*",
+        "seconds",
+        "p-steps",
+        "|Δφ_J|",
+        "|Δp|/p",
+        "|ΔC*|"
+    );
     for o in &rows {
         let s = &o.setting;
         if let Some(why) = &o.skipped {
-            println!("{:<9} {:>8} {:>5} {:>4} skipped: {why}", s.knob, s.value(), s.n, s.seed);
+            println!(
+                "{:<9} {:>8} {:>5} {:>4} skipped: {why}",
+                s.knob,
+                s.value(),
+                s.n,
+                s.seed
+            );
             continue;
         }
         println!(
@@ -996,7 +1088,10 @@ fn bench_accuracy(
     for l in &cheapest {
         println!("{l}");
     }
-    println!("wrote {}/accuracy.parquet, accuracy.svg, accuracy.png", out.display());
+    println!(
+        "wrote {}/accuracy.parquet, accuracy.svg, accuracy.png",
+        out.display()
+    );
     Ok(())
 }
 
@@ -1014,17 +1109,30 @@ fn run(cli: Cli) -> Result<(), String> {
                     json,
                     store,
                 },
-        } => bench_accuracy(budget, seeds, &out, (tol_phi_j, tol_p, tol_c_star), json, &store),
+        } => bench_accuracy(
+            budget,
+            seeds,
+            &out,
+            (tol_phi_j, tol_p, tol_c_star),
+            json,
+            &store,
+        ),
         Cmd::Bench {
             which: BenchCmd::Stability { shear_steps, json },
         } => {
             let cases = memjam::bench::stability::run(shear_steps, &mut |c| {
                 if !json {
-                    println!("{:<12} {:<55} {:>9} steps {:>7.1} s  {}", c.group, c.name, c.steps, c.seconds, c.outcome);
+                    println!(
+                        "{:<12} {:<55} {:>9} steps {:>7.1} s  {}",
+                        c.group, c.name, c.steps, c.seconds, c.outcome
+                    );
                 }
             });
             if json {
-                println!("{}", serde_json::to_string(&cases).map_err(|e| e.to_string())?);
+                println!(
+                    "{}",
+                    serde_json::to_string(&cases).map_err(|e| e.to_string())?
+                );
             }
             Ok(())
         }

@@ -387,43 +387,70 @@ fn check_report(store: &std::path::Path, constants: usize) {
             .arg(dir)
             .output()
             .unwrap();
-        assert!(o.status.success(), "memjam report: {}", String::from_utf8_lossy(&o.stderr));
+        assert!(
+            o.status.success(),
+            "memjam report: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
         String::from_utf8(o.stdout).unwrap()
     };
     let said = report(&out);
     // The smoke run made the report already: this is a cache hit.
     assert!(said.contains("ran 0,"), "{said}");
     let objs = objects(store);
-    let (_, _, files) = objs.iter().find(|o| o.1 == "report").expect("a report object");
-    let list: Value = serde_json::from_slice(&files.iter().find(|f| f.0 == "figures.json").unwrap().1).unwrap();
+    let (_, _, files) = objs
+        .iter()
+        .find(|o| o.1 == "report")
+        .expect("a report object");
+    let list: Value =
+        serde_json::from_slice(&files.iter().find(|f| f.0 == "figures.json").unwrap().1).unwrap();
     let figs = list["figures"].as_array().unwrap();
     let ids: Vec<&str> = figs.iter().map(|f| f["id"].as_str().unwrap()).collect();
     // The smoke scene has isotropic cycles, shear states, the fit and the models.
-    for id in ["fig1a", "fig1b", "fig2a", "fig2b", "fig5", "fig6a", "fig8a", "fig11a", "fig11c", "fig12", "fig13"] {
+    for id in [
+        "fig1a", "fig1b", "fig2a", "fig2b", "fig5", "fig6a", "fig8a", "fig11a", "fig11c", "fig12",
+        "fig13",
+    ] {
         assert!(ids.contains(&id), "no {id} in {ids:?}");
     }
     for f in figs {
         let id = f["id"].as_str().unwrap();
-        assert!(f["caption"].as_str().unwrap().contains("N = 300"), "{id}: the caption names the scene");
-        let drawn: u64 = f["panels"].as_array().unwrap().iter().map(|p| p["points"].as_u64().unwrap()).sum();
+        assert!(
+            f["caption"].as_str().unwrap().contains("N = 300"),
+            "{id}: the caption names the scene"
+        );
+        let drawn: u64 = f["panels"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|p| p["points"].as_u64().unwrap())
+            .sum();
         assert!(drawn > 0, "{id} draws no data");
         let png = fs::read(out.join(format!("{id}.png"))).unwrap();
         assert_eq!(&png[1..4], b"PNG", "{id}.png");
         let w = u32::from_be_bytes(png[16..20].try_into().unwrap());
         assert!(w >= 560 && w % 560 == 0, "{id}.png is {w} px wide");
         let svg = fs::read_to_string(out.join(format!("{id}.svg"))).unwrap();
-        assert!(svg.starts_with("<svg") && svg.trim_end().ends_with("</svg>"), "{id}.svg");
+        assert!(
+            svg.starts_with("<svg") && svg.trim_end().ends_with("</svg>"),
+            "{id}.svg"
+        );
     }
     let html = fs::read_to_string(out.join("index.html")).unwrap();
     assert_eq!(html.matches("<tr class=\"constant\"").count(), constants);
-    assert!(fs::read_to_string(out.join("README.md")).unwrap().contains("| phi_c |"));
+    assert!(fs::read_to_string(out.join("README.md"))
+        .unwrap()
+        .contains("| phi_c |"));
     // Written again elsewhere: the figures are the same bytes.
     let again = store.join("report-again");
     report(&again);
     for id in &ids {
         for ext in ["svg", "png"] {
             let name = format!("{id}.{ext}");
-            assert!(fs::read(out.join(&name)).unwrap() == fs::read(again.join(&name)).unwrap(), "{name} differs");
+            assert!(
+                fs::read(out.join(&name)).unwrap() == fs::read(again.join(&name)).unwrap(),
+                "{name} differs"
+            );
         }
     }
     let Some(browser) = chromium() else {
@@ -436,8 +463,18 @@ fn check_report(store: &std::path::Path, constants: usize) {
     };
     let profile = store.join("chromium-profile");
     let o = Command::new(&browser)
-        .args(["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run"])
-        .args(["--disable-background-networking", "--disable-component-update", "--disable-sync"])
+        .args([
+            "--headless",
+            "--no-sandbox",
+            "--disable-gpu",
+            "--disable-quic",
+            "--no-first-run",
+        ])
+        .args([
+            "--disable-background-networking",
+            "--disable-component-update",
+            "--disable-sync",
+        ])
         .arg(format!("--user-data-dir={}", profile.display()))
         .args(["--virtual-time-budget=10000", "--dump-dom"])
         .arg(format!("file://{}", out.join("index.html").display()))
@@ -448,9 +485,20 @@ fn check_report(store: &std::path::Path, constants: usize) {
         .split("<pre id=\"check\">")
         .nth(1)
         .and_then(|r| r.split("</pre>").next())
-        .unwrap_or_else(|| panic!("{} printed no page: {}", browser.display(), String::from_utf8_lossy(&o.stderr)));
-    let v: Value = serde_json::from_str(check).unwrap_or_else(|e| panic!("the page's check '{check}': {e}"));
+        .unwrap_or_else(|| {
+            panic!(
+                "{} printed no page: {}",
+                browser.display(),
+                String::from_utf8_lossy(&o.stderr)
+            )
+        });
+    let v: Value =
+        serde_json::from_str(check).unwrap_or_else(|e| panic!("the page's check '{check}': {e}"));
     assert_eq!(v["images"].as_u64(), Some(ids.len() as u64), "{v}");
-    assert_eq!(v["broken"].as_array().map(Vec::len), Some(0), "images that did not load: {v}");
+    assert_eq!(
+        v["broken"].as_array().map(Vec::len),
+        Some(0),
+        "images that did not load: {v}"
+    );
     assert_eq!(v["constants"].as_u64(), Some(constants as u64), "{v}");
 }

@@ -548,11 +548,15 @@ fn blow_ups_stop_the_run_naming_step_and_particles() {
 fn the_energy_budget_of_a_sheared_damped_packing_closes() {
     // ΔE(kinetic + elastic) = work of the box on the contacts − dashpot and background
     // dissipation, over 2·10⁴ steps of isochoric shear (bench stability runs 10⁵ and 2·10⁵).
-    let (n, de, w, d) = memjam::bench::stability::energy_budget(&Material::default(), 20_000).unwrap();
+    let (n, de, w, d) =
+        memjam::bench::stability::energy_budget(&Material::default(), 20_000).unwrap();
     assert_eq!(n, 20_000);
     assert!(w > 0.0 && d > 0.0, "work {w:e}, dissipation {d:e}");
     let residual = (de - (w - d)).abs() / w;
-    assert!(residual < 3e-3, "the budget misses by {residual:e} of the box work");
+    assert!(
+        residual < 3e-3,
+        "the budget misses by {residual:e} of the box work"
+    );
 }
 
 #[test]
@@ -561,7 +565,8 @@ fn a_box_sheared_long_keeps_its_volume_or_stops_on_its_short_edge() {
     let tc = m.contact_time();
     let sheared = |eps: f64| {
         let mut e = Engine::new(gas(1000, 0.3, 1), EngineConfig::default()).unwrap();
-        e.isotropic_to(0.7, 1e-3 / tc, Profile::Cosine, &mut Sampler::none()).unwrap();
+        e.isotropic_to(0.7, 1e-3 / tc, Profile::Cosine, &mut Sampler::none())
+            .unwrap();
         e.begin_shear();
         let v0 = e.state().pbox.volume();
         let r = e.shear_to(eps, 1e-2 / tc, Profile::Cosine, &mut Sampler::none());
@@ -570,12 +575,20 @@ fn a_box_sheared_long_keeps_its_volume_or_stops_on_its_short_edge() {
     // ε_d = 1: L_x/L_y = exp(2/√3) ≈ 3.2, the volume kept.
     let (r, l, dv) = sheared(1.0);
     assert!(r.is_ok(), "{:?}", r.err());
-    assert!((l[0] / l[1] - (2.0 / 3f64.sqrt()).exp()).abs() < 1e-9, "{l:?}");
+    assert!(
+        (l[0] / l[1] - (2.0 / 3f64.sqrt()).exp()).abs() < 1e-9,
+        "{l:?}"
+    );
     assert!(dv.abs() < 1e-12, "volume drift {dv:e}");
     // ε_d = 2 at N = 1000: the short edge falls below twice the interaction range; the run
     // stops with that error instead of searching neighbours wrongly.
     let (r, l, _) = sheared(2.0);
-    let msg = r.expect_err("the y edge cannot stay above twice the range").to_string();
-    assert!(msg.contains("box edge 1") && msg.contains("interaction range"), "{msg}");
+    let msg = r
+        .expect_err("the y edge cannot stay above twice the range")
+        .to_string();
+    assert!(
+        msg.contains("box edge 1") && msg.contains("interaction range"),
+        "{msg}"
+    );
     assert!(l[0] / l[1] > 9.0, "{l:?}");
 }

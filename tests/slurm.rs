@@ -37,15 +37,31 @@ fn cluster() -> Result<PathBuf, String> {
 }
 
 fn slurm(conf: &Path, prog: &str, args: &[&str]) -> String {
-    let o = Command::new(prog).args(args).env("SLURM_CONF", conf).output().unwrap();
-    assert!(o.status.success(), "{prog} {args:?}: {}", String::from_utf8_lossy(&o.stderr));
+    let o = Command::new(prog)
+        .args(args)
+        .env("SLURM_CONF", conf)
+        .output()
+        .unwrap();
+    assert!(
+        o.status.success(),
+        "{prog} {args:?}: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
     String::from_utf8_lossy(&o.stdout).into_owned()
 }
 
 /// `memjam plan --emit slurm` into `out`, then submit.sh; the submitted job ids.
 fn submit(conf: &Path, store: &Path, out: &Path, env: &[(&str, &str)]) -> Vec<String> {
     let o = Command::new(BIN)
-        .args(["plan", "--emit", "slurm", "--max-parallel", "2", "--cpus-per-task", "1"])
+        .args([
+            "plan",
+            "--emit",
+            "slurm",
+            "--max-parallel",
+            "2",
+            "--cpus-per-task",
+            "1",
+        ])
         .arg(smoke())
         .arg("--out")
         .arg(out)
@@ -53,14 +69,22 @@ fn submit(conf: &Path, store: &Path, out: &Path, env: &[(&str, &str)]) -> Vec<St
         .arg(store)
         .output()
         .unwrap();
-    assert!(o.status.success(), "emit: {}", String::from_utf8_lossy(&o.stderr));
+    assert!(
+        o.status.success(),
+        "emit: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
     let mut cmd = Command::new("bash");
     cmd.arg(out.join("submit.sh")).env("SLURM_CONF", conf);
     for (k, v) in env {
         cmd.env(k, v);
     }
     let o = cmd.output().unwrap();
-    assert!(o.status.success(), "submit.sh: {}", String::from_utf8_lossy(&o.stderr));
+    assert!(
+        o.status.success(),
+        "submit.sh: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
     String::from_utf8_lossy(&o.stdout)
         .lines()
         .filter_map(|l| l.rsplit("job ").next().map(|j| j.trim().to_string()))
@@ -71,13 +95,20 @@ fn submit(conf: &Path, store: &Path, out: &Path, env: &[(&str, &str)]) -> Vec<St
 fn wait(conf: &Path, jobs: &[String], limit: Duration) {
     let t0 = Instant::now();
     loop {
-        let q = slurm(conf, "squeue", &["-h", "-o", "%A %T %r", "-j", &jobs.join(",")]);
+        let q = slurm(
+            conf,
+            "squeue",
+            &["-h", "-o", "%A %T %r", "-j", &jobs.join(",")],
+        );
         if q.trim().is_empty() {
             return;
         }
         // A dependency that can never be met would wait forever: fail instead.
         assert!(!q.contains("DependencyNeverSatisfied"), "{q}");
-        assert!(t0.elapsed() < limit, "jobs still queued after {limit:?}:\n{q}");
+        assert!(
+            t0.elapsed() < limit,
+            "jobs still queued after {limit:?}:\n{q}"
+        );
         std::thread::sleep(Duration::from_millis(500));
     }
 }
@@ -116,15 +147,28 @@ fn the_smoke_pipeline_on_slurm() {
     assert!(jobs.len() >= 8, "{jobs:?}");
     wait(&conf, &jobs, Duration::from_secs(900));
     let st = states(&conf, &jobs);
-    assert!(!st.is_empty() && st.iter().all(|s| s == "COMPLETED"), "{st:?}");
+    assert!(
+        !st.is_empty() && st.iter().all(|s| s == "COMPLETED"),
+        "{st:?}"
+    );
     let diff = object_diff(&objects(&local), &objects(&store));
     assert!(diff.is_empty(), "Slurm and local runs differ: {diff:?}");
     // Every task wrote its own event file (no two processes append to one).
     let files = std::fs::read_dir(store.join("events")).unwrap().count();
     assert!(files >= 20, "{files} event files");
-    let status = Command::new(BIN).arg("status").arg(smoke()).arg("--store").arg(&*store).output().unwrap();
+    let status = Command::new(BIN)
+        .arg("status")
+        .arg(smoke())
+        .arg("--store")
+        .arg(&*store)
+        .output()
+        .unwrap();
     let text = String::from_utf8_lossy(&status.stdout);
-    assert_eq!(text.lines().filter(|l| l.starts_with("cached")).count(), 20, "{text}");
+    assert_eq!(
+        text.lines().filter(|l| l.starts_with("cached")).count(),
+        20,
+        "{text}"
+    );
 
     // 2. scancel a shear task midway, resubmit: it resumes from its checkpoint and ends with
     // the same bytes.
@@ -140,22 +184,39 @@ fn the_smoke_pipeline_on_slurm() {
         if n >= 3 {
             break;
         }
-        assert!(t0.elapsed() < Duration::from_secs(600), "no shear checkpoints");
+        assert!(
+            t0.elapsed() < Duration::from_secs(600),
+            "no shear checkpoints"
+        );
         std::thread::sleep(Duration::from_millis(100));
     }
-    slurm(&conf, "scancel", &jobs.iter().map(String::as_str).collect::<Vec<_>>());
+    slurm(
+        &conf,
+        "scancel",
+        &jobs.iter().map(String::as_str).collect::<Vec<_>>(),
+    );
     wait(&conf, &jobs, Duration::from_secs(120));
     let interrupted = events(&store)
         .iter()
-        .filter(|e| e.event == EventKind::Failed && e.error.as_deref().is_some_and(|m| m.contains("interrupted")))
+        .filter(|e| {
+            e.event == EventKind::Failed
+                && e.error
+                    .as_deref()
+                    .is_some_and(|m| m.contains("interrupted"))
+        })
         .count();
-    assert!(interrupted >= 1, "no stage recorded the SIGTERM as an interruption");
+    assert!(
+        interrupted >= 1,
+        "no stage recorded the SIGTERM as an interruption"
+    );
     let before = events(&store).len();
     let jobs = submit(&conf, &store, &out, &[]);
     wait(&conf, &jobs, Duration::from_secs(900));
     let after: Vec<_> = events(&store).into_iter().skip(before).collect();
     assert!(
-        after.iter().any(|e| e.event == EventKind::Started && e.resumed == Some(true) && e.stage.starts_with("shear@")),
+        after.iter().any(|e| e.event == EventKind::Started
+            && e.resumed == Some(true)
+            && e.stage.starts_with("shear@")),
         "no shear stage resumed from its checkpoint"
     );
     let diff = object_diff(&objects(&local), &objects(&store));
@@ -174,7 +235,10 @@ fn the_smoke_pipeline_on_slurm() {
         .output()
         .unwrap();
     assert!(o.status.success());
-    let id = std::fs::read_to_string(out.join("L0-prepare.keys")).unwrap().trim().to_string();
+    let id = std::fs::read_to_string(out.join("L0-prepare.keys"))
+        .unwrap()
+        .trim()
+        .to_string();
     let spawn = || {
         Command::new(BIN)
             .args(["run-key", &id, "--store"])
@@ -187,13 +251,35 @@ fn the_smoke_pipeline_on_slurm() {
     let (a, b) = (spawn(), spawn());
     let (a, b) = (a.wait_with_output().unwrap(), b.wait_with_output().unwrap());
     assert!(a.status.success() && b.status.success());
-    let said = [String::from_utf8_lossy(&a.stdout).into_owned(), String::from_utf8_lossy(&b.stdout).into_owned()];
-    assert_eq!(said.iter().filter(|s| s.contains("ran 1, cached 0")).count(), 1, "{said:?}");
-    assert_eq!(said.iter().filter(|s| s.contains("ran 0, cached 1")).count(), 1, "{said:?}");
+    let said = [
+        String::from_utf8_lossy(&a.stdout).into_owned(),
+        String::from_utf8_lossy(&b.stdout).into_owned(),
+    ];
+    assert_eq!(
+        said.iter()
+            .filter(|s| s.contains("ran 1, cached 0"))
+            .count(),
+        1,
+        "{said:?}"
+    );
+    assert_eq!(
+        said.iter()
+            .filter(|s| s.contains("ran 0, cached 1"))
+            .count(),
+        1,
+        "{said:?}"
+    );
     let ev = events(&store);
-    assert_eq!(ev.iter().filter(|e| e.event == EventKind::Finished).count(), 1);
+    assert_eq!(
+        ev.iter().filter(|e| e.event == EventKind::Finished).count(),
+        1
+    );
     // A planned id that does not exist is a clear error.
-    let o = Command::new(BIN).args(["run-key", "ffff0000", "--store"]).arg(&*store).output().unwrap();
+    let o = Command::new(BIN)
+        .args(["run-key", "ffff0000", "--store"])
+        .arg(&*store)
+        .output()
+        .unwrap();
     assert_eq!(o.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&o.stderr).contains("no planned stage 'ffff0000'"));
 }

@@ -33,7 +33,15 @@ pub struct Setting {
 
 impl Setting {
     pub fn reference() -> Setting {
-        Setting { knob: "reference", n: 1000, seed: 1, dt_over_tc: 0.02, rate_tc: 1e-4, profile: "cosine", skin: 0.1 }
+        Setting {
+            knob: "reference",
+            n: 1000,
+            seed: 1,
+            dt_over_tc: 0.02,
+            rate_tc: 1e-4,
+            profile: "cosine",
+            skin: 0.1,
+        }
     }
 
     /// The knob's value, as a number for tables and plots.
@@ -61,21 +69,42 @@ pub fn settings(seeds: u64) -> Vec<Setting> {
     let r = Setting::reference();
     let mut v = vec![r.clone()];
     for dt in [0.1, 0.05, 0.01] {
-        v.push(Setting { knob: "dt", dt_over_tc: dt, ..r.clone() });
+        v.push(Setting {
+            knob: "dt",
+            dt_over_tc: dt,
+            ..r.clone()
+        });
     }
     for rate in [1e-3, 3e-4, 3e-5, 1e-5] {
-        v.push(Setting { knob: "rate", rate_tc: rate, ..r.clone() });
+        v.push(Setting {
+            knob: "rate",
+            rate_tc: rate,
+            ..r.clone()
+        });
     }
-    v.push(Setting { knob: "profile", profile: "constant", ..r.clone() });
+    v.push(Setting {
+        knob: "profile",
+        profile: "constant",
+        ..r.clone()
+    });
     for skin in [0.05, 0.2, 0.4] {
-        v.push(Setting { knob: "skin", skin, ..r.clone() });
+        v.push(Setting {
+            knob: "skin",
+            skin,
+            ..r.clone()
+        });
     }
     for n in [300, 500, 1000, 2000, 4000] {
         for seed in 1..=seeds {
             if n == r.n && seed == r.seed {
                 continue;
             }
-            v.push(Setting { knob: "n", n, seed, ..r.clone() });
+            v.push(Setting {
+                knob: "n",
+                n,
+                seed,
+                ..r.clone()
+            });
         }
     }
     v
@@ -99,34 +128,79 @@ pub struct Outcome {
 }
 
 /// Runs one setting into `store`; its outputs and the cost of the runs that computed them.
-fn measure(s: &Setting, store: &Store, log: &EventLog) -> Result<(f64, f64, f64, f64, f64, String), String> {
+fn measure(
+    s: &Setting,
+    store: &Store,
+    log: &EventLog,
+) -> Result<(f64, f64, f64, f64, f64, String), String> {
     let text = s.scene();
-    let plan = Plan::parse(Path::new("bench-accuracy.toml"), &text, &crate::stages::Stages).map_err(|e| e.to_string())?;
+    let plan = Plan::parse(
+        Path::new("bench-accuracy.toml"),
+        &text,
+        &crate::stages::Stages,
+    )
+    .map_err(|e| e.to_string())?;
     let code_hash = |k: &str| crate::stages::code_hash(k);
     let summary = run(&plan, store, log, &code_hash, &RunOptions::default())?;
     if !summary.ok() {
-        return Err(format!("the run failed: {:?}", summary.results.iter().map(|r| &r.outcome).collect::<Vec<_>>()));
+        return Err(format!(
+            "the run failed: {:?}",
+            summary
+                .results
+                .iter()
+                .map(|r| &r.outcome)
+                .collect::<Vec<_>>()
+        ));
     }
-    let key_of = |kind: &str| summary.results.iter().find(|r| r.kind == kind).and_then(|r| r.key.clone());
-    let (comp, ana) = (key_of("overcompress").ok_or("no overcompress")?, key_of("analyse.iso").ok_or("no analyse")?);
+    let key_of = |kind: &str| {
+        summary
+            .results
+            .iter()
+            .find(|r| r.kind == kind)
+            .and_then(|r| r.key.clone())
+    };
+    let (comp, ana) = (
+        key_of("overcompress").ok_or("no overcompress")?,
+        key_of("analyse.iso").ok_or("no analyse")?,
+    );
     let read = |key: &str, t: &str| -> Result<Table, String> {
-        Table::from_parquet(&store.read_file(key, &format!("{t}.parquet")).map_err(|e| e.to_string())?).map_err(|e| e.to_string())
+        Table::from_parquet(
+            &store
+                .read_file(key, &format!("{t}.parquet"))
+                .map_err(|e| e.to_string())?,
+        )
+        .map_err(|e| e.to_string())
     };
     let pj = read(&ana, "phi_j")?;
-    let (cy, ok, v) = (pj.get_u64("cycle").map_err(|e| e.to_string())?, pj.get_bool("converged").map_err(|e| e.to_string())?, pj.get_f64("phi_j").map_err(|e| e.to_string())?);
-    let phi_j = (0..pj.rows()).find(|&i| cy[i] == 1 && ok[i]).map_or(f64::NAN, |i| v[i]);
+    let (cy, ok, v) = (
+        pj.get_u64("cycle").map_err(|e| e.to_string())?,
+        pj.get_bool("converged").map_err(|e| e.to_string())?,
+        pj.get_f64("phi_j").map_err(|e| e.to_string())?,
+    );
+    let phi_j = (0..pj.rows())
+        .find(|&i| cy[i] == 1 && ok[i])
+        .map_or(f64::NAN, |i| v[i]);
     let why = pj.get_str("error").map_err(|e| e.to_string())?;
-    let note = (0..pj.rows()).find(|&i| cy[i] == 1 && !why[i].is_empty()).map(|i| format!("φ_J: {}", why[i])).unwrap_or_default();
+    let note = (0..pj.rows())
+        .find(|&i| cy[i] == 1 && !why[i].is_empty())
+        .map(|i| format!("φ_J: {}", why[i]))
+        .unwrap_or_default();
     let series = read(&comp, "series")?;
     let phi = series.get_f64("phi").map_err(|e| e.to_string())?;
-    let top = (0..phi.len()).max_by(|&a, &b| phi[a].total_cmp(&phi[b])).ok_or("empty series")?;
+    let top = (0..phi.len())
+        .max_by(|&a, &b| phi[a].total_cmp(&phi[b]))
+        .ok_or("empty series")?;
     let p = series.get_f64("p").map_err(|e| e.to_string())?[top];
     let c = series.get_f64("c_star").map_err(|e| e.to_string())?[top];
     // Cost: the runs that computed the prepare and overcompress objects (maybe earlier).
     let (mut secs, mut work) = (0.0, 0.0);
     let ev = read_all(store, &mut |_| {});
     for r in &summary.results {
-        if let Some(e) = ev.iter().rev().find(|e| e.event == EventKind::Finished && Some(&e.key) == r.key.as_ref()) {
+        if let Some(e) = ev
+            .iter()
+            .rev()
+            .find(|e| e.event == EventKind::Finished && Some(&e.key) == r.key.as_ref())
+        {
             secs += e.seconds.unwrap_or(0.0);
             work += e.work.unwrap_or(0.0);
         }
@@ -142,16 +216,29 @@ fn references(out: &[Outcome]) -> BTreeMap<&'static str, (f64, f64, f64)> {
     let mut m = BTreeMap::new();
     let triple = |o: &Outcome| (o.phi_j, o.p_max, o.c_star_max);
     for knob in ["dt", "rate", "n", "profile", "skin"] {
-        let fam: Vec<&&Outcome> = ran.iter().filter(|o| o.setting.knob == knob || o.setting.knob == "reference").collect();
+        let fam: Vec<&&Outcome> = ran
+            .iter()
+            .filter(|o| o.setting.knob == knob || o.setting.knob == "reference")
+            .collect();
         let best = match knob {
-            "dt" => fam.iter().min_by(|a, b| a.setting.dt_over_tc.total_cmp(&b.setting.dt_over_tc)).map(|o| triple(o)),
-            "rate" => fam.iter().min_by(|a, b| a.setting.rate_tc.total_cmp(&b.setting.rate_tc)).map(|o| triple(o)),
+            "dt" => fam
+                .iter()
+                .min_by(|a, b| a.setting.dt_over_tc.total_cmp(&b.setting.dt_over_tc))
+                .map(|o| triple(o)),
+            "rate" => fam
+                .iter()
+                .min_by(|a, b| a.setting.rate_tc.total_cmp(&b.setting.rate_tc))
+                .map(|o| triple(o)),
             "n" => {
                 let top = fam.iter().map(|o| o.setting.n).max();
                 let at: Vec<&&&Outcome> = fam.iter().filter(|o| Some(o.setting.n) == top).collect();
                 (!at.is_empty()).then(|| {
                     let k = at.len() as f64;
-                    (at.iter().map(|o| o.phi_j).sum::<f64>() / k, at.iter().map(|o| o.p_max).sum::<f64>() / k, at.iter().map(|o| o.c_star_max).sum::<f64>() / k)
+                    (
+                        at.iter().map(|o| o.phi_j).sum::<f64>() / k,
+                        at.iter().map(|o| o.p_max).sum::<f64>() / k,
+                        at.iter().map(|o| o.c_star_max).sum::<f64>() / k,
+                    )
                 })
             }
             _ => reference.map(|o| triple(o)),
@@ -171,7 +258,11 @@ pub struct Options {
 }
 
 /// Runs the sweeps (until the budget is spent), computes the errors.
-pub fn sweep(store: &Store, opts: &Options, progress: &mut dyn FnMut(&Outcome)) -> Result<Vec<Outcome>, String> {
+pub fn sweep(
+    store: &Store,
+    opts: &Options,
+    progress: &mut dyn FnMut(&Outcome),
+) -> Result<Vec<Outcome>, String> {
     let log = EventLog::create(store).map_err(|e| e.to_string())?;
     let mut out = Vec::new();
     let mut spent = 0.0;
@@ -180,7 +271,9 @@ pub fn sweep(store: &Store, opts: &Options, progress: &mut dyn FnMut(&Outcome)) 
         // The cost model: one cycle's steps ∝ N / (rate · dt), scaled from the reference run.
         let estimate = out.first().map_or(0.0, |r: &Outcome| {
             let base = r.setting.n as f64 / (r.setting.rate_tc * r.setting.dt_over_tc);
-            r.particle_steps * (s.n as f64 / (s.rate_tc * s.dt_over_tc)) / base / (opts.throughput * cores)
+            r.particle_steps * (s.n as f64 / (s.rate_tc * s.dt_over_tc))
+                / base
+                / (opts.throughput * cores)
         });
         let o = if spent + estimate > opts.budget_minutes * 60.0 {
             Outcome {
@@ -234,12 +327,18 @@ pub fn sweep(store: &Store, opts: &Options, progress: &mut dyn FnMut(&Outcome)) 
 pub fn table(out: &[Outcome]) -> Table {
     let col = |f: fn(&Outcome) -> f64| out.iter().map(f).collect::<Vec<f64>>();
     Table::new()
-        .str("knob", out.iter().map(|o| o.setting.knob.to_string()).collect())
+        .str(
+            "knob",
+            out.iter().map(|o| o.setting.knob.to_string()).collect(),
+        )
         .u64("n", "1", out.iter().map(|o| o.setting.n as u64).collect())
         .u64("seed", "1", out.iter().map(|o| o.setting.seed).collect())
         .f64("dt_over_tc", "1", col(|o| o.setting.dt_over_tc))
         .f64("rate_tc", "1", col(|o| o.setting.rate_tc))
-        .str("profile", out.iter().map(|o| o.setting.profile.to_string()).collect())
+        .str(
+            "profile",
+            out.iter().map(|o| o.setting.profile.to_string()).collect(),
+        )
         .f64("skin", "1", col(|o| o.setting.skin))
         .f64("phi_j", "1", col(|o| o.phi_j))
         .f64("p_max", "1", col(|o| o.p_max))
@@ -249,7 +348,12 @@ pub fn table(out: &[Outcome]) -> Table {
         .f64("err_phi_j", "1", col(|o| o.err_phi_j))
         .f64("err_p_rel", "1", col(|o| o.err_p))
         .f64("err_c_star", "1", col(|o| o.err_c_star))
-        .str("skipped", out.iter().map(|o| o.skipped.clone().unwrap_or_default()).collect())
+        .str(
+            "skipped",
+            out.iter()
+                .map(|o| o.skipped.clone().unwrap_or_default())
+                .collect(),
+        )
         .str("note", out.iter().map(|o| o.note.clone()).collect())
 }
 
@@ -258,7 +362,11 @@ type Output = fn(&Outcome) -> f64;
 
 /// Points not beaten in both cost and error by another (the Pareto front), by cost.
 pub fn pareto(points: &[(f64, f64)]) -> Vec<(f64, f64)> {
-    let mut v: Vec<(f64, f64)> = points.iter().copied().filter(|p| p.0.is_finite() && p.1.is_finite()).collect();
+    let mut v: Vec<(f64, f64)> = points
+        .iter()
+        .copied()
+        .filter(|p| p.0.is_finite() && p.1.is_finite())
+        .collect();
     v.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.total_cmp(&b.1)));
     let mut front: Vec<(f64, f64)> = Vec::new();
     for p in v {
@@ -276,22 +384,38 @@ pub fn figure(out: &[Outcome]) -> Figure {
         ("|Δp|/p at φ_max", |o| o.err_p),
         ("|ΔC*| at φ_max", |o| o.err_c_star),
     ];
-    let marks = [Mark::Circle, Mark::Square, Mark::Triangle, Mark::Cross, Mark::Circle];
+    let marks = [
+        Mark::Circle,
+        Mark::Square,
+        Mark::Triangle,
+        Mark::Cross,
+        Mark::Circle,
+    ];
     let mut panels = Vec::new();
     for (name, f) in outputs {
-        let mut p = Panel::new(name, "particle-steps", name).log_x().log_y().legend_at(Corner::LowerLeft);
+        let mut p = Panel::new(name, "particle-steps", name)
+            .log_x()
+            .log_y()
+            .legend_at(Corner::LowerLeft);
         let mut all = Vec::new();
         for (k, knob) in ["dt", "rate", "n", "profile", "skin"].iter().enumerate() {
             // The reference run belongs to every knob's family.
             let pts: Vec<(f64, f64)> = out
                 .iter()
-                .filter(|o| o.setting.knob == *knob || (o.setting.knob == "reference" && *knob != "skin"))
+                .filter(|o| {
+                    o.setting.knob == *knob || (o.setting.knob == "reference" && *knob != "skin")
+                })
                 .map(|o| (o.particle_steps, f(o)))
                 .collect();
             all.extend(pts.iter().copied());
             p.push(Series::new(*knob, pts, marks[k], k).size(4));
         }
-        p.push(Series::new("Pareto front", pareto(&all.into_iter().filter(|q| q.1 > 0.0).collect::<Vec<_>>()), Mark::Dashed, 7));
+        p.push(Series::new(
+            "Pareto front",
+            pareto(&all.into_iter().filter(|q| q.1 > 0.0).collect::<Vec<_>>()),
+            Mark::Dashed,
+            7,
+        ));
         panels.push(p);
     }
     Figure {
@@ -318,7 +442,9 @@ pub fn cheapest(out: &[Outcome], tol: (f64, f64, f64)) -> Vec<String> {
             let best = out
                 .iter()
                 // The knob's most converged run has error 0 by definition: it does not count.
-                .filter(|o| o.setting.knob == knob && err(o).is_finite() && err(o) > 0.0 && err(o) <= t)
+                .filter(|o| {
+                    o.setting.knob == knob && err(o).is_finite() && err(o) > 0.0 && err(o) <= t
+                })
                 .min_by(|a, b| a.particle_steps.total_cmp(&b.particle_steps));
             lines.push(match best {
                 Some(o) => format!(
@@ -331,14 +457,18 @@ pub fn cheapest(out: &[Outcome], tol: (f64, f64, f64)) -> Vec<String> {
             });
         }
         // N: the seed mean at each N against the mean at the largest N.
-        let Some(&(r_pj, r_p, r_c)) = refs.get("n") else { continue };
+        let Some(&(r_pj, r_p, r_c)) = refs.get("n") else {
+            continue;
+        };
         let reference = match name {
             "φ_J" => r_pj,
             "C*(φ_max)" => r_c,
             _ => r_p,
         };
         let mut by_n: BTreeMap<usize, (Vec<f64>, f64)> = BTreeMap::new();
-        for o in out.iter().filter(|o| o.skipped.is_none() && (o.setting.knob == "n" || o.setting.knob == "reference")) {
+        for o in out.iter().filter(|o| {
+            o.skipped.is_none() && (o.setting.knob == "n" || o.setting.knob == "reference")
+        }) {
             let e = by_n.entry(o.setting.n).or_default();
             e.0.push(val(o));
             e.1 = e.1.max(o.particle_steps);
@@ -349,7 +479,11 @@ pub fn cheapest(out: &[Outcome], tol: (f64, f64, f64)) -> Vec<String> {
             let e = if name.starts_with('p') { ((m - reference) / reference).abs() } else { (m - reference).abs() };
             (e <= t).then(|| format!("{name} within {t:e}: cheapest n = {n} (seed mean of {}; {cost:.2e} particle-steps per run, error {e:.2e})", v.len()))
         });
-        lines.push(pick.unwrap_or_else(|| format!("{name} within {t:e}: no smaller N's seed mean meets it")));
+        lines.push(
+            pick.unwrap_or_else(|| {
+                format!("{name} within {t:e}: no smaller N's seed mean meets it")
+            }),
+        );
     }
     lines
 }
@@ -360,7 +494,14 @@ mod tests {
 
     #[test]
     fn the_pareto_front_keeps_only_unbeaten_points() {
-        let f = pareto(&[(1.0, 5.0), (2.0, 6.0), (3.0, 1.0), (0.5, 9.0), (4.0, 1.0), (f64::NAN, 0.0)]);
+        let f = pareto(&[
+            (1.0, 5.0),
+            (2.0, 6.0),
+            (3.0, 1.0),
+            (0.5, 9.0),
+            (4.0, 1.0),
+            (f64::NAN, 0.0),
+        ]);
         assert_eq!(f, vec![(0.5, 9.0), (1.0, 5.0), (3.0, 1.0)]);
     }
 
@@ -371,10 +512,18 @@ mod tests {
         let r = Setting::reference();
         for s in &v[1..] {
             // Exactly the knob's own field differs from the reference (N sweeps also seeds).
-            let diffs = [s.dt_over_tc != r.dt_over_tc, s.rate_tc != r.rate_tc, s.n != r.n || s.seed != r.seed, s.profile != r.profile, s.skin != r.skin];
+            let diffs = [
+                s.dt_over_tc != r.dt_over_tc,
+                s.rate_tc != r.rate_tc,
+                s.n != r.n || s.seed != r.seed,
+                s.profile != r.profile,
+                s.skin != r.skin,
+            ];
             assert_eq!(diffs.iter().filter(|d| **d).count(), 1, "{s:?}");
         }
-        assert!(v.iter().any(|s| s.knob == "n" && s.n == 1000 && s.seed == 2));
+        assert!(v
+            .iter()
+            .any(|s| s.knob == "n" && s.n == 1000 && s.seed == 2));
         assert!(Plan::parse(Path::new("x.toml"), &v[3].scene(), &crate::stages::Stages).is_ok());
     }
 }

@@ -36,21 +36,42 @@ fn gas(m: &Material, n: usize, phi: f64, seed: u64, v0: f64) -> Result<Engine, S
 
 /// Relative energy error over a fixed physical time, per dt/t_c.
 fn energy_vs_dt(out: &mut Vec<Case>) {
-    let m0 = Material { gamma: 0.0, gamma_b: 0.0, ..Material::default() };
+    let m0 = Material {
+        gamma: 0.0,
+        gamma_b: 0.0,
+        ..Material::default()
+    };
     let limit = m0.stability_limit() / m0.contact_time();
     let horizon = 400.0; // contact times
-    let mut factors: Vec<f64> = vec![1.0 / 200.0, 1.0 / 100.0, 1.0 / 50.0, 1.0 / 20.0, 1.0 / 10.0, 1.0 / 5.0];
+    let mut factors: Vec<f64> = vec![
+        1.0 / 200.0,
+        1.0 / 100.0,
+        1.0 / 50.0,
+        1.0 / 20.0,
+        1.0 / 10.0,
+        1.0 / 5.0,
+    ];
     factors.extend([0.9 * limit, 1.1 * limit, 2.0 * limit]);
     let mut prev: Option<(f64, f64)> = None;
     let mut curve: Vec<(f64, f64)> = Vec::new();
     for f in factors {
-        let m = Material { dt_over_tc: f, ..m0.clone() };
+        let m = Material {
+            dt_over_tc: f,
+            ..m0.clone()
+        };
         let t0 = Instant::now();
         let name = format!("dt = {f:.4} t_c ({:.2} of the stability limit)", f / limit);
         let mut e = match gas(&m, 400, 0.4, 3, 2.0) {
             Ok(e) => e,
             Err(err) => {
-                out.push(Case { group: "dt", name, outcome: format!("rejected before step 1: {err}"), steps: 0, value: f64::NAN, seconds: 0.0 });
+                out.push(Case {
+                    group: "dt",
+                    name,
+                    outcome: format!("rejected before step 1: {err}"),
+                    steps: 0,
+                    value: f64::NAN,
+                    seconds: 0.0,
+                });
                 continue;
             }
         };
@@ -71,7 +92,14 @@ fn energy_vs_dt(out: &mut Vec<Case>) {
         }
         let seconds = t0.elapsed().as_secs_f64();
         let case = match failed {
-            Some((k, err)) => Case { group: "dt", name, outcome: format!("stopped at step {k}: {err}"), steps: k, value: f64::NAN, seconds },
+            Some((k, err)) => Case {
+                group: "dt",
+                name,
+                outcome: format!("stopped at step {k}: {err}"),
+                steps: k,
+                value: f64::NAN,
+                seconds,
+            },
             None => {
                 let order = prev
                     .filter(|p| p.1 > 0.0 && worst > 0.0)
@@ -85,7 +113,9 @@ fn energy_vs_dt(out: &mut Vec<Case>) {
                     name,
                     outcome: format!(
                         "max |E/E₀ − 1| = {worst:.2e} over {horizon} t_c{}",
-                        order.map(|o| format!("; order {o:.2} from the previous dt")).unwrap_or_default()
+                        order
+                            .map(|o| format!("; order {o:.2} from the previous dt"))
+                            .unwrap_or_default()
                     ),
                     steps,
                     value: worst,
@@ -98,7 +128,10 @@ fn energy_vs_dt(out: &mut Vec<Case>) {
     // The order over the whole range: the slope of ln error against ln dt (least squares).
     if curve.len() >= 3 {
         let k = curve.len() as f64;
-        let (mx, my) = (curve.iter().map(|c| c.0).sum::<f64>() / k, curve.iter().map(|c| c.1).sum::<f64>() / k);
+        let (mx, my) = (
+            curve.iter().map(|c| c.0).sum::<f64>() / k,
+            curve.iter().map(|c| c.1).sum::<f64>() / k,
+        );
         let sxy: f64 = curve.iter().map(|c| (c.0 - mx) * (c.1 - my)).sum();
         let sxx: f64 = curve.iter().map(|c| (c.0 - mx).powi(2)).sum();
         out.push(Case {
@@ -117,7 +150,13 @@ fn energy_vs_dt(out: &mut Vec<Case>) {
 fn compression(out: &mut Vec<Case>) {
     let m = Material::default();
     let tc = m.contact_time();
-    for (phi, rate) in [(0.82, 1e-3), (0.9, 1e-3), (0.95, 1e-3), (0.7, 1e-1), (0.7, 1.0)] {
+    for (phi, rate) in [
+        (0.82, 1e-3),
+        (0.9, 1e-3),
+        (0.95, 1e-3),
+        (0.7, 1e-1),
+        (0.7, 1.0),
+    ] {
         let name = format!("φ → {phi} at ε̇·t_c = {rate:e}");
         let t0 = Instant::now();
         let r = gas(&m, 500, 0.3, 1, 0.01).and_then(|mut e| {
@@ -128,15 +167,36 @@ fn compression(out: &mut Vec<Case>) {
                 Ok(_) => {
                     let c = e.contacts().map_err(|x| x.to_string())?;
                     let worst = c.iter().map(|c| c.overlap).fold(0.0, f64::max) / m.r_min();
-                    Ok((steps, format!("finished at φ = {:.4}; largest overlap {worst:.3} r_min", e.state().volume_fraction()), worst))
+                    Ok((
+                        steps,
+                        format!(
+                            "finished at φ = {:.4}; largest overlap {worst:.3} r_min",
+                            e.state().volume_fraction()
+                        ),
+                        worst,
+                    ))
                 }
                 Err(err) => Ok((steps, format!("stopped at step {steps}: {err}"), f64::NAN)),
             }
         });
         let seconds = t0.elapsed().as_secs_f64();
         out.push(match r {
-            Ok((steps, outcome, v)) => Case { group: "compression", name, outcome, steps, value: v, seconds },
-            Err(err) => Case { group: "compression", name, outcome: format!("rejected: {err}"), steps: 0, value: f64::NAN, seconds },
+            Ok((steps, outcome, v)) => Case {
+                group: "compression",
+                name,
+                outcome,
+                steps,
+                value: v,
+                seconds,
+            },
+            Err(err) => Case {
+                group: "compression",
+                name,
+                outcome: format!("rejected: {err}"),
+                steps: 0,
+                value: f64::NAN,
+                seconds,
+            },
         });
     }
 }
@@ -147,9 +207,17 @@ fn small_systems(out: &mut Vec<Case>) {
     for n in [0usize, 1, 2, 7] {
         let name = format!("N = {n}: gas → φ = 0.5, relax");
         let r = gas(&m, n, 0.3, 1, 0.01).and_then(|mut e| {
-            e.isotropic_to(0.5, 1e-3 / tc, Profile::Cosine, &mut Sampler::none()).map_err(|x| x.to_string())?;
-            let rep = e.relax(1e-20, 2000, 100, &mut Sampler::none()).map_err(|x| x.to_string())?;
-            Ok(format!("finished at φ = {:.4} after {} steps (relaxed: {:?})", e.state().volume_fraction(), e.state().step, rep.converged))
+            e.isotropic_to(0.5, 1e-3 / tc, Profile::Cosine, &mut Sampler::none())
+                .map_err(|x| x.to_string())?;
+            let rep = e
+                .relax(1e-20, 2000, 100, &mut Sampler::none())
+                .map_err(|x| x.to_string())?;
+            Ok(format!(
+                "finished at φ = {:.4} after {} steps (relaxed: {:?})",
+                e.state().volume_fraction(),
+                e.state().step,
+                rep.converged
+            ))
         });
         out.push(Case {
             group: "small",
@@ -171,7 +239,8 @@ fn long_box(out: &mut Vec<Case>) {
     for (n, eps) in [(1000usize, 1.0), (1000, 2.0), (4000, 2.0)] {
         let t0 = Instant::now();
         let r = gas(&m, n, 0.3, 1, 0.01).and_then(|mut e| {
-            e.isotropic_to(0.7, 1e-3 / tc, Profile::Cosine, &mut Sampler::none()).map_err(|x| x.to_string())?;
+            e.isotropic_to(0.7, 1e-3 / tc, Profile::Cosine, &mut Sampler::none())
+                .map_err(|x| x.to_string())?;
             e.begin_shear();
             let v0 = e.state().pbox.volume();
             let s0 = e.state().step;
@@ -180,14 +249,37 @@ fn long_box(out: &mut Vec<Case>) {
             let steps = e.state().step - s0;
             let shape = format!("L_x/L_y = {:.2}, L_z/L_y = {:.2}", l[0] / l[1], l[2] / l[1]);
             Ok(match res {
-                Ok(_) => (steps, format!("finished: {shape}; |V/V₀ − 1| = {:.1e}", (e.state().pbox.volume() / v0 - 1.0).abs())),
-                Err(err) => (steps, format!("stopped at step {steps} with {shape}: {err}")),
+                Ok(_) => (
+                    steps,
+                    format!(
+                        "finished: {shape}; |V/V₀ − 1| = {:.1e}",
+                        (e.state().pbox.volume() / v0 - 1.0).abs()
+                    ),
+                ),
+                Err(err) => (
+                    steps,
+                    format!("stopped at step {steps} with {shape}: {err}"),
+                ),
             })
         });
         let seconds = t0.elapsed().as_secs_f64();
         out.push(match r {
-            Ok((steps, outcome)) => Case { group: "long box", name: format!("N = {n}, φ = 0.7, pure shear to ε_d = {eps}"), outcome, steps, value: f64::NAN, seconds },
-            Err(err) => Case { group: "long box", name: format!("N = {n}"), outcome: format!("rejected: {err}"), steps: 0, value: f64::NAN, seconds },
+            Ok((steps, outcome)) => Case {
+                group: "long box",
+                name: format!("N = {n}, φ = 0.7, pure shear to ε_d = {eps}"),
+                outcome,
+                steps,
+                value: f64::NAN,
+                seconds,
+            },
+            Err(err) => Case {
+                group: "long box",
+                name: format!("N = {n}"),
+                outcome: format!("rejected: {err}"),
+                steps: 0,
+                value: f64::NAN,
+                seconds,
+            },
         });
     }
 }
@@ -196,20 +288,32 @@ fn long_box(out: &mut Vec<Case>) {
 /// Without background damping (γ_b acts against the affine flow, which carries momentum), so
 /// that the contact forces alone must conserve it.
 fn long_shear(out: &mut Vec<Case>, steps: u64) {
-    let m = Material { gamma_b: 0.0, ..Material::default() };
+    let m = Material {
+        gamma_b: 0.0,
+        ..Material::default()
+    };
     let tc = m.contact_time();
     let t0 = Instant::now();
     let r = gas(&m, 300, 0.3, 1, 0.01).and_then(|mut e| {
-        e.isotropic_to(0.7, 1e-3 / tc, Profile::Cosine, &mut Sampler::none()).map_err(|x| x.to_string())?;
+        e.isotropic_to(0.7, 1e-3 / tc, Profile::Cosine, &mut Sampler::none())
+            .map_err(|x| x.to_string())?;
         e.begin_shear();
         let v0 = e.state().pbox.volume();
         let s0 = e.state().step;
-        let scale = |e: &Engine| e.state().vel.iter().zip(&e.state().mass).map(|(v, m)| m * v.iter().map(|c| c.abs()).sum::<f64>()).sum::<f64>();
+        let scale = |e: &Engine| {
+            e.state()
+                .vel
+                .iter()
+                .zip(&e.state().mass)
+                .map(|(v, m)| m * v.iter().map(|c| c.abs()).sum::<f64>())
+                .sum::<f64>()
+        };
         let mut p_scale = scale(&e).max(1e-30);
         let (mut worst_v, mut worst_p): (f64, f64) = (0.0, 0.0);
         let mut target = 0.1;
         while e.state().step - s0 < steps {
-            e.shear_to(target, 1e-3 / tc, Profile::Cosine, &mut Sampler::none()).map_err(|x| x.to_string())?;
+            e.shear_to(target, 1e-3 / tc, Profile::Cosine, &mut Sampler::none())
+                .map_err(|x| x.to_string())?;
             worst_v = worst_v.max((e.state().pbox.volume() / v0 - 1.0).abs());
             let p = e.momentum();
             p_scale = p_scale.max(scale(&e));
@@ -228,7 +332,14 @@ fn long_shear(out: &mut Vec<Case>, steps: u64) {
             value: v,
             seconds,
         },
-        Err(err) => Case { group: "shear", name: "isochoric shear".into(), outcome: format!("stopped: {err}"), steps: 0, value: f64::NAN, seconds },
+        Err(err) => Case {
+            group: "shear",
+            name: "isochoric shear".into(),
+            outcome: format!("stopped: {err}"),
+            steps: 0,
+            value: f64::NAN,
+            seconds,
+        },
     });
 }
 
@@ -240,7 +351,14 @@ fn long_shear(out: &mut Vec<Case>, steps: u64) {
 fn energy_balance(out: &mut Vec<Case>, steps: u64) {
     // The same physical time at two time steps: a discretisation residual shrinks with dt.
     for (f, k) in [(1.0 / 50.0, 1), (1.0 / 100.0, 2)] {
-        energy_balance_at(out, Material { dt_over_tc: f, ..Material::default() }, steps * k);
+        energy_balance_at(
+            out,
+            Material {
+                dt_over_tc: f,
+                ..Material::default()
+            },
+            steps * k,
+        );
     }
 }
 
@@ -250,7 +368,8 @@ pub fn energy_budget(m: &Material, steps: u64) -> Result<(u64, f64, f64, f64), S
     let m = m.clone();
     let tc = m.contact_time();
     gas(&m, 300, 0.3, 2, 0.01).and_then(|mut e| {
-        e.isotropic_to(0.68, 1e-3 / tc, Profile::Cosine, &mut Sampler::none()).map_err(|x| x.to_string())?;
+        e.isotropic_to(0.68, 1e-3 / tc, Profile::Cosine, &mut Sampler::none())
+            .map_err(|x| x.to_string())?;
         e.begin_shear();
         let power = |e: &mut Engine| -> Result<(f64, f64, f64), String> {
             let rate = e.state().strain_rate;
@@ -259,7 +378,8 @@ pub fn energy_budget(m: &Material, steps: u64) -> Result<(u64, f64, f64, f64), S
             for c in &c {
                 let d = c.branch;
                 let dist = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
-                let affine = -(rate[0] * d[0] * d[0] + rate[1] * d[1] * d[1] + rate[2] * d[2] * d[2]) / dist;
+                let affine =
+                    -(rate[0] * d[0] * d[0] + rate[1] * d[1] * d[1] + rate[2] * d[2] * d[2]) / dist;
                 pb += c.fnorm * affine;
                 if m.gamma > 0.0 {
                     let visc = c.fnorm - m.k * c.overlap;
@@ -268,7 +388,11 @@ pub fn energy_budget(m: &Material, steps: u64) -> Result<(u64, f64, f64, f64), S
                 el += 0.5 * m.k * c.overlap * c.overlap;
             }
             let st = e.state();
-            pd += st.vel.iter().map(|v| m.gamma_b * (v[0] * v[0] + v[1] * v[1] + v[2] * v[2])).sum::<f64>();
+            pd += st
+                .vel
+                .iter()
+                .map(|v| m.gamma_b * (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]))
+                .sum::<f64>();
             Ok((pb, pd, el + e.kinetic_energy()))
         };
         let dt = e.dt();
@@ -283,7 +407,8 @@ pub fn energy_budget(m: &Material, steps: u64) -> Result<(u64, f64, f64, f64), S
             // One step at a time, so that the powers are sampled every step.
             let l = e.state().pbox.l;
             let f = (rate * dt * dir).exp();
-            e.step_to([l[0] * f, l[1] / f, l[2]]).map_err(|x| x.to_string())?;
+            e.step_to([l[0] * f, l[1] / f, l[2]])
+                .map_err(|x| x.to_string())?;
             let (pb, pd, _) = power(&mut e)?;
             w += 0.5 * (pb0 + pb) * dt;
             dis += 0.5 * (pd0 + pd) * dt;
@@ -325,7 +450,14 @@ fn energy_balance_at(out: &mut Vec<Case>, m: Material, steps: u64) {
 pub fn run(shear_steps: u64, progress: &mut dyn FnMut(&Case)) -> Vec<Case> {
     let mut out = Vec::new();
     type Group<'a> = &'a dyn Fn(&mut Vec<Case>);
-    let stages: [Group; 6] = [&energy_vs_dt, &compression, &small_systems, &long_box, &|o| long_shear(o, shear_steps), &|o| energy_balance(o, 100_000)];
+    let stages: [Group; 6] = [
+        &energy_vs_dt,
+        &compression,
+        &small_systems,
+        &long_box,
+        &|o| long_shear(o, shear_steps),
+        &|o| energy_balance(o, 100_000),
+    ];
     for f in stages {
         let before = out.len();
         f(&mut out);

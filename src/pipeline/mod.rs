@@ -12,7 +12,7 @@ pub mod events;
 pub mod plan;
 pub mod queries;
 pub mod run;
+pub mod slurm;
 pub mod stage;
 pub mod store;
 pub mod table;
-pub mod slurm;

@@ -20,11 +20,11 @@ use std::fmt::Write as _;
 use std::fs;
 use std::path::{Path, PathBuf};
 
+use super::events::EventLog;
 use super::plan::{Catalog, Plan};
 use super::queries;
 use super::run::{run, RunOptions, RunSummary};
 use super::store::{write_synced, Store};
-use super::events::EventLog;
 
 /// One missing stage, as a worker needs it (no pipeline file).
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -127,10 +127,15 @@ pub fn emit(
     if opts.max_parallel == 0 || opts.cpus == 0 {
         return Err("--max-parallel and --cpus-per-task must be at least 1".into());
     }
-    let needed: Vec<String> = plan.needed(targets)?.iter().map(|i| i.name.clone()).collect();
+    let needed: Vec<String> = plan
+        .needed(targets)?
+        .iter()
+        .map(|i| i.name.clone())
+        .collect();
     let (keys, stored) = queries::current_keys(plan, store, code_hash);
     let status = queries::status(plan, store, &[], code_hash);
-    let cost: BTreeMap<&str, Option<f64>> = status.iter().map(|s| (s.name.as_str(), s.cost)).collect();
+    let cost: BTreeMap<&str, Option<f64>> =
+        status.iter().map(|s| (s.name.as_str(), s.cost)).collect();
     let p = plan_hash(plan, text, code_hash);
     let dir = plans_dir(store);
     fs::create_dir_all(&dir).map_err(|e| format!("{}: {e}", dir.display()))?;
@@ -191,20 +196,34 @@ pub fn emit(
     );
     // Shell variable holding each stage's array job id.
     let var_of = |lv: usize, kind: &str| format!("j_L{lv}_{}", kind.replace(['.', '-'], "_"));
-    let stage_var: BTreeMap<&str, String> = planned.iter().map(|e| (e.stage.as_str(), var_of(e.level, &e.kind))).collect();
-    let root = std::path::absolute(&store.root).map_err(|e| format!("{}: {e}", store.root.display()))?;
+    let stage_var: BTreeMap<&str, String> = planned
+        .iter()
+        .map(|e| (e.stage.as_str(), var_of(e.level, &e.kind)))
+        .collect();
+    let root =
+        std::path::absolute(&store.root).map_err(|e| format!("{}: {e}", store.root.display()))?;
     for ((lv, kind), tasks) in &groups {
         let dem = tasks.iter().any(|t| t.cost.is_some());
         let cpus = if dem { opts.cpus } else { 1 };
         let worst = tasks.iter().filter_map(|t| t.cost).fold(0.0, f64::max);
-        let minutes = (opts.safety * worst / (opts.throughput * cpus as f64) / 60.0).max(opts.floor_minutes);
+        let minutes =
+            (opts.safety * worst / (opts.throughput * cpus as f64) / 60.0).max(opts.floor_minutes);
         let name = format!("L{lv}-{}", kind.replace('.', "_"));
         let keys_path = out.join(format!("{name}.keys"));
         let list: String = tasks.iter().map(|t| format!("{}\n", t.id)).collect();
         fs::write(&keys_path, list).map_err(|e| wio(&keys_path, e))?;
         let mut s = String::new();
         let _ = writeln!(s, "#!/usr/bin/env bash");
-        let _ = writeln!(s, "# {} × {kind} at level {lv}: {}", tasks.len(), tasks.iter().map(|t| t.stage.as_str()).collect::<Vec<_>>().join(", "));
+        let _ = writeln!(
+            s,
+            "# {} × {kind} at level {lv}: {}",
+            tasks.len(),
+            tasks
+                .iter()
+                .map(|t| t.stage.as_str())
+                .collect::<Vec<_>>()
+                .join(", ")
+        );
         let _ = writeln!(s, "#SBATCH --job-name=memjam-{name}");
         let _ = writeln!(s, "#SBATCH --array=1-{}%{}", tasks.len(), opts.max_parallel);
         let _ = writeln!(s, "#SBATCH --cpus-per-task={cpus}");
@@ -212,7 +231,11 @@ pub fn emit(
         let _ = writeln!(s, "#SBATCH --time={}", hms(minutes));
         let _ = writeln!(s, "#SBATCH --requeue");
         let _ = writeln!(s, "#SBATCH --open-mode=append");
-        let _ = writeln!(s, "#SBATCH --output={}/logs/{name}-%A_%a.out", out.display());
+        let _ = writeln!(
+            s,
+            "#SBATCH --output={}/logs/{name}-%A_%a.out",
+            out.display()
+        );
         if let Some(pa) = &opts.partition {
             let _ = writeln!(s, "#SBATCH --partition={pa}");
         }
@@ -220,23 +243,39 @@ pub fn emit(
             let _ = writeln!(s, "#SBATCH --account={a}");
         }
         let _ = writeln!(s, "set -euo pipefail");
-        let _ = writeln!(s, "id=$(sed -n \"${{SLURM_ARRAY_TASK_ID}}p\" {})", quote(&keys_path));
+        let _ = writeln!(
+            s,
+            "id=$(sed -n \"${{SLURM_ARRAY_TASK_ID}}p\" {})",
+            quote(&keys_path)
+        );
         // exec: SIGTERM (time limit, scancel, preemption) reaches memjam itself, which
         // checkpoints and exits non-zero; a requeued or resubmitted task resumes from it.
-        let _ = writeln!(s, "exec {} run-key --store {} \"$id\"", quote(&opts.binary), quote(&root));
+        let _ = writeln!(
+            s,
+            "exec {} run-key --store {} \"$id\"",
+            quote(&opts.binary),
+            quote(&root)
+        );
         let path = out.join(format!("{name}.sbatch"));
         fs::write(&path, s).map_err(|e| wio(&path, e))?;
         let mut deps: Vec<String> = tasks
             .iter()
             .flat_map(|t| t.inputs.values())
             .filter_map(|u| match u {
-                Upstream::Planned(id) => planned.iter().find(|e| &e.id == id).map(|e| format!("${{{}%%;*}}", stage_var[e.stage.as_str()])),
+                Upstream::Planned(id) => planned
+                    .iter()
+                    .find(|e| &e.id == id)
+                    .map(|e| format!("${{{}%%;*}}", stage_var[e.stage.as_str()])),
                 Upstream::Stored(_) => None,
             })
             .collect();
         deps.sort();
         deps.dedup();
-        let dep = if deps.is_empty() { String::new() } else { format!("--dependency=afterok:{} ", deps.join(":")) };
+        let dep = if deps.is_empty() {
+            String::new()
+        } else {
+            format!("--dependency=afterok:{} ", deps.join(":"))
+        };
         let var = var_of(*lv, kind);
         let _ = writeln!(submit, "{var}=$(sbatch --parsable {dep}{name}.sbatch)\necho \"submitted {name} ({} tasks): job ${var}\"", tasks.len());
         scripts.push(path);
@@ -250,21 +289,36 @@ pub fn emit(
             let _ = fs::set_permissions(p, fs::Permissions::from_mode(0o755));
         }
     }
-    Ok(Emitted { plan: p, scripts, missing: planned.len(), submit: submit_path })
+    Ok(Emitted {
+        plan: p,
+        scripts,
+        missing: planned.len(),
+        submit: submit_path,
+    })
 }
 
 /// The planned stage `id` (a full id or a unique prefix).
 pub fn load_planned(store: &Store, id: &str) -> Result<Planned, String> {
     let dir = plans_dir(store);
     let names: Vec<String> = fs::read_dir(&dir)
-        .map_err(|e| format!("{}: {e} (was a plan emitted into this store?)", dir.display()))?
+        .map_err(|e| {
+            format!(
+                "{}: {e} (was a plan emitted into this store?)",
+                dir.display()
+            )
+        })?
         .filter_map(|e| e.ok()?.file_name().into_string().ok())
         .filter(|n| n.ends_with(".json") && n.starts_with(id))
         .collect();
     let name = match names.as_slice() {
         [one] => one,
         [] => return Err(format!("no planned stage '{id}' in {}", dir.display())),
-        _ => return Err(format!("'{id}' names {} planned stages; give more of it", names.len())),
+        _ => {
+            return Err(format!(
+                "'{id}' names {} planned stages; give more of it",
+                names.len()
+            ))
+        }
     };
     let bytes = fs::read(dir.join(name)).map_err(|e| format!("{name}: {e}"))?;
     serde_json::from_slice(&bytes).map_err(|e| format!("{}: {e}", dir.join(name).display()))
@@ -290,24 +344,41 @@ pub fn run_key(
         ));
     }
     let text_path = plans_dir(store).join(format!("{}.toml", e.plan));
-    let text = fs::read_to_string(&text_path).map_err(|err| format!("{}: {err}", text_path.display()))?;
+    let text =
+        fs::read_to_string(&text_path).map_err(|err| format!("{}: {err}", text_path.display()))?;
     let plan = Plan::parse(&text_path, &text, catalog).map_err(|err| err.to_string())?;
-    let inst = plan.get(&e.stage).ok_or_else(|| format!("plan {} has no stage '{}'", &e.plan[..12], e.stage))?;
+    let inst = plan
+        .get(&e.stage)
+        .ok_or_else(|| format!("plan {} has no stage '{}'", &e.plan[..12], e.stage))?;
     if inst.params != e.params {
-        return Err(format!("stage '{}': the plan's parameters differ from its pipeline text", e.stage));
+        return Err(format!(
+            "stage '{}': the plan's parameters differ from its pipeline text",
+            e.stage
+        ));
     }
-    let opts = RunOptions { only: vec![e.stage.clone()], jobs: 1, verbose: true, ..RunOptions::default() };
+    let opts = RunOptions {
+        only: vec![e.stage.clone()],
+        jobs: 1,
+        verbose: true,
+        ..RunOptions::default()
+    };
     let summary = run(&plan, store, log, code_hash, &opts).map_err(|err| err.to_string())?;
     let missing: Vec<String> = summary
         .results
         .iter()
         .filter_map(|r| match &r.outcome {
-            super::run::Outcome::Skipped(why) if r.name != e.stage => Some(format!("{} ({why})", r.name)),
+            super::run::Outcome::Skipped(why) if r.name != e.stage => {
+                Some(format!("{} ({why})", r.name))
+            }
             _ => None,
         })
         .collect();
     if !missing.is_empty() {
-        return Err(format!("stage '{}' cannot run yet: its inputs are not stored: {}", e.stage, missing.join(", ")));
+        return Err(format!(
+            "stage '{}' cannot run yet: its inputs are not stored: {}",
+            e.stage,
+            missing.join(", ")
+        ));
     }
     Ok(summary)
 }

@@ -192,7 +192,9 @@ impl Ctx<'_> {
         let plain = !name.is_empty()
             && name.contains('.')
             && !name.starts_with('.')
-            && name.chars().all(|c| c.is_ascii_alphanumeric() || "._-@".contains(c));
+            && name
+                .chars()
+                .all(|c| c.is_ascii_alphanumeric() || "._-@".contains(c));
         if !plain || name.ends_with(".parquet") || name == "manifest.json" {
             return Err(StageError::Failed(format!(
                 "output name '{name}' is not a plain file name (letters, digits, . _ - @; tables go through write_table)"

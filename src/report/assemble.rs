@@ -21,7 +21,10 @@ pub struct Written {
 }
 
 fn param(plan: &Plan, kind: &str, name: &str) -> Option<Value> {
-    plan.instances.iter().find(|i| i.kind.name == kind).and_then(|i| i.params.get(name).cloned())
+    plan.instances
+        .iter()
+        .find(|i| i.kind.name == kind)
+        .and_then(|i| i.params.get(name).cloned())
 }
 
 fn show(v: Option<Value>) -> String {
@@ -35,7 +38,11 @@ fn show(v: Option<Value>) -> String {
 
 /// The protocol's settings next to the paper's (§2 and constants.md).
 fn settings(plan: &Plan) -> Vec<(String, String, String)> {
-    let seeds = plan.instances.iter().filter(|i| i.kind.name == "prepare").count();
+    let seeds = plan
+        .instances
+        .iter()
+        .filter(|i| i.kind.name == "prepare")
+        .count();
     let mut pm: Vec<f64> = plan
         .instances
         .iter()
@@ -44,18 +51,65 @@ fn settings(plan: &Plan) -> Vec<(String, String, String)> {
         .collect();
     pm.sort_by(f64::total_cmp);
     pm.dedup();
-    let shears = plan.instances.iter().filter(|i| i.kind.name == "shear").count();
+    let shears = plan
+        .instances
+        .iter()
+        .filter(|i| i.kind.name == "shear")
+        .count();
     vec![
-        ("N (particles)".into(), show(param(plan, "prepare", "n")), "9261".into()),
-        ("packings (seeds)".into(), seeds.to_string(), "1 (not stated)".into()),
-        ("peak ε̇·t_c, isotropic".into(), show(param(plan, "overcompress", "rate_tc")), "< 3·10⁻⁶".into()),
-        ("rate profile".into(), show(param(plan, "overcompress", "profile")), "cosine (walls)".into()),
-        ("cycles M".into(), show(param(plan, "overcompress", "cycles")), "up to 100".into()),
-        ("φ_max".into(), pm.iter().map(|x| x.to_string()).collect::<Vec<_>>().join(", "), "0.66 … 0.90".into()),
-        ("shear states".into(), shears.to_string(), "many, φ_t … φ_J".into()),
-        ("peak ε̇·t_c, shear".into(), show(param(plan, "shear", "rate_tc")), "< 3·10⁻⁶".into()),
-        ("shear amplitude ε_d".into(), show(param(plan, "shear", "amplitude")), "not stated".into()),
-        ("shear cycles".into(), show(param(plan, "shear", "cycles")), "4".into()),
+        (
+            "N (particles)".into(),
+            show(param(plan, "prepare", "n")),
+            "9261".into(),
+        ),
+        (
+            "packings (seeds)".into(),
+            seeds.to_string(),
+            "1 (not stated)".into(),
+        ),
+        (
+            "peak ε̇·t_c, isotropic".into(),
+            show(param(plan, "overcompress", "rate_tc")),
+            "< 3·10⁻⁶".into(),
+        ),
+        (
+            "rate profile".into(),
+            show(param(plan, "overcompress", "profile")),
+            "cosine (walls)".into(),
+        ),
+        (
+            "cycles M".into(),
+            show(param(plan, "overcompress", "cycles")),
+            "up to 100".into(),
+        ),
+        (
+            "φ_max".into(),
+            pm.iter()
+                .map(|x| x.to_string())
+                .collect::<Vec<_>>()
+                .join(", "),
+            "0.66 … 0.90".into(),
+        ),
+        (
+            "shear states".into(),
+            shears.to_string(),
+            "many, φ_t … φ_J".into(),
+        ),
+        (
+            "peak ε̇·t_c, shear".into(),
+            show(param(plan, "shear", "rate_tc")),
+            "< 3·10⁻⁶".into(),
+        ),
+        (
+            "shear amplitude ε_d".into(),
+            show(param(plan, "shear", "amplitude")),
+            "not stated".into(),
+        ),
+        (
+            "shear cycles".into(),
+            show(param(plan, "shear", "cycles")),
+            "4".into(),
+        ),
     ]
 }
 
@@ -81,16 +135,27 @@ pub fn write(
     let figures: Value = serde_json::from_slice(&read(&manifest.key, "figures.json")?)
         .map_err(|e| format!("figures.json of {}: {e}", &manifest.key[..12]))?;
     let mut copied = 0;
-    for f in manifest.files.iter().filter(|f| f.name.ends_with(".svg") || f.name.ends_with(".png")) {
+    for f in manifest
+        .files
+        .iter()
+        .filter(|f| f.name.ends_with(".svg") || f.name.ends_with(".png"))
+    {
         fs::write(out.join(&f.name), read(&manifest.key, &f.name)?).map_err(io)?;
         copied += 1;
     }
     // The constants of the fit the report drew from.
-    let inst = plan.get(stage).ok_or_else(|| format!("no stage '{stage}'"))?;
-    let fit = inst.inputs.values().find(|u| plan.get(u).is_some_and(|i| i.kind.name == "fit"));
+    let inst = plan
+        .get(stage)
+        .ok_or_else(|| format!("no stage '{stage}'"))?;
+    let fit = inst
+        .inputs
+        .values()
+        .find(|u| plan.get(u).is_some_and(|i| i.kind.name == "fit"));
     let fit_key = fit.and_then(|f| keys.get(f).cloned());
     let constants: Option<Table> = match fit.and_then(|f| stored.get(f)) {
-        Some(m) => Some(Table::from_parquet(&read(&m.key, "constants.parquet")?).map_err(|e| e.to_string())?),
+        Some(m) => Some(
+            Table::from_parquet(&read(&m.key, "constants.parquet")?).map_err(|e| e.to_string())?,
+        ),
         None => None,
     };
     // Cost of each stage: from the run that computed its object.
@@ -123,15 +188,26 @@ pub fn write(
     // The accuracy bench's table and plot, when given.
     let accuracy = match accuracy {
         Some(dir) => {
-            let t = fs::read(dir.join("accuracy.parquet")).map_err(|e| format!("{}: {e} (run memjam bench accuracy --out {})", dir.join("accuracy.parquet").display(), dir.display()))?;
+            let t = fs::read(dir.join("accuracy.parquet")).map_err(|e| {
+                format!(
+                    "{}: {e} (run memjam bench accuracy --out {})",
+                    dir.join("accuracy.parquet").display(),
+                    dir.display()
+                )
+            })?;
             for f in ["accuracy.png", "accuracy.svg"] {
-                fs::copy(dir.join(f), out.join(f)).map_err(|e| format!("{}: {e}", dir.join(f).display()))?;
+                fs::copy(dir.join(f), out.join(f))
+                    .map_err(|e| format!("{}: {e}", dir.join(f).display()))?;
             }
             Some(Table::from_parquet(&t).map_err(|e| e.to_string())?)
         }
         None => None,
     };
-    let scene = figures.get("scene").and_then(Value::as_str).unwrap_or("").to_string();
+    let scene = figures
+        .get("scene")
+        .and_then(Value::as_str)
+        .unwrap_or("")
+        .to_string();
     let page = Page {
         pipeline: plan.name.clone(),
         scene,
@@ -145,7 +221,11 @@ pub fn write(
     };
     let index = out.join("index.html");
     fs::write(&index, html(&page).map_err(|e| e.to_string())?).map_err(io)?;
-    fs::write(out.join("README.md"), markdown(&page).map_err(|e| e.to_string())?).map_err(io)?;
+    fs::write(
+        out.join("README.md"),
+        markdown(&page).map_err(|e| e.to_string())?,
+    )
+    .map_err(io)?;
     Ok(Written {
         index,
         figures: copied / 2,

@@ -1,9 +1,9 @@
 //! What users read: the constants table as text and JSON, exported states, the paper's
 //! figures from our runs (`plot` draws, `figures` decides what to show) and the report.
 
+pub mod assemble;
 pub mod constants;
 pub mod export;
-pub mod plot;
 pub mod figures;
 pub mod page;
-pub mod assemble;
+pub mod plot;

@@ -47,9 +47,28 @@ fn accuracy_rows(t: &Table) -> Result<Vec<[String; 11]>, TableError> {
     let skipped = t.get_str("skipped")?;
     let (n, seed) = (t.get_u64("n")?, t.get_u64("seed")?);
     let f = |c: &str| t.get_f64(c);
-    let (dt, rate, skin, prof) = (f("dt_over_tc")?, f("rate_tc")?, f("skin")?, t.get_str("profile")?);
-    let (pj, ep, p, epr, c, ec, w) = (f("phi_j")?, f("err_phi_j")?, f("p_max")?, f("err_p_rel")?, f("c_star_max")?, f("err_c_star")?, f("particle_steps")?);
-    let e = |x: f64| if x.is_finite() { format!("{x:.1e}") } else { "—".into() };
+    let (dt, rate, skin, prof) = (
+        f("dt_over_tc")?,
+        f("rate_tc")?,
+        f("skin")?,
+        t.get_str("profile")?,
+    );
+    let (pj, ep, p, epr, c, ec, w) = (
+        f("phi_j")?,
+        f("err_phi_j")?,
+        f("p_max")?,
+        f("err_p_rel")?,
+        f("c_star_max")?,
+        f("err_c_star")?,
+        f("particle_steps")?,
+    );
+    let e = |x: f64| {
+        if x.is_finite() {
+            format!("{x:.1e}")
+        } else {
+            "—".into()
+        }
+    };
     Ok((0..t.rows())
         .filter(|&i| skipped[i].is_empty())
         .map(|i| {
@@ -61,24 +80,54 @@ fn accuracy_rows(t: &Table) -> Result<Vec<[String; 11]>, TableError> {
                 "skin" => format!("skin {}", num(skin[i])),
                 _ => String::new(),
             };
-            [knob[i].clone(), value, n[i].to_string(), seed[i].to_string(), num(pj[i]), e(ep[i]), num(p[i]), e(epr[i]), num(c[i]), e(ec[i]), format!("{:.2e}", w[i])]
+            [
+                knob[i].clone(),
+                value,
+                n[i].to_string(),
+                seed[i].to_string(),
+                num(pj[i]),
+                e(ep[i]),
+                num(p[i]),
+                e(epr[i]),
+                num(c[i]),
+                e(ec[i]),
+                format!("{:.2e}", w[i]),
+            ]
         })
         .collect())
 }
 
-const ACCURACY_HEAD: [&str; 11] = ["knob", "setting", "N", "seed", "φ_J", "|Δφ_J|", "p(φ_max)", "|Δp|/p", "C*(φ_max)", "|ΔC*|", "particle-steps"];
-const ACCURACY_NOTE: &str = "One over-compression cycle to φ_max = 0.82, one knob at a time around \
+const ACCURACY_HEAD: [&str; 11] = [
+    "knob",
+    "setting",
+    "N",
+    "seed",
+    "φ_J",
+    "|Δφ_J|",
+    "p(φ_max)",
+    "|Δp|/p",
+    "C*(φ_max)",
+    "|ΔC*|",
+    "particle-steps",
+];
+const ACCURACY_NOTE: &str =
+    "One over-compression cycle to φ_max = 0.82, one knob at a time around \
 N = 1000, dt = t_c/50, ε̇·t_c = 10⁻⁴, cosine profile, skin 0.1; errors against the knob's most \
 converged run (smallest dt, slowest rate, largest N as a seed mean). Differences between runs \
 that only change dt or N mix the systematic effect with realisation noise of the size of the \
 seed spread.";
 
 fn esc(s: &str) -> String {
-    s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;").replace('"', "&quot;")
+    s.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
+        .replace('"', "&quot;")
 }
 
 fn short(k: &Option<String>) -> String {
-    k.as_deref().map(|k| k[..k.len().min(12)].to_string()).unwrap_or_else(|| "—".into())
+    k.as_deref()
+        .map(|k| k[..k.len().min(12)].to_string())
+        .unwrap_or_else(|| "—".into())
 }
 
 /// One row per constant: name, ours, ± error, seed spread, the paper's, Δ/σ, equation, or
@@ -98,15 +147,31 @@ pub fn constant_rows(t: &Table) -> Result<Vec<ConstantRow>, TableError> {
     let name = t.get_str("name")?;
     let eq = t.get_str("equation")?;
     let err = t.get_str("error")?;
-    let (v, se, sp) = (t.get_f64("value")?, t.get_f64("stderr")?, t.get_f64("seed_spread")?);
-    let (pa, pm, ds) = (t.get_f64("paper")?, t.get_f64("paper_pm")?, t.get_f64("diff_sigma")?);
+    let (v, se, sp) = (
+        t.get_f64("value")?,
+        t.get_f64("stderr")?,
+        t.get_f64("seed_spread")?,
+    );
+    let (pa, pm, ds) = (
+        t.get_f64("paper")?,
+        t.get_f64("paper_pm")?,
+        t.get_f64("diff_sigma")?,
+    );
     Ok((0..t.rows())
         .map(|i| ConstantRow {
             name: name[i].clone(),
-            value: if err[i].is_empty() { num(v[i]) } else { "not fitted".into() },
+            value: if err[i].is_empty() {
+                num(v[i])
+            } else {
+                "not fitted".into()
+            },
             stderr: num(se[i]),
             spread: num(sp[i]),
-            paper: if pm[i].is_finite() { format!("{} ± {}", num(pa[i]), num(pm[i])) } else { num(pa[i]) },
+            paper: if pm[i].is_finite() {
+                format!("{} ± {}", num(pa[i]), num(pm[i]))
+            } else {
+                num(pa[i])
+            },
             diff_sigma: ds[i].is_finite().then_some(ds[i]),
             equation: eq[i].clone(),
             error: err[i].clone(),
@@ -116,20 +181,37 @@ pub fn constant_rows(t: &Table) -> Result<Vec<ConstantRow>, TableError> {
 
 /// The constants more than `sigmas` of our errors from the paper's value, largest first.
 pub fn differences(rows: &[ConstantRow], sigmas: f64) -> Vec<String> {
-    let mut far: Vec<&ConstantRow> = rows.iter().filter(|r| r.diff_sigma.is_some_and(|d| d.abs() > sigmas)).collect();
-    far.sort_by(|a, b| b.diff_sigma.unwrap_or(0.0).abs().total_cmp(&a.diff_sigma.unwrap_or(0.0).abs()));
+    let mut far: Vec<&ConstantRow> = rows
+        .iter()
+        .filter(|r| r.diff_sigma.is_some_and(|d| d.abs() > sigmas))
+        .collect();
+    far.sort_by(|a, b| {
+        b.diff_sigma
+            .unwrap_or(0.0)
+            .abs()
+            .total_cmp(&a.diff_sigma.unwrap_or(0.0).abs())
+    });
     far.iter()
         .map(|r| {
             format!(
                 "{} ({}): ours {} ± {}, the paper's {} — {:+.1} σ",
-                r.name, r.equation, r.value, r.stderr, r.paper, r.diff_sigma.unwrap_or(0.0)
+                r.name,
+                r.equation,
+                r.value,
+                r.stderr,
+                r.paper,
+                r.diff_sigma.unwrap_or(0.0)
             )
         })
         .collect()
 }
 
 fn figures<'a>(p: &Page<'a>) -> Vec<&'a Value> {
-    p.figures.get("figures").and_then(Value::as_array).map(|a| a.iter().collect()).unwrap_or_default()
+    p.figures
+        .get("figures")
+        .and_then(Value::as_array)
+        .map(|a| a.iter().collect())
+        .unwrap_or_default()
 }
 
 fn field<'v>(v: &'v Value, k: &str) -> &'v str {
@@ -148,8 +230,12 @@ fn cost_cells(c: &CostRow) -> [String; 7] {
         c.stage.clone(),
         c.kind.clone(),
         c.outcome.clone(),
-        c.seconds.map(|s| format!("{s:.2}")).unwrap_or_else(|| "—".into()),
-        c.work.map(|w| format!("{w:.3e}")).unwrap_or_else(|| "—".into()),
+        c.seconds
+            .map(|s| format!("{s:.2}"))
+            .unwrap_or_else(|| "—".into()),
+        c.work
+            .map(|w| format!("{w:.3e}"))
+            .unwrap_or_else(|| "—".into()),
         short(&c.key),
         short(&c.code_hash),
     ]
@@ -183,7 +269,13 @@ code{{font-size:0.9em}}\n</style></head><body>\n",
     );
     h.push_str("<h2>Protocol: ours and the paper's</h2>\n<table><tr><th>setting</th><th>ours</th><th>paper</th></tr>\n");
     for (a, b, c) in &p.settings {
-        let _ = writeln!(h, "<tr><td>{}</td><td>{}</td><td>{}</td></tr>", esc(a), esc(b), esc(c));
+        let _ = writeln!(
+            h,
+            "<tr><td>{}</td><td>{}</td><td>{}</td></tr>",
+            esc(a),
+            esc(b),
+            esc(c)
+        );
     }
     h.push_str("</table>\n<h2>Constants</h2>\n");
     h.push_str("<table id=\"constants\"><tr><th>name</th><th>ours</th><th>± error</th><th>seed spread</th><th>paper</th><th>Δ/σ</th><th>equation</th></tr>\n");
@@ -195,8 +287,15 @@ code{{font-size:0.9em}}\n</style></head><body>\n",
         } else {
             ""
         };
-        let ds = r.diff_sigma.map(|d| format!("{d:+.1}")).unwrap_or_else(|| "—".into());
-        let title = if r.error.is_empty() { String::new() } else { format!(" title=\"{}\"", esc(&r.error)) };
+        let ds = r
+            .diff_sigma
+            .map(|d| format!("{d:+.1}"))
+            .unwrap_or_else(|| "—".into());
+        let title = if r.error.is_empty() {
+            String::new()
+        } else {
+            format!(" title=\"{}\"", esc(&r.error))
+        };
         let _ = writeln!(
             h,
             "<tr class=\"constant\"{title}><td>{}</td><td{cls}>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{ds}</td><td>{}</td></tr>",
@@ -204,13 +303,21 @@ code{{font-size:0.9em}}\n</style></head><body>\n",
         );
     }
     h.push_str("</table>\n<p>Not fitted: hover for the reason (also in <code>memjam constants</code>).</p>\n");
-    let _ = write!(h, "<h2>Where we differ from the paper</h2>\n<p>{}</p>\n<ul>\n", esc(WHY));
+    let _ = write!(
+        h,
+        "<h2>Where we differ from the paper</h2>\n<p>{}</p>\n<ul>\n",
+        esc(WHY)
+    );
     for d in differences(&rows, 3.0) {
         let _ = writeln!(h, "<li>{}</li>", esc(&d));
     }
     h.push_str("</ul>\n");
     if let Some(t) = p.accuracy {
-        let _ = write!(h, "<h2>Measured: what each setting changes</h2>\n<p>{}</p>\n<table id=\"accuracy\"><tr>", esc(ACCURACY_NOTE));
+        let _ = write!(
+            h,
+            "<h2>Measured: what each setting changes</h2>\n<p>{}</p>\n<table id=\"accuracy\"><tr>",
+            esc(ACCURACY_NOTE)
+        );
         for c in ACCURACY_HEAD {
             let _ = write!(h, "<th>{}</th>", esc(c));
         }
@@ -241,7 +348,8 @@ code{{font-size:0.9em}}\n</style></head><body>\n",
     for c in &p.costs {
         secs += c.seconds.unwrap_or(0.0);
         work += c.work.unwrap_or(0.0);
-        let [stage, kind, outcome, secs_cell, work_cell, key, code] = cost_cells(c).map(|x| esc(&x));
+        let [stage, kind, outcome, secs_cell, work_cell, key, code] =
+            cost_cells(c).map(|x| esc(&x));
         let _ = writeln!(
             h,
             "<tr><td>{stage}</td><td>{kind}</td><td>{outcome}</td><td>{secs_cell}</td><td>{work_cell}</td><td><code>{key}</code></td><td><code>{code}</code></td></tr>"
@@ -281,16 +389,32 @@ pub fn markdown(p: &Page) -> Result<String, TableError> {
     }
     m.push_str("\n## Constants\n\n| name | ours | ± error | seed spread | paper | Δ/σ | equation |\n|---|---:|---:|---:|---:|---:|---|\n");
     for r in &rows {
-        let ds = r.diff_sigma.map(|d| format!("{d:+.1}")).unwrap_or_else(|| "—".into());
-        let v = if r.error.is_empty() { r.value.clone() } else { format!("not fitted: {}", r.error.replace('|', "/")) };
-        let _ = writeln!(m, "| {} | {v} | {} | {} | {} | {ds} | {} |", r.name, r.stderr, r.spread, r.paper, r.equation);
+        let ds = r
+            .diff_sigma
+            .map(|d| format!("{d:+.1}"))
+            .unwrap_or_else(|| "—".into());
+        let v = if r.error.is_empty() {
+            r.value.clone()
+        } else {
+            format!("not fitted: {}", r.error.replace('|', "/"))
+        };
+        let _ = writeln!(
+            m,
+            "| {} | {v} | {} | {} | {} | {ds} | {} |",
+            r.name, r.stderr, r.spread, r.paper, r.equation
+        );
     }
     let _ = write!(m, "\n## Where we differ from the paper\n\n{WHY}\n\n");
     for d in differences(&rows, 3.0) {
         let _ = writeln!(m, "- {d}");
     }
     if let Some(t) = p.accuracy {
-        let _ = write!(m, "\n## Measured: what each setting changes\n\n{ACCURACY_NOTE}\n\n| {} |\n|{}\n", ACCURACY_HEAD.join(" | "), "---|".repeat(ACCURACY_HEAD.len()));
+        let _ = write!(
+            m,
+            "\n## Measured: what each setting changes\n\n{ACCURACY_NOTE}\n\n| {} |\n|{}\n",
+            ACCURACY_HEAD.join(" | "),
+            "---|".repeat(ACCURACY_HEAD.len())
+        );
         for r in accuracy_rows(t)? {
             let _ = writeln!(m, "| {} |", r.join(" | "));
         }
@@ -298,12 +422,23 @@ pub fn markdown(p: &Page) -> Result<String, TableError> {
     }
     m.push_str("\n## Figures\n\n");
     for f in figures(p) {
-        let _ = write!(m, "### {}\n\n![{}]({})\n\n{} ([SVG]({}))\n\n", field(f, "title"), field(f, "id"), field(f, "png"), field(f, "caption"), field(f, "svg"));
+        let _ = write!(
+            m,
+            "### {}\n\n![{}]({})\n\n{} ([SVG]({}))\n\n",
+            field(f, "title"),
+            field(f, "id"),
+            field(f, "png"),
+            field(f, "caption"),
+            field(f, "svg")
+        );
     }
     m.push_str("## Run cost and keys\n\n| stage | kind | this run | wall time [s] | particle-steps | key | code hash |\n|---|---|---|---:|---:|---|---|\n");
     for c in &p.costs {
         let [stage, kind, outcome, secs, work, key, code] = cost_cells(c);
-        let _ = writeln!(m, "| {stage} | {kind} | {outcome} | {secs} | {work} | `{key}` | `{code}` |");
+        let _ = writeln!(
+            m,
+            "| {stage} | {kind} | {outcome} | {secs} | {work} | `{key}` | `{code}` |"
+        );
     }
     Ok(m)
 }
@@ -323,7 +458,10 @@ mod tests {
             .f64("paper", "1", vec![0.6567, 0.3, 0.102])
             .f64("paper_pm", "1", vec![0.0005, f64::NAN, f64::NAN])
             .f64("diff_sigma", "1", vec![-2.25, 1.4, f64::NAN])
-            .str("error", vec![String::new(), String::new(), "fit: 1 point <2".into()])
+            .str(
+                "error",
+                vec![String::new(), String::new(), "fit: 1 point <2".into()],
+            )
     }
 
     #[test]
@@ -337,16 +475,31 @@ mod tests {
             report_key: "ab".repeat(32),
             fit_key: Some("cd".repeat(32)),
             constants: Some(&t),
-            costs: vec![CostRow { stage: "fit".into(), kind: "fit".into(), key: Some("cd".repeat(32)), code_hash: None, outcome: "ran".into(), seconds: Some(0.2), work: None }],
+            costs: vec![CostRow {
+                stage: "fit".into(),
+                kind: "fit".into(),
+                key: Some("cd".repeat(32)),
+                code_hash: None,
+                outcome: "ran".into(),
+                seconds: Some(0.2),
+                work: None,
+            }],
             settings: vec![("N".into(), "300".into(), "9261".into())],
             accuracy: None,
         };
         let h = html(&page).unwrap();
         assert_eq!(h.matches("<tr class=\"constant\"").count(), 3);
-        assert!(h.contains("src=\"fig1a.png\"") && h.contains("p &amp; φ") && h.contains("title=\"fit: 1 point &lt;2\""));
+        assert!(
+            h.contains("src=\"fig1a.png\"")
+                && h.contains("p &amp; φ")
+                && h.contains("title=\"fit: 1 point &lt;2\"")
+        );
         assert!(h.contains("<code>cdcdcdcdcdcd</code>"));
         let m = markdown(&page).unwrap();
-        assert!(m.contains("| eps0 | not fitted: fit: 1 point <2 |") && m.contains("![fig1a](fig1a.png)"));
+        assert!(
+            m.contains("| eps0 | not fitted: fit: 1 point <2 |")
+                && m.contains("![fig1a](fig1a.png)")
+        );
     }
 
     #[test]

@@ -37,8 +37,19 @@ pub struct Series {
 }
 
 impl Series {
-    pub fn new(name: impl Into<String>, points: Vec<(f64, f64)>, mark: Mark, color: usize) -> Series {
-        Series { name: name.into(), points, mark, color, size: 3 }
+    pub fn new(
+        name: impl Into<String>,
+        points: Vec<(f64, f64)>,
+        mark: Mark,
+        color: usize,
+    ) -> Series {
+        Series {
+            name: name.into(),
+            points,
+            mark,
+            color,
+            size: 3,
+        }
     }
     pub fn size(mut self, s: u32) -> Series {
         self.size = s;
@@ -195,11 +206,23 @@ fn axis_format(range: (f64, f64), log: bool) -> Box<dyn Fn(&f64) -> String> {
         return Box::new(|v| tick(*v));
     }
     let step = (range.1 - range.0).abs() / 8.0;
-    let decimals = if step > 0.0 { (1 - step.log10().floor() as i32).clamp(0, 9) as usize } else { 3 };
+    let decimals = if step > 0.0 {
+        (1 - step.log10().floor() as i32).clamp(0, 9) as usize
+    } else {
+        3
+    };
     Box::new(move |v| {
         let t = format!("{v:.decimals$}");
-        let t = if t.contains('.') { t.trim_end_matches('0').trim_end_matches('.').to_string() } else { t };
-        if t == "-0" { "0".into() } else { t }
+        let t = if t.contains('.') {
+            t.trim_end_matches('0').trim_end_matches('.').to_string()
+        } else {
+            t
+        };
+        if t == "-0" {
+            "0".into()
+        } else {
+            t
+        }
     })
 }
 
@@ -292,17 +315,26 @@ fn range(values: impl Iterator<Item = f64>, log: bool) -> (f64, f64) {
 }
 
 fn draw_panel<DB: DrawingBackend>(p: &Panel, area: &DrawingArea<DB, Shift>) -> Result<(), String> {
-    let pts = || p.series.iter().flat_map(|s| s.points.iter().copied()).filter(|q| p.drawable(*q));
-    let xs = pts().map(|q| q.0).chain(p.guides.iter().flat_map(|g| match g {
-        Guide::V { x, .. } => vec![*x],
-        Guide::Band { x0, x1, .. } => vec![*x0, *x1],
-        Guide::H { .. } | Guide::HBand { .. } => vec![],
-    }));
-    let ys = pts().map(|q| q.1).chain(p.guides.iter().flat_map(|g| match g {
-        Guide::H { y, .. } => vec![*y],
-        Guide::HBand { y0, y1, .. } => vec![*y0, *y1],
-        _ => vec![],
-    }));
+    let pts = || {
+        p.series
+            .iter()
+            .flat_map(|s| s.points.iter().copied())
+            .filter(|q| p.drawable(*q))
+    };
+    let xs = pts()
+        .map(|q| q.0)
+        .chain(p.guides.iter().flat_map(|g| match g {
+            Guide::V { x, .. } => vec![*x],
+            Guide::Band { x0, x1, .. } => vec![*x0, *x1],
+            Guide::H { .. } | Guide::HBand { .. } => vec![],
+        }));
+    let ys = pts()
+        .map(|q| q.1)
+        .chain(p.guides.iter().flat_map(|g| match g {
+            Guide::H { y, .. } => vec![*y],
+            Guide::HBand { y0, y1, .. } => vec![*y0, *y1],
+            _ => vec![],
+        }));
     let xr = p.x_range.unwrap_or_else(|| range(xs, p.x_log));
     let yr = p.y_range.unwrap_or_else(|| range(ys, p.y_log));
     let guide_in = |g: &Guide| match g {
@@ -310,12 +342,22 @@ fn draw_panel<DB: DrawingBackend>(p: &Panel, area: &DrawingArea<DB, Shift>) -> R
         Guide::H { y, .. } => *y >= yr.0 && *y <= yr.1,
         _ => true,
     };
-    let p = &Panel { guides: p.guides.iter().filter(|g| guide_in(g)).cloned().collect(), ..p.clone() };
+    let p = &Panel {
+        guides: p.guides.iter().filter(|g| guide_in(g)).cloned().collect(),
+        ..p.clone()
+    };
     match (p.x_log, p.y_log) {
         (false, false) => chart(p, area, xr.0..xr.1, yr.0..yr.1, xr, yr),
         (false, true) => chart(p, area, xr.0..xr.1, (yr.0..yr.1).log_scale(), xr, yr),
         (true, false) => chart(p, area, (xr.0..xr.1).log_scale(), yr.0..yr.1, xr, yr),
-        (true, true) => chart(p, area, (xr.0..xr.1).log_scale(), (yr.0..yr.1).log_scale(), xr, yr),
+        (true, true) => chart(
+            p,
+            area,
+            (xr.0..xr.1).log_scale(),
+            (yr.0..yr.1).log_scale(),
+            xr,
+            yr,
+        ),
     }
 }
 
@@ -361,53 +403,78 @@ where
         let style = ShapeStyle::from(&col).stroke_width(1);
         let (anno, label, band) = match g {
             Guide::V { x, label } => (
-                c.draw_series(DashedLineSeries::new([(*x, yr.0), (*x, yr.1)], 6, 4, style)).map_err(s)?,
+                c.draw_series(DashedLineSeries::new([(*x, yr.0), (*x, yr.1)], 6, 4, style))
+                    .map_err(s)?,
                 label,
                 false,
             ),
             Guide::H { y, label } => (
-                c.draw_series(DashedLineSeries::new([(xr.0, *y), (xr.1, *y)], 6, 4, style)).map_err(s)?,
+                c.draw_series(DashedLineSeries::new([(xr.0, *y), (xr.1, *y)], 6, 4, style))
+                    .map_err(s)?,
                 label,
                 false,
             ),
             Guide::Band { x0, x1, label } => (
-                c.draw_series(std::iter::once(Rectangle::new([(*x0, yr.0), (*x1, yr.1)], BAND.mix(0.35).filled())))
-                    .map_err(s)?,
+                c.draw_series(std::iter::once(Rectangle::new(
+                    [(*x0, yr.0), (*x1, yr.1)],
+                    BAND.mix(0.35).filled(),
+                )))
+                .map_err(s)?,
                 label,
                 true,
             ),
             Guide::HBand { y0, y1, label } => (
-                c.draw_series(std::iter::once(Rectangle::new([(xr.0, *y0), (xr.1, *y1)], BAND.mix(0.35).filled())))
-                    .map_err(s)?,
+                c.draw_series(std::iter::once(Rectangle::new(
+                    [(xr.0, *y0), (xr.1, *y1)],
+                    BAND.mix(0.35).filled(),
+                )))
+                .map_err(s)?,
                 label,
                 true,
             ),
         };
         if !label.is_empty() {
             labelled = true;
-            anno.label(label.clone()).legend(move |(x, y)| -> DynElement<'static, DB, (i32, i32)> {
-                if band {
-                    Rectangle::new([(x, y - 5), (x + 18, y + 5)], BAND.mix(0.6).filled()).into_dyn()
-                } else {
-                    PathElement::new(vec![(x, y), (x + 5, y), (x + 8, y), (x + 13, y)], ShapeStyle::from(&col).stroke_width(2)).into_dyn()
-                }
-            });
+            anno.label(label.clone()).legend(
+                move |(x, y)| -> DynElement<'static, DB, (i32, i32)> {
+                    if band {
+                        Rectangle::new([(x, y - 5), (x + 18, y + 5)], BAND.mix(0.6).filled())
+                            .into_dyn()
+                    } else {
+                        PathElement::new(
+                            vec![(x, y), (x + 5, y), (x + 8, y), (x + 13, y)],
+                            ShapeStyle::from(&col).stroke_width(2),
+                        )
+                        .into_dyn()
+                    }
+                },
+            );
         }
     }
     for se in &p.series {
-        let pts: Vec<(f64, f64)> = se.points.iter().copied().filter(|q| p.drawable(*q)).collect();
+        let pts: Vec<(f64, f64)> = se
+            .points
+            .iter()
+            .copied()
+            .filter(|q| p.drawable(*q))
+            .collect();
         if pts.is_empty() {
             continue;
         }
         let col = color(se.color);
         let z = se.size as i32;
         let anno = match se.mark {
-            Mark::Line => c.draw_series(LineSeries::new(pts, col.stroke_width(2))).map_err(s)?,
+            Mark::Line => c
+                .draw_series(LineSeries::new(pts, col.stroke_width(2)))
+                .map_err(s)?,
             Mark::Dashed => c
                 .draw_series(DashedLineSeries::new(pts, 7, 5, col.stroke_width(2)))
                 .map_err(s)?,
             Mark::Circle => c
-                .draw_series(pts.into_iter().map(|q| Circle::new(q, se.size, col.filled())))
+                .draw_series(
+                    pts.into_iter()
+                        .map(|q| Circle::new(q, se.size, col.filled())),
+                )
                 .map_err(s)?,
             Mark::Square => c
                 .draw_series(pts.into_iter().map(|q| {
@@ -415,32 +482,50 @@ where
                 }))
                 .map_err(s)?,
             Mark::Triangle => c
-                .draw_series(pts.into_iter().map(|q| TriangleMarker::new(q, se.size + 1, col.filled())))
+                .draw_series(
+                    pts.into_iter()
+                        .map(|q| TriangleMarker::new(q, se.size + 1, col.filled())),
+                )
                 .map_err(s)?,
             Mark::Cross => c
-                .draw_series(pts.into_iter().map(|q| Cross::new(q, se.size, col.stroke_width(1))))
+                .draw_series(
+                    pts.into_iter()
+                        .map(|q| Cross::new(q, se.size, col.stroke_width(1))),
+                )
                 .map_err(s)?,
         };
         if !se.name.is_empty() {
             labelled = true;
             let mark = se.mark;
-            anno.label(se.name.clone()).legend(move |(x, y)| -> DynElement<'static, DB, (i32, i32)> {
-                match mark {
-                    Mark::Line | Mark::Dashed => {
-                        PathElement::new(vec![(x, y), (x + 18, y)], col.stroke_width(2)).into_dyn()
+            anno.label(se.name.clone()).legend(
+                move |(x, y)| -> DynElement<'static, DB, (i32, i32)> {
+                    match mark {
+                        Mark::Line | Mark::Dashed => {
+                            PathElement::new(vec![(x, y), (x + 18, y)], col.stroke_width(2))
+                                .into_dyn()
+                        }
+                        Mark::Square => {
+                            Rectangle::new([(x + 5, y - 4), (x + 13, y + 4)], col.filled())
+                                .into_dyn()
+                        }
+                        Mark::Triangle => {
+                            TriangleMarker::new((x + 9, y), 5, col.filled()).into_dyn()
+                        }
+                        Mark::Cross => Cross::new((x + 9, y), 4, col.stroke_width(1)).into_dyn(),
+                        Mark::Circle => Circle::new((x + 9, y), 4, col.filled()).into_dyn(),
                     }
-                    Mark::Square => Rectangle::new([(x + 5, y - 4), (x + 13, y + 4)], col.filled()).into_dyn(),
-                    Mark::Triangle => TriangleMarker::new((x + 9, y), 5, col.filled()).into_dyn(),
-                    Mark::Cross => Cross::new((x + 9, y), 4, col.stroke_width(1)).into_dyn(),
-                    Mark::Circle => Circle::new((x + 9, y), 4, col.filled()).into_dyn(),
-                }
-            });
+                },
+            );
         }
     }
     if p.points() == 0 {
         let mid = c.backend_coord(&(xr.0, yr.1));
-        area.draw(&Text::new("no data at this scene", (mid.0 + 20, mid.1 + 30), ("sans-serif", 15).into_font().color(&grey)))
-            .map_err(s)?;
+        area.draw(&Text::new(
+            "no data at this scene",
+            (mid.0 + 20, mid.1 + 30),
+            ("sans-serif", 15).into_font().color(&grey),
+        ))
+        .map_err(s)?;
     }
     if labelled {
         let pos = match p.legend {
@@ -466,14 +551,45 @@ mod tests {
 
     fn fig() -> Figure {
         let mut a = Panel::new("p vs φ", "φ", "p").log_y();
-        a.push(Series::new("loading", vec![(0.64, 1e-5), (0.7, 1e-2), (0.8, 5e-2)], Mark::Circle, 0));
-        a.push(Series::new("line", vec![(0.64, 2e-5), (0.8, 4e-2)], Mark::Line, 1));
-        a.push(Series::new("", vec![(0.7, -1.0), (f64::NAN, 1.0)], Mark::Square, 2));
-        a.guide(Guide::V { x: 0.656, label: "φ_c = 0.656".into() });
-        a.guide(Guide::Band { x0: 0.656, x1: 0.67, label: "J".into() });
+        a.push(Series::new(
+            "loading",
+            vec![(0.64, 1e-5), (0.7, 1e-2), (0.8, 5e-2)],
+            Mark::Circle,
+            0,
+        ));
+        a.push(Series::new(
+            "line",
+            vec![(0.64, 2e-5), (0.8, 4e-2)],
+            Mark::Line,
+            1,
+        ));
+        a.push(Series::new(
+            "",
+            vec![(0.7, -1.0), (f64::NAN, 1.0)],
+            Mark::Square,
+            2,
+        ));
+        a.guide(Guide::V {
+            x: 0.656,
+            label: "φ_c = 0.656".into(),
+        });
+        a.guide(Guide::Band {
+            x0: 0.656,
+            x1: 0.67,
+            label: "J".into(),
+        });
         let mut b = Panel::new("empty", "x", "y");
-        b.guide(Guide::H { y: 6.0, label: "C* = 6".into() });
-        Figure { id: "t".into(), title: "t".into(), caption: String::new(), panels: vec![a, b], cols: 2 }
+        b.guide(Guide::H {
+            y: 6.0,
+            label: "C* = 6".into(),
+        });
+        Figure {
+            id: "t".into(),
+            title: "t".into(),
+            caption: String::new(),
+            panels: vec![a, b],
+            cols: 2,
+        }
     }
 
     #[test]
@@ -481,12 +597,19 @@ mod tests {
         let f = fig();
         let (s1, s2) = (f.svg().unwrap(), f.svg().unwrap());
         assert_eq!(s1, s2);
-        assert!(s1.starts_with("<svg") && s1.contains("loading") && s1.contains("no data at this scene"));
+        assert!(
+            s1.starts_with("<svg")
+                && s1.contains("loading")
+                && s1.contains("no data at this scene")
+        );
         let (p1, p2) = (f.png().unwrap(), f.png().unwrap());
         assert_eq!(p1, p2);
         assert_eq!(&p1[1..4], b"PNG");
         // IHDR width and height: two panels side by side.
-        assert_eq!(u32::from_be_bytes(p1[16..20].try_into().unwrap()), 2 * PANEL.0);
+        assert_eq!(
+            u32::from_be_bytes(p1[16..20].try_into().unwrap()),
+            2 * PANEL.0
+        );
         assert_eq!(u32::from_be_bytes(p1[20..24].try_into().unwrap()), PANEL.1);
     }
 
@@ -521,7 +644,10 @@ mod tests {
     #[test]
     fn linear_ticks_resolve_their_spacing() {
         let f = axis_format((0.6555, 0.6595), false);
-        assert_eq!((f(&0.6585), f(&0.659), f(&0.6595)), ("0.6585".into(), "0.659".into(), "0.6595".into()));
+        assert_eq!(
+            (f(&0.6585), f(&0.659), f(&0.6595)),
+            ("0.6585".into(), "0.659".into(), "0.6595".into())
+        );
         let f = axis_format((-0.3, 0.3), false);
         assert_eq!((f(&-2.78e-17), f(&0.1)), ("0".into(), "0.1".into()));
     }
@@ -529,7 +655,12 @@ mod tests {
     #[test]
     fn fixed_ranges_leave_outside_points_out() {
         let mut p = Panel::new("", "", "");
-        p.push(Series::new("", vec![(0.0, 0.0), (2.0, 0.0), (0.5, 9.0)], Mark::Circle, 0));
+        p.push(Series::new(
+            "",
+            vec![(0.0, 0.0), (2.0, 0.0), (0.5, 9.0)],
+            Mark::Circle,
+            0,
+        ));
         p.x_range = Some((-1.0, 1.0));
         p.y_range = Some((-1.0, 1.0));
         assert_eq!(p.points(), 1);

@@ -17,7 +17,14 @@ use crate::report::figures::{self, Data, Focus, Run};
 
 pub static KINDS: [StageKind; 1] = [StageKind {
     name: "report",
-    inputs: &["comp/*", "iso/*", "shear/*", "sheared/*", "fit/*", "model/*"],
+    inputs: &[
+        "comp/*",
+        "iso/*",
+        "shear/*",
+        "sheared/*",
+        "fit/*",
+        "model/*",
+    ],
     params: normalise::<Report>,
     run: report,
     cost: no_cost,
@@ -57,7 +64,12 @@ fn runs(ctx: &Ctx, family: &str) -> Result<Vec<Run>, StageError> {
                 "input '{input}': the name after '{family}' must be s{{seed}}@{{φ_max}}[@{{φ}}]"
             ))
         })?;
-        out.push(Run { seed, phi_max, phi, tables: ctx.input_tables(&input)? });
+        out.push(Run {
+            seed,
+            phi_max,
+            phi,
+            tables: ctx.input_tables(&input)?,
+        });
     }
     Ok(out)
 }
@@ -73,7 +85,11 @@ fn report(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> {
         sheared: runs(ctx, "sheared/")?,
         ..Data::default()
     };
-    for input in ctx.inputs_with_prefix("fit/").into_iter().chain(ctx.inputs_with_prefix("model/")) {
+    for input in ctx
+        .inputs_with_prefix("fit/")
+        .into_iter()
+        .chain(ctx.inputs_with_prefix("model/"))
+    {
         let slot = match ctx.input_kind(&input)? {
             "fit" => &mut d.fit,
             "predict" if input.ends_with("@paper") => &mut d.predict_paper,
@@ -87,7 +103,10 @@ fn report(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> {
             }
         };
         if slot.is_some() {
-            return Err(StageError::Input(format!("input '{input}': a second {} input", ctx.input_kind(&input)?)));
+            return Err(StageError::Input(format!(
+                "input '{input}': a second {} input",
+                ctx.input_kind(&input)?
+            )));
         }
         *slot = Some(ctx.input_tables(&input)?);
     }

@@ -24,41 +24,66 @@ fn extremes(d: &Data) -> Option<(u64, Vec<f64>)> {
 /// highest φ_max, and cycle M at the highest; the inset zooms into the jamming region.
 pub fn fig1a(d: &Data) -> Option<Figure> {
     let (seed, pms) = extremes(d)?;
-    let mut main = Panel::new("(a) p against φ", "φ", "p").log_y().legend_at(Corner::LowerRight);
-    let mut inset = Panel::new("(a, inset) near jamming", "φ", "p").log_y().legend_at(Corner::LowerRight);
+    let mut main = Panel::new("(a) p against φ", "φ", "p")
+        .log_y()
+        .legend_at(Corner::LowerRight);
+    let mut inset = Panel::new("(a, inset) near jamming", "φ", "p")
+        .log_y()
+        .legend_at(Corner::LowerRight);
     let hi = *pms.last()?;
     let marks = [(Mark::Triangle, 2usize), (Mark::Circle, 0)];
     for (k, &pm) in pms.iter().enumerate() {
         let t = d.comp_of(seed, pm)?;
         let (mark, col) = marks[if pms.len() == 1 { 1 } else { k }];
         for (b, size, what) in [(1, 2, "loading"), (-1, 4, "unloading")] {
-            let s = Series::new(format!("φ_max = {pm}, M = 1 {what}"), xy(t, "phi", "p", on(t, 1, b)), mark, col).size(size);
+            let s = Series::new(
+                format!("φ_max = {pm}, M = 1 {what}"),
+                xy(t, "phi", "p", on(t, 1, b)),
+                mark,
+                col,
+            )
+            .size(size);
             main.push(s.clone());
             inset.push(s);
         }
         if let Some(pj) = d.phi_j(Some(seed), pm, 1) {
-            main.guide(Guide::V { x: pj, label: format!("¹φ_J({pm}) = {}", fmt(pj)) });
+            main.guide(Guide::V {
+                x: pj,
+                label: format!("¹φ_J({pm}) = {}", fmt(pj)),
+            });
         }
     }
     let t = d.comp_of(seed, hi)?;
     let m = max_cycle(t);
     if m > 1 {
         for (b, size) in [(1, 2), (-1, 3)] {
-            let name = if b == 1 { format!("φ_max = {hi}, M = {m} loading") } else { format!("M = {m} unloading") };
+            let name = if b == 1 {
+                format!("φ_max = {hi}, M = {m} loading")
+            } else {
+                format!("M = {m} unloading")
+            };
             let s = Series::new(name, xy(t, "phi", "p", on(t, m, b)), Mark::Square, 1).size(size);
             main.push(s.clone());
             inset.push(s);
         }
         if let Some(pj) = d.phi_j(Some(seed), hi, m) {
-            main.guide(Guide::V { x: pj, label: format!("{m}φ_J({hi}) = {}", fmt(pj)) });
+            main.guide(Guide::V {
+                x: pj,
+                label: format!("{m}φ_J({hi}) = {}", fmt(pj)),
+            });
         }
     }
-    let lo_j = d.constant("phi_c").or_else(|| d.phi_j(Some(seed), pms[0], 1))?;
+    let lo_j = d
+        .constant("phi_c")
+        .or_else(|| d.phi_j(Some(seed), pms[0], 1))?;
     let hi_j = d.phi_j(Some(seed), hi, m.max(1)).unwrap_or(lo_j + 0.01);
     inset.x_range = Some((lo_j - 0.006, hi_j + 0.012));
     inset.y_range = Some((1e-6, 1e-2));
     if let Some(c) = d.constant("phi_c") {
-        inset.guide(Guide::V { x: c, label: format!("φ_c = {}", fmt(c)) });
+        inset.guide(Guide::V {
+            x: c,
+            label: format!("φ_c = {}", fmt(c)),
+        });
     }
     Some(Figure {
         id: "fig1a".into(),
@@ -76,29 +101,61 @@ pub fn fig1a(d: &Data) -> Option<Figure> {
 /// with eq:pstar's p₀(−ε_v)(1 − γ_p(−ε_v)) from each branch's own fit.
 pub fn fig1b(d: &Data) -> Option<Figure> {
     let (seed, pms) = extremes(d)?;
-    let mut p = Panel::new("(b) scaled pressure", "−ε_v = ln(φ/φ_J)", "p φ_J / (φ C)").log_x().log_y().legend_at(Corner::LowerRight);
+    let mut p = Panel::new("(b) scaled pressure", "−ε_v = ln(φ/φ_J)", "p φ_J / (φ C)")
+        .log_x()
+        .log_y()
+        .legend_at(Corner::LowerRight);
     let styles = [(Mark::Triangle, 2usize), (Mark::Circle, 0)];
     for (k, &pm) in pms.iter().enumerate() {
-        let Some(run) = d.iso.iter().find(|r| r.seed == seed && r.phi_max == pm) else { continue };
-        let (Some(b), Some(f)) = (run.tables.get("branches"), run.tables.get("phi_j")) else { continue };
+        let Some(run) = d.iso.iter().find(|r| r.seed == seed && r.phi_max == pm) else {
+            continue;
+        };
+        let (Some(b), Some(f)) = (run.tables.get("branches"), run.tables.get("phi_j")) else {
+            continue;
+        };
         let (mark, col) = styles[if pms.len() == 1 { 1 } else { k }];
         let last = max_cycle(b);
-        let cycles: Vec<u64> = if last > 1 && k + 1 == pms.len() { vec![1, last] } else { vec![1] };
+        let cycles: Vec<u64> = if last > 1 && k + 1 == pms.len() {
+            vec![1, last]
+        } else {
+            vec![1]
+        };
         for m in cycles {
-            let (Ok(cy), Ok(phi), Ok(pj), Ok(pr), Ok(c)) = (b.get_u64("cycle"), b.get_f64("phi"), b.get_f64("phi_j"), b.get_f64("p"), b.get_f64("c")) else { continue };
+            let (Ok(cy), Ok(phi), Ok(pj), Ok(pr), Ok(c)) = (
+                b.get_u64("cycle"),
+                b.get_f64("phi"),
+                b.get_f64("phi_j"),
+                b.get_f64("p"),
+                b.get_f64("c"),
+            ) else {
+                continue;
+            };
             let pts: Vec<(f64, f64)> = (0..b.rows())
                 .filter(|&i| cy[i] == m && c[i] > 0.0)
                 .map(|i| ((phi[i] / pj[i]).ln(), pr[i] * pj[i] / (phi[i] * c[i])))
                 .collect();
-            let (mk, cl) = if m == 1 { (mark, col) } else { (Mark::Square, 1) };
+            let (mk, cl) = if m == 1 {
+                (mark, col)
+            } else {
+                (Mark::Square, 1)
+            };
             p.push(Series::new(format!("φ_max = {pm}, M = {m}"), pts.clone(), mk, cl).size(3));
             // The branch's own eq:pstar fit.
-            let (Ok(fc), Ok(p0), Ok(g)) = (f.get_u64("cycle"), f.get_f64("p0"), f.get_f64("gamma_p")) else { continue };
+            let (Ok(fc), Ok(p0), Ok(g)) =
+                (f.get_u64("cycle"), f.get_f64("p0"), f.get_f64("gamma_p"))
+            else {
+                continue;
+            };
             if let Some(i) = (0..f.rows()).find(|&i| fc[i] == m && p0[i].is_finite()) {
                 let xmax = pts.iter().map(|q| q.0).fold(0.0, f64::max);
                 if xmax > 0.0 {
                     let (p0, g) = (p0[i], g[i]);
-                    p.push(Series::new("", curve(xmax * 1e-3, xmax, 60, true, |x| p0 * x * (1.0 - g * x)), Mark::Line, cl));
+                    p.push(Series::new(
+                        "",
+                        curve(xmax * 1e-3, xmax, 60, true, |x| p0 * x * (1.0 - g * x)),
+                        Mark::Line,
+                        cl,
+                    ));
                 }
             }
         }
@@ -120,11 +177,19 @@ pub fn fig1b(d: &Data) -> Option<Figure> {
 /// Fig. 2a: φ_J after M cycles for every φ_max (seed mean, seeds as small crosses) with the
 /// stretched exponential eq:strexp through our fitted μ, β_i and φ_J^∞(φ_max).
 pub fn fig2a(d: &Data) -> Option<Figure> {
-    let mut p = Panel::new("(a) φ_J against M", "M", "φ_J").log_x().legend_at(Corner::LowerRight);
+    let mut p = Panel::new("(a) φ_J against M", "M", "φ_J")
+        .log_x()
+        .legend_at(Corner::LowerRight);
     for (k, &pm) in d.phi_maxes().iter().enumerate() {
         let mut mean = Vec::new();
         let mut each = Vec::new();
-        let last = d.iso.iter().filter(|r| r.phi_max == pm).filter_map(|r| r.tables.get("phi_j").map(max_cycle)).max().unwrap_or(0);
+        let last = d
+            .iso
+            .iter()
+            .filter(|r| r.phi_max == pm)
+            .filter_map(|r| r.tables.get("phi_j").map(max_cycle))
+            .max()
+            .unwrap_or(0);
         for m in 1..=last {
             if let Some(v) = d.phi_j(None, pm, m) {
                 mean.push((m as f64, v));
@@ -140,12 +205,27 @@ pub fn fig2a(d: &Data) -> Option<Figure> {
             p.push(Series::new("", each, Mark::Cross, k).size(3));
         }
         let name = format!("phi_j_inf@{}", crate::fit::label(pm));
-        if let (Some(inf), Some(c), Some(mu), Some(b)) = (d.constant(&name), d.constant("phi_c_used"), d.constant("mu_i"), d.constant("beta_i")) {
-            p.push(Series::new("", curve(1.0, (last as f64).max(2.0) * 3.0, 80, true, |m| strexp(inf, c, mu, b, m)), Mark::Line, k));
+        if let (Some(inf), Some(c), Some(mu), Some(b)) = (
+            d.constant(&name),
+            d.constant("phi_c_used"),
+            d.constant("mu_i"),
+            d.constant("beta_i"),
+        ) {
+            p.push(Series::new(
+                "",
+                curve(1.0, (last as f64).max(2.0) * 3.0, 80, true, |m| {
+                    strexp(inf, c, mu, b, m)
+                }),
+                Mark::Line,
+                k,
+            ));
         }
     }
     if let Some(c) = d.constant("phi_c") {
-        p.guide(Guide::H { y: c, label: format!("φ_c = {}", fmt(c)) });
+        p.guide(Guide::H {
+            y: c,
+            label: format!("φ_c = {}", fmt(c)),
+        });
     }
     if p.points() == 0 {
         return None;
@@ -164,19 +244,41 @@ pub fn fig2a(d: &Data) -> Option<Figure> {
 pub fn fig2b(d: &Data) -> Option<Figure> {
     let pms = d.phi_maxes();
     let lab = |pm: f64| crate::fit::label(pm);
-    let first: Vec<(f64, f64)> = pms.iter().filter_map(|&pm| Some((pm, d.constant(&format!("phi_j_first@{}", lab(pm)))?))).collect();
-    let inf: Vec<(f64, f64)> = pms.iter().filter_map(|&pm| Some((pm, d.constant(&format!("phi_j_inf@{}", lab(pm)))?))).collect();
+    let first: Vec<(f64, f64)> = pms
+        .iter()
+        .filter_map(|&pm| Some((pm, d.constant(&format!("phi_j_first@{}", lab(pm)))?)))
+        .collect();
+    let inf: Vec<(f64, f64)> = pms
+        .iter()
+        .filter_map(|&pm| Some((pm, d.constant(&format!("phi_j_inf@{}", lab(pm)))?)))
+        .collect();
     if first.is_empty() && inf.is_empty() {
         return None;
     }
-    let mut p = Panel::new("(b) φ_J^1 and φ_J^∞ against φ_max", "φ_max", "φ_J").legend_at(Corner::LowerRight);
+    let mut p = Panel::new("(b) φ_J^1 and φ_J^∞ against φ_max", "φ_max", "φ_J")
+        .legend_at(Corner::LowerRight);
     p.push(Series::new("¹φ_J (M = 1)", first, Mark::Circle, 0).size(4));
     p.push(Series::new("^∞φ_J (eq:strexp)", inf.clone(), Mark::Square, 1).size(4));
-    if let (Some(c), Some(a), Some(b)) = (d.constant("phi_c_used"), d.constant("alpha_max"), d.constant("beta")) {
+    if let (Some(c), Some(a), Some(b)) = (
+        d.constant("phi_c_used"),
+        d.constant("alpha_max"),
+        d.constant("beta"),
+    ) {
         let (lo, hi) = (pms[0].min(c + 1e-3), pms[pms.len() - 1] + 0.02);
-        p.push(Series::new("eq:asymptoticrelation", curve(c * (1.0 + 1e-6), hi.max(lo + 0.01), 80, false, |x| asymptotic(c, a, b, x)), Mark::Line, 1));
+        p.push(Series::new(
+            "eq:asymptoticrelation",
+            curve(c * (1.0 + 1e-6), hi.max(lo + 0.01), 80, false, |x| {
+                asymptotic(c, a, b, x)
+            }),
+            Mark::Line,
+            1,
+        ));
         let top = inf.iter().map(|q| q.1).fold(c, f64::max);
-        p.guide(Guide::HBand { y0: c, y1: top, label: format!("J-segment [{}, {}]", fmt(c), fmt(top)) });
+        p.guide(Guide::HBand {
+            y0: c,
+            y1: top,
+            label: format!("J-segment [{}, {}]", fmt(c), fmt(top)),
+        });
     }
     Some(Figure {
         id: "fig2b".into(),

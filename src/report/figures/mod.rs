@@ -74,8 +74,14 @@ impl Data {
             .filter(|r| r.phi_max == phi_max && seed.is_none_or(|s| s == r.seed))
             .filter_map(|r| {
                 let t = r.tables.get("phi_j")?;
-                let (c, ok, pj) = (t.get_u64("cycle").ok()?, t.get_bool("converged").ok()?, t.get_f64("phi_j").ok()?);
-                (0..t.rows()).find(|&i| c[i] == cycle && ok[i]).map(|i| pj[i])
+                let (c, ok, pj) = (
+                    t.get_u64("cycle").ok()?,
+                    t.get_bool("converged").ok()?,
+                    t.get_f64("phi_j").ok()?,
+                );
+                (0..t.rows())
+                    .find(|&i| c[i] == cycle && ok[i])
+                    .map(|i| pj[i])
             })
             .collect();
         (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
@@ -116,7 +122,10 @@ impl Data {
 /// Column `name` of `t` as (x, y) pairs with `x`, for the rows `keep` selects.
 fn xy(t: &Table, x: &str, y: &str, keep: impl Fn(usize) -> bool) -> Vec<(f64, f64)> {
     match (t.get_f64(x), t.get_f64(y)) {
-        (Ok(a), Ok(b)) => (0..t.rows()).filter(|&i| keep(i)).map(|i| (a[i], b[i])).collect(),
+        (Ok(a), Ok(b)) => (0..t.rows())
+            .filter(|&i| keep(i))
+            .map(|i| (a[i], b[i]))
+            .collect(),
         _ => Vec::new(),
     }
 }
@@ -129,7 +138,10 @@ fn on(t: &Table, cycle: u64, branch: i64) -> impl Fn(usize) -> bool + '_ {
 }
 
 fn max_cycle(t: &Table) -> u64 {
-    t.get_u64("cycle").ok().and_then(|c| c.iter().max().copied()).unwrap_or(0)
+    t.get_u64("cycle")
+        .ok()
+        .and_then(|c| c.iter().max().copied())
+        .unwrap_or(0)
 }
 
 /// At most `max` of the points, evenly strided (keeps the SVG of dense scatter plots small).
@@ -146,7 +158,11 @@ fn curve(a: f64, b: f64, n: usize, log: bool, f: impl Fn(f64) -> f64) -> Vec<(f6
     (0..n)
         .map(|i| {
             let s = i as f64 / (n - 1) as f64;
-            let x = if log { a * (b / a).powf(s) } else { a + (b - a) * s };
+            let x = if log {
+                a * (b / a).powf(s)
+            } else {
+                a + (b - a) * s
+            };
             (x, f(x))
         })
         .collect()

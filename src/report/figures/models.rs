@@ -18,7 +18,10 @@ fn borrowed_note(b: &[String]) -> String {
     if b.is_empty() {
         "All constants are ours.".into()
     } else {
-        format!("The paper's values stand in for the constants we did not fit: {}.", b.join(", "))
+        format!(
+            "The paper's values stand in for the constants we did not fit: {}.",
+            b.join(", ")
+        )
     }
 }
 
@@ -53,17 +56,35 @@ pub fn fig8a(d: &Data) -> Option<Figure> {
                 .collect();
             let first = pts[0].1;
             a.push(Series::new(format!("φ_max = {pm}"), pts, Mark::Line, k));
-            b.push(Series::new(format!("from ¹φ_J({pm}) = {}", num(first)), curve(0.0, 1.0, 120, false, |e| m.phi_j_shear(first, e)), Mark::Dashed, k));
+            b.push(Series::new(
+                format!("from ¹φ_J({pm}) = {}", num(first)),
+                curve(0.0, 1.0, 120, false, |e| m.phi_j_shear(first, e)),
+                Mark::Dashed,
+                k,
+            ));
         }
-        a.guide(Guide::H { y: m.k.phi_c, label: format!("φ_c = {}", num(m.k.phi_c)) });
-        b.guide(Guide::H { y: m.k.phi_c, label: format!("φ_c = {}", num(m.k.phi_c)) });
+        a.guide(Guide::H {
+            y: m.k.phi_c,
+            label: format!("φ_c = {}", num(m.k.phi_c)),
+        });
+        b.guide(Guide::H {
+            y: m.k.phi_c,
+            label: format!("φ_c = {}", num(m.k.phi_c)),
+        });
         panels.extend([a, b]);
         note = borrowed_note(&borrowed);
     }
     if let Some(t) = d.meso.as_ref() {
         if let Some(c) = t.get("compaction") {
-            let mut p = Panel::new("landscape model: perturbations", "perturbation m", "mean depth");
-            let mut amps: Vec<f64> = c.get_f64("amplitude").map(|v| v.to_vec()).unwrap_or_default();
+            let mut p = Panel::new(
+                "landscape model: perturbations",
+                "perturbation m",
+                "mean depth",
+            );
+            let mut amps: Vec<f64> = c
+                .get_f64("amplitude")
+                .map(|v| v.to_vec())
+                .unwrap_or_default();
             amps.sort_by(f64::total_cmp);
             amps.dedup();
             let m = c.get_u64("m").unwrap_or(&[]);
@@ -71,14 +92,26 @@ pub fn fig8a(d: &Data) -> Option<Figure> {
             let depth = c.get_f64("depth").unwrap_or(&[]);
             let amp = c.get_f64("amplitude").unwrap_or(&[]);
             for (k, &a) in amps.iter().enumerate() {
-                let tm = Table::new().f64("m", "1", ms.clone()).f64("depth", "1", depth.to_vec());
-                p.push(Series::new(format!("A = {a}"), seed_mean(&tm, "m", "depth", |i| amp[i] == a), Mark::Line, k));
+                let tm = Table::new()
+                    .f64("m", "1", ms.clone())
+                    .f64("depth", "1", depth.to_vec());
+                p.push(Series::new(
+                    format!("A = {a}"),
+                    seed_mean(&tm, "m", "depth", |i| amp[i] == a),
+                    Mark::Line,
+                    k,
+                ));
             }
             panels.push(p);
         }
         if let Some(s) = t.get("shear") {
             let mut p = Panel::new("landscape model: shear", "ε", "mean depth");
-            p.push(Series::new("seed mean", seed_mean(s, "eps", "depth", |_| true), Mark::Dashed, 0));
+            p.push(Series::new(
+                "seed mean",
+                seed_mean(s, "eps", "depth", |_| true),
+                Mark::Dashed,
+                0,
+            ));
             panels.push(p);
         }
     }
@@ -107,20 +140,47 @@ fn predict_iso(d: &Data, quantity: &str, ylab: &str, id: &str, title: &str) -> O
             continue;
         }
         for (b, size, what) in [(1, 2, "loading"), (-1, 4, "unloading")] {
-            p.push(Series::new(format!("DEM M = {c} {what}"), xy(t, "phi", quantity, on(t, c, b)), mark, col).size(size));
-            p.push(Series::new("", xy(t, "phi", &format!("{quantity}_model"), on(t, c, b)), Mark::Line, col));
+            p.push(
+                Series::new(
+                    format!("DEM M = {c} {what}"),
+                    xy(t, "phi", quantity, on(t, c, b)),
+                    mark,
+                    col,
+                )
+                .size(size),
+            );
+            p.push(Series::new(
+                "",
+                xy(t, "phi", &format!("{quantity}_model"), on(t, c, b)),
+                Mark::Line,
+                col,
+            ));
         }
     }
     if let Some(pp) = d.predict_paper.as_ref().and_then(|t| t.get("iso")) {
         for b in [1, -1] {
-            let name = if b == 1 { format!("model, the paper's constants, M = {last}") } else { String::new() };
-            p.push(Series::new(name, xy(pp, "phi", &format!("{quantity}_model"), on(pp, last, b)), Mark::Dashed, 4));
+            let name = if b == 1 {
+                format!("model, the paper's constants, M = {last}")
+            } else {
+                String::new()
+            };
+            p.push(Series::new(
+                name,
+                xy(pp, "phi", &format!("{quantity}_model"), on(pp, last, b)),
+                Mark::Dashed,
+                4,
+            ));
         }
     }
     let fm = f.get_u64("m").ok()?;
     let many = fm.iter().copied().max().unwrap_or(1);
     if many > last {
-        p.push(Series::new(format!("model M = {many}"), xy(f, "phi", quantity, |i| fm[i] == many), Mark::Dashed, 3));
+        p.push(Series::new(
+            format!("model M = {many}"),
+            xy(f, "phi", quantity, |i| fm[i] == many),
+            Mark::Dashed,
+            3,
+        ));
     }
     let phi = t.get_f64("phi").ok()?;
     let top = phi.iter().copied().fold(0.0, f64::max);
@@ -148,25 +208,62 @@ pub fn fig11b(d: &Data) -> Option<Figure> {
 pub fn fig11c(d: &Data) -> Option<Figure> {
     let t = d.predict.as_ref()?.get("shear")?;
     let mut panels = Vec::new();
-    for (q, lab) in [("tau_over_p", "τ/p"), ("fd", "F_d"), ("f_nr", "f_NR"), ("c_star", "C*"), ("p", "p")] {
+    for (q, lab) in [
+        ("tau_over_p", "τ/p"),
+        ("fd", "F_d"),
+        ("f_nr", "f_NR"),
+        ("c_star", "C*"),
+        ("p", "p"),
+    ] {
         let mut p = Panel::new(lab, "ε_d", lab);
         p.push(Series::new("DEM", xy(t, "eps_d", q, |_| true), Mark::Circle, 0).size(2));
-        p.push(Series::new("model", xy(t, "eps_d", &format!("{q}_model"), |_| true), Mark::Line, 1));
+        p.push(Series::new(
+            "model",
+            xy(t, "eps_d", &format!("{q}_model"), |_| true),
+            Mark::Line,
+            1,
+        ));
         if let Some(pp) = d.predict_paper.as_ref().and_then(|t| t.get("shear")) {
-            p.push(Series::new("model, the paper's constants", xy(pp, "eps_d", &format!("{q}_model"), |_| true), Mark::Dashed, 4));
+            p.push(Series::new(
+                "model, the paper's constants",
+                xy(pp, "eps_d", &format!("{q}_model"), |_| true),
+                Mark::Dashed,
+                4,
+            ));
         }
         panels.push(p);
     }
     let mut p = Panel::new("φ_J(H)", "ε_d", "φ_J");
     if let Some(e) = d.extract.as_ref().and_then(|e| e.get("shear")) {
-        p.push(Series::new("DEM, from C*", xy(e, "eps_d", "phi_j_c_star", |_| true), Mark::Circle, 0).size(2));
+        p.push(
+            Series::new(
+                "DEM, from C*",
+                xy(e, "eps_d", "phi_j_c_star", |_| true),
+                Mark::Circle,
+                0,
+            )
+            .size(2),
+        );
     }
-    p.push(Series::new("model", xy(t, "eps_d", "phi_j_model", |_| true), Mark::Line, 1));
+    p.push(Series::new(
+        "model",
+        xy(t, "eps_d", "phi_j_model", |_| true),
+        Mark::Line,
+        1,
+    ));
     if let Some(pp) = d.predict_paper.as_ref().and_then(|t| t.get("shear")) {
-        p.push(Series::new("model, the paper's constants", xy(pp, "eps_d", "phi_j_model", |_| true), Mark::Dashed, 4));
+        p.push(Series::new(
+            "model, the paper's constants",
+            xy(pp, "eps_d", "phi_j_model", |_| true),
+            Mark::Dashed,
+            4,
+        ));
     }
     if let Some(phi) = t.get_f64("phi").ok().and_then(|v| v.first().copied()) {
-        p.guide(Guide::H { y: phi, label: format!("φ = {}", num(phi)) });
+        p.guide(Guide::H {
+            y: phi,
+            label: format!("φ = {}", num(phi)),
+        });
     }
     panels.push(p);
     Some(Figure {
@@ -188,11 +285,24 @@ pub fn fig12(d: &Data) -> Option<Figure> {
     for (c, mark) in [(1u64, Mark::Circle), (2, Mark::Square)] {
         for (col, name, k) in [("phi_j_c_star", "C*", 2usize), ("phi_j_p", "p", 0)] {
             for (b, size, what) in [(1, 2, "loading"), (-1, 4, "unloading")] {
-                p.push(Series::new(format!("from {name}, cycle {c} {what}"), xy(t, "phi", col, on(t, c, b)), mark, k).size(size));
+                p.push(
+                    Series::new(
+                        format!("from {name}, cycle {c} {what}"),
+                        xy(t, "phi", col, on(t, c, b)),
+                        mark,
+                        k,
+                    )
+                    .size(size),
+                );
             }
         }
     }
-    p.push(Series::new("unloading fits (eq:pstar)", xy(t, "phi", "phi_j_unloading_fit", on(t, 1, -1)), Mark::Line, 7));
+    p.push(Series::new(
+        "unloading fits (eq:pstar)",
+        xy(t, "phi", "phi_j_unloading_fit", on(t, 1, -1)),
+        Mark::Line,
+        7,
+    ));
     if p.points() == 0 {
         return None;
     }
@@ -210,15 +320,48 @@ pub fn fig13(d: &Data) -> Option<Figure> {
     let t = d.extract.as_ref()?.get("shear")?;
     let first = on(t, 1, 1);
     let mut p = Panel::new("φ_J(H) under shear, first loading", "ε_d", "φ_J(H)");
-    for (k, (c, n)) in [("phi_j_c_star", "from C*"), ("phi_j_f_nr", "from f_NR"), ("phi_j_p", "from p")].iter().enumerate() {
-        p.push(Series::new(*n, xy(t, "eps_d", c, &first), [Mark::Circle, Mark::Square, Mark::Triangle][k], [2usize, 3, 0][k]).size(2));
+    for (k, (c, n)) in [
+        ("phi_j_c_star", "from C*"),
+        ("phi_j_f_nr", "from f_NR"),
+        ("phi_j_p", "from p"),
+    ]
+    .iter()
+    .enumerate()
+    {
+        p.push(
+            Series::new(
+                *n,
+                xy(t, "eps_d", c, &first),
+                [Mark::Circle, Mark::Square, Mark::Triangle][k],
+                [2usize, 3, 0][k],
+            )
+            .size(2),
+        );
     }
-    p.push(Series::new("eq:scalejamming2", xy(t, "eps_d", "phi_j_scalejamming2", &first), Mark::Line, 7));
+    p.push(Series::new(
+        "eq:scalejamming2",
+        xy(t, "eps_d", "phi_j_scalejamming2", &first),
+        Mark::Line,
+        7,
+    ));
     if let Some(f) = d.focus {
-        p.guide(Guide::H { y: f.phi, label: format!("φ = {}", f.phi) });
-        let e = d.focus_run(&d.sheared).and_then(|r| r.tables.get("summary")?.get_f64("eps_sj_cstar").ok()?.first().copied());
+        p.guide(Guide::H {
+            y: f.phi,
+            label: format!("φ = {}", f.phi),
+        });
+        let e = d.focus_run(&d.sheared).and_then(|r| {
+            r.tables
+                .get("summary")?
+                .get_f64("eps_sj_cstar")
+                .ok()?
+                .first()
+                .copied()
+        });
         if let Some(e) = e.filter(|e| e.is_finite()) {
-            p.guide(Guide::V { x: e, label: format!("ε_SJ = {}", num(e)) });
+            p.guide(Guide::V {
+                x: e,
+                label: format!("ε_SJ = {}", num(e)),
+            });
         }
     }
     if p.points() == 0 {

@@ -1,8 +1,8 @@
 //! Figs. 3–7: shear jamming, its criteria, the phase diagram and the reversals.
 
+use super::super::plot::Corner;
 use super::super::plot::{Figure, Guide, Mark, Panel, Series};
 use super::{curve, on, thin, xy, Data};
-use super::super::plot::Corner;
 use crate::fit::relations::{scaled, shear_jamming_strain};
 use crate::report::constants::num;
 
@@ -11,12 +11,18 @@ const C_STAR_JAMMED: f64 = 6.0;
 const F_NR_JAMMED: f64 = 0.82;
 
 fn has_xi(t: &crate::pipeline::table::Table) -> bool {
-    t.get_f64("xi_x").is_ok_and(|v| v.iter().any(|x| x.is_finite()))
+    t.get_f64("xi_x")
+        .is_ok_and(|v| v.iter().any(|x| x.is_finite()))
 }
 
 fn focus_caption(d: &Data) -> String {
     d.focus
-        .map(|f| format!("the state at φ = {} (seed {}, from φ_max = {}, M = 1)", f.phi, f.seed, f.phi_max))
+        .map(|f| {
+            format!(
+                "the state at φ = {} (seed {}, from φ_max = {}, M = 1)",
+                f.phi, f.seed, f.phi_max
+            )
+        })
         .unwrap_or_default()
 }
 
@@ -26,15 +32,39 @@ pub fn fig3b(d: &Data) -> Option<Figure> {
     let first = on(t, 1, 1);
     let mut a = Panel::new("(b) C* against f_NR, first loading", "f_NR", "C*");
     a.push(Series::new("C*", xy(t, "f_nr", "c_star", &first), Mark::Circle, 0).size(3));
-    a.guide(Guide::H { y: C_STAR_JAMMED, label: format!("C* = {C_STAR_JAMMED}") });
-    a.guide(Guide::V { x: F_NR_JAMMED, label: format!("f_NR = {F_NR_JAMMED}") });
+    a.guide(Guide::H {
+        y: C_STAR_JAMMED,
+        label: format!("C* = {C_STAR_JAMMED}"),
+    });
+    a.guide(Guide::V {
+        x: F_NR_JAMMED,
+        label: format!("f_NR = {F_NR_JAMMED}"),
+    });
     let mut panels = vec![a];
     if has_xi(t) {
         let mut b = Panel::new("(b) strong-network extent ξ/L", "f_NR", "ξ/L");
-        for (k, (c, n)) in [("xi_x", "ξ_x/L_x (extension)"), ("xi_y", "ξ_y/L_y (compression)"), ("xi_z", "ξ_z/L_z")].iter().enumerate() {
-            b.push(Series::new(*n, xy(t, "f_nr", c, &first), [Mark::Circle, Mark::Square, Mark::Triangle][k], k + 1).size(3));
+        for (k, (c, n)) in [
+            ("xi_x", "ξ_x/L_x (extension)"),
+            ("xi_y", "ξ_y/L_y (compression)"),
+            ("xi_z", "ξ_z/L_z"),
+        ]
+        .iter()
+        .enumerate()
+        {
+            b.push(
+                Series::new(
+                    *n,
+                    xy(t, "f_nr", c, &first),
+                    [Mark::Circle, Mark::Square, Mark::Triangle][k],
+                    k + 1,
+                )
+                .size(3),
+            );
         }
-        b.guide(Guide::V { x: F_NR_JAMMED, label: format!("f_NR = {F_NR_JAMMED}") });
+        b.guide(Guide::V {
+            x: F_NR_JAMMED,
+            label: format!("f_NR = {F_NR_JAMMED}"),
+        });
         panels.push(b);
     }
     Some(Figure {
@@ -68,16 +98,44 @@ pub fn fig4(d: &Data) -> Option<Figure> {
     let t = d.focus_run(&d.shear)?.tables.get("series")?;
     let acc = accumulated(t);
     let col = |c: &str| -> Vec<(f64, f64)> {
-        t.get_f64(c).map(|v| acc.iter().copied().zip(v.iter().copied()).collect()).unwrap_or_default()
+        t.get_f64(c)
+            .map(|v| acc.iter().copied().zip(v.iter().copied()).collect())
+            .unwrap_or_default()
     };
-    let mut a = Panel::new("f_NR over the strain cycles", "accumulated strain Σ|Δε_d|", "f_NR");
+    let mut a = Panel::new(
+        "f_NR over the strain cycles",
+        "accumulated strain Σ|Δε_d|",
+        "f_NR",
+    );
     a.push(Series::new("f_NR", col("f_nr"), Mark::Line, 0));
-    a.guide(Guide::H { y: F_NR_JAMMED, label: format!("f_NR = {F_NR_JAMMED}") });
+    a.guide(Guide::H {
+        y: F_NR_JAMMED,
+        label: format!("f_NR = {F_NR_JAMMED}"),
+    });
     let mut panels = vec![a];
     if has_xi(t) {
         let mut b = Panel::new("strong-network extent", "accumulated strain Σ|Δε_d|", "ξ/L");
-        for (k, (c, n)) in [("xi_x", "ξ_x/L_x"), ("xi_y", "ξ_y/L_y"), ("xi_z", "ξ_z/L_z")].iter().enumerate() {
-            b.push(Series::new(*n, crate::fit::crossing::running_mean(&col(c).iter().map(|q| q.1).collect::<Vec<_>>(), 2).into_iter().zip(acc.iter()).map(|(y, x)| (*x, y)).collect(), Mark::Line, k + 1));
+        for (k, (c, n)) in [
+            ("xi_x", "ξ_x/L_x"),
+            ("xi_y", "ξ_y/L_y"),
+            ("xi_z", "ξ_z/L_z"),
+        ]
+        .iter()
+        .enumerate()
+        {
+            b.push(Series::new(
+                *n,
+                crate::fit::crossing::running_mean(
+                    &col(c).iter().map(|q| q.1).collect::<Vec<_>>(),
+                    2,
+                )
+                .into_iter()
+                .zip(acc.iter())
+                .map(|(y, x)| (*x, y))
+                .collect(),
+                Mark::Line,
+                k + 1,
+            ));
         }
         panels.push(b);
     }
@@ -99,8 +157,14 @@ pub fn fig5(d: &Data) -> Option<Figure> {
     if d.shear.is_empty() {
         return None;
     }
-    let seed = d.focus.map(|f| f.seed).or_else(|| d.seeds().first().copied())?;
-    let pm = d.focus.map(|f| f.phi_max).or_else(|| d.phi_maxes().last().copied())?;
+    let seed = d
+        .focus
+        .map(|f| f.seed)
+        .or_else(|| d.seeds().first().copied())?;
+    let pm = d
+        .focus
+        .map(|f| f.phi_max)
+        .or_else(|| d.phi_maxes().last().copied())?;
     let pj = d.phi_j(Some(seed), pm, 1);
     let quantities = [
         ("p", "(a) pressure", "p"),
@@ -113,9 +177,18 @@ pub fn fig5(d: &Data) -> Option<Figure> {
     for (col, title, ylab) in quantities {
         let mut p = Panel::new(title, "φ", ylab);
         if let Some(t) = d.comp_of(seed, pm) {
-            p.push(Series::new("isotropic loading, M = 1", xy(t, "phi", col, on(t, 1, 1)), Mark::Cross, 7).size(3));
+            p.push(
+                Series::new(
+                    "isotropic loading, M = 1",
+                    xy(t, "phi", col, on(t, 1, 1)),
+                    Mark::Cross,
+                    7,
+                )
+                .size(3),
+            );
         }
-        let (mut below, mut above, mut sat_l, mut sat_u) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+        let (mut below, mut above, mut sat_l, mut sat_u) =
+            (Vec::new(), Vec::new(), Vec::new(), Vec::new());
         for r in d.shear.iter().filter(|r| r.seed == seed && r.phi_max == pm) {
             if let Some(t) = r.tables.get("series") {
                 let pts = thin(xy(t, "phi", col, |_| true), 150);
@@ -128,7 +201,9 @@ pub fn fig5(d: &Data) -> Option<Figure> {
             if let Some(t) = r.tables.get("saturation") {
                 let relaxed = t.get_bool("relaxed").unwrap_or(&[]);
                 let branch = t.get_i64("branch").unwrap_or(&[]);
-                let at = |b: i64| move |i: usize| branch.get(i) == Some(&b) && relaxed.get(i) == Some(&true);
+                let at = |b: i64| {
+                    move |i: usize| branch.get(i) == Some(&b) && relaxed.get(i) == Some(&true)
+                };
                 sat_l.extend(xy(t, "phi", col, at(1)));
                 sat_u.extend(xy(t, "phi", col, at(-1)));
             }
@@ -138,14 +213,25 @@ pub fn fig5(d: &Data) -> Option<Figure> {
         p.push(Series::new("relaxed, end of loading", sat_l, Mark::Circle, 5).size(4));
         p.push(Series::new("relaxed, end of unloading", sat_u, Mark::Square, 6).size(4));
         if let Some(c) = d.constant("phi_c") {
-            p.guide(Guide::V { x: c, label: format!("φ_c = {}", num(c)) });
+            p.guide(Guide::V {
+                x: c,
+                label: format!("φ_c = {}", num(c)),
+            });
         }
         if let Some(j) = pj {
-            p.guide(Guide::V { x: j, label: format!("¹φ_J = {}", num(j)) });
+            p.guide(Guide::V {
+                x: j,
+                label: format!("¹φ_J = {}", num(j)),
+            });
         }
         p.x_range = Some((
-            d.constant("phi_c").unwrap_or(0.65).min(d.shear.iter().map(|r| r.phi).fold(1.0, f64::min)) - 0.004,
-            pj.unwrap_or(0.67).max(d.shear.iter().map(|r| r.phi).fold(0.0, f64::max)) + 0.01,
+            d.constant("phi_c")
+                .unwrap_or(0.65)
+                .min(d.shear.iter().map(|r| r.phi).fold(1.0, f64::min))
+                - 0.004,
+            pj.unwrap_or(0.67)
+                .max(d.shear.iter().map(|r| r.phi).fold(0.0, f64::max))
+                + 0.01,
         ));
         panels.push(p);
     }
@@ -182,24 +268,77 @@ pub fn fig6a(d: &Data) -> Option<Figure> {
     if rows.is_empty() {
         return None;
     }
-    let pm = d.focus.map(|f| f.phi_max).unwrap_or_else(|| rows.iter().map(|r| r.1).fold(0.0, f64::max));
-    let amplitude = d.shear.iter().filter_map(|r| r.tables.get("series")?.get_f64("eps_d").ok().map(|e| e.iter().fold(0.0f64, |a, b| a.max(b.abs())))).fold(0.0, f64::max);
+    let pm = d
+        .focus
+        .map(|f| f.phi_max)
+        .unwrap_or_else(|| rows.iter().map(|r| r.1).fold(0.0, f64::max));
+    let amplitude = d
+        .shear
+        .iter()
+        .filter_map(|r| {
+            r.tables
+                .get("series")?
+                .get_f64("eps_d")
+                .ok()
+                .map(|e| e.iter().fold(0.0f64, |a, b| a.max(b.abs())))
+        })
+        .fold(0.0, f64::max);
     let mut p = Panel::new("(a) phase diagram", "φ", "ε_d").legend_at(Corner::UpperRight);
     let pick = |f: &dyn Fn(&Jamming) -> bool, y: &dyn Fn(f64) -> f64| -> Vec<(f64, f64)> {
-        rows.iter().filter(|r| r.1 == pm && f(r)).map(|r| (r.2, y(r.3))).collect()
+        rows.iter()
+            .filter(|r| r.1 == pm && f(r))
+            .map(|r| (r.2, y(r.3)))
+            .collect()
     };
-    p.push(Series::new("shear jammed from ε_SJ (C* ≥ 6)", pick(&|r| !r.4 && r.3.is_finite(), &|e| e), Mark::Circle, 0).size(4));
-    p.push(Series::new("not jammed within the amplitude", pick(&|r| !r.4 && !r.3.is_finite(), &|_| amplitude), Mark::Cross, 7).size(5));
-    p.push(Series::new("jammed before shear", pick(&|r| r.4, &|_| 0.0), Mark::Square, 1).size(4));
+    p.push(
+        Series::new(
+            "shear jammed from ε_SJ (C* ≥ 6)",
+            pick(&|r| !r.4 && r.3.is_finite(), &|e| e),
+            Mark::Circle,
+            0,
+        )
+        .size(4),
+    );
+    p.push(
+        Series::new(
+            "not jammed within the amplitude",
+            pick(&|r| !r.4 && !r.3.is_finite(), &|_| amplitude),
+            Mark::Cross,
+            7,
+        )
+        .size(5),
+    );
+    p.push(
+        Series::new(
+            "jammed before shear",
+            pick(&|r| r.4, &|_| 0.0),
+            Mark::Square,
+            1,
+        )
+        .size(4),
+    );
     let (c, j) = (d.constant("phi_c"), d.phi_j(None, pm, 1));
     if let (Some(c), Some(j), Some(e0), Some(a)) = (c, j, d.constant("eps0"), d.constant("alpha")) {
-        p.push(Series::new("eq:scalejamming (ours)", curve(c + 1e-3 * (j - c), j - 1e-3 * (j - c), 100, false, |phi| shear_jamming_strain(e0, a, scaled(phi, c, j))), Mark::Line, 0));
+        p.push(Series::new(
+            "eq:scalejamming (ours)",
+            curve(c + 1e-3 * (j - c), j - 1e-3 * (j - c), 100, false, |phi| {
+                shear_jamming_strain(e0, a, scaled(phi, c, j))
+            }),
+            Mark::Line,
+            0,
+        ));
     }
     if let Some(c) = c {
-        p.guide(Guide::V { x: c, label: format!("φ_c = {}: unjammed below", num(c)) });
+        p.guide(Guide::V {
+            x: c,
+            label: format!("φ_c = {}: unjammed below", num(c)),
+        });
     }
     if let Some(j) = j {
-        p.guide(Guide::V { x: j, label: format!("¹φ_J = {}: jammed above", num(j)) });
+        p.guide(Guide::V {
+            x: j,
+            label: format!("¹φ_J = {}: jammed above", num(j)),
+        });
     }
     p.y_range = Some((-0.02, (amplitude * 1.1).max(0.05)));
     Some(Figure {
@@ -225,23 +364,56 @@ pub fn fig6b(d: &Data) -> Option<Figure> {
     let mut a = Panel::new("(b) ε_SJ against φ", "φ", "ε_SJ");
     let (c, e0, al) = (d.constant("phi_c"), d.constant("eps0"), d.constant("alpha"));
     for (k, &pm) in pms.iter().enumerate() {
-        let pts: Vec<(f64, f64)> = rows.iter().filter(|r| r.1 == pm && r.3.is_finite()).map(|r| (r.2, r.3)).collect();
+        let pts: Vec<(f64, f64)> = rows
+            .iter()
+            .filter(|r| r.1 == pm && r.3.is_finite())
+            .map(|r| (r.2, r.3))
+            .collect();
         a.push(Series::new(format!("φ_max = {pm}"), pts, Mark::Circle, k).size(4));
         if let (Some(c), Some(j), Some(e0), Some(al)) = (c, d.phi_j(None, pm, 1), e0, al) {
             if j > c {
-                a.push(Series::new("", curve(c + 1e-3 * (j - c), j - 1e-3 * (j - c), 100, false, |phi| shear_jamming_strain(e0, al, scaled(phi, c, j))), Mark::Line, k));
+                a.push(Series::new(
+                    "",
+                    curve(c + 1e-3 * (j - c), j - 1e-3 * (j - c), 100, false, |phi| {
+                        shear_jamming_strain(e0, al, scaled(phi, c, j))
+                    }),
+                    Mark::Line,
+                    k,
+                ));
             }
         }
     }
     let mut b = Panel::new("(b, inset) collapse", "(φ − φ_c)/(¹φ_J − φ_c)", "ε_SJ");
     if let Some(t) = d.fit.as_ref().and_then(|f| f.get("master")) {
         let crit = t.get_str("criterion").unwrap_or(&[]);
-        for (k, (c, n)) in [("cstar", "C* ≥ 6"), ("fnr", "f_NR ≥ 0.82"), ("perc", "percolation")].iter().enumerate() {
-            b.push(Series::new(*n, xy(t, "x", "eps_sj", |i| crit.get(i).map(String::as_str) == Some(*c)), [Mark::Circle, Mark::Square, Mark::Triangle][k], k).size(4));
+        for (k, (c, n)) in [
+            ("cstar", "C* ≥ 6"),
+            ("fnr", "f_NR ≥ 0.82"),
+            ("perc", "percolation"),
+        ]
+        .iter()
+        .enumerate()
+        {
+            b.push(
+                Series::new(
+                    *n,
+                    xy(t, "x", "eps_sj", |i| {
+                        crit.get(i).map(String::as_str) == Some(*c)
+                    }),
+                    [Mark::Circle, Mark::Square, Mark::Triangle][k],
+                    k,
+                )
+                .size(4),
+            );
         }
     }
     if let (Some(e0), Some(al)) = (e0, al) {
-        b.push(Series::new("eq:scalejamming (ours)", curve(0.01, 0.99, 100, false, |x| shear_jamming_strain(e0, al, x)), Mark::Line, 7));
+        b.push(Series::new(
+            "eq:scalejamming (ours)",
+            curve(0.01, 0.99, 100, false, |x| shear_jamming_strain(e0, al, x)),
+            Mark::Line,
+            7,
+        ));
     }
     Some(Figure {
         id: "fig6b".into(),
@@ -259,18 +431,64 @@ pub fn fig7(d: &Data) -> Option<Figure> {
         return None;
     }
     let mut a = Panel::new("ε_SJ,R against φ", "φ", "ε_SJ,R");
-    a.push(Series::new("after the first reversal", xy(t, "phi", "eps_sj_r", |_| true), Mark::Circle, 0).size(4));
+    a.push(
+        Series::new(
+            "after the first reversal",
+            xy(t, "phi", "eps_sj_r", |_| true),
+            Mark::Circle,
+            0,
+        )
+        .size(4),
+    );
     let mut b = Panel::new("(inset) collapse", "(φ − φ_c)/(φ_cr − φ_c)", "ε_SJ,R");
-    let (c, cr, e0, al) = (d.constant("phi_c_used").or(d.constant("phi_c")), d.constant("phi_cr"), d.constant("eps0_r"), d.constant("alpha"));
+    let (c, cr, e0, al) = (
+        d.constant("phi_c_used").or(d.constant("phi_c")),
+        d.constant("phi_cr"),
+        d.constant("eps0_r"),
+        d.constant("alpha"),
+    );
     if let (Some(c), Some(cr)) = (c, cr) {
         let phi = t.get_f64("phi").ok()?;
         let e = t.get_f64("eps_sj_r").ok()?;
-        b.push(Series::new("states", phi.iter().zip(e).map(|(p, e)| (scaled(*p, c, cr), *e)).collect(), Mark::Circle, 0).size(4));
-        a.guide(Guide::V { x: cr, label: format!("φ_cr = {}", num(cr)) });
-        a.guide(Guide::V { x: c, label: format!("φ_c = {}", num(c)) });
+        b.push(
+            Series::new(
+                "states",
+                phi.iter()
+                    .zip(e)
+                    .map(|(p, e)| (scaled(*p, c, cr), *e))
+                    .collect(),
+                Mark::Circle,
+                0,
+            )
+            .size(4),
+        );
+        a.guide(Guide::V {
+            x: cr,
+            label: format!("φ_cr = {}", num(cr)),
+        });
+        a.guide(Guide::V {
+            x: c,
+            label: format!("φ_c = {}", num(c)),
+        });
         if let (Some(e0), Some(al)) = (e0, al) {
-            b.push(Series::new("eq:scalejamming_cr (ours)", curve(0.01, 0.99, 100, false, |x| shear_jamming_strain(e0, al, x)), Mark::Line, 7));
-            a.push(Series::new("eq:scalejamming_cr (ours)", curve(c + 1e-3 * (cr - c), cr - 1e-3 * (cr - c), 100, false, |phi| shear_jamming_strain(e0, al, scaled(phi, c, cr))), Mark::Line, 0));
+            b.push(Series::new(
+                "eq:scalejamming_cr (ours)",
+                curve(0.01, 0.99, 100, false, |x| shear_jamming_strain(e0, al, x)),
+                Mark::Line,
+                7,
+            ));
+            a.push(Series::new(
+                "eq:scalejamming_cr (ours)",
+                curve(
+                    c + 1e-3 * (cr - c),
+                    cr - 1e-3 * (cr - c),
+                    100,
+                    false,
+                    |phi| shear_jamming_strain(e0, al, scaled(phi, c, cr)),
+                ),
+                Mark::Line,
+                0,
+            ));
         }
     }
     Some(Figure {
