@@ -5,10 +5,6 @@ use super::{curve, max_cycle, on, xy, Data};
 use crate::fit::relations::{asymptotic, strexp};
 use crate::report::constants::num;
 
-fn fmt(x: f64) -> String {
-    num(x)
-}
-
 /// The first seed's lowest and highest φ_max (one when the scene has one).
 fn extremes(d: &Data) -> Option<(u64, Vec<f64>)> {
     let seed = *d.seeds().first()?;
@@ -49,7 +45,7 @@ pub fn fig1a(d: &Data) -> Option<Figure> {
         if let Some(pj) = d.phi_j(Some(seed), pm, 1) {
             main.guide(Guide::V {
                 x: pj,
-                label: format!("¹φ_J({pm}) = {}", fmt(pj)),
+                label: format!("¹φ_J({pm}) = {}", num(pj)),
             });
         }
     }
@@ -69,7 +65,7 @@ pub fn fig1a(d: &Data) -> Option<Figure> {
         if let Some(pj) = d.phi_j(Some(seed), hi, m) {
             main.guide(Guide::V {
                 x: pj,
-                label: format!("{m}φ_J({hi}) = {}", fmt(pj)),
+                label: format!("{m}φ_J({hi}) = {}", num(pj)),
             });
         }
     }
@@ -82,7 +78,7 @@ pub fn fig1a(d: &Data) -> Option<Figure> {
     if let Some(c) = d.constant("phi_c") {
         inset.guide(Guide::V {
             x: c,
-            label: format!("φ_c = {}", fmt(c)),
+            label: format!("φ_c = {}", num(c)),
         });
     }
     Some(Figure {
@@ -224,7 +220,7 @@ pub fn fig2a(d: &Data) -> Option<Figure> {
     if let Some(c) = d.constant("phi_c") {
         p.guide(Guide::H {
             y: c,
-            label: format!("φ_c = {}", fmt(c)),
+            label: format!("φ_c = {}", num(c)),
         });
     }
     if p.points() == 0 {
@@ -277,7 +273,7 @@ pub fn fig2b(d: &Data) -> Option<Figure> {
         p.guide(Guide::HBand {
             y0: c,
             y1: top,
-            label: format!("J-segment [{}, {}]", fmt(c), fmt(top)),
+            label: format!("J-segment [{}, {}]", num(c), num(top)),
         });
     }
     Some(Figure {

@@ -4,7 +4,6 @@ use super::super::plot::{Figure, Guide, Mark, Panel, Series};
 use super::{curve, max_cycle, on, xy, Data};
 use crate::model::constants::{Constants, Source};
 use crate::model::constitutive::Model;
-use crate::pipeline::table::Table;
 use crate::report::constants::num;
 
 /// Our constants, the paper's where we have none (named in the caption).
@@ -25,10 +24,11 @@ fn borrowed_note(b: &[String]) -> String {
     }
 }
 
-/// Mean over seeds of `y` per distinct `x` (rows with the same x, e.g. cycle or strain).
-fn seed_mean(t: &Table, x: &str, y: &str, keep: impl Fn(usize) -> bool) -> Vec<(f64, f64)> {
+/// Mean over seeds of the points' y per distinct x (rows with the same x, e.g. step or
+/// strain), in x order.
+fn seed_mean(points: Vec<(f64, f64)>) -> Vec<(f64, f64)> {
     let mut acc: std::collections::BTreeMap<u64, (f64, f64, usize)> = Default::default();
-    for (a, b) in xy(t, x, y, keep) {
+    for (a, b) in points {
         let e = acc.entry(a.to_bits()).or_insert((a, 0.0, 0));
         e.1 += b;
         e.2 += 1;
@@ -88,16 +88,16 @@ pub fn fig8a(d: &Data) -> Option<Figure> {
             amps.sort_by(f64::total_cmp);
             amps.dedup();
             let m = c.get_u64("m").unwrap_or(&[]);
-            let ms: Vec<f64> = m.iter().map(|&x| x as f64).collect();
             let depth = c.get_f64("depth").unwrap_or(&[]);
             let amp = c.get_f64("amplitude").unwrap_or(&[]);
             for (k, &a) in amps.iter().enumerate() {
-                let tm = Table::new()
-                    .f64("m", "1", ms.clone())
-                    .f64("depth", "1", depth.to_vec());
+                let pts = (0..m.len().min(depth.len()).min(amp.len()))
+                    .filter(|&i| amp[i] == a)
+                    .map(|i| (m[i] as f64, depth[i]))
+                    .collect();
                 p.push(Series::new(
                     format!("A = {a}"),
-                    seed_mean(&tm, "m", "depth", |i| amp[i] == a),
+                    seed_mean(pts),
                     Mark::Line,
                     k,
                 ));
@@ -108,7 +108,7 @@ pub fn fig8a(d: &Data) -> Option<Figure> {
             let mut p = Panel::new("landscape model: shear", "ε", "mean depth");
             p.push(Series::new(
                 "seed mean",
-                seed_mean(s, "eps", "depth", |_| true),
+                seed_mean(xy(s, "eps", "depth", |_| true)),
                 Mark::Dashed,
                 0,
             ));
