@@ -259,13 +259,15 @@ enum BenchCmd {
         /// Where accuracy.parquet and the plot go.
         #[arg(long, default_value = "bench-accuracy")]
         out: PathBuf,
-        /// Tolerances for the summary: φ_J, p(φ_max) relative, C*(φ_max).
+        /// Tolerances for the summary: φ_J, p(φ_max) relative, C*(φ_max), ε_SJ(φ = 0.66).
         #[arg(long, default_value_t = 1e-3)]
         tol_phi_j: f64,
         #[arg(long, default_value_t = 0.02)]
         tol_p: f64,
         #[arg(long, default_value_t = 0.05)]
         tol_c_star: f64,
+        #[arg(long, default_value_t = 0.02)]
+        tol_eps_sj: f64,
         #[arg(long)]
         json: bool,
         #[command(flatten)]
@@ -277,6 +279,10 @@ enum BenchCmd {
         /// Steps of the long isochoric shear (the issue asks for 10⁷; a minute per 10⁶ here).
         #[arg(long, default_value_t = 1_000_000)]
         shear_steps: u64,
+        /// Steps of the energy bookkeeping at dt = t_c/50 (twice as many at t_c/100, the
+        /// same physical time); powers are sampled every step, ≈ 2 engine steps each.
+        #[arg(long, default_value_t = 100_000)]
+        energy_steps: u64,
         #[arg(long)]
         json: bool,
     },
@@ -545,6 +551,11 @@ fn pipeline_cmd(cmd: Cmd) -> Result<(), Failure> {
             min_minutes,
             store,
         } => {
+            if !(throughput.is_finite() && throughput > 0.0) {
+                return Err(Failure::Input(format!(
+                    "--throughput {throughput}: must be a finite number of particle-steps/s above 0"
+                )));
+            }
             let plan = load_plan(&pipeline)?;
             let store = open_store(&store)?;
             if let Some(what) = emit {
@@ -555,9 +566,13 @@ fn pipeline_cmd(cmd: Cmd) -> Result<(), Failure> {
                 }
                 let out =
                     out.ok_or_else(|| Failure::Input("--emit slurm needs --out DIR".into()))?;
-                if !(safety >= 1.0 && min_minutes > 0.0 && throughput > 0.0) {
+                if !(safety.is_finite()
+                    && safety >= 1.0
+                    && min_minutes.is_finite()
+                    && min_minutes > 0.0)
+                {
                     return Err(Failure::Input(
-                        "--safety must be ≥ 1, --min-minutes and --throughput > 0".into(),
+                        "--safety must be finite and ≥ 1, --min-minutes finite and > 0".into(),
                     ));
                 }
                 let text = std::fs::read_to_string(&pipeline)
@@ -973,14 +988,14 @@ fn bench_accuracy(
     budget: f64,
     seeds: u64,
     out: &Path,
-    tol: (f64, f64, f64),
+    tol: [f64; 4],
     json: bool,
     store: &StoreArg,
 ) -> Result<(), String> {
     use memjam::bench::accuracy;
     // Written so that NaN fails too.
     let positive = |x: f64| x > 0.0;
-    if !positive(budget) || seeds == 0 || ![tol.0, tol.1, tol.2].into_iter().all(positive) {
+    if !positive(budget) || seeds == 0 || !tol.into_iter().all(positive) {
         return Err("--budget, --seeds and the tolerances must be positive".into());
     }
     let st = Store::open(Store::default_root(store.store.as_deref())).map_err(|e| e.to_string())?;
@@ -994,7 +1009,7 @@ fn bench_accuracy(
         match &o.skipped {
             Some(why) => eprintln!("skip {:<9} {:>8} ({why})", s.knob, s.value()),
             None => eprintln!(
-                "{:<9} {:>8} n={:<5} seed={} φ_J={:.5} p={:.4e} C*={:.3} {:.1} s",
+                "{:<9} {:>8} n={:<5} seed={} φ_J={:.5} p={:.4e} C*={:.3} ε_SJ={:.3} {:.1} s",
                 s.knob,
                 s.value(),
                 s.n,
@@ -1002,6 +1017,7 @@ fn bench_accuracy(
                 o.phi_j,
                 o.p_max,
                 o.c_star_max,
+                o.eps_sj,
                 o.seconds
             ),
         }
@@ -1050,7 +1066,7 @@ fn bench_accuracy(
         return Ok(());
     }
     println!(
-        "{:<9} {:>8} {:>5} {:>4} {:>9} {:>10} {:>7} {:>9} {:>9} {:>9} {:>9} {:>9}",
+        "{:<9} {:>8} {:>5} {:>4} {:>9} {:>10} {:>7} {:>6} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9}",
         "knob",
         "value",
         "n",
@@ -1058,11 +1074,13 @@ fn bench_accuracy(
         "φ_J",
         "p(φmax)",
         "C*",
+        "ε_SJ",
         "seconds",
         "p-steps",
         "|Δφ_J|",
         "|Δp|/p",
-        "|ΔC*|"
+        "|ΔC*|",
+        "|Δε_SJ|"
     );
     for o in &rows {
         let s = &o.setting;
@@ -1077,8 +1095,8 @@ fn bench_accuracy(
             continue;
         }
         println!(
-            "{:<9} {:>8} {:>5} {:>4} {:>9.5} {:>10.4e} {:>7.3} {:>9.1} {:>9.2e} {:>9.1e} {:>9.1e} {:>9.1e} {}",
-            s.knob, s.value(), s.n, s.seed, o.phi_j, o.p_max, o.c_star_max, o.seconds, o.particle_steps, o.err_phi_j, o.err_p, o.err_c_star, o.note
+            "{:<9} {:>8} {:>5} {:>4} {:>9.5} {:>10.4e} {:>7.3} {:>6.3} {:>9.1} {:>9.2e} {:>9.1e} {:>9.1e} {:>9.1e} {:>9.1e} {}",
+            s.knob, s.value(), s.n, s.seed, o.phi_j, o.p_max, o.c_star_max, o.eps_sj, o.seconds, o.particle_steps, o.err_phi_j, o.err_p, o.err_c_star, o.err_eps_sj, o.note
         );
     }
     println!();
@@ -1106,6 +1124,7 @@ fn run(cli: Cli) -> Result<(), String> {
                     tol_phi_j,
                     tol_p,
                     tol_c_star,
+                    tol_eps_sj,
                     json,
                     store,
                 },
@@ -1113,14 +1132,19 @@ fn run(cli: Cli) -> Result<(), String> {
             budget,
             seeds,
             &out,
-            (tol_phi_j, tol_p, tol_c_star),
+            [tol_phi_j, tol_p, tol_c_star, tol_eps_sj],
             json,
             &store,
         ),
         Cmd::Bench {
-            which: BenchCmd::Stability { shear_steps, json },
+            which:
+                BenchCmd::Stability {
+                    shear_steps,
+                    energy_steps,
+                    json,
+                },
         } => {
-            let cases = memjam::bench::stability::run(shear_steps, &mut |c| {
+            let cases = memjam::bench::stability::run(shear_steps, energy_steps, &mut |c| {
                 if !json {
                     println!(
                         "{:<12} {:<55} {:>9} steps {:>7.1} s  {}",

@@ -1,19 +1,24 @@
-//! Mutation fuzzing of what users type: pipeline files and command-line values. Each case
-//! must be accepted or rejected with a message — never a panic, never a silent NaN.
+//! Property tests of what users type: pipeline files and command-line values, edited by
+//! proptest strategies. Each case must be accepted or rejected with a message that names
+//! the file — never a panic, never a silent NaN.
 //!
-//! A deterministic mutator (our platform-independent RNG, fixed seeds) rather than a fuzzing
-//! crate: thousands of cases run in seconds inside `cargo test`, and a failure names the
-//! seed and the mutated text, so it replays exactly.
+//! The runner's seed is fixed (the same cases on every machine and run, so a CI failure
+//! replays here) and nothing is persisted; on a failure proptest shrinks the edit list to a
+//! minimal one and prints it with the mutated text.
 
 use std::path::Path;
 use std::process::Command;
 
-use memjam::dem::rng::Rng;
+use proptest::prelude::*;
+use proptest::sample::Index;
+use proptest::test_runner::{Config, RngSeed, TestCaseError, TestRunner};
+
 use memjam::pipeline::plan::Plan;
 use memjam::stages::Stages;
 
 const BIN: &str = env!("CARGO_BIN_EXE_memjam");
 
+/// Values that have broken parsers before: limits, wrong types, empty things.
 const NASTY: &[&str] = &[
     "0",
     "-1",
@@ -37,159 +42,316 @@ const NASTY: &[&str] = &[
     "1.0",
     "-0.0",
     "[0.72, 0.8, 0.8]",
+    "[{ phi_max = 0.82, phi = [] }]",
 ];
 
-/// One random edit of a pipeline text.
-fn mutate(text: &str, rng: &mut Rng) -> String {
+/// Keys a user might add or misspell (scene, engine, material and relaxation keys).
+const KEYS: &[&str] = &[
+    "n",
+    "seeds",
+    "rate_tc",
+    "phi_max",
+    "cycles",
+    "phi0",
+    "phi_t",
+    "dphi",
+    "shear",
+    "shear_rate_tc",
+    "shear_amplitude",
+    "shear_cycles",
+    "shear_loading_only",
+    "shear_seeds",
+    "material",
+    "engine",
+    "relax",
+    "profile",
+    "targets",
+    "percolation",
+    "skin",
+    "w",
+    "dt_over_tc",
+];
+
+/// A TOML float for any f64, including the ones TOML spells as words.
+fn toml_float(x: f64) -> String {
+    if x.is_nan() {
+        "nan".into()
+    } else if x.is_infinite() {
+        if x > 0.0 { "inf" } else { "-inf" }.into()
+    } else {
+        format!("{x:e}")
+    }
+}
+
+fn value() -> impl Strategy<Value = String> {
+    prop_oneof![
+        4 => prop::sample::select(NASTY).prop_map(String::from),
+        2 => any::<f64>().prop_map(toml_float),
+        2 => (-1.0f64..2.0).prop_map(toml_float),
+        1 => any::<i64>().prop_map(|x| x.to_string()),
+        1 => "[ -~]{0,12}".prop_map(|s| format!("{s:?}")),
+        1 => "[ -~]{0,8}",
+        1 => prop::collection::vec(any::<f64>(), 0..4)
+            .prop_map(|v| format!("[{}]", v.into_iter().map(toml_float).collect::<Vec<_>>().join(", "))),
+        1 => prop::collection::vec(-1i64..4, 0..4).prop_map(|v| format!("{v:?}")),
+    ]
+}
+
+/// One edit of a pipeline text; indices pick lines (or characters) whatever the text's length.
+#[derive(Clone, Debug)]
+enum Edit {
+    /// The value after a line's `=` (the i-th assignment line).
+    Replace(Index, String),
+    /// A new `key = value` line.
+    Insert(Index, String, String),
+    Remove(Index),
+    Duplicate(Index),
+    /// The text cut at a character.
+    Truncate(Index),
+    /// The first `0.` of a line turned into `d.`.
+    Scramble(Index, u8),
+}
+
+fn edit() -> impl Strategy<Value = Edit> {
+    prop_oneof![
+        3 => (any::<Index>(), value()).prop_map(|(i, v)| Edit::Replace(i, v)),
+        2 => (
+            any::<Index>(),
+            prop_oneof![prop::sample::select(KEYS).prop_map(String::from), "[a-z_]{1,10}"],
+            value()
+        )
+            .prop_map(|(i, k, v)| Edit::Insert(i, k, v)),
+        1 => any::<Index>().prop_map(Edit::Remove),
+        1 => any::<Index>().prop_map(Edit::Duplicate),
+        1 => any::<Index>().prop_map(Edit::Truncate),
+        1 => (any::<Index>(), 0u8..10).prop_map(|(i, d)| Edit::Scramble(i, d)),
+    ]
+}
+
+fn apply(text: &str, edits: &[Edit]) -> String {
     let mut lines: Vec<String> = text.lines().map(String::from).collect();
-    let pick = |rng: &mut Rng, n: usize| rng.below(n.max(1) as u64) as usize;
-    match rng.below(7) {
-        // Replace a value after `=` with something nasty.
-        0..=2 => {
-            let candidates: Vec<usize> = (0..lines.len())
-                .filter(|&i| lines[i].contains('=') && !lines[i].trim_start().starts_with('#'))
-                .collect();
-            if let Some(&i) = candidates.get(pick(rng, candidates.len())) {
-                let (k, _) = lines[i].split_once('=').unwrap();
-                lines[i] = format!("{k}= {}", NASTY[pick(rng, NASTY.len())]);
+    for e in edits {
+        if lines.is_empty() {
+            lines.push(String::new());
+        }
+        let n = lines.len();
+        match e {
+            Edit::Replace(i, v) => {
+                let assign: Vec<usize> = (0..n)
+                    .filter(|&k| lines[k].contains('=') && !lines[k].trim_start().starts_with('#'))
+                    .collect();
+                if !assign.is_empty() {
+                    let k = assign[i.index(assign.len())];
+                    let key = lines[k]
+                        .split_once('=')
+                        .map(|(a, _)| a.to_string())
+                        .unwrap_or_default();
+                    lines[k] = format!("{key}= {v}");
+                }
             }
-        }
-        3 => {
-            let i = pick(rng, lines.len());
-            lines.remove(i.min(lines.len().saturating_sub(1)));
-        }
-        4 => {
-            let i = pick(rng, lines.len());
-            let l = lines.get(i).cloned().unwrap_or_default();
-            lines.insert(i, l);
-        }
-        5 => {
-            // Truncate at a random character.
-            let all = lines.join("\n");
-            let cut = pick(rng, all.chars().count());
-            return all.chars().take(cut).collect();
-        }
-        _ => {
-            // Scramble a number inside a line.
-            let i = pick(rng, lines.len());
-            if let Some(l) = lines.get_mut(i) {
-                *l = l.replace("0.", &format!("{}.", pick(rng, 3)));
+            Edit::Insert(i, k, v) => lines.insert(i.index(n + 1), format!("{k} = {v}")),
+            Edit::Remove(i) => {
+                lines.remove(i.index(n));
+            }
+            Edit::Duplicate(i) => {
+                let k = i.index(n);
+                let l = lines[k].clone();
+                lines.insert(k, l);
+            }
+            Edit::Truncate(i) => {
+                let all = lines.join("\n");
+                let cut = i.index(all.chars().count() + 1);
+                lines = all
+                    .chars()
+                    .take(cut)
+                    .collect::<String>()
+                    .lines()
+                    .map(String::from)
+                    .collect();
+            }
+            Edit::Scramble(i, d) => {
+                let k = i.index(n);
+                lines[k] = lines[k].replacen("0.", &format!("{d}."), 1);
             }
         }
     }
     lines.join("\n")
 }
 
-#[test]
-fn mutated_pipeline_files_parse_or_fail_clearly() {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("pipelines");
-    let mut cases = 0;
-    for name in ["toy.toml", "smoke.toml", "quick.toml", "paper.toml"] {
-        let text = std::fs::read_to_string(root.join(name)).unwrap();
-        for seed in 0..600u64 {
-            let mut rng = Rng::from_seed(seed);
-            let mut t = text.clone();
-            for _ in 0..=rng.below(3) {
-                t = mutate(&t, &mut rng);
-            }
-            let r = std::panic::catch_unwind(|| {
-                Plan::parse(Path::new(name), &t, &Stages).map(|p| p.instances.len())
-            });
-            match r {
-                Err(_) => panic!("{name}, seed {seed}: parsing panicked on\n{t}"),
-                Ok(Err(e)) => {
-                    let msg = e.to_string();
-                    assert!(
-                        msg.len() > name.len() + 5,
-                        "{name}, seed {seed}: an empty error '{msg}' for\n{t}"
-                    );
-                    assert!(
-                        msg.contains(name),
-                        "{name}, seed {seed}: the error does not name the file: {msg}"
-                    );
-                }
-                Ok(Ok(n)) => assert!(n > 0, "{name}, seed {seed}: accepted with no stages"),
-            }
-            cases += 1;
-        }
-    }
-    assert_eq!(cases, 2400);
+fn runner(cases: u32, seed: u64) -> TestRunner {
+    TestRunner::new(Config {
+        cases,
+        rng_seed: RngSeed::Fixed(seed),
+        failure_persistence: None,
+        ..Config::default()
+    })
 }
 
 #[test]
-fn mutated_command_lines_exit_cleanly() {
+fn edited_pipeline_files_parse_or_fail_clearly() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("pipelines");
+    for (k, name) in ["toy.toml", "smoke.toml", "quick.toml", "paper.toml"]
+        .into_iter()
+        .enumerate()
+    {
+        let text = std::fs::read_to_string(root.join(name)).unwrap();
+        let accepted = std::cell::Cell::new(0u32);
+        let rejected = std::cell::Cell::new(0u32);
+        runner(600, 1 + k as u64)
+            .run(&prop::collection::vec(edit(), 1..5), |edits| {
+                let t = apply(&text, &edits);
+                // A panic inside fails the case too: the runner catches it and shrinks.
+                match Plan::parse(Path::new(name), &t, &Stages) {
+                    Err(e) => {
+                        let msg = e.to_string();
+                        prop_assert!(
+                            msg.len() > name.len() + 5,
+                            "an empty error '{}' for\n{}",
+                            msg,
+                            t
+                        );
+                        prop_assert!(
+                            msg.contains(name),
+                            "the error does not name the file: {}\n{}",
+                            msg,
+                            t
+                        );
+                        prop_assert!(!msg.contains("panicked"), "{}", msg);
+                        rejected.set(rejected.get() + 1);
+                    }
+                    Ok(p) => {
+                        prop_assert!(!p.instances.is_empty(), "accepted with no stages:\n{}", t);
+                        accepted.set(accepted.get() + 1);
+                    }
+                }
+                Ok(())
+            })
+            .unwrap_or_else(|e| panic!("{name}: {e}"));
+        eprintln!("{name}: {} accepted, {} rejected", accepted.get(), rejected.get());
+        // The strategies must reach both sides, or the test checks nothing.
+        assert!(
+            accepted.get() > 20 && rejected.get() > 200,
+            "{name}: {} accepted, {} rejected of 600",
+            accepted.get(),
+            rejected.get()
+        );
+    }
+}
+
+#[derive(Clone, Debug)]
+enum Line {
+    Material(String, String, String, String, bool),
+    Plan(Vec<Edit>, String),
+    Status(Vec<Edit>),
+    Constants(Vec<Edit>, String),
+}
+
+fn cli_value() -> impl Strategy<Value = String> {
+    prop_oneof![
+        3 => prop::sample::select(&["-1", "0", "nan", "inf", "1e400", "abc", "", "0.5", "3", "1e-30", "--", "-0"][..]).prop_map(String::from),
+        1 => any::<f64>().prop_map(|x| x.to_string()),
+        1 => "[ -~]{0,6}",
+    ]
+}
+
+fn line() -> impl Strategy<Value = Line> {
+    let edits = || prop::collection::vec(edit(), 0..3);
+    let flag = prop::sample::select(
+        &[
+            "--w",
+            "--dt-over-tc",
+            "--k",
+            "--rho",
+            "--gamma",
+            "--r-mean",
+            "--gamma-b",
+        ][..],
+    );
+    prop_oneof![
+        (flag.clone(), cli_value(), flag, cli_value(), any::<bool>())
+            .prop_map(|(a, x, b, y, j)| Line::Material(a.into(), x, b.into(), y, j)),
+        (edits(), cli_value()).prop_map(|(e, v)| Line::Plan(e, v)),
+        edits().prop_map(Line::Status),
+        (edits(), cli_value()).prop_map(|(e, v)| Line::Constants(e, v)),
+    ]
+}
+
+#[test]
+fn edited_command_lines_exit_cleanly() {
     let dir = std::env::temp_dir().join(format!("memjam-fuzz-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let smoke =
         std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("pipelines/smoke.toml"))
             .unwrap();
-    let values = [
-        "-1", "0", "nan", "inf", "1e400", "abc", "", "0.5", "3", "1e-30", "--", "-0",
-    ];
-    for seed in 0..60u64 {
-        let mut rng = Rng::from_seed(1000 + seed);
-        let v = |rng: &mut Rng| values[rng.below(values.len() as u64) as usize].to_string();
-        let file = dir.join(format!("p{seed}.toml"));
-        std::fs::write(&file, mutate(&smoke, &mut rng)).unwrap();
-        let f = file.display().to_string();
-        let store = dir.join("store").display().to_string();
+    let store = dir.join("store").display().to_string();
+    let file = dir.join("p.toml");
+    let f = file.display().to_string();
+    let result = runner(60, 1000).run(&line(), |l| {
+        let mut pipeline = |e: &[Edit]| {
+            std::fs::write(&file, apply(&smoke, e)).unwrap();
+            f.clone()
+        };
         // Cheap commands only: each either answers or rejects its input.
-        let args: Vec<String> = match rng.below(5) {
-            0 => vec![
-                "material".into(),
-                "--w".into(),
-                v(&mut rng),
-                "--dt-over-tc".into(),
-                v(&mut rng),
-            ],
-            1 => vec![
-                "material".into(),
-                "--k".into(),
-                v(&mut rng),
-                "--rho".into(),
-                v(&mut rng),
-                "--json".into(),
-            ],
-            2 => vec![
+        let args: Vec<String> = match &l {
+            Line::Material(a, x, b, y, json) => {
+                let mut v = vec![
+                    "material".into(),
+                    a.clone(),
+                    x.clone(),
+                    b.clone(),
+                    y.clone(),
+                ];
+                if *json {
+                    v.push("--json".into());
+                }
+                v
+            }
+            Line::Plan(e, t) => vec![
                 "plan".into(),
-                f,
+                pipeline(e),
                 "--store".into(),
-                store,
+                store.clone(),
                 "--throughput".into(),
-                v(&mut rng),
+                t.clone(),
             ],
-            3 => vec!["status".into(), f, "--store".into(), store],
-            _ => vec![
-                "constants".into(),
-                f,
+            Line::Status(e) => vec![
+                "status".into(),
+                pipeline(e),
                 "--store".into(),
-                store,
+                store.clone(),
+            ],
+            Line::Constants(e, s) => vec![
+                "constants".into(),
+                pipeline(e),
+                "--store".into(),
+                store.clone(),
                 "--stage".into(),
-                v(&mut rng),
+                s.clone(),
             ],
         };
         let o = Command::new(BIN).args(&args).output().unwrap();
         let err = String::from_utf8_lossy(&o.stderr);
         let code = o.status.code();
-        assert!(
+        prop_assert!(
             matches!(code, Some(0..=2)),
-            "seed {seed}: {args:?} exited {code:?}: {err}"
+            "{:?} exited {:?}: {}",
+            args,
+            code,
+            err
         );
-        assert!(
-            !err.contains("panicked"),
-            "seed {seed}: {args:?} panicked: {err}"
-        );
+        prop_assert!(!err.contains("panicked"), "{:?} panicked: {}", args, err);
         if code != Some(0) {
-            assert!(
-                err.trim().len() > 10,
-                "seed {seed}: {args:?} failed without a message"
-            );
+            prop_assert!(err.trim().len() > 10, "{:?} failed without a message", args);
         }
         let out = String::from_utf8_lossy(&o.stdout);
-        assert!(
+        prop_assert!(
             !out.contains("NaN") && !out.contains("inf s"),
-            "seed {seed}: {args:?} printed {out}"
+            "{:?} printed {}",
+            args,
+            out
         );
-    }
+        Ok::<(), TestCaseError>(())
+    });
     let _ = std::fs::remove_dir_all(&dir);
+    result.unwrap();
 }

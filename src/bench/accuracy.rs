@@ -5,8 +5,9 @@
 //! study runs, and a second bench run is a cache hit), varying one knob at a time around a
 //! reference: dt/t_c, the peak rate ε̇·t_c, N (with seeds at each N), the rate profile, and
 //! the Verlet skin (cost only: results must not change at all). Outputs per run: φ_J of the
-//! unloading branch (eq:pstar), p and C* at φ_max; their errors against the knob's most
-//! converged run; wall time and particle-steps of the run that computed them.
+//! unloading branch (eq:pstar), p and C* at φ_max, and ε_SJ (C* criterion) of the cycled
+//! packing relaxed at φ = [`PHI_SJ`] and sheared once to ε_d = [`SHEAR_AMPLITUDE`]; their errors against
+//! the knob's most converged run; wall time and particle-steps of the runs that computed them.
 
 use serde::Serialize;
 use std::collections::BTreeMap;
@@ -19,6 +20,16 @@ use crate::pipeline::store::Store;
 use crate::pipeline::table::Table;
 use crate::report::plot::{Corner, Figure, Mark, Panel, Series};
 
+/// The volume fraction of the shear-jamming run: between φ_c (0.656 at N = 1000) and the
+/// first-cycle φ_J of the settings (0.661 at the reference, up to 0.6665 at the slowest
+/// rate), so that the state is unjammed and jams under shear. Measured at the reference:
+/// φ = 0.659 jams only at ε_d = 0.45, 0.66 at 0.12 (quick.toml's note).
+pub const PHI_SJ: f64 = 0.66;
+
+/// How far the shear goes: slower rates give a higher φ_J, and further below it the
+/// state needs more strain to jam.
+pub const SHEAR_AMPLITUDE: f64 = 1.0;
+
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct Setting {
     /// The knob varied (`reference` for the reference itself).
@@ -27,6 +38,9 @@ pub struct Setting {
     pub seed: u64,
     pub dt_over_tc: f64,
     pub rate_tc: f64,
+    /// Peak ε̇·t_c of the shear: half the isotropic rate (quick.toml's ratio), so that the
+    /// rate knob slows both.
+    pub shear_rate_tc: f64,
     pub profile: &'static str,
     pub skin: f64,
 }
@@ -39,6 +53,7 @@ impl Setting {
             seed: 1,
             dt_over_tc: 0.02,
             rate_tc: 1e-4,
+            shear_rate_tc: 5e-5,
             profile: "cosine",
             skin: 0.1,
         }
@@ -58,8 +73,18 @@ impl Setting {
 
     fn scene(&self) -> String {
         format!(
-            "[pipeline]\nname = \"bench-accuracy\"\ntargets = [\"analysis\"]\n\n[scene]\nn = {}\nseeds = [{}]\nrate_tc = {:e}\nprepare_rate_tc = 1e-3\nprofile = \"{}\"\nphi_max = [0.82]\ncycles = 1\nmaterial = {{ dt_over_tc = {:e} }}\nengine = {{ skin = {:e} }}\n",
-            self.n, self.seed, self.rate_tc, self.profile, self.dt_over_tc, self.skin
+            "[pipeline]\nname = \"bench-accuracy\"\ntargets = [\"analysis\"]\n\n[scene]\nn = {}\nseeds = [{}]\nrate_tc = {:e}\nprepare_rate_tc = 1e-3\nprofile = \"{}\"\nphi_max = [0.82]\ncycles = 1\nmaterial = {{ dt_over_tc = {:e} }}\nengine = {{ skin = {:e} }}\n{}",
+            self.n, self.seed, self.rate_tc, self.profile, self.dt_over_tc, self.skin,
+            self.shear_scene()
+        )
+    }
+
+    /// The shear-jamming run: quick.toml's relaxation before the shear; the saturation
+    /// state (not measured here) gets one relaxation step.
+    fn shear_scene(&self) -> String {
+        format!(
+            "relax = {{ ke_tol = 1e-10, max_steps = 60000, check_every = 1000 }}\nshear = [{{ phi_max = 0.82, phi = [{PHI_SJ}] }}]\nshear_rate_tc = {:e}\nshear_amplitude = {SHEAR_AMPLITUDE:?}\nshear_loading_only = true\nshear_relax = {{ ke_tol = 1e-9, max_steps = 1, check_every = 1 }}\n",
+            self.shear_rate_tc
         )
     }
 }
@@ -79,6 +104,7 @@ pub fn settings(seeds: u64) -> Vec<Setting> {
         v.push(Setting {
             knob: "rate",
             rate_tc: rate,
+            shear_rate_tc: rate / 2.0,
             ..r.clone()
         });
     }
@@ -116,23 +142,34 @@ pub struct Outcome {
     pub phi_j: f64,
     pub p_max: f64,
     pub c_star_max: f64,
+    /// ε_SJ by the C* criterion at φ = PHI_SJ (0 when the state was jammed already, NaN when
+    /// it did not jam within ε_d = SHEAR_AMPLITUDE).
+    pub eps_sj: f64,
     pub seconds: f64,
     pub particle_steps: f64,
     /// Errors against the knob's most converged run (NaN for that run itself).
     pub err_phi_j: f64,
     pub err_p: f64,
     pub err_c_star: f64,
+    pub err_eps_sj: f64,
     pub skipped: Option<String>,
     /// Why an output is undefined (e.g. the eq:pstar fit of the branch failed).
     pub note: String,
 }
 
+/// One setting's outputs and the cost of the runs that computed them.
+struct Measured {
+    phi_j: f64,
+    p_max: f64,
+    c_star_max: f64,
+    eps_sj: f64,
+    seconds: f64,
+    particle_steps: f64,
+    note: String,
+}
+
 /// Runs one setting into `store`; its outputs and the cost of the runs that computed them.
-fn measure(
-    s: &Setting,
-    store: &Store,
-    log: &EventLog,
-) -> Result<(f64, f64, f64, f64, f64, String), String> {
+fn measure(s: &Setting, store: &Store, log: &EventLog) -> Result<Measured, String> {
     let text = s.scene();
     let plan = Plan::parse(
         Path::new("bench-accuracy.toml"),
@@ -159,9 +196,10 @@ fn measure(
             .find(|r| r.kind == kind)
             .and_then(|r| r.key.clone())
     };
-    let (comp, ana) = (
+    let (comp, ana, ana_shear) = (
         key_of("overcompress").ok_or("no overcompress")?,
         key_of("analyse.iso").ok_or("no analyse")?,
+        key_of("analyse.shear").ok_or("no analyse.shear")?,
     );
     let read = |key: &str, t: &str| -> Result<Table, String> {
         Table::from_parquet(
@@ -181,7 +219,7 @@ fn measure(
         .find(|&i| cy[i] == 1 && ok[i])
         .map_or(f64::NAN, |i| v[i]);
     let why = pj.get_str("error").map_err(|e| e.to_string())?;
-    let note = (0..pj.rows())
+    let mut note = (0..pj.rows())
         .find(|&i| cy[i] == 1 && !why[i].is_empty())
         .map(|i| format!("φ_J: {}", why[i]))
         .unwrap_or_default();
@@ -192,7 +230,21 @@ fn measure(
         .ok_or("empty series")?;
     let p = series.get_f64("p").map_err(|e| e.to_string())?[top];
     let c = series.get_f64("c_star").map_err(|e| e.to_string())?[top];
-    // Cost: the runs that computed the prepare and overcompress objects (maybe earlier).
+    let sj = read(&ana_shear, "summary")?;
+    let initially = sj.get_bool("jammed_initially").map_err(|e| e.to_string())?[0];
+    let eps_sj = if initially {
+        note.push_str(&format!(" ε_SJ: jammed at φ = {PHI_SJ} before the shear"));
+        0.0
+    } else {
+        let e = sj.get_f64("eps_sj_cstar").map_err(|e| e.to_string())?[0];
+        if !e.is_finite() {
+            note.push_str(&format!(
+                " ε_SJ: did not jam for good at φ = {PHI_SJ} within ε_d = {SHEAR_AMPLITUDE}"
+            ));
+        }
+        e
+    };
+    // Cost: the runs that computed every object of the scene (maybe earlier).
     let (mut secs, mut work) = (0.0, 0.0);
     let ev = read_all(store, &mut |_| {});
     for r in &summary.results {
@@ -205,16 +257,24 @@ fn measure(
             work += e.work.unwrap_or(0.0);
         }
     }
-    Ok((phi_j, p, c, secs, work, note))
+    Ok(Measured {
+        phi_j,
+        p_max: p,
+        c_star_max: c,
+        eps_sj,
+        seconds: secs,
+        particle_steps: work,
+        note: note.trim().to_string(),
+    })
 }
 
 /// The most converged value of each knob: smallest dt, slowest rate, largest N (seed mean),
 /// the cosine profile, and the reference skin.
-fn references(out: &[Outcome]) -> BTreeMap<&'static str, (f64, f64, f64)> {
+fn references(out: &[Outcome]) -> BTreeMap<&'static str, [f64; 4]> {
     let ran: Vec<&Outcome> = out.iter().filter(|o| o.skipped.is_none()).collect();
     let reference = ran.iter().find(|o| o.setting.knob == "reference");
     let mut m = BTreeMap::new();
-    let triple = |o: &Outcome| (o.phi_j, o.p_max, o.c_star_max);
+    let triple = |o: &Outcome| o.values();
     for knob in ["dt", "rate", "n", "profile", "skin"] {
         let fam: Vec<&&Outcome> = ran
             .iter()
@@ -234,11 +294,7 @@ fn references(out: &[Outcome]) -> BTreeMap<&'static str, (f64, f64, f64)> {
                 let at: Vec<&&&Outcome> = fam.iter().filter(|o| Some(o.setting.n) == top).collect();
                 (!at.is_empty()).then(|| {
                     let k = at.len() as f64;
-                    (
-                        at.iter().map(|o| o.phi_j).sum::<f64>() / k,
-                        at.iter().map(|o| o.p_max).sum::<f64>() / k,
-                        at.iter().map(|o| o.c_star_max).sum::<f64>() / k,
-                    )
+                    std::array::from_fn(|q| at.iter().map(|o| o.values()[q]).sum::<f64>() / k)
                 })
             }
             _ => reference.map(|o| triple(o)),
@@ -255,6 +311,13 @@ pub struct Options {
     pub seeds: u64,
     /// Engine throughput per core used to estimate what fits the budget.
     pub throughput: f64,
+}
+
+impl Outcome {
+    /// The measured outputs in `OUTPUTS` order.
+    fn values(&self) -> [f64; 4] {
+        [self.phi_j, self.p_max, self.c_star_max, self.eps_sj]
+    }
 }
 
 /// Runs the sweeps (until the budget is spent), computes the errors.
@@ -281,30 +344,34 @@ pub fn sweep(
                 phi_j: f64::NAN,
                 p_max: f64::NAN,
                 c_star_max: f64::NAN,
+                eps_sj: f64::NAN,
                 seconds: f64::NAN,
                 particle_steps: f64::NAN,
                 err_phi_j: f64::NAN,
                 err_p: f64::NAN,
                 err_c_star: f64::NAN,
+                err_eps_sj: f64::NAN,
                 skipped: Some(format!("over the budget (≈ {:.0} s more)", estimate)),
                 note: String::new(),
             }
         } else {
             let t0 = std::time::Instant::now();
-            let (phi_j, p, c, secs, work, note) = measure(&s, store, &log)?;
+            let m = measure(&s, store, &log)?;
             spent += t0.elapsed().as_secs_f64();
             Outcome {
                 setting: s.clone(),
-                phi_j,
-                p_max: p,
-                c_star_max: c,
-                seconds: secs,
-                particle_steps: work,
+                phi_j: m.phi_j,
+                p_max: m.p_max,
+                c_star_max: m.c_star_max,
+                eps_sj: m.eps_sj,
+                seconds: m.seconds,
+                particle_steps: m.particle_steps,
                 err_phi_j: f64::NAN,
                 err_p: f64::NAN,
                 err_c_star: f64::NAN,
+                err_eps_sj: f64::NAN,
                 skipped: None,
-                note,
+                note: m.note,
             }
         };
         progress(&o);
@@ -315,10 +382,11 @@ pub fn sweep(
         let knob = o.setting.knob;
         // The reference run belongs to every family; its row carries the dt family's error.
         let fam = if knob == "reference" { "dt" } else { knob };
-        if let Some(&(pj, p, c)) = refs.get(fam) {
+        if let Some(&[pj, p, c, e]) = refs.get(fam) {
             o.err_phi_j = (o.phi_j - pj).abs();
             o.err_p = ((o.p_max - p) / p).abs();
             o.err_c_star = (o.c_star_max - c).abs();
+            o.err_eps_sj = (o.eps_sj - e).abs();
         }
     }
     Ok(out)
@@ -335,6 +403,7 @@ pub fn table(out: &[Outcome]) -> Table {
         .u64("seed", "1", out.iter().map(|o| o.setting.seed).collect())
         .f64("dt_over_tc", "1", col(|o| o.setting.dt_over_tc))
         .f64("rate_tc", "1", col(|o| o.setting.rate_tc))
+        .f64("shear_rate_tc", "1", col(|o| o.setting.shear_rate_tc))
         .str(
             "profile",
             out.iter().map(|o| o.setting.profile.to_string()).collect(),
@@ -343,11 +412,13 @@ pub fn table(out: &[Outcome]) -> Table {
         .f64("phi_j", "1", col(|o| o.phi_j))
         .f64("p_max", "1", col(|o| o.p_max))
         .f64("c_star_max", "1", col(|o| o.c_star_max))
+        .f64("eps_sj", "1", col(|o| o.eps_sj))
         .f64("seconds", "s", col(|o| o.seconds))
         .f64("particle_steps", "1", col(|o| o.particle_steps))
         .f64("err_phi_j", "1", col(|o| o.err_phi_j))
         .f64("err_p_rel", "1", col(|o| o.err_p))
         .f64("err_c_star", "1", col(|o| o.err_c_star))
+        .f64("err_eps_sj", "1", col(|o| o.err_eps_sj))
         .str(
             "skipped",
             out.iter()
@@ -379,10 +450,11 @@ pub fn pareto(points: &[(f64, f64)]) -> Vec<(f64, f64)> {
 
 /// Error against particle-steps per output, one series per knob, with the Pareto front.
 pub fn figure(out: &[Outcome]) -> Figure {
-    let outputs: [(&str, Output); 3] = [
+    let outputs: [(&str, Output); 4] = [
         ("|Δφ_J|", |o| o.err_phi_j),
         ("|Δp|/p at φ_max", |o| o.err_p),
         ("|ΔC*| at φ_max", |o| o.err_c_star),
+        ("|Δε_SJ| at φ = 0.66", |o| o.err_eps_sj),
     ];
     let marks = [
         Mark::Circle,
@@ -421,23 +493,24 @@ pub fn figure(out: &[Outcome]) -> Figure {
     Figure {
         id: "accuracy".into(),
         title: "Run time against error".into(),
-        caption: "One over-compression cycle to φ_max = 0.82; each knob varied around N = 1000, dt = t_c/50, ε̇·t_c = 1e-4, cosine, skin 0.1; errors against the knob's most converged run.".into(),
+        caption: "One over-compression cycle to φ_max = 0.82, then a shear to ε_d = 1 at φ = 0.66 (ε_SJ); each knob varied around N = 1000, dt = t_c/50, ε̇·t_c = 1e-4 (shear 5e-5), cosine, skin 0.1; errors against the knob's most converged run.".into(),
         panels,
-        cols: 3,
+        cols: 2,
     }
 }
 
 /// For each output and tolerance: the cheapest setting within it, per knob. For N the
 /// error is that of the seed mean at each N (single runs differ by realisation noise).
-pub fn cheapest(out: &[Outcome], tol: (f64, f64, f64)) -> Vec<String> {
+pub fn cheapest(out: &[Outcome], tol: [f64; 4]) -> Vec<String> {
     let mut lines = Vec::new();
-    let outputs: [(&str, f64, Output, Output); 3] = [
-        ("φ_J", tol.0, |o| o.err_phi_j, |o| o.phi_j),
-        ("p(φ_max) (relative)", tol.1, |o| o.err_p, |o| o.p_max),
-        ("C*(φ_max)", tol.2, |o| o.err_c_star, |o| o.c_star_max),
+    let outputs: [(&str, f64, Output, Output); 4] = [
+        ("φ_J", tol[0], |o| o.err_phi_j, |o| o.phi_j),
+        ("p(φ_max) (relative)", tol[1], |o| o.err_p, |o| o.p_max),
+        ("C*(φ_max)", tol[2], |o| o.err_c_star, |o| o.c_star_max),
+        ("ε_SJ(φ = 0.66)", tol[3], |o| o.err_eps_sj, |o| o.eps_sj),
     ];
     let refs = references(out);
-    for (name, t, err, val) in outputs {
+    for (q, (name, t, err, val)) in outputs.into_iter().enumerate() {
         for knob in ["dt", "rate"] {
             let best = out
                 .iter()
@@ -457,14 +530,10 @@ pub fn cheapest(out: &[Outcome], tol: (f64, f64, f64)) -> Vec<String> {
             });
         }
         // N: the seed mean at each N against the mean at the largest N.
-        let Some(&(r_pj, r_p, r_c)) = refs.get("n") else {
+        let Some(r) = refs.get("n") else {
             continue;
         };
-        let reference = match name {
-            "φ_J" => r_pj,
-            "C*(φ_max)" => r_c,
-            _ => r_p,
-        };
+        let reference = r[q];
         let mut by_n: BTreeMap<usize, (Vec<f64>, f64)> = BTreeMap::new();
         for o in out.iter().filter(|o| {
             o.skipped.is_none() && (o.setting.knob == "n" || o.setting.knob == "reference")
@@ -476,7 +545,7 @@ pub fn cheapest(out: &[Outcome], tol: (f64, f64, f64)) -> Vec<String> {
         let top = by_n.keys().max().copied();
         let pick = by_n.iter().filter(|(n, _)| Some(**n) != top).find_map(|(n, (v, cost))| {
             let m = v.iter().sum::<f64>() / v.len() as f64;
-            let e = if name.starts_with('p') { ((m - reference) / reference).abs() } else { (m - reference).abs() };
+            let e = if q == 1 { ((m - reference) / reference).abs() } else { (m - reference).abs() };
             (e <= t).then(|| format!("{name} within {t:e}: cheapest n = {n} (seed mean of {}; {cost:.2e} particle-steps per run, error {e:.2e})", v.len()))
         });
         lines.push(
@@ -514,7 +583,7 @@ mod tests {
             // Exactly the knob's own field differs from the reference (N sweeps also seeds).
             let diffs = [
                 s.dt_over_tc != r.dt_over_tc,
-                s.rate_tc != r.rate_tc,
+                s.rate_tc != r.rate_tc || s.shear_rate_tc != r.shear_rate_tc,
                 s.n != r.n || s.seed != r.seed,
                 s.profile != r.profile,
                 s.skin != r.skin,

@@ -447,7 +447,7 @@ fn energy_balance_at(out: &mut Vec<Case>, m: Material, steps: u64) {
     });
 }
 
-pub fn run(shear_steps: u64, progress: &mut dyn FnMut(&Case)) -> Vec<Case> {
+pub fn run(shear_steps: u64, energy_steps: u64, progress: &mut dyn FnMut(&Case)) -> Vec<Case> {
     let mut out = Vec::new();
     type Group<'a> = &'a dyn Fn(&mut Vec<Case>);
     let stages: [Group; 6] = [
@@ -456,7 +456,7 @@ pub fn run(shear_steps: u64, progress: &mut dyn FnMut(&Case)) -> Vec<Case> {
         &small_systems,
         &long_box,
         &|o| long_shear(o, shear_steps),
-        &|o| energy_balance(o, 100_000),
+        &|o| energy_balance(o, energy_steps),
     ];
     for f in stages {
         let before = out.len();

@@ -41,8 +41,8 @@ pub struct Page<'a> {
 }
 
 /// The accuracy bench's rows that ran: (knob, value, N, seed, φ_J, |Δφ_J|, p, |Δp|/p, C*,
-/// |ΔC*|, particle-steps).
-fn accuracy_rows(t: &Table) -> Result<Vec<[String; 11]>, TableError> {
+/// |ΔC*|, ε_SJ, |Δε_SJ|, particle-steps). Tables from before the bench measured ε_SJ show —.
+fn accuracy_rows(t: &Table) -> Result<Vec<[String; 13]>, TableError> {
     let knob = t.get_str("knob")?;
     let skipped = t.get_str("skipped")?;
     let (n, seed) = (t.get_u64("n")?, t.get_u64("seed")?);
@@ -62,6 +62,8 @@ fn accuracy_rows(t: &Table) -> Result<Vec<[String; 11]>, TableError> {
         f("err_c_star")?,
         f("particle_steps")?,
     );
+    let nan = vec![f64::NAN; t.rows()];
+    let (sj, esj) = (f("eps_sj").unwrap_or(&nan), f("err_eps_sj").unwrap_or(&nan));
     let e = |x: f64| {
         if x.is_finite() {
             format!("{x:.1e}")
@@ -91,13 +93,15 @@ fn accuracy_rows(t: &Table) -> Result<Vec<[String; 11]>, TableError> {
                 e(epr[i]),
                 num(c[i]),
                 e(ec[i]),
+                num(sj[i]),
+                e(esj[i]),
                 format!("{:.2e}", w[i]),
             ]
         })
         .collect())
 }
 
-const ACCURACY_HEAD: [&str; 11] = [
+const ACCURACY_HEAD: [&str; 13] = [
     "knob",
     "setting",
     "N",
@@ -108,10 +112,13 @@ const ACCURACY_HEAD: [&str; 11] = [
     "|Δp|/p",
     "C*(φ_max)",
     "|ΔC*|",
+    "ε_SJ(0.66)",
+    "|Δε_SJ|",
     "particle-steps",
 ];
 const ACCURACY_NOTE: &str =
-    "One over-compression cycle to φ_max = 0.82, one knob at a time around \
+    "One over-compression cycle to φ_max = 0.82 (then, for ε_SJ, the packing relaxed at \
+φ = 0.66 and sheared to ε_d = 1 at half the isotropic rate), one knob at a time around \
 N = 1000, dt = t_c/50, ε̇·t_c = 10⁻⁴, cosine profile, skin 0.1; errors against the knob's most \
 converged run (smallest dt, slowest rate, largest N as a seed mean). Differences between runs \
 that only change dt or N mix the systematic effect with realisation noise of the size of the \

@@ -21,7 +21,8 @@
 //! overcompress), `shear` (every shear), `analysis`, `constants` (the fit), `models` (meso,
 //! predict, extract), `report` and `all`. Optional tables:
 //! `shear_relax` (the saturation states' relaxation, default `relax`) and `fit` (parameters
-//! of the fit stage).
+//! of the fit stage). `shear_loading_only = true` stops each shear after its first loading
+//! (ε_SJ without reversals).
 
 use serde::{Deserialize, Serialize};
 use serde_json::{json, Value};
@@ -74,6 +75,9 @@ struct Scene {
     shear_cycles: u64,
     #[serde(default)]
     shear_deps: Option<f64>,
+    /// Shear only the first loading (enough for ε_SJ; no reversals).
+    #[serde(default)]
+    shear_loading_only: bool,
     /// Record percolation in the shear series.
     #[serde(default)]
     percolation: bool,
@@ -127,11 +131,15 @@ fn describe(sc: &Scene) -> String {
         sc.rate_tc
     );
     if !sc.shear.is_empty() {
+        let extent = if sc.shear_loading_only {
+            ", first loading only".to_string()
+        } else {
+            format!(" × {} cycles", sc.shear_cycles)
+        };
         d.push_str(&format!(
-            "; shear ε̇·t_c = {:e}, ±{} × {} cycles",
+            "; shear ε̇·t_c = {:e}, ±{}{extent}",
             sc.shear_rate_tc.unwrap_or(sc.rate_tc),
             sc.shear_amplitude,
-            sc.shear_cycles
         ));
     }
     d
@@ -251,6 +259,10 @@ pub fn expand(table: &toml::Table) -> Result<Expanded, (String, String)> {
                 });
                 if let Some(d) = sc.shear_deps {
                     params["deps"] = json!(d);
+                }
+                // Only when set, so that the keys of full-cycle shears stay as they were.
+                if sc.shear_loading_only {
+                    params["loading_only"] = json!(true);
                 }
                 stages.push(GenStage {
                     name: sh.clone(),

@@ -29,6 +29,20 @@ pub struct Shear {
     /// Relaxation of the saturation state at the end of each half cycle.
     #[serde(default)]
     pub saturation: RelaxSpec,
+    /// Stop after the first loading (0 → +amplitude): all that ε_SJ needs, a third of a
+    /// cycle's steps (the accuracy bench's shear runs).
+    #[serde(default)]
+    pub loading_only: bool,
+}
+
+impl Shear {
+    fn halves(&self) -> u64 {
+        if self.loading_only {
+            1
+        } else {
+            2 * self.cycles
+        }
+    }
 }
 
 fn four() -> u64 {
@@ -58,7 +72,9 @@ pub(super) fn shear_cost(v: &Value) -> Option<f64> {
     let p: Shear = serde_json::from_value(v.clone()).ok()?;
     let m = Material::default();
     let de = p.amplitude / 3f64.sqrt();
-    Some((1.0 + 2.0 * (2 * p.cycles - 1) as f64) * leg_steps(&m, de, p.rate_tc, p.profile))
+    // The first loading goes 0 → amplitude, every later half cycle twice as far.
+    let legs = 1.0 + 2.0 * (p.halves() - 1) as f64;
+    Some(legs * leg_steps(&m, de, p.rate_tc, p.profile))
 }
 
 pub(super) fn shear(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> {
@@ -67,7 +83,7 @@ pub(super) fn shear(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> {
         let s = read_state(ctx, "relaxed", "state")?;
         Ok((s, Vec::<(Sample, bool)>::new()))
     })?;
-    run.phases = 2 * p.cycles;
+    run.phases = p.halves();
     if run.phase == 0 && run.samples.is_empty() {
         e.begin_shear();
         let s0 = sample(&mut e, p.percolation, 1, 1).map_err(engine_err)?;
@@ -76,7 +92,7 @@ pub(super) fn shear(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> {
     let start_step = run.samples.first().map_or(0, |s| s.step);
     let rate = p.rate_tc / e.state().material.contact_time();
     let m = e.state().material.clone();
-    while run.phase < 2 * p.cycles {
+    while run.phase < p.halves() {
         let half = run.phase;
         let cycle = half / 2 + 1;
         let branch = if half % 2 == 0 { 1 } else { -1 };
