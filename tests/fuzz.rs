@@ -227,7 +227,11 @@ fn edited_pipeline_files_parse_or_fail_clearly() {
                 Ok(())
             })
             .unwrap_or_else(|e| panic!("{name}: {e}"));
-        eprintln!("{name}: {} accepted, {} rejected", accepted.get(), rejected.get());
+        eprintln!(
+            "{name}: {} accepted, {} rejected",
+            accepted.get(),
+            rejected.get()
+        );
         // The strategies must reach both sides, or the test checks nothing.
         assert!(
             accepted.get() > 20 && rejected.get() > 200,

@@ -260,10 +260,7 @@ pub fn expand(table: &toml::Table) -> Result<Expanded, (String, String)> {
                 if let Some(d) = sc.shear_deps {
                     params["deps"] = json!(d);
                 }
-                // Only when set, so that the keys of full-cycle shears stay as they were.
-                if sc.shear_loading_only {
-                    params["loading_only"] = json!(true);
-                }
+                params["loading_only"] = json!(sc.shear_loading_only);
                 stages.push(GenStage {
                     name: sh.clone(),
                     kind: "shear".into(),
@@ -407,4 +404,31 @@ pub fn expand(table: &toml::Table) -> Result<Expanded, (String, String)> {
     let all: Vec<String> = groups.values().flatten().cloned().collect();
     groups.insert("all".into(), all);
     Ok(Expanded { stages, groups })
+}
+
+#[cfg(test)]
+mod tests {
+    use crate::pipeline::plan::Plan;
+    use std::path::Path;
+
+    fn shear_cost(extra: &str) -> (f64, serde_json::Value) {
+        let text = format!(
+            "[pipeline]\nname = \"t\"\ntargets = [\"shear\"]\n[scene]\nn = 300\nseeds = [1]\n\
+             rate_tc = 1e-3\nphi_max = [0.8]\ncycles = 1\nshear = [{{ phi_max = 0.8, phi = [0.66] }}]\n\
+             shear_amplitude = 0.4\nshear_cycles = 1\n{extra}"
+        );
+        let p = Plan::parse(Path::new("t.toml"), &text, &crate::stages::Stages).unwrap();
+        let sh = p.instances.iter().find(|i| i.kind.name == "shear").unwrap();
+        ((sh.kind.cost)(&sh.params).unwrap(), sh.params.clone())
+    }
+
+    #[test]
+    fn a_loading_only_shear_costs_a_third_of_one_cycle() {
+        let (full, pf) = shear_cost("");
+        let (first, p1) = shear_cost("shear_loading_only = true\n");
+        assert_eq!(pf["loading_only"], false);
+        assert_eq!(p1["loading_only"], true);
+        // One cycle is two half cycles, 0 → +a and +a → −a: 1 + 2 leg lengths.
+        assert!((full / first - 3.0).abs() < 1e-12, "{full} / {first}");
+    }
 }
