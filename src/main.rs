@@ -242,6 +242,10 @@ enum BenchCmd {
         /// Peak strain rate of the untimed preparation, ε̇·t_c.
         #[arg(long, default_value_t = 1e-3)]
         prep_rate: f64,
+        /// Keep the prepared packing in DIR and reuse it (the timed steps start from the
+        /// same bits as a fresh preparation would give).
+        #[arg(long, value_name = "DIR")]
+        cache: Option<PathBuf>,
         #[command(flatten)]
         mat: MaterialArgs,
         #[arg(long)]
@@ -1181,6 +1185,7 @@ fn run(cli: Cli) -> Result<(), String> {
                 material: Material::default(),
                 config: EngineConfig::default(),
                 prep_rate_tc: 1e-3,
+                cache: None,
             };
             let r = thread_pool(threads)?
                 .install(|| memjam::bench::observables::run(&b, reps))
@@ -1230,6 +1235,7 @@ fn run(cli: Cli) -> Result<(), String> {
                     seed,
                     skin,
                     prep_rate,
+                    cache,
                     mat,
                     json,
                 },
@@ -1245,6 +1251,7 @@ fn run(cli: Cli) -> Result<(), String> {
                     ..EngineConfig::default()
                 },
                 prep_rate_tc: prep_rate,
+                cache,
             };
             if !(phi > 0.3 && phi < 1.0) {
                 return Err(format!(

@@ -592,3 +592,34 @@ fn a_box_sheared_long_keeps_its_volume_or_stops_on_its_short_edge() {
     );
     assert!(l[0] / l[1] > 9.0, "{l:?}");
 }
+
+#[test]
+fn bench_dem_reuses_its_prepared_packing_bit_for_bit() {
+    use memjam::bench::dem::{run, DemBench};
+    let dir = std::env::temp_dir().join(format!("memjam-demcache-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let b = |cache: Option<std::path::PathBuf>| DemBench {
+        n: 300,
+        phi: 0.66,
+        steps: 50,
+        seed: 4,
+        material: Material::default(),
+        config: EngineConfig::default(),
+        prep_rate_tc: 1e-2,
+        cache,
+    };
+    let fresh = run(&b(None)).unwrap();
+    let first = run(&b(Some(dir.clone()))).unwrap();
+    let files: Vec<_> = std::fs::read_dir(&dir).unwrap().collect();
+    assert_eq!(files.len(), 1, "one cached packing, no temporary left");
+    let second = run(&b(Some(dir.clone()))).unwrap();
+    assert_eq!(fresh.state_hash, first.state_hash);
+    assert_eq!(first.state_hash, second.state_hash);
+    // A damaged cache file is prepared again, with the same result.
+    let f = files[0].as_ref().unwrap().path();
+    std::fs::write(&f, "{ not a state").unwrap();
+    let third = run(&b(Some(dir.clone()))).unwrap();
+    assert_eq!(third.state_hash, fresh.state_hash);
+    assert!(serde_json::from_str::<State>(&std::fs::read_to_string(&f).unwrap()).is_ok());
+    let _ = std::fs::remove_dir_all(&dir);
+}

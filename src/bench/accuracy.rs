@@ -26,9 +26,10 @@ use crate::report::plot::{Corner, Figure, Mark, Panel, Series};
 /// φ = 0.659 jams only at ε_d = 0.45, 0.66 at 0.12 (quick.toml's note).
 pub const PHI_SJ: f64 = 0.66;
 
-/// How far the shear goes: slower rates give a higher φ_J, and further below it the
-/// state needs more strain to jam.
-pub const SHEAR_AMPLITUDE: f64 = 1.0;
+/// How far the shear goes (quick.toml's amplitude). Measured: to ε_d = 1 the "for good"
+/// crossing lands anywhere in 0.5…1 (C* of the sheared state hovers near C₀ = 6 in the
+/// elongated box), so the longer window only adds noise.
+pub const SHEAR_AMPLITUDE: f64 = 0.5;
 
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct Setting {
@@ -493,7 +494,7 @@ pub fn figure(out: &[Outcome]) -> Figure {
     Figure {
         id: "accuracy".into(),
         title: "Run time against error".into(),
-        caption: "One over-compression cycle to φ_max = 0.82, then a shear to ε_d = 1 at φ = 0.66 (ε_SJ); each knob varied around N = 1000, dt = t_c/50, ε̇·t_c = 1e-4 (shear 5e-5), cosine, skin 0.1; errors against the knob's most converged run.".into(),
+        caption: "One over-compression cycle to φ_max = 0.82, then a shear to ε_d = 0.5 at φ = 0.66 (ε_SJ); each knob varied around N = 1000, dt = t_c/50, ε̇·t_c = 1e-4 (shear 5e-5), cosine, skin 0.1; errors against the knob's most converged run.".into(),
         panels,
         cols: 2,
     }

@@ -1,6 +1,7 @@
 //! `memjam bench dem`: engine throughput on a jammed packing at fixed volume.
 
 use serde::Serialize;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use crate::dem::drive::{Profile, Sampler};
@@ -18,6 +19,10 @@ pub struct DemBench {
     pub config: EngineConfig,
     /// Peak per-axis strain rate of the (untimed) preparation, in units of 1/t_c.
     pub prep_rate_tc: f64,
+    /// Where prepared packings are kept between runs (profiling repeats the timed part
+    /// only). The file name hashes everything the preparation depends on, this build's
+    /// engine code included.
+    pub cache: Option<PathBuf>,
 }
 
 #[derive(Clone, Debug, Serialize)]
@@ -64,10 +69,51 @@ pub fn prepare_packing(b: &DemBench) -> Result<Engine, EngineError> {
     Ok(e)
 }
 
+fn cache_file(b: &DemBench, dir: &Path) -> PathBuf {
+    let what = format!(
+        "{} {:e} {} {:?} {:?} {:e} {}",
+        b.n,
+        b.phi,
+        b.seed,
+        b.material,
+        b.config,
+        b.prep_rate_tc,
+        crate::stages::code_hash("prepare")
+    );
+    dir.join(format!(
+        "bench-dem-{}.json",
+        &blake3::hash(what.as_bytes()).to_hex()[..16]
+    ))
+}
+
+/// The prepared packing, from the cache when it holds one (a damaged file is prepared
+/// again and replaced, with a warning).
+fn prepared(b: &DemBench) -> Result<Engine, EngineError> {
+    let Some(dir) = &b.cache else {
+        return prepare_packing(b);
+    };
+    let file = cache_file(b, dir);
+    if let Ok(text) = std::fs::read_to_string(&file) {
+        match serde_json::from_str(&text) {
+            Ok(state) => return Engine::new(state, b.config.clone()),
+            Err(e) => eprintln!("{}: {e}; preparing again", file.display()),
+        }
+    }
+    let e = prepare_packing(b)?;
+    let text = serde_json::to_string(e.state()).map_err(|x| EngineError::Input(x.to_string()))?;
+    // Written aside and renamed: a concurrent or interrupted run never sees half a file.
+    let tmp = file.with_extension(format!("tmp{}", std::process::id()));
+    let io = |x: std::io::Error| EngineError::Input(format!("{}: {x}", file.display()));
+    std::fs::create_dir_all(dir).map_err(io)?;
+    std::fs::write(&tmp, text).map_err(io)?;
+    std::fs::rename(&tmp, &file).map_err(io)?;
+    Ok(e)
+}
+
 /// Prepares a jammed packing at `phi` (untimed), then times `steps` steps at fixed volume.
 pub fn run(b: &DemBench) -> Result<DemBenchResult, EngineError> {
     let t0 = Instant::now();
-    let mut e = prepare_packing(b)?;
+    let mut e = prepared(b)?;
     let prepare_seconds = t0.elapsed().as_secs_f64();
 
     e.timers = Default::default();

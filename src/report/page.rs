@@ -118,7 +118,7 @@ const ACCURACY_HEAD: [&str; 13] = [
 ];
 const ACCURACY_NOTE: &str =
     "One over-compression cycle to φ_max = 0.82 (then, for ε_SJ, the packing relaxed at \
-φ = 0.66 and sheared to ε_d = 1 at half the isotropic rate), one knob at a time around \
+φ = 0.66 and sheared to ε_d = 0.5 at half the isotropic rate), one knob at a time around \
 N = 1000, dt = t_c/50, ε̇·t_c = 10⁻⁴, cosine profile, skin 0.1; errors against the knob's most \
 converged run (smallest dt, slowest rate, largest N as a seed mean). Differences between runs \
 that only change dt or N mix the systematic effect with realisation noise of the size of the \
