@@ -1043,29 +1043,9 @@ fn bench_accuracy(
     )?;
     w("accuracy.png", &fig.png().map_err(|e| e.to_string())?)?;
     let cheapest = accuracy::cheapest(&rows, tol);
-    // Seed spread of φ_J at each N (the reference is seed 1 at its N).
-    let mut by_n: std::collections::BTreeMap<usize, Vec<f64>> = Default::default();
-    for o in rows
-        .iter()
-        .filter(|o| o.skipped.is_none() && (o.setting.knob == "n" || o.setting.knob == "reference"))
-    {
-        by_n.entry(o.setting.n).or_default().push(o.phi_j);
-    }
-    let spread: Vec<(usize, usize, f64)> = by_n
-        .iter()
-        .filter(|(_, v)| v.len() > 1)
-        .map(|(n, v)| {
-            let m = v.iter().sum::<f64>() / v.len() as f64;
-            (
-                *n,
-                v.len(),
-                (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (v.len() - 1) as f64).sqrt(),
-            )
-        })
-        .collect();
+    let spread = accuracy::seed_spread(&rows);
     if json {
-        let v = serde_json::json!({ "runs": rows, "cheapest": cheapest,
-            "seed_spread_phi_j": spread.iter().map(|(n, k, sd)| serde_json::json!({"n": n, "seeds": k, "sd": sd})).collect::<Vec<_>>() });
+        let v = serde_json::json!({ "runs": rows, "cheapest": cheapest, "seed_spread": spread });
         println!("{}", serde_json::to_string(&v).map_err(|e| e.to_string())?);
         return Ok(());
     }
@@ -1104,8 +1084,11 @@ fn bench_accuracy(
         );
     }
     println!();
-    for (n, k, sd) in &spread {
-        println!("seed spread of φ_J at N = {n}: {sd:.2e} ({k} seeds)");
+    for s in &spread {
+        println!(
+            "seed spread at N = {}: φ_J {:.2e} ({} seeds), ε_SJ {:.2e} ({} seeds that jammed; mean {:.3})",
+            s.n, s.sd[0], s.seeds[0], s.sd[3], s.seeds[3], s.mean[3]
+        );
     }
     for l in &cheapest {
         println!("{l}");

@@ -429,6 +429,51 @@ pub fn table(out: &[Outcome]) -> Table {
         .str("note", out.iter().map(|o| o.note.clone()).collect())
 }
 
+/// Mean and sample standard deviation of each output over the seeds at one N (finite
+/// values only: a run whose φ_J did not fit or that did not shear-jam is left out).
+#[derive(Clone, Debug, Serialize)]
+pub struct Spread {
+    pub n: usize,
+    /// Seeds with a finite value, per output (φ_J, p, C*, ε_SJ).
+    pub seeds: [usize; 4],
+    pub mean: [f64; 4],
+    pub sd: [f64; 4],
+}
+
+/// The seed spread at every N of the N sweep (the reference run is seed 1 at its N).
+pub fn seed_spread(out: &[Outcome]) -> Vec<Spread> {
+    let mut by_n: BTreeMap<usize, Vec<[f64; 4]>> = BTreeMap::new();
+    for o in out
+        .iter()
+        .filter(|o| o.skipped.is_none() && (o.setting.knob == "n" || o.setting.knob == "reference"))
+    {
+        by_n.entry(o.setting.n).or_default().push(o.values());
+    }
+    by_n.into_iter()
+        .filter(|(_, v)| v.len() > 1)
+        .map(|(n, v)| {
+            let mut s = Spread {
+                n,
+                seeds: [0; 4],
+                mean: [f64::NAN; 4],
+                sd: [f64::NAN; 4],
+            };
+            for q in 0..4 {
+                let x: Vec<f64> = v.iter().map(|r| r[q]).filter(|x| x.is_finite()).collect();
+                s.seeds[q] = x.len();
+                if x.len() > 1 {
+                    let m = x.iter().sum::<f64>() / x.len() as f64;
+                    s.mean[q] = m;
+                    s.sd[q] = (x.iter().map(|y| (y - m).powi(2)).sum::<f64>()
+                        / (x.len() - 1) as f64)
+                        .sqrt();
+                }
+            }
+            s
+        })
+        .collect()
+}
+
 /// One measured output of a run.
 type Output = fn(&Outcome) -> f64;
 
@@ -573,6 +618,49 @@ mod tests {
             (f64::NAN, 0.0),
         ]);
         assert_eq!(f, vec![(0.5, 9.0), (1.0, 5.0), (3.0, 1.0)]);
+    }
+
+    fn outcome(knob: &'static str, n: usize, seed: u64, phi_j: f64, eps_sj: f64) -> Outcome {
+        Outcome {
+            setting: Setting {
+                knob,
+                n,
+                seed,
+                ..Setting::reference()
+            },
+            phi_j,
+            p_max: 0.1,
+            c_star_max: 9.5,
+            eps_sj,
+            seconds: 1.0,
+            particle_steps: n as f64,
+            err_phi_j: f64::NAN,
+            err_p: f64::NAN,
+            err_c_star: f64::NAN,
+            err_eps_sj: f64::NAN,
+            skipped: None,
+            note: String::new(),
+        }
+    }
+
+    #[test]
+    fn the_seed_spread_leaves_out_runs_without_a_value() {
+        let out = [
+            outcome("reference", 1000, 1, 0.660, 0.1),
+            outcome("n", 1000, 2, 0.662, f64::NAN),
+            outcome("n", 1000, 3, 0.664, 0.3),
+            outcome("dt", 1000, 1, 0.7, 0.9),
+            outcome("n", 300, 1, 0.65, 0.2),
+        ];
+        let s = seed_spread(&out);
+        // N = 300 has one seed: no spread; the dt run is not a seed.
+        assert_eq!(s.len(), 1);
+        assert_eq!(s[0].n, 1000);
+        assert_eq!(s[0].seeds, [3, 3, 3, 2]);
+        assert!((s[0].mean[0] - 0.662).abs() < 1e-12 && (s[0].sd[0] - 0.002).abs() < 1e-12);
+        assert!((s[0].mean[3] - 0.2).abs() < 1e-12);
+        assert!((s[0].sd[3] - 0.02f64.sqrt()).abs() < 1e-12);
+        assert!(s[0].sd[1] < 1e-15);
     }
 
     #[test]
