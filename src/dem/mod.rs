@@ -20,7 +20,7 @@ use std::time::{Duration, Instant};
 
 use crate::material::{Material, MaterialError};
 use contact::{kick_force, pair};
-use neighbor::{CellGrid, NeighborList, CHUNK};
+use neighbor::{CellGrid, NeighborList, CHUNK, NEGATED};
 use pbox::PeriodicBox;
 use simd::{pair_pass, PairParams};
 pub use state::State;
@@ -341,12 +341,8 @@ impl Engine {
         }
         self.timers.pairs += t0.elapsed();
         let pair_force = &self.pair_force;
-        // Pass 2 (or the only pass): each particle sums its lower neighbours (h < i) and its
-        // upper ones (j > i) separately, each in increasing index, then adds the two sums.
-        // Non-contacts add ±0, which leaves a sum's bits alone, so the result depends on the
-        // contacts only, not on the list; the two independent chains halve the add latency
-        // the loop waits on, and the upper half streams the pair forces in order. Both ways
-        // give the same bits (the (j, i) side of a pair is exactly the negated force).
+        // Pass 2 (or the only pass): each particle sums its entries in list order, so both
+        // ways give the same bits (the (j, i) side of a pair is exactly the negated force).
         let ok2 = self
             .s
             .acc
@@ -358,24 +354,18 @@ impl Engine {
                 for kk in 0..acc.len() {
                     let i = c * CHUNK + kk;
                     let (xi, vi) = (pos[i], vest[i]);
-                    let (mut lo, mut up) = ([0.0; 3], [0.0; 3]);
+                    let mut f = [0.0; 3];
+                    let entries = nl.off[i] as usize..nl.off[i + 1] as usize;
                     if half {
-                        let lower = nl.lower_off[i] as usize..nl.lower_off[i + 1] as usize;
-                        for &k in &nl.lower_pair[lower] {
-                            let fc = pair_force[k as usize];
-                            // a − x is a + (−x) bit for bit: the negated pair force.
-                            lo[0] -= fc[0];
-                            lo[1] -= fc[1];
-                            lo[2] -= fc[2];
-                        }
-                        let upper = nl.pair_off[i] as usize..nl.pair_off[i + 1] as usize;
-                        for fc in &pair_force[upper] {
-                            up[0] += fc[0];
-                            up[1] += fc[1];
-                            up[2] += fc[2];
+                        for &e in &nl.entry_pair[entries] {
+                            let fc = pair_force[(e & !NEGATED) as usize];
+                            // Negation by flipping the sign bit: no branch, same bits.
+                            let flip = ((e & NEGATED) as u64) << 32;
+                            f[0] += f64::from_bits(fc[0].to_bits() ^ flip);
+                            f[1] += f64::from_bits(fc[1].to_bits() ^ flip);
+                            f[2] += f64::from_bits(fc[2].to_bits() ^ flip);
                         }
                     } else {
-                        let entries = nl.off[i] as usize..nl.off[i + 1] as usize;
                         for &j in &nl.nbr[entries] {
                             let j = j as usize;
                             let (xj, vj) = (pos[j], vest[j]);
@@ -391,14 +381,11 @@ impl Engine {
                                 window,
                             );
                             ok &= overlap <= xi[3].min(xj[3]);
-                            // Lower neighbours come first in the sorted list.
-                            let s = if j < i { &mut lo } else { &mut up };
-                            s[0] += fc[0];
-                            s[1] += fc[1];
-                            s[2] += fc[2];
+                            f[0] += fc[0];
+                            f[1] += fc[1];
+                            f[2] += fc[2];
                         }
                     }
-                    let mut f = [lo[0] + up[0], lo[1] + up[1], lo[2] + up[2]];
                     for d in 0..3 {
                         f[d] -= gamma_b * vi[d];
                     }

@@ -27,12 +27,9 @@ pub struct NeighborList {
     /// Each pair once (i < j), in (i, j) order: the force loop computes these.
     pub pairs: Vec<[u32; 2]>,
 
-    /// The upper neighbours j > i of i are the pairs `pair_off[i]..pair_off[i + 1]`.
-    pub pair_off: Vec<u32>,
-    /// The lower neighbours h < i of i, as indices into `pairs` (increasing h):
-    /// `lower_pair[lower_off[i]..lower_off[i + 1]]`.
-    pub lower_off: Vec<u32>,
-    pub lower_pair: Vec<u32>,
+    /// For each full-list entry, the index of its pair in `pairs`, with the top bit set when
+    /// the entry is the pair's (j, i) side and takes the negated force.
+    pub entry_pair: Vec<u32>,
     /// Fractional positions x/L at the build.
     ref_frac: Vec<[f64; 3]>,
     /// Box lengths at the build.
@@ -203,9 +200,9 @@ impl NeighborList {
 }
 
 impl NeighborList {
-    /// The full list (each particle's neighbours sorted) and the lower-neighbour → pair map,
-    /// from the half list in (i, j) order: a particle's lower neighbours h < i come first,
-    /// filled in increasing h while the pairs are walked in order, then its upper ones.
+    /// The full list (each particle's neighbours sorted) and the entry → pair map, from the
+    /// half list in (i, j) order: a particle's lower neighbours h < i come first, filled in
+    /// increasing h while the pairs are walked in order, then its upper ones.
     fn expand_full_list(&mut self, upper: &[u32]) {
         let n = upper.len();
         let mut deg: Vec<u32> = upper.to_vec();
@@ -220,36 +217,28 @@ impl NeighborList {
             total += d;
             self.off.push(total);
         }
-        let prefix = |counts: &mut dyn Iterator<Item = u32>, v: &mut Vec<u32>| {
-            v.clear();
-            v.reserve(n + 1);
-            v.push(0);
-            let mut t = 0u32;
-            for c in counts {
-                t += c;
-                v.push(t);
-            }
-        };
-        prefix(&mut upper.iter().copied(), &mut self.pair_off);
-        prefix(&mut (0..n).map(|i| deg[i] - upper[i]), &mut self.lower_off);
         let mut lower_at: Vec<u32> = self.off[..n].to_vec();
         let mut upper_at: Vec<u32> = (0..n).map(|i| self.off[i + 1] - upper[i]).collect();
-        let mut lower_pair_at: Vec<u32> = self.lower_off[..n].to_vec();
         self.nbr.clear();
         self.nbr.resize(total as usize, 0);
-        self.lower_pair.clear();
-        self.lower_pair.resize(self.pairs.len(), 0);
+        self.entry_pair.clear();
+        self.entry_pair.resize(total as usize, 0);
         for (k, &[i, j]) in self.pairs.iter().enumerate() {
             let (i, j) = (i as usize, j as usize);
-            self.nbr[upper_at[i] as usize] = j as u32;
+            let e = upper_at[i] as usize;
+            self.nbr[e] = j as u32;
+            self.entry_pair[e] = k as u32;
             upper_at[i] += 1;
-            self.nbr[lower_at[j] as usize] = i as u32;
+            let e = lower_at[j] as usize;
+            self.nbr[e] = i as u32;
+            self.entry_pair[e] = k as u32 | NEGATED;
             lower_at[j] += 1;
-            self.lower_pair[lower_pair_at[j] as usize] = k as u32;
-            lower_pair_at[j] += 1;
         }
     }
 }
+
+/// Top bit of an `entry_pair` value: the entry takes the pair force with a minus sign.
+pub const NEGATED: u32 = 1 << 31;
 
 #[inline(always)]
 fn within(pos: &[[f64; 4]], bx: &PeriodicBox, i: usize, j: usize, skin: f64) -> bool {
