@@ -1131,6 +1131,11 @@ fn run(cli: Cli) -> Result<(), String> {
                     json,
                 },
         } => {
+            if shear_steps == 0 || energy_steps == 0 {
+                return Err(format!(
+                    "--shear-steps {shear_steps} --energy-steps {energy_steps}: both need at least one step"
+                ));
+            }
             let cases = memjam::bench::stability::run(shear_steps, energy_steps, &mut |c| {
                 if !json {
                     println!(

@@ -21,9 +21,9 @@ use crate::pipeline::table::Table;
 use crate::report::plot::{Corner, Figure, Mark, Panel, Series};
 
 /// The volume fraction of the shear-jamming run: between φ_c (0.656 at N = 1000) and the
-/// first-cycle φ_J of the settings (0.661 at the reference, up to 0.6665 at the slowest
-/// rate), so that the state is unjammed and jams under shear. Measured at the reference:
-/// φ = 0.659 jams only at ε_d = 0.45, 0.66 at 0.12 (quick.toml's note).
+/// first-cycle φ_J of the settings (0.6609 at the reference, 0.6645 at the slowest rate),
+/// so that the state is unjammed and jams under shear. Measured at the reference: φ = 0.659
+/// jams only at ε_d = 0.45, φ = 0.66 at 0.18.
 pub const PHI_SJ: f64 = 0.66;
 
 /// How far the shear goes (quick.toml's amplitude). Measured: to ε_d = 1 the "for good"
@@ -158,19 +158,9 @@ pub struct Outcome {
     pub note: String,
 }
 
-/// One setting's outputs and the cost of the runs that computed them.
-struct Measured {
-    phi_j: f64,
-    p_max: f64,
-    c_star_max: f64,
-    eps_sj: f64,
-    seconds: f64,
-    particle_steps: f64,
-    note: String,
-}
-
 /// Runs one setting into `store`; its outputs and the cost of the runs that computed them.
-fn measure(s: &Setting, store: &Store, log: &EventLog) -> Result<Measured, String> {
+/// The errors are left NaN: they need the other settings.
+fn measure(s: &Setting, store: &Store, log: &EventLog) -> Result<Outcome, String> {
     let text = s.scene();
     let plan = Plan::parse(
         Path::new("bench-accuracy.toml"),
@@ -258,13 +248,19 @@ fn measure(s: &Setting, store: &Store, log: &EventLog) -> Result<Measured, Strin
             work += e.work.unwrap_or(0.0);
         }
     }
-    Ok(Measured {
+    Ok(Outcome {
+        setting: s.clone(),
         phi_j,
         p_max: p,
         c_star_max: c,
         eps_sj,
         seconds: secs,
         particle_steps: work,
+        err_phi_j: f64::NAN,
+        err_p: f64::NAN,
+        err_c_star: f64::NAN,
+        err_eps_sj: f64::NAN,
+        skipped: None,
         note: note.trim().to_string(),
     })
 }
@@ -275,7 +271,6 @@ fn references(out: &[Outcome]) -> BTreeMap<&'static str, [f64; 4]> {
     let ran: Vec<&Outcome> = out.iter().filter(|o| o.skipped.is_none()).collect();
     let reference = ran.iter().find(|o| o.setting.knob == "reference");
     let mut m = BTreeMap::new();
-    let triple = |o: &Outcome| o.values();
     for knob in ["dt", "rate", "n", "profile", "skin"] {
         let fam: Vec<&&Outcome> = ran
             .iter()
@@ -285,11 +280,11 @@ fn references(out: &[Outcome]) -> BTreeMap<&'static str, [f64; 4]> {
             "dt" => fam
                 .iter()
                 .min_by(|a, b| a.setting.dt_over_tc.total_cmp(&b.setting.dt_over_tc))
-                .map(|o| triple(o)),
+                .map(|o| o.values()),
             "rate" => fam
                 .iter()
                 .min_by(|a, b| a.setting.rate_tc.total_cmp(&b.setting.rate_tc))
-                .map(|o| triple(o)),
+                .map(|o| o.values()),
             "n" => {
                 let top = fam.iter().map(|o| o.setting.n).max();
                 let at: Vec<&&&Outcome> = fam.iter().filter(|o| Some(o.setting.n) == top).collect();
@@ -298,7 +293,7 @@ fn references(out: &[Outcome]) -> BTreeMap<&'static str, [f64; 4]> {
                     std::array::from_fn(|q| at.iter().map(|o| o.values()[q]).sum::<f64>() / k)
                 })
             }
-            _ => reference.map(|o| triple(o)),
+            _ => reference.map(|o| o.values()),
         };
         if let Some(b) = best {
             m.insert(knob, b);
@@ -315,7 +310,7 @@ pub struct Options {
 }
 
 impl Outcome {
-    /// The measured outputs in `OUTPUTS` order.
+    /// The measured outputs: φ_J, p(φ_max), C*(φ_max), ε_SJ.
     fn values(&self) -> [f64; 4] {
         [self.phi_j, self.p_max, self.c_star_max, self.eps_sj]
     }
@@ -359,21 +354,7 @@ pub fn sweep(
             let t0 = std::time::Instant::now();
             let m = measure(&s, store, &log)?;
             spent += t0.elapsed().as_secs_f64();
-            Outcome {
-                setting: s.clone(),
-                phi_j: m.phi_j,
-                p_max: m.p_max,
-                c_star_max: m.c_star_max,
-                eps_sj: m.eps_sj,
-                seconds: m.seconds,
-                particle_steps: m.particle_steps,
-                err_phi_j: f64::NAN,
-                err_p: f64::NAN,
-                err_c_star: f64::NAN,
-                err_eps_sj: f64::NAN,
-                skipped: None,
-                note: m.note,
-            }
+            m
         };
         progress(&o);
         out.push(o);
