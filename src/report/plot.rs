@@ -203,7 +203,18 @@ fn tick(v: f64) -> String {
 /// neighbouring ticks never read the same), on a log axis three significant digits.
 fn axis_format(range: (f64, f64), log: bool) -> Box<dyn Fn(&f64) -> String> {
     if log {
-        return Box::new(|v| tick(*v));
+        // plotters puts a tick at every 1…9 × 10^k; labels at 1, 2, 3 and 5 keep them apart.
+        return Box::new(|v| {
+            let m = *v / 10f64.powf(v.log10().floor());
+            if [1.0, 2.0, 3.0, 5.0, 10.0]
+                .iter()
+                .any(|k| (m - k).abs() < 1e-6 * k)
+            {
+                tick(*v)
+            } else {
+                String::new()
+            }
+        });
     }
     let step = (range.1 - range.0).abs() / 8.0;
     let decimals = if step > 0.0 {
@@ -305,9 +316,16 @@ fn range(values: impl Iterator<Item = f64>, log: bool) -> (f64, f64) {
         let d = if log { 0.5 } else { 0.05 * lo.abs().max(1e-3) };
         (lo, hi) = (lo - d, hi + d);
     }
+    let data_lo = lo;
     let pad = 0.04 * (hi - lo);
-    let (lo, hi) = (lo - pad, hi + pad);
+    let (mut lo, hi) = (lo - pad, hi + pad);
     if log {
+        // plotters labels a log axis from its first power of ten up: when that lies above
+        // the smallest value, start the axis at the power of ten below, if that costs at
+        // most half the data's span, so the lowest decade is labelled too.
+        if lo.ceil() > data_lo && lo - lo.floor() <= 0.5 * (hi - lo) {
+            lo = lo.floor();
+        }
         (10f64.powf(lo), 10f64.powf(hi))
     } else {
         (lo, hi)
@@ -628,6 +646,25 @@ mod tests {
         let (lo, hi) = range([1e-4, 1e-2, -1.0].into_iter(), true);
         assert!(lo < 1e-4 && lo > 5e-5 && hi > 1e-2 && hi < 2e-2);
         assert_eq!(range(std::iter::empty(), false), (-0.04, 1.04));
+        // Data from 1.9e8: the axis starts at 1e8 so that 2e8…9e8 get labels.
+        let (lo, _) = range([1.9e8, 3.2e9].into_iter(), true);
+        assert!((lo / 1e8 - 1.0).abs() < 1e-12, "{lo}");
+        // From 9e-3 to 1.2e-2 the decade below would be most of the axis: not moved.
+        let (lo, _) = range([9e-3, 1.2e-2].into_iter(), true);
+        assert!(lo > 8e-3, "{lo}");
+    }
+
+    #[test]
+    fn log_axes_label_one_two_three_and_five_only() {
+        let f = axis_format((1e8, 4e9), true);
+        let shown: Vec<String> = [1e8, 2e8, 3e8, 4e8, 5e8, 7e8, 9e8, 1e9, 2e9]
+            .iter()
+            .map(|v| f(v))
+            .collect();
+        assert_eq!(
+            shown,
+            ["1e8", "2e8", "3e8", "", "5e8", "", "", "1e9", "2e9"]
+        );
     }
 
     #[test]
