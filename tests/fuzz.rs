@@ -291,7 +291,7 @@ fn edited_command_lines_exit_cleanly() {
     let file = dir.join("p.toml");
     let f = file.display().to_string();
     let result = runner(60, 1000).run(&line(), |l| {
-        let mut pipeline = |e: &[Edit]| {
+        let pipeline = |e: &[Edit]| {
             std::fs::write(&file, apply(&smoke, e)).unwrap();
             f.clone()
         };

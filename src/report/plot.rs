@@ -659,7 +659,7 @@ mod tests {
         let f = axis_format((1e8, 4e9), true);
         let shown: Vec<String> = [1e8, 2e8, 3e8, 4e8, 5e8, 7e8, 9e8, 1e9, 2e9]
             .iter()
-            .map(|v| f(v))
+            .map(&f)
             .collect();
         assert_eq!(
             shown,
