@@ -107,7 +107,12 @@ fn settings(plan: &Plan) -> Vec<(String, String, String)> {
         ),
         (
             "shear cycles".into(),
-            show(param(plan, "shear", "cycles")),
+            // A loading-only shear (`shear_loading_only`) stops before its first reversal.
+            if param(plan, "shear", "loading_only") == Some(Value::Bool(true)) {
+                "first loading only".into()
+            } else {
+                show(param(plan, "shear", "cycles"))
+            },
             "4".into(),
         ),
     ]
