@@ -278,7 +278,7 @@ fn same_bits_on_one_and_two_threads_and_across_runs() {
 }
 
 #[test]
-fn half_list_and_skin_change_cost_not_bits() {
+fn half_list_skin_and_kernels_change_cost_not_bits() {
     let base = EngineConfig {
         reorder_every: 700,
         ..EngineConfig::default()
@@ -289,6 +289,11 @@ fn half_list_and_skin_change_cost_not_bits() {
         ..base.clone()
     };
     assert_eq!(run_protocol_with(2, 21, full), want, "full list");
+    let scalar = EngineConfig {
+        simd: false,
+        ..base.clone()
+    };
+    assert_eq!(run_protocol_with(1, 21, scalar), want, "scalar kernels");
     // The skin decides which non-contacts the list holds and when it is rebuilt: neither
     // may change a bit. Reordering at other steps changes summation order, so it may.
     for skin in [0.03, 0.3] {

@@ -20,9 +20,9 @@ use std::time::{Duration, Instant};
 
 use crate::material::{Material, MaterialError};
 use contact::{kick_force, pair};
-use neighbor::{CellGrid, NeighborList, CHUNK, NEGATED};
+use neighbor::{CellGrid, NeighborList, CHUNK};
 use pbox::PeriodicBox;
-use simd::{pair_pass, PairParams};
+use simd::{drift_pass, gather_pass, pair_pass, Closing, Drift, PairParams};
 pub use state::State;
 
 /// What stops a run. Every variant names what went wrong and where.
@@ -213,6 +213,14 @@ impl Engine {
         // (at dt = t_c/50 a collision at 1 m/s moves it 5 nm).
         let max_move = self.s.material.r_min();
         let reference = self.nl.reference();
+        let drift = Drift {
+            dt,
+            h,
+            scale,
+            max_move,
+            bx: new,
+        };
+        let use_simd = self.use_simd;
         let (ok, v2max, d2max) = self
             .s
             .pos
@@ -222,31 +230,8 @@ impl Engine {
             .zip(self.vest.par_chunks_mut(CHUNK))
             .enumerate()
             .map(|(c, (((p, v), a), ve))| {
-                let mut ok = true;
-                let mut v2max: f64 = 0.0;
-                let mut d2max: f64 = 0.0;
-                for k in 0..p.len() {
-                    let (x, vk, ak) = (&mut p[k], &mut v[k], a[k]);
-                    for c in 0..3 {
-                        vk[c] += h * ak[c];
-                        let dx = dt * vk[c];
-                        ok &= dx.abs() <= max_move;
-                        x[c] = (x[c] + dx) * scale[c];
-                        ve[k][c] = vk[c] + h * ak[c];
-                    }
-                    v2max = v2max.max(pbox::norm2([ve[k][0], ve[k][1], ve[k][2]]));
-                    new.wrap(x);
-                    if let Some(r) = reference {
-                        let s0 = r[c * CHUNK + k];
-                        let d = new.min_image([
-                            x[0] - s0[0] * new.l[0],
-                            x[1] - s0[1] * new.l[1],
-                            x[2] - s0[2] * new.l[2],
-                        ]);
-                        d2max = d2max.max(pbox::norm2(d));
-                    }
-                }
-                (ok, v2max, d2max)
+                let r = reference.map(|r| &r[c * CHUNK..(c * CHUNK + p.len())]);
+                drift_pass(p, v, a, ve, r, &drift, use_simd)
             })
             .reduce(
                 || (true, 0.0, 0.0),
@@ -341,6 +326,8 @@ impl Engine {
         }
         self.timers.pairs += t0.elapsed();
         let pair_force = &self.pair_force;
+        let closing = Closing { gamma_b, h, kick };
+        let use_simd = self.use_simd;
         // Pass 2 (or the only pass): each particle sums its entries in list order, so both
         // ways give the same bits (the (j, i) side of a pair is exactly the negated force).
         let ok2 = self
@@ -350,41 +337,43 @@ impl Engine {
             .zip(self.s.vel.par_chunks_mut(CHUNK))
             .enumerate()
             .map(|(c, (acc, vel))| {
+                if half {
+                    return gather_pass(
+                        c * CHUNK,
+                        &nl.off,
+                        &nl.entry_pair,
+                        pair_force,
+                        vest,
+                        inv_mass,
+                        acc,
+                        vel,
+                        &closing,
+                        use_simd,
+                    );
+                }
                 let mut ok = true;
                 for kk in 0..acc.len() {
                     let i = c * CHUNK + kk;
                     let (xi, vi) = (pos[i], vest[i]);
                     let mut f = [0.0; 3];
-                    let entries = nl.off[i] as usize..nl.off[i + 1] as usize;
-                    if half {
-                        for &e in &nl.entry_pair[entries] {
-                            let fc = pair_force[(e & !NEGATED) as usize];
-                            // Negation by flipping the sign bit: no branch, same bits.
-                            let flip = ((e & NEGATED) as u64) << 32;
-                            f[0] += f64::from_bits(fc[0].to_bits() ^ flip);
-                            f[1] += f64::from_bits(fc[1].to_bits() ^ flip);
-                            f[2] += f64::from_bits(fc[2].to_bits() ^ flip);
-                        }
-                    } else {
-                        for &j in &nl.nbr[entries] {
-                            let j = j as usize;
-                            let (xj, vj) = (pos[j], vest[j]);
-                            let (fc, overlap) = kick_force(
-                                bx,
-                                xi,
-                                xj,
-                                [vi[0], vi[1], vi[2]],
-                                [vj[0], vj[1], vj[2]],
-                                rate,
-                                k,
-                                gamma,
-                                window,
-                            );
-                            ok &= overlap <= xi[3].min(xj[3]);
-                            f[0] += fc[0];
-                            f[1] += fc[1];
-                            f[2] += fc[2];
-                        }
+                    for &j in nl.neighbors(i) {
+                        let j = j as usize;
+                        let (xj, vj) = (pos[j], vest[j]);
+                        let (fc, overlap) = kick_force(
+                            bx,
+                            xi,
+                            xj,
+                            [vi[0], vi[1], vi[2]],
+                            [vj[0], vj[1], vj[2]],
+                            rate,
+                            k,
+                            gamma,
+                            window,
+                        );
+                        ok &= overlap <= xi[3].min(xj[3]);
+                        f[0] += fc[0];
+                        f[1] += fc[1];
+                        f[2] += fc[2];
                     }
                     for d in 0..3 {
                         f[d] -= gamma_b * vi[d];

@@ -1,12 +1,16 @@
-//! The pair pass, four pairs at a time with AVX.
+//! The engine's three per-step passes, each with an AVX path: the drift (kick, drift,
+//! remap, wrap and the list's displacement check; one particle's x, y, z in one register),
+//! the pair pass (four pairs at a time) and the gather (one particle's force in one
+//! register).
 //!
-//! Every lane performs exactly the IEEE operations of [`contact::kick_force`] in the same
-//! order (no fused multiply-add, selects where the scalar code branches), so the vector and
-//! scalar paths give the same bits; a test checks it on random pairs. Machines without AVX
-//! use the scalar path.
+//! Every lane performs exactly the IEEE operations of the scalar code ([`scalar_drift`],
+//! [`contact::kick_force`], [`scalar_gather`]) in the same order (no fused multiply-add, selects where the scalar code
+//! branches), so the vector and scalar paths give the same bits; tests check it on random
+//! input. Machines without AVX use the scalar path.
 
 use super::contact::kick_force;
-use super::pbox::PeriodicBox;
+use super::neighbor::NEGATED;
+use super::pbox::{norm2, PeriodicBox};
 
 /// Parameters of the pair pass shared by every pair.
 #[derive(Clone, Copy)]
@@ -36,6 +40,160 @@ pub fn pair_pass(
     }
     let _ = use_simd;
     scalar_pass(pairs, pos, vel, out, p)
+}
+
+/// One drift: the opening half kick v ← v + h·a, x ← (x + dt·v)·scale (the box goes to
+/// `bx`), wrap into `bx`, and the predicted velocity v̂ = v + h·a for the forces.
+#[derive(Clone, Copy)]
+pub struct Drift {
+    pub dt: f64,
+    pub h: f64,
+    pub scale: [f64; 3],
+    /// The largest displacement in one step that is not a blow-up.
+    pub max_move: f64,
+    pub bx: PeriodicBox,
+}
+
+/// A chunk of particles: `reference`, when given, holds their fractional positions at the
+/// last list build. Returns (no particle moved more than `max_move`, max |v̂|², max squared
+/// minimum-image displacement from the reference).
+pub fn drift_pass(
+    pos: &mut [[f64; 4]],
+    vel: &mut [[f64; 3]],
+    acc: &[[f64; 3]],
+    vest: &mut [[f64; 4]],
+    reference: Option<&[[f64; 3]]>,
+    d: &Drift,
+    use_simd: bool,
+) -> (bool, f64, f64) {
+    #[cfg(target_arch = "x86_64")]
+    if use_simd {
+        // SAFETY: callers pass use_simd only when AVX was detected at run time; every
+        // slice access is bounds-checked.
+        return unsafe { avx::drift_pass(pos, vel, acc, vest, reference, d) };
+    }
+    let _ = use_simd;
+    scalar_drift(pos, vel, acc, vest, reference, d)
+}
+
+pub(crate) fn scalar_drift(
+    pos: &mut [[f64; 4]],
+    vel: &mut [[f64; 3]],
+    acc: &[[f64; 3]],
+    vest: &mut [[f64; 4]],
+    reference: Option<&[[f64; 3]]>,
+    d: &Drift,
+) -> (bool, f64, f64) {
+    let (dt, h, bx) = (d.dt, d.h, &d.bx);
+    let mut ok = true;
+    let mut v2max: f64 = 0.0;
+    let mut d2max: f64 = 0.0;
+    let n = pos.len().min(vel.len()).min(acc.len()).min(vest.len());
+    for k in 0..n {
+        let (x, vk, ak, ve) = (&mut pos[k], &mut vel[k], acc[k], &mut vest[k]);
+        for c in 0..3 {
+            vk[c] += h * ak[c];
+            let dx = dt * vk[c];
+            ok &= dx.abs() <= d.max_move;
+            x[c] = (x[c] + dx) * d.scale[c];
+            ve[c] = vk[c] + h * ak[c];
+        }
+        v2max = v2max.max(norm2([ve[0], ve[1], ve[2]]));
+        bx.wrap(x);
+        if let Some(r) = reference {
+            let s0 = r[k];
+            let dd = bx.min_image([
+                x[0] - s0[0] * bx.l[0],
+                x[1] - s0[1] * bx.l[1],
+                x[2] - s0[2] * bx.l[2],
+            ]);
+            d2max = d2max.max(norm2(dd));
+        }
+    }
+    (ok, v2max, d2max)
+}
+
+/// What the gather needs besides the forces: the background damping γ_b and, when `kick`,
+/// the closing half kick v ← v + h·a.
+#[derive(Clone, Copy)]
+pub struct Closing {
+    pub gamma_b: f64,
+    pub h: f64,
+    pub kick: bool,
+}
+
+/// The particles `first .. first + acc.len()`: each sums the pair forces of its list entries
+/// `entry_pair[off[i] .. off[i + 1]]` in list order (negated where flagged), subtracts the
+/// background damping γ_b·v̂, stores a = f/m and applies the closing kick. False if some
+/// acceleration is not finite.
+#[allow(clippy::too_many_arguments)]
+pub fn gather_pass(
+    first: usize,
+    off: &[u32],
+    entry_pair: &[u32],
+    pair_force: &[[f64; 4]],
+    vest: &[[f64; 4]],
+    inv_mass: &[f64],
+    acc: &mut [[f64; 3]],
+    vel: &mut [[f64; 3]],
+    c: &Closing,
+    use_simd: bool,
+) -> bool {
+    #[cfg(target_arch = "x86_64")]
+    if use_simd {
+        // SAFETY: callers pass use_simd only when AVX was detected at run time; every
+        // slice access is bounds-checked.
+        return unsafe {
+            avx::gather_pass(
+                first, off, entry_pair, pair_force, vest, inv_mass, acc, vel, c,
+            )
+        };
+    }
+    let _ = use_simd;
+    scalar_gather(
+        first, off, entry_pair, pair_force, vest, inv_mass, acc, vel, c,
+    )
+}
+
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn scalar_gather(
+    first: usize,
+    off: &[u32],
+    entry_pair: &[u32],
+    pair_force: &[[f64; 4]],
+    vest: &[[f64; 4]],
+    inv_mass: &[f64],
+    acc: &mut [[f64; 3]],
+    vel: &mut [[f64; 3]],
+    c: &Closing,
+) -> bool {
+    let mut ok = true;
+    for (kk, (a_out, v_out)) in acc.iter_mut().zip(vel.iter_mut()).enumerate() {
+        let i = first + kk;
+        let mut f = [0.0; 3];
+        for &e in &entry_pair[off[i] as usize..off[i + 1] as usize] {
+            let fc = pair_force[(e & !NEGATED) as usize];
+            // Negation by flipping the sign bit: no branch, same bits.
+            let flip = ((e & NEGATED) as u64) << 32;
+            for d in 0..3 {
+                f[d] += f64::from_bits(fc[d].to_bits() ^ flip);
+            }
+        }
+        let vi = vest[i];
+        for d in 0..3 {
+            f[d] -= c.gamma_b * vi[d];
+        }
+        let im = inv_mass[i];
+        let a = [f[0] * im, f[1] * im, f[2] * im];
+        ok &= a.iter().all(|x| x.is_finite());
+        *a_out = a;
+        if c.kick {
+            for d in 0..3 {
+                v_out[d] += c.h * a[d];
+            }
+        }
+    }
+    ok
 }
 
 pub fn simd_available() -> bool {
@@ -80,8 +238,155 @@ pub(crate) fn scalar_pass(
 
 #[cfg(target_arch = "x86_64")]
 mod avx {
-    use super::{scalar_pass, PairParams};
+    use super::{scalar_pass, Closing, Drift, PairParams, NEGATED};
     use std::arch::x86_64::*;
+
+    /// (a0·a0 + a1·a1) + a2·a2, the scalar `norm2`'s order, in lane 0.
+    #[inline(always)]
+    unsafe fn norm2_xyz(v: __m256d) -> __m128d {
+        let sq = _mm256_mul_pd(v, v);
+        let lo = _mm256_castpd256_pd128(sq);
+        let hi = _mm256_extractf128_pd(sq, 1);
+        _mm_add_sd(_mm_add_sd(lo, _mm_unpackhi_pd(lo, lo)), hi)
+    }
+
+    /// `f64::max(acc, x)` for an `acc` that is never NaN (maxsd returns its second operand
+    /// when one is NaN), without the NaN fix-up that lengthens the loop-carried chain.
+    #[inline(always)]
+    unsafe fn max_into(acc: __m128d, x: __m128d) -> __m128d {
+        _mm_max_sd(x, acc)
+    }
+
+    /// x, y, z into lanes 0–2, lane 3 = 0 (a masked load is slower here).
+    #[inline(always)]
+    unsafe fn load3(v: &[f64; 3]) -> __m256d {
+        let p = v.as_ptr();
+        _mm256_insertf128_pd(
+            _mm256_castpd128_pd256(_mm_loadu_pd(p)),
+            _mm_load_sd(p.add(2)),
+            1,
+        )
+    }
+
+    #[inline(always)]
+    unsafe fn store3(v: &mut [f64; 3], x: __m256d) {
+        let p = v.as_mut_ptr();
+        _mm_storeu_pd(p, _mm256_castpd256_pd128(x));
+        _mm_store_sd(p.add(2), _mm256_extractf128_pd(x, 1));
+    }
+
+    #[target_feature(enable = "avx")]
+    pub(super) unsafe fn drift_pass(
+        pos: &mut [[f64; 4]],
+        vel: &mut [[f64; 3]],
+        acc: &[[f64; 3]],
+        vest: &mut [[f64; 4]],
+        reference: Option<&[[f64; 3]]>,
+        d: &Drift,
+    ) -> (bool, f64, f64) {
+        let n = pos.len().min(vel.len()).min(acc.len()).min(vest.len());
+        if let Some(r) = reference {
+            assert!(r.len() >= n);
+        }
+        let (dt, h) = (_mm256_set1_pd(d.dt), _mm256_set1_pd(d.h));
+        // Lane 3 of a position is the radius: dx = 0 there, scale 1 and an infinite edge
+        // leave it exact.
+        let scale = _mm256_set_pd(1.0, d.scale[2], d.scale[1], d.scale[0]);
+        let l = d.bx.l;
+        let edge = _mm256_set_pd(f64::INFINITY, l[2], l[1], l[0]);
+        let edge3 = _mm256_set_pd(0.0, l[2], l[1], l[0]);
+        let hi = _mm256_set_pd(0.0, 0.5 * l[2], 0.5 * l[1], 0.5 * l[0]);
+        let lo = _mm256_set_pd(0.0, -0.5 * l[2], -0.5 * l[1], -0.5 * l[0]);
+        let max_move = _mm256_set1_pd(d.max_move);
+        let sign = _mm256_set1_pd(-0.0);
+        let zero = _mm256_setzero_pd();
+        let mut bad = _mm256_setzero_pd();
+        let mut v2max = _mm_setzero_pd();
+        let mut d2max = _mm_setzero_pd();
+        for k in 0..n {
+            let a = load3(&acc[k]);
+            let mut v = load3(&vel[k]);
+            v = _mm256_add_pd(v, _mm256_mul_pd(h, a));
+            let dx = _mm256_mul_pd(dt, v);
+            bad = _mm256_or_pd(
+                bad,
+                _mm256_cmp_pd(_mm256_andnot_pd(sign, dx), max_move, _CMP_NLE_UQ),
+            );
+            let x0 = _mm256_loadu_pd(pos[k].as_ptr());
+            let x1 = _mm256_mul_pd(_mm256_add_pd(x0, dx), scale);
+            let ve = _mm256_add_pd(v, _mm256_mul_pd(h, a));
+            store3(&mut vel[k], v);
+            _mm256_storeu_pd(vest[k].as_mut_ptr(), ve);
+            v2max = max_into(v2max, norm2_xyz(ve));
+            // PeriodicBox::wrap as selects.
+            let above = _mm256_cmp_pd(x1, edge, _CMP_GE_OQ);
+            let down = _mm256_blendv_pd(x1, _mm256_sub_pd(x1, edge), above);
+            let below = _mm256_cmp_pd(x1, zero, _CMP_LT_OQ);
+            let up = _mm256_add_pd(x1, edge);
+            let up = _mm256_blendv_pd(up, zero, _mm256_cmp_pd(up, edge, _CMP_GE_OQ));
+            let x = _mm256_blendv_pd(down, up, below);
+            _mm256_storeu_pd(pos[k].as_mut_ptr(), x);
+            if let Some(r) = reference {
+                let s0 = load3(&r[k]);
+                let raw = _mm256_sub_pd(x, _mm256_mul_pd(s0, edge3));
+                // PeriodicBox::min_image as selects.
+                let above = _mm256_cmp_pd(raw, hi, _CMP_GT_OQ);
+                let below = _mm256_cmp_pd(raw, lo, _CMP_LT_OQ);
+                let dd = _mm256_blendv_pd(raw, _mm256_sub_pd(raw, edge3), above);
+                let dd = _mm256_blendv_pd(dd, _mm256_add_pd(raw, edge3), below);
+                d2max = max_into(d2max, norm2_xyz(dd));
+            }
+        }
+        (
+            _mm256_movemask_pd(bad) == 0,
+            _mm_cvtsd_f64(v2max),
+            _mm_cvtsd_f64(d2max),
+        )
+    }
+
+    #[target_feature(enable = "avx")]
+    #[allow(clippy::too_many_arguments)]
+    pub(super) unsafe fn gather_pass(
+        first: usize,
+        off: &[u32],
+        entry_pair: &[u32],
+        pair_force: &[[f64; 4]],
+        vest: &[[f64; 4]],
+        inv_mass: &[f64],
+        acc: &mut [[f64; 3]],
+        vel: &mut [[f64; 3]],
+        c: &Closing,
+    ) -> bool {
+        // Sign masks indexed by the entry's NEGATED bit: a load instead of a move from a
+        // general register.
+        const _: () = assert!(NEGATED == 1 << 31);
+        let signs: [[f64; 4]; 2] = [[0.0; 4], [-0.0; 4]];
+        let gamma_b = _mm256_set1_pd(c.gamma_b);
+        let mut ok = true;
+        for (kk, (a_out, v_out)) in acc.iter_mut().zip(vel.iter_mut()).enumerate() {
+            let i = first + kk;
+            let mut f = _mm256_setzero_pd();
+            for &e in &entry_pair[off[i] as usize..off[i + 1] as usize] {
+                let fc = _mm256_loadu_pd(pair_force[(e & !NEGATED) as usize].as_ptr());
+                let s = _mm256_loadu_pd(signs[(e >> 31) as usize].as_ptr());
+                f = _mm256_add_pd(f, _mm256_xor_pd(fc, s));
+            }
+            let v = _mm256_loadu_pd(vest[i].as_ptr());
+            let im = _mm256_set1_pd(inv_mass[i]);
+            let a = _mm256_mul_pd(_mm256_sub_pd(f, _mm256_mul_pd(gamma_b, v)), im);
+            let mut out = [0.0; 4];
+            _mm256_storeu_pd(out.as_mut_ptr(), a);
+            let a = [out[0], out[1], out[2]];
+            ok &= a.iter().all(|x| x.is_finite());
+            *a_out = a;
+            if c.kick {
+                for d in 0..3 {
+                    v_out[d] += c.h * a[d];
+                }
+            }
+        }
+        ok
+    }
 
     #[inline(always)]
     unsafe fn transpose(r: [__m256d; 4]) -> [__m256d; 4] {
@@ -278,6 +583,185 @@ mod tests {
         assert!(straddling > 100, "the test must exercise interacting pairs");
         for (t, (x, y)) in a.iter().zip(&b).enumerate() {
             assert_eq!(bits(x), bits(y), "pair {t}: {:?}", pairs[t]);
+        }
+    }
+
+    #[test]
+    fn vector_and_scalar_gathers_give_the_same_bits() {
+        if !simd_available() {
+            return;
+        }
+        let mut rng = Rng::from_seed(23);
+        let n = 300;
+        let npair = 2000;
+        // Forces over many magnitudes (rounding in the sums matters), some exactly zero.
+        let pair_force: Vec<[f64; 4]> = (0..npair)
+            .map(|t| {
+                if t % 7 == 0 {
+                    return [0.0; 4];
+                }
+                let s = 10f64.powf(rng.range(-8.0, 2.0));
+                [
+                    s * rng.range(-1.0, 1.0),
+                    s * rng.range(-1.0, 1.0),
+                    s * rng.range(-1.0, 1.0),
+                    0.0,
+                ]
+            })
+            .collect();
+        let mut off = vec![0u32];
+        let mut entry_pair = Vec::new();
+        for _ in 0..n {
+            for _ in 0..rng.below(20) {
+                let e = rng.below(npair as u64) as u32;
+                entry_pair.push(if rng.below(2) == 1 { e | NEGATED } else { e });
+            }
+            off.push(entry_pair.len() as u32);
+        }
+        let vest: Vec<[f64; 4]> = (0..n)
+            .map(|_| std::array::from_fn(|d| if d < 3 { rng.range(-1.0, 1.0) } else { 0.0 }))
+            .collect();
+        let inv_mass: Vec<f64> = (0..n).map(|_| rng.range(1e5, 3e6)).collect();
+        let vel0: Vec<[f64; 3]> = (0..n)
+            .map(|_| std::array::from_fn(|_| rng.range(-1.0, 1.0)))
+            .collect();
+        for kick in [false, true] {
+            let c = Closing {
+                gamma_b: 0.1,
+                h: 1e-9,
+                kick,
+            };
+            let run = |simd: bool| {
+                let (mut acc, mut vel) = (vec![[0.0; 3]; n], vel0.clone());
+                // Two chunks, the second starting mid-way, as the engine calls it.
+                let (a0, a1) = acc.split_at_mut(100);
+                let (v0, v1) = vel.split_at_mut(100);
+                let p = &pair_force;
+                let ok0 = gather_pass(0, &off, &entry_pair, p, &vest, &inv_mass, a0, v0, &c, simd);
+                let ok1 = gather_pass(
+                    100,
+                    &off,
+                    &entry_pair,
+                    p,
+                    &vest,
+                    &inv_mass,
+                    a1,
+                    v1,
+                    &c,
+                    simd,
+                );
+                (ok0 && ok1, acc, vel)
+            };
+            let (ok_a, acc_a, vel_a) = run(false);
+            let (ok_b, acc_b, vel_b) = run(true);
+            assert!(ok_a && ok_b);
+            let bits = |v: &[[f64; 3]]| v.iter().map(|x| x.map(f64::to_bits)).collect::<Vec<_>>();
+            assert_eq!(bits(&acc_a), bits(&acc_b), "kick {kick}");
+            assert_eq!(bits(&vel_a), bits(&vel_b), "kick {kick}");
+            assert_eq!(vel_a == vel0, !kick);
+        }
+        // A non-finite force is reported by both.
+        let mut bad = pair_force.clone();
+        bad[entry_pair[0] as usize & !(NEGATED as usize)][1] = f64::NAN;
+        let c = Closing {
+            gamma_b: 0.1,
+            h: 1e-9,
+            kick: false,
+        };
+        for simd in [false, true] {
+            let (mut acc, mut vel) = (vec![[0.0; 3]; n], vel0.clone());
+            let ok = gather_pass(
+                0,
+                &off,
+                &entry_pair,
+                &bad,
+                &vest,
+                &inv_mass,
+                &mut acc,
+                &mut vel,
+                &c,
+                simd,
+            );
+            assert!(!ok, "simd {simd}");
+        }
+    }
+
+    #[test]
+    fn vector_and_scalar_drifts_give_the_same_bits() {
+        if !simd_available() {
+            return;
+        }
+        let mut rng = Rng::from_seed(29);
+        let n = 500;
+        let bx = PeriodicBox {
+            l: [1e-2, 1.2e-2, 0.8e-2],
+        };
+        let dt = 4e-9;
+        // Positions anywhere in the box and on its edges (the wrap's special cases: exactly
+        // 0, tiny negative, just below L), velocities large enough to cross the boundary.
+        let pos0: Vec<[f64; 4]> = (0..n)
+            .map(|t| {
+                let mut x: [f64; 4] = std::array::from_fn(|a| {
+                    if a < 3 {
+                        rng.range(0.0, bx.l[a])
+                    } else {
+                        rng.range(0.5e-3, 1.5e-3)
+                    }
+                });
+                match t % 5 {
+                    0 => x[0] = 0.0,
+                    1 => x[1] = bx.l[1] * (1.0 - 1e-16),
+                    2 => x[2] = 1e-300,
+                    _ => {}
+                }
+                x
+            })
+            .collect();
+        let vel0: Vec<[f64; 3]> = (0..n)
+            .map(|_| std::array::from_fn(|_| rng.range(-1e5, 1e5)))
+            .collect();
+        let acc: Vec<[f64; 3]> = (0..n)
+            .map(|_| std::array::from_fn(|_| rng.range(-1e9, 1e9)))
+            .collect();
+        let reference: Vec<[f64; 3]> = (0..n)
+            .map(|_| std::array::from_fn(|_| rng.range(0.0, 1.0)))
+            .collect();
+        for (scale, with_ref) in [([1.0; 3], false), ([1.0001, 0.9999, 1.0], true)] {
+            let d = Drift {
+                dt,
+                h: 0.5 * dt,
+                scale,
+                max_move: 1e-3,
+                bx,
+            };
+            let run = |simd: bool, vel0: &[[f64; 3]]| {
+                let (mut pos, mut vel) = (pos0.clone(), vel0.to_vec());
+                let mut vest = vec![[0.0; 4]; n];
+                let r = with_ref.then_some(&reference[..]);
+                let out = drift_pass(&mut pos, &mut vel, &acc, &mut vest, r, &d, simd);
+                (out, pos, vel, vest)
+            };
+            let bits4 = |v: &[[f64; 4]]| v.iter().map(|x| x.map(f64::to_bits)).collect::<Vec<_>>();
+            let bits3 = |v: &[[f64; 3]]| v.iter().map(|x| x.map(f64::to_bits)).collect::<Vec<_>>();
+            let (oa, pa, va, ea) = run(false, &vel0);
+            let (ob, pb, vb, eb) = run(true, &vel0);
+            assert!(oa.0 && ob.0);
+            assert_eq!(oa.1.to_bits(), ob.1.to_bits());
+            assert_eq!(oa.2.to_bits(), ob.2.to_bits());
+            assert_eq!(with_ref, oa.2 > 0.0);
+            assert_eq!(bits4(&pa), bits4(&pb));
+            assert_eq!(bits3(&va), bits3(&vb));
+            assert_eq!(bits4(&ea), bits4(&eb));
+            for (x, x0) in pa.iter().zip(&pos0) {
+                assert!((0..3).all(|a| (0.0..bx.l[a]).contains(&x[a])), "{x:?}");
+                assert_eq!(x[3], x0[3], "the radius is not a coordinate");
+            }
+            // A particle that moves too far, or a NaN, is reported by both.
+            for bad in [1e12, f64::NAN] {
+                let mut v = vel0.clone();
+                v[n - 3][2] = bad;
+                assert!(!run(false, &v).0 .0 && !run(true, &v).0 .0, "{bad}");
+            }
         }
     }
 }
