@@ -22,7 +22,7 @@ use crate::material::{Material, MaterialError};
 use contact::{kick_force, pair};
 use neighbor::{CellGrid, NeighborList, CHUNK};
 use pbox::PeriodicBox;
-use simd::{drift_pass, gather_pass, pair_pass, Closing, Drift, PairParams};
+use simd::{drift_pass, gather_pass, pair_pass, Closing, Drift, Isa, PairParams};
 pub use state::State;
 
 /// What stops a run. Every variant names what went wrong and where.
@@ -118,7 +118,7 @@ pub struct Engine {
     inv_mass: Vec<f64>,
     /// Predicted full-step velocities (padded to 4 for the vector pair pass).
     vest: Vec<[f64; 4]>,
-    use_simd: bool,
+    isa: Isa,
     /// Bound on ½|δ̇|·dt over all pairs this step: how far apart a pair may be and still
     /// get a partial dashpot kick.
     margin: f64,
@@ -152,7 +152,7 @@ impl Engine {
             dt,
             inv_mass,
             vest: vec![[0.0; 4]; n],
-            use_simd: cfg_simd && simd::simd_available(),
+            isa: if cfg_simd { Isa::best() } else { Isa::Scalar },
             margin: 0.0,
             d2max: f64::INFINITY,
             pair_force: Vec::new(),
@@ -220,7 +220,7 @@ impl Engine {
             max_move,
             bx: new,
         };
-        let use_simd = self.use_simd;
+        let isa = self.isa;
         let (ok, v2max, d2max) = self
             .s
             .pos
@@ -231,7 +231,7 @@ impl Engine {
             .enumerate()
             .map(|(c, (((p, v), a), ve))| {
                 let r = reference.map(|r| &r[c * CHUNK..(c * CHUNK + p.len())]);
-                drift_pass(p, v, a, ve, r, &drift, use_simd)
+                drift_pass(p, v, a, ve, r, &drift, isa)
             })
             .reduce(
                 || (true, 0.0, 0.0),
@@ -316,18 +316,18 @@ impl Engine {
                 gamma,
                 window,
             };
-            let use_simd = self.use_simd;
+            let isa = self.isa;
             ok = self
                 .pair_force
                 .par_chunks_mut(4 * CHUNK)
                 .zip(nl.pairs.par_chunks(4 * CHUNK))
-                .map(|(pf, pr)| pair_pass(pr, pos, vest, pf, &params, use_simd))
+                .map(|(pf, pr)| pair_pass(pr, pos, vest, pf, &params, isa))
                 .reduce(|| true, |a, b| a && b);
         }
         self.timers.pairs += t0.elapsed();
         let pair_force = &self.pair_force;
         let closing = Closing { gamma_b, h, kick };
-        let use_simd = self.use_simd;
+        let isa = self.isa;
         // Pass 2 (or the only pass): each particle sums its entries in list order, so both
         // ways give the same bits (the (j, i) side of a pair is exactly the negated force).
         let ok2 = self
@@ -348,7 +348,7 @@ impl Engine {
                         acc,
                         vel,
                         &closing,
-                        use_simd,
+                        isa,
                     );
                 }
                 let mut ok = true;

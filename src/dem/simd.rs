@@ -22,6 +22,48 @@ pub struct PairParams {
     pub window: f64,
 }
 
+/// The instruction sets the kernels can use. Each gives the same bits; the choice is cost.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
+pub enum Isa {
+    Scalar,
+    /// 256-bit AVX.
+    Avx,
+    /// The same 256-bit code with AVX-512VL's 32 vector registers: the pair pass no longer
+    /// spills to the stack.
+    Avx512,
+}
+
+impl Isa {
+    /// The best this machine runs.
+    pub fn best() -> Isa {
+        #[cfg(target_arch = "x86_64")]
+        {
+            use std::arch::is_x86_feature_detected as has;
+            if has!("avx") && has!("avx2") && has!("avx512f") && has!("avx512vl") {
+                return Isa::Avx512;
+            }
+            if has!("avx") {
+                return Isa::Avx;
+            }
+        }
+        Isa::Scalar
+    }
+
+    /// Every instruction set this machine runs, scalar first (for tests).
+    pub fn available() -> Vec<Isa> {
+        [Isa::Scalar, Isa::Avx, Isa::Avx512]
+            .into_iter()
+            .filter(|&i| i <= Isa::best())
+            .collect()
+    }
+
+    /// `self`, or the best this machine runs if that is less (so no caller can ask for an
+    /// instruction the CPU lacks).
+    fn supported(self) -> Isa {
+        self.min(Isa::best())
+    }
+}
+
 /// Forces of `pairs` into `out` (x, y, z, 0 per pair); false if some overlap exceeds the
 /// smaller radius or a force is not finite.
 pub fn pair_pass(
@@ -30,15 +72,17 @@ pub fn pair_pass(
     vel: &[[f64; 4]],
     out: &mut [[f64; 4]],
     p: &PairParams,
-    use_simd: bool,
+    isa: Isa,
 ) -> bool {
+    // SAFETY: `supported` only returns what was detected at run time; the vector passes
+    // check every index against the slices before the loop.
     #[cfg(target_arch = "x86_64")]
-    if use_simd {
-        // SAFETY: callers pass use_simd only when AVX was detected at run time; every
-        // index is bounds-checked before its load.
-        return unsafe { avx::pair_pass(pairs, pos, vel, out, p) };
+    match isa.supported() {
+        Isa::Avx512 => return unsafe { avx::pair_pass_512(pairs, pos, vel, out, p) },
+        Isa::Avx => return unsafe { avx::pair_pass(pairs, pos, vel, out, p) },
+        Isa::Scalar => {}
     }
-    let _ = use_simd;
+    let _ = isa;
     scalar_pass(pairs, pos, vel, out, p)
 }
 
@@ -64,15 +108,15 @@ pub fn drift_pass(
     vest: &mut [[f64; 4]],
     reference: Option<&[[f64; 3]]>,
     d: &Drift,
-    use_simd: bool,
+    isa: Isa,
 ) -> (bool, f64, f64) {
     #[cfg(target_arch = "x86_64")]
-    if use_simd {
-        // SAFETY: callers pass use_simd only when AVX was detected at run time; every
-        // slice access is bounds-checked.
+    if isa.supported() >= Isa::Avx {
+        // SAFETY: `supported` only returns what was detected at run time; every slice
+        // access is bounds-checked.
         return unsafe { avx::drift_pass(pos, vel, acc, vest, reference, d) };
     }
-    let _ = use_simd;
+    let _ = isa;
     scalar_drift(pos, vel, acc, vest, reference, d)
 }
 
@@ -137,19 +181,19 @@ pub fn gather_pass(
     acc: &mut [[f64; 3]],
     vel: &mut [[f64; 3]],
     c: &Closing,
-    use_simd: bool,
+    isa: Isa,
 ) -> bool {
     #[cfg(target_arch = "x86_64")]
-    if use_simd {
-        // SAFETY: callers pass use_simd only when AVX was detected at run time; every
-        // slice access is bounds-checked.
+    if isa.supported() >= Isa::Avx {
+        // SAFETY: `supported` only returns what was detected at run time; every slice
+        // access is bounds-checked.
         return unsafe {
             avx::gather_pass(
                 first, off, entry_pair, pair_force, vest, inv_mass, acc, vel, c,
             )
         };
     }
-    let _ = use_simd;
+    let _ = isa;
     scalar_gather(
         first, off, entry_pair, pair_force, vest, inv_mass, acc, vel, c,
     )
@@ -194,17 +238,6 @@ pub(crate) fn scalar_gather(
         }
     }
     ok
-}
-
-pub fn simd_available() -> bool {
-    #[cfg(target_arch = "x86_64")]
-    {
-        std::arch::is_x86_feature_detected!("avx")
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    {
-        false
-    }
 }
 
 pub(crate) fn scalar_pass(
@@ -388,28 +421,57 @@ mod avx {
         ok
     }
 
+    /// Lanes 0–3 of four rows as four columns. The row halves go in with 128-bit loads
+    /// and inserts (load ports), so only the four unpacks use the shuffle port.
+    /// Safety: every `idx` < `a.len()`.
     #[inline(always)]
-    unsafe fn transpose(r: [__m256d; 4]) -> [__m256d; 4] {
-        let t0 = _mm256_unpacklo_pd(r[0], r[1]);
-        let t1 = _mm256_unpackhi_pd(r[0], r[1]);
-        let t2 = _mm256_unpacklo_pd(r[2], r[3]);
-        let t3 = _mm256_unpackhi_pd(r[2], r[3]);
+    unsafe fn load4(a: &[[f64; 4]], idx: [usize; 4]) -> [__m256d; 4] {
+        let half = |t: usize, o: usize| _mm_loadu_pd(a.get_unchecked(idx[t]).as_ptr().add(o));
+        let pair = |t: usize, o: usize| {
+            _mm256_insertf128_pd(_mm256_castpd128_pd256(half(t, o)), half(t + 2, o), 1)
+        };
+        // [row0.xy, row2.xy], [row1.xy, row3.xy], and the same for zw.
+        let (xy02, xy13, zw02, zw13) = (pair(0, 0), pair(1, 0), pair(0, 2), pair(1, 2));
         [
-            _mm256_permute2f128_pd(t0, t2, 0x20),
-            _mm256_permute2f128_pd(t1, t3, 0x20),
-            _mm256_permute2f128_pd(t0, t2, 0x31),
-            _mm256_permute2f128_pd(t1, t3, 0x31),
+            _mm256_unpacklo_pd(xy02, xy13),
+            _mm256_unpackhi_pd(xy02, xy13),
+            _mm256_unpacklo_pd(zw02, zw13),
+            _mm256_unpackhi_pd(zw02, zw13),
         ]
     }
 
+    /// Lanes 0–2 of four rows as three columns. Safety: every `idx` < `a.len()`.
     #[inline(always)]
-    unsafe fn load4(a: &[[f64; 4]], idx: [usize; 4]) -> [__m256d; 4] {
-        transpose([
-            _mm256_loadu_pd(a[idx[0]].as_ptr()),
-            _mm256_loadu_pd(a[idx[1]].as_ptr()),
-            _mm256_loadu_pd(a[idx[2]].as_ptr()),
-            _mm256_loadu_pd(a[idx[3]].as_ptr()),
-        ])
+    unsafe fn load4_xyz(a: &[[f64; 4]], idx: [usize; 4]) -> [__m256d; 3] {
+        let half = |t: usize, o: usize| _mm_loadu_pd(a.get_unchecked(idx[t]).as_ptr().add(o));
+        let pair = |t: usize, o: usize| {
+            _mm256_insertf128_pd(_mm256_castpd128_pd256(half(t, o)), half(t + 2, o), 1)
+        };
+        let (xy02, xy13, zw02, zw13) = (pair(0, 0), pair(1, 0), pair(0, 2), pair(1, 2));
+        [
+            _mm256_unpacklo_pd(xy02, xy13),
+            _mm256_unpackhi_pd(xy02, xy13),
+            _mm256_unpacklo_pd(zw02, zw13),
+        ]
+    }
+
+    /// Columns x, y, z of four rows stored as rows (x, y, z, 0).
+    #[inline(always)]
+    unsafe fn store4(out: &mut [[f64; 4]], f: [__m256d; 3]) {
+        let zero = _mm256_setzero_pd();
+        // [row0.xy, row2.xy], [row1.xy, row3.xy], [row0.z0, row2.z0], [row1.z0, row3.z0]
+        let xy02 = _mm256_unpacklo_pd(f[0], f[1]);
+        let xy13 = _mm256_unpackhi_pd(f[0], f[1]);
+        let z02 = _mm256_unpacklo_pd(f[2], zero);
+        let z13 = _mm256_unpackhi_pd(f[2], zero);
+        for (t, xy, z) in [(0, xy02, z02), (1, xy13, z13)] {
+            let lo = out[t].as_mut_ptr();
+            _mm_storeu_pd(lo, _mm256_castpd256_pd128(xy));
+            _mm_storeu_pd(lo.add(2), _mm256_castpd256_pd128(z));
+            let hi = out[t + 2].as_mut_ptr();
+            _mm_storeu_pd(hi, _mm256_extractf128_pd(xy, 1));
+            _mm_storeu_pd(hi.add(2), _mm256_extractf128_pd(z, 1));
+        }
     }
 
     #[target_feature(enable = "avx")]
@@ -420,8 +482,38 @@ mod avx {
         out: &mut [[f64; 4]],
         p: &PairParams,
     ) -> bool {
+        pair_pass_body(pairs, pos, vel, out, p)
+    }
+
+    #[target_feature(enable = "avx,avx2,avx512f,avx512vl")]
+    pub(super) unsafe fn pair_pass_512(
+        pairs: &[[u32; 2]],
+        pos: &[[f64; 4]],
+        vel: &[[f64; 4]],
+        out: &mut [[f64; 4]],
+        p: &PairParams,
+    ) -> bool {
+        pair_pass_body(pairs, pos, vel, out, p)
+    }
+
+    /// Compiled once per instruction set, inlined into its `target_feature` wrapper.
+    #[inline(always)]
+    unsafe fn pair_pass_body(
+        pairs: &[[u32; 2]],
+        pos: &[[f64; 4]],
+        vel: &[[f64; 4]],
+        out: &mut [[f64; 4]],
+        p: &PairParams,
+    ) -> bool {
         let n = pairs.len().min(out.len());
         let body = n / 4 * 4;
+        // One check of every index up front (a streaming max over a chunk the loop then
+        // reads from L1), instead of eight branches per group of four in the loop.
+        let top = pairs[..n].iter().flatten().fold(0, |m: u32, &x| m.max(x));
+        assert!(
+            n == 0 || (top as usize) < pos.len().min(vel.len()),
+            "pair index {top} out of range"
+        );
         let l: [__m256d; 3] = std::array::from_fn(|a| _mm256_set1_pd(p.bx.l[a]));
         let hi: [__m256d; 3] = std::array::from_fn(|a| _mm256_set1_pd(0.5 * p.bx.l[a]));
         let lo: [__m256d; 3] = std::array::from_fn(|a| _mm256_set1_pd(-0.5 * p.bx.l[a]));
@@ -441,16 +533,12 @@ mod avx {
         let mut bad = _mm256_setzero_pd();
         let mut q = 0;
         while q < body {
-            let ii: [usize; 4] = std::array::from_fn(|t| pairs[q + t][0] as usize);
-            let jj: [usize; 4] = std::array::from_fn(|t| pairs[q + t][1] as usize);
-            assert!(ii
-                .iter()
-                .chain(&jj)
-                .all(|&x| x < pos.len() && x < vel.len()));
+            let ii: [usize; 4] = std::array::from_fn(|t| pairs.get_unchecked(q + t)[0] as usize);
+            let jj: [usize; 4] = std::array::from_fn(|t| pairs.get_unchecked(q + t)[1] as usize);
             let xi = load4(pos, ii);
             let xj = load4(pos, jj);
-            let vi = load4(vel, ii);
-            let vj = load4(vel, jj);
+            let vi = load4_xyz(vel, ii);
+            let vj = load4_xyz(vel, jj);
             let mut d = [zero; 3];
             for a in 0..3 {
                 let raw = _mm256_sub_pd(xi[a], xj[a]);
@@ -510,10 +598,7 @@ mod avx {
                     _mm256_xor_pd(finite, _mm256_castsi256_pd(_mm256_set1_epi64x(-1))),
                 );
             }
-            let rows = super::avx::transpose([f[0], f[1], f[2], zero]);
-            for t in 0..4 {
-                _mm256_storeu_pd(out[q + t].as_mut_ptr(), rows[t]);
-            }
+            store4(&mut out[q..q + 4], f);
             q += 4;
         }
         let ok_body = _mm256_movemask_pd(bad) == 0;
@@ -529,9 +614,6 @@ mod tests {
 
     #[test]
     fn vector_and_scalar_passes_give_the_same_bits() {
-        if !simd_available() {
-            return;
-        }
         let mut rng = Rng::from_seed(17);
         let l = 12e-3;
         let n = 400;
@@ -576,21 +658,30 @@ mod tests {
         let mut a = vec![[0.0; 4]; pairs.len()];
         let mut b = vec![[0.0; 4]; pairs.len()];
         let ok_a = scalar_pass(&pairs, &pos, &vel, &mut a, &p);
-        let ok_b = pair_pass(&pairs, &pos, &vel, &mut b, &p, true);
-        assert_eq!(ok_a, ok_b);
         let bits = |v: &[f64; 4]| v.map(f64::to_bits);
         let straddling = pairs.iter().zip(&a).filter(|(_, f)| f[0] != 0.0).count();
         assert!(straddling > 100, "the test must exercise interacting pairs");
-        for (t, (x, y)) in a.iter().zip(&b).enumerate() {
-            assert_eq!(bits(x), bits(y), "pair {t}: {:?}", pairs[t]);
+        for isa in Isa::available() {
+            let ok_b = pair_pass(&pairs, &pos, &vel, &mut b, &p, isa);
+            assert_eq!(ok_a, ok_b);
+            for (t, (x, y)) in a.iter().zip(&b).enumerate() {
+                assert_eq!(bits(x), bits(y), "{isa:?} pair {t}: {:?}", pairs[t]);
+            }
+        }
+        // An index past the particles is refused, never read.
+        let mut wrong = pairs.clone();
+        wrong[5][1] = n as u32;
+        for isa in Isa::available() {
+            let r = std::panic::catch_unwind(|| {
+                let mut out = vec![[0.0; 4]; wrong.len()];
+                pair_pass(&wrong, &pos, &vel, &mut out, &p, isa)
+            });
+            assert!(r.is_err(), "{isa:?}");
         }
     }
 
     #[test]
     fn vector_and_scalar_gathers_give_the_same_bits() {
-        if !simd_available() {
-            return;
-        }
         let mut rng = Rng::from_seed(23);
         let n = 300;
         let npair = 2000;
@@ -631,7 +722,7 @@ mod tests {
                 h: 1e-9,
                 kick,
             };
-            let run = |simd: bool| {
+            let run = |simd: Isa| {
                 let (mut acc, mut vel) = (vec![[0.0; 3]; n], vel0.clone());
                 // Two chunks, the second starting mid-way, as the engine calls it.
                 let (a0, a1) = acc.split_at_mut(100);
@@ -652,13 +743,16 @@ mod tests {
                 );
                 (ok0 && ok1, acc, vel)
             };
-            let (ok_a, acc_a, vel_a) = run(false);
-            let (ok_b, acc_b, vel_b) = run(true);
-            assert!(ok_a && ok_b);
-            let bits = |v: &[[f64; 3]]| v.iter().map(|x| x.map(f64::to_bits)).collect::<Vec<_>>();
-            assert_eq!(bits(&acc_a), bits(&acc_b), "kick {kick}");
-            assert_eq!(bits(&vel_a), bits(&vel_b), "kick {kick}");
+            let (ok_a, acc_a, vel_a) = run(Isa::Scalar);
+            assert!(ok_a);
             assert_eq!(vel_a == vel0, !kick);
+            let bits = |v: &[[f64; 3]]| v.iter().map(|x| x.map(f64::to_bits)).collect::<Vec<_>>();
+            for isa in Isa::available() {
+                let (ok_b, acc_b, vel_b) = run(isa);
+                assert!(ok_b);
+                assert_eq!(bits(&acc_a), bits(&acc_b), "{isa:?} kick {kick}");
+                assert_eq!(bits(&vel_a), bits(&vel_b), "{isa:?} kick {kick}");
+            }
         }
         // A non-finite force is reported by both.
         let mut bad = pair_force.clone();
@@ -668,7 +762,7 @@ mod tests {
             h: 1e-9,
             kick: false,
         };
-        for simd in [false, true] {
+        for simd in Isa::available() {
             let (mut acc, mut vel) = (vec![[0.0; 3]; n], vel0.clone());
             let ok = gather_pass(
                 0,
@@ -682,15 +776,12 @@ mod tests {
                 &c,
                 simd,
             );
-            assert!(!ok, "simd {simd}");
+            assert!(!ok, "{simd:?}");
         }
     }
 
     #[test]
     fn vector_and_scalar_drifts_give_the_same_bits() {
-        if !simd_available() {
-            return;
-        }
         let mut rng = Rng::from_seed(29);
         let n = 500;
         let bx = PeriodicBox {
@@ -734,7 +825,7 @@ mod tests {
                 max_move: 1e-3,
                 bx,
             };
-            let run = |simd: bool, vel0: &[[f64; 3]]| {
+            let run = |simd: Isa, vel0: &[[f64; 3]]| {
                 let (mut pos, mut vel) = (pos0.clone(), vel0.to_vec());
                 let mut vest = vec![[0.0; 4]; n];
                 let r = with_ref.then_some(&reference[..]);
@@ -743,15 +834,18 @@ mod tests {
             };
             let bits4 = |v: &[[f64; 4]]| v.iter().map(|x| x.map(f64::to_bits)).collect::<Vec<_>>();
             let bits3 = |v: &[[f64; 3]]| v.iter().map(|x| x.map(f64::to_bits)).collect::<Vec<_>>();
-            let (oa, pa, va, ea) = run(false, &vel0);
-            let (ob, pb, vb, eb) = run(true, &vel0);
-            assert!(oa.0 && ob.0);
-            assert_eq!(oa.1.to_bits(), ob.1.to_bits());
-            assert_eq!(oa.2.to_bits(), ob.2.to_bits());
+            let (oa, pa, va, ea) = run(Isa::Scalar, &vel0);
+            assert!(oa.0);
             assert_eq!(with_ref, oa.2 > 0.0);
-            assert_eq!(bits4(&pa), bits4(&pb));
-            assert_eq!(bits3(&va), bits3(&vb));
-            assert_eq!(bits4(&ea), bits4(&eb));
+            for isa in Isa::available() {
+                let (ob, pb, vb, eb) = run(isa, &vel0);
+                assert!(ob.0);
+                assert_eq!(oa.1.to_bits(), ob.1.to_bits(), "{isa:?}");
+                assert_eq!(oa.2.to_bits(), ob.2.to_bits(), "{isa:?}");
+                assert_eq!(bits4(&pa), bits4(&pb), "{isa:?}");
+                assert_eq!(bits3(&va), bits3(&vb), "{isa:?}");
+                assert_eq!(bits4(&ea), bits4(&eb), "{isa:?}");
+            }
             for (x, x0) in pa.iter().zip(&pos0) {
                 assert!((0..3).all(|a| (0.0..bx.l[a]).contains(&x[a])), "{x:?}");
                 assert_eq!(x[3], x0[3], "the radius is not a coordinate");
@@ -760,7 +854,9 @@ mod tests {
             for bad in [1e12, f64::NAN] {
                 let mut v = vel0.clone();
                 v[n - 3][2] = bad;
-                assert!(!run(false, &v).0 .0 && !run(true, &v).0 .0, "{bad}");
+                for isa in Isa::available() {
+                    assert!(!run(isa, &v).0 .0, "{isa:?} {bad}");
+                }
             }
         }
     }
