@@ -229,6 +229,10 @@ impl Engine {
             .zip(self.s.acc.par_chunks(CHUNK))
             .zip(self.vest.par_chunks_mut(CHUNK))
             .enumerate()
+            // Each chunk its own job: with rayon's default split into quarters, the thread
+            // that finished first idled for up to a quarter of the pass (measured on 2
+            // threads: gather 0.34 → 0.29 s per 3000 steps at N = 9261).
+            .with_max_len(1)
             .map(|(c, (((p, v), a), ve))| {
                 let r = reference.map(|r| &r[c * CHUNK..(c * CHUNK + p.len())]);
                 drift_pass(p, v, a, ve, r, &drift, isa)
@@ -321,6 +325,7 @@ impl Engine {
                 .pair_force
                 .par_chunks_mut(4 * CHUNK)
                 .zip(nl.pairs.par_chunks(4 * CHUNK))
+                .with_max_len(1)
                 .map(|(pf, pr)| pair_pass(pr, pos, vest, pf, &params, isa))
                 .reduce(|| true, |a, b| a && b);
         }
@@ -336,6 +341,7 @@ impl Engine {
             .par_chunks_mut(CHUNK)
             .zip(self.s.vel.par_chunks_mut(CHUNK))
             .enumerate()
+            .with_max_len(1)
             .map(|(c, (acc, vel))| {
                 if half {
                     return gather_pass(
