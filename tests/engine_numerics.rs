@@ -256,6 +256,7 @@ fn run_protocol_with(threads: usize, seed: u64, cfg: EngineConfig) -> String {
         .build()
         .unwrap();
     pool.install(|| {
+        // N = 1500: above the size below which the engine runs its passes on one thread.
         let mut e = Engine::new(gas(1500, 0.3, seed), cfg).unwrap();
         e.isotropic_to(0.62, rate(3e-3), Profile::Cosine, &mut Sampler::none())
             .unwrap();

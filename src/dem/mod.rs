@@ -221,6 +221,7 @@ impl Engine {
             bx: new,
         };
         let isa = self.isa;
+        let jobs = self.jobs();
         let (ok, v2max, d2max) = self
             .s
             .pos
@@ -229,10 +230,8 @@ impl Engine {
             .zip(self.s.acc.par_chunks(CHUNK))
             .zip(self.vest.par_chunks_mut(CHUNK))
             .enumerate()
-            // Each chunk its own job: with rayon's default split into quarters, the thread
-            // that finished first idled for up to a quarter of the pass (measured on 2
-            // threads: gather 0.34 → 0.29 s per 3000 steps at N = 9261).
-            .with_max_len(1)
+            .with_min_len(jobs)
+            .with_max_len(jobs)
             .map(|(c, (((p, v), a), ve))| {
                 let r = reference.map(|r| &r[c * CHUNK..(c * CHUNK + p.len())]);
                 drift_pass(p, v, a, ve, r, &drift, isa)
@@ -262,6 +261,21 @@ impl Engine {
         self.forces(true)?;
         self.timers.forces += t2.elapsed();
         Ok(())
+    }
+
+    /// Chunks per rayon job in the step's passes. Each chunk its own job: with rayon's
+    /// default split into quarters, the thread that finished first idled for up to a
+    /// quarter of the pass (2 threads, N = 9261: gather 0.34 → 0.29 s per 3000 steps). A
+    /// system of fewer than `SERIAL_BELOW` particles runs each pass as one job on the
+    /// calling thread: its passes are too short to share (N = 1000: 2.24·10⁷
+    /// particle-steps/s on 2 threads against 2.73·10⁷ on one). Bits do not depend on it.
+    fn jobs(&self) -> usize {
+        const SERIAL_BELOW: usize = 1024;
+        if self.s.len() < SERIAL_BELOW {
+            usize::MAX
+        } else {
+            1
+        }
     }
 
     fn set_margin(&mut self, v2max: f64) {
@@ -321,11 +335,13 @@ impl Engine {
                 window,
             };
             let isa = self.isa;
+            let jobs = self.jobs();
             ok = self
                 .pair_force
                 .par_chunks_mut(4 * CHUNK)
                 .zip(nl.pairs.par_chunks(4 * CHUNK))
-                .with_max_len(1)
+                .with_min_len(jobs)
+                .with_max_len(jobs)
                 .map(|(pf, pr)| pair_pass(pr, pos, vest, pf, &params, isa))
                 .reduce(|| true, |a, b| a && b);
         }
@@ -333,6 +349,7 @@ impl Engine {
         let pair_force = &self.pair_force;
         let closing = Closing { gamma_b, h, kick };
         let isa = self.isa;
+        let jobs = self.jobs();
         // Pass 2 (or the only pass): each particle sums its entries in list order, so both
         // ways give the same bits (the (j, i) side of a pair is exactly the negated force).
         let ok2 = self
@@ -341,7 +358,8 @@ impl Engine {
             .par_chunks_mut(CHUNK)
             .zip(self.s.vel.par_chunks_mut(CHUNK))
             .enumerate()
-            .with_max_len(1)
+            .with_min_len(jobs)
+            .with_max_len(jobs)
             .map(|(c, (acc, vel))| {
                 if half {
                     return gather_pass(
