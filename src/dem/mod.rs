@@ -322,6 +322,7 @@ impl Engine {
             self.s.strain_rate,
         );
         let half = self.cfg.half_list;
+        let (isa, jobs) = (self.isa, self.jobs());
         let mut ok = true;
         let t0 = Instant::now();
         if half {
@@ -334,8 +335,6 @@ impl Engine {
                 gamma,
                 window,
             };
-            let isa = self.isa;
-            let jobs = self.jobs();
             ok = self
                 .pair_force
                 .par_chunks_mut(4 * CHUNK)
@@ -348,8 +347,6 @@ impl Engine {
         self.timers.pairs += t0.elapsed();
         let pair_force = &self.pair_force;
         let closing = Closing { gamma_b, h, kick };
-        let isa = self.isa;
-        let jobs = self.jobs();
         // Pass 2 (or the only pass): each particle sums its entries in list order, so both
         // ways give the same bits (the (j, i) side of a pair is exactly the negated force).
         let ok2 = self
@@ -403,14 +400,11 @@ impl Engine {
                         f[d] -= gamma_b * vi[d];
                     }
                     let im = inv_mass[i];
-                    let a = [f[0] * im, f[1] * im, f[2] * im];
-                    ok &= a.iter().all(|x| x.is_finite());
-                    acc[kk] = a;
-                    if kick {
-                        for d in 0..3 {
-                            vel[kk][d] += h * a[d];
-                        }
-                    }
+                    ok &= closing.close(
+                        [f[0] * im, f[1] * im, f[2] * im],
+                        &mut acc[kk],
+                        &mut vel[kk],
+                    );
                 }
                 ok
             })

@@ -199,6 +199,20 @@ pub fn gather_pass(
     )
 }
 
+impl Closing {
+    /// Stores the acceleration and applies the closing kick; false if `a` is not finite.
+    #[inline(always)]
+    pub(crate) fn close(&self, a: [f64; 3], a_out: &mut [f64; 3], v_out: &mut [f64; 3]) -> bool {
+        *a_out = a;
+        if self.kick {
+            for d in 0..3 {
+                v_out[d] += self.h * a[d];
+            }
+        }
+        a.iter().all(|x| x.is_finite())
+    }
+}
+
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn scalar_gather(
     first: usize,
@@ -228,14 +242,7 @@ pub(crate) fn scalar_gather(
             f[d] -= c.gamma_b * vi[d];
         }
         let im = inv_mass[i];
-        let a = [f[0] * im, f[1] * im, f[2] * im];
-        ok &= a.iter().all(|x| x.is_finite());
-        *a_out = a;
-        if c.kick {
-            for d in 0..3 {
-                v_out[d] += c.h * a[d];
-            }
-        }
+        ok &= c.close([f[0] * im, f[1] * im, f[2] * im], a_out, v_out);
     }
     ok
 }
@@ -409,29 +416,27 @@ mod avx {
             let a = _mm256_mul_pd(_mm256_sub_pd(f, _mm256_mul_pd(gamma_b, v)), im);
             let mut out = [0.0; 4];
             _mm256_storeu_pd(out.as_mut_ptr(), a);
-            let a = [out[0], out[1], out[2]];
-            ok &= a.iter().all(|x| x.is_finite());
-            *a_out = a;
-            if c.kick {
-                for d in 0..3 {
-                    v_out[d] += c.h * a[d];
-                }
-            }
+            ok &= c.close([out[0], out[1], out[2]], a_out, v_out);
         }
         ok
     }
 
-    /// Lanes 0–3 of four rows as four columns. The row halves go in with 128-bit loads
-    /// and inserts (load ports), so only the four unpacks use the shuffle port.
-    /// Safety: every `idx` < `a.len()`.
+    /// [row0.xy, row2.xy], [row1.xy, row3.xy], [row0.zw, row2.zw], [row1.zw, row3.zw]: the
+    /// row halves go in with 128-bit loads and inserts (load ports), so that only the
+    /// unpacks that follow use the shuffle port. Safety: every `idx` < `a.len()`.
     #[inline(always)]
-    unsafe fn load4(a: &[[f64; 4]], idx: [usize; 4]) -> [__m256d; 4] {
+    unsafe fn halves4(a: &[[f64; 4]], idx: [usize; 4]) -> [__m256d; 4] {
         let half = |t: usize, o: usize| _mm_loadu_pd(a.get_unchecked(idx[t]).as_ptr().add(o));
         let pair = |t: usize, o: usize| {
             _mm256_insertf128_pd(_mm256_castpd128_pd256(half(t, o)), half(t + 2, o), 1)
         };
-        // [row0.xy, row2.xy], [row1.xy, row3.xy], and the same for zw.
-        let (xy02, xy13, zw02, zw13) = (pair(0, 0), pair(1, 0), pair(0, 2), pair(1, 2));
+        [pair(0, 0), pair(1, 0), pair(0, 2), pair(1, 2)]
+    }
+
+    /// Lanes 0–3 of four rows as four columns. Safety: every `idx` < `a.len()`.
+    #[inline(always)]
+    unsafe fn load4(a: &[[f64; 4]], idx: [usize; 4]) -> [__m256d; 4] {
+        let [xy02, xy13, zw02, zw13] = halves4(a, idx);
         [
             _mm256_unpacklo_pd(xy02, xy13),
             _mm256_unpackhi_pd(xy02, xy13),
@@ -443,11 +448,7 @@ mod avx {
     /// Lanes 0–2 of four rows as three columns. Safety: every `idx` < `a.len()`.
     #[inline(always)]
     unsafe fn load4_xyz(a: &[[f64; 4]], idx: [usize; 4]) -> [__m256d; 3] {
-        let half = |t: usize, o: usize| _mm_loadu_pd(a.get_unchecked(idx[t]).as_ptr().add(o));
-        let pair = |t: usize, o: usize| {
-            _mm256_insertf128_pd(_mm256_castpd128_pd256(half(t, o)), half(t + 2, o), 1)
-        };
-        let (xy02, xy13, zw02, zw13) = (pair(0, 0), pair(1, 0), pair(0, 2), pair(1, 2));
+        let [xy02, xy13, zw02, zw13] = halves4(a, idx);
         [
             _mm256_unpacklo_pd(xy02, xy13),
             _mm256_unpackhi_pd(xy02, xy13),
