@@ -426,11 +426,36 @@ mod avx {
     /// unpacks that follow use the shuffle port. Safety: every `idx` < `a.len()`.
     #[inline(always)]
     unsafe fn halves4(a: &[[f64; 4]], idx: [usize; 4]) -> [__m256d; 4] {
-        let half = |t: usize, o: usize| _mm_loadu_pd(a.get_unchecked(idx[t]).as_ptr().add(o));
-        let pair = |t: usize, o: usize| {
-            _mm256_insertf128_pd(_mm256_castpd128_pd256(half(t, o)), half(t + 2, o), 1)
-        };
-        [pair(0, 0), pair(1, 0), pair(0, 2), pair(1, 2)]
+        // No closures here: a closure is a function of its own, without this caller's
+        // target features, and an unoptimised (test-profile) build then calls every
+        // intrinsic inside it (3× slower engine in `cargo test`).
+        let p: [*const f64; 4] = [
+            a.get_unchecked(idx[0]).as_ptr(),
+            a.get_unchecked(idx[1]).as_ptr(),
+            a.get_unchecked(idx[2]).as_ptr(),
+            a.get_unchecked(idx[3]).as_ptr(),
+        ];
+        let xy02 = _mm256_insertf128_pd(
+            _mm256_castpd128_pd256(_mm_loadu_pd(p[0])),
+            _mm_loadu_pd(p[2]),
+            1,
+        );
+        let xy13 = _mm256_insertf128_pd(
+            _mm256_castpd128_pd256(_mm_loadu_pd(p[1])),
+            _mm_loadu_pd(p[3]),
+            1,
+        );
+        let zw02 = _mm256_insertf128_pd(
+            _mm256_castpd128_pd256(_mm_loadu_pd(p[0].add(2))),
+            _mm_loadu_pd(p[2].add(2)),
+            1,
+        );
+        let zw13 = _mm256_insertf128_pd(
+            _mm256_castpd128_pd256(_mm_loadu_pd(p[1].add(2))),
+            _mm_loadu_pd(p[3].add(2)),
+            1,
+        );
+        [xy02, xy13, zw02, zw13]
     }
 
     /// Lanes 0–3 of four rows as four columns. Safety: every `idx` < `a.len()`.
@@ -515,10 +540,27 @@ mod avx {
             n == 0 || (top as usize) < pos.len().min(vel.len()),
             "pair index {top} out of range"
         );
-        let l: [__m256d; 3] = std::array::from_fn(|a| _mm256_set1_pd(p.bx.l[a]));
-        let hi: [__m256d; 3] = std::array::from_fn(|a| _mm256_set1_pd(0.5 * p.bx.l[a]));
-        let lo: [__m256d; 3] = std::array::from_fn(|a| _mm256_set1_pd(-0.5 * p.bx.l[a]));
-        let rate: [__m256d; 3] = std::array::from_fn(|a| _mm256_set1_pd(p.rate[a]));
+        let bl = p.bx.l;
+        let l = [
+            _mm256_set1_pd(bl[0]),
+            _mm256_set1_pd(bl[1]),
+            _mm256_set1_pd(bl[2]),
+        ];
+        let hi = [
+            _mm256_set1_pd(0.5 * bl[0]),
+            _mm256_set1_pd(0.5 * bl[1]),
+            _mm256_set1_pd(0.5 * bl[2]),
+        ];
+        let lo = [
+            _mm256_set1_pd(-0.5 * bl[0]),
+            _mm256_set1_pd(-0.5 * bl[1]),
+            _mm256_set1_pd(-0.5 * bl[2]),
+        ];
+        let rate = [
+            _mm256_set1_pd(p.rate[0]),
+            _mm256_set1_pd(p.rate[1]),
+            _mm256_set1_pd(p.rate[2]),
+        ];
         let (k, gamma, window) = (
             _mm256_set1_pd(p.k),
             _mm256_set1_pd(p.gamma),
