@@ -70,7 +70,8 @@ pub struct EngineConfig {
     /// Compute each pair's force once and gather per particle (same bits as the full list,
     /// half the pair work); off computes every pair from both sides.
     pub half_list: bool,
-    /// Use the AVX pair pass where the processor has it (same bits as the scalar one).
+    /// Use the vector (AVX / AVX-512VL) drift, pair pass and gather where the processor has
+    /// them (same bits as the scalar ones).
     pub simd: bool,
 }
 

@@ -4,9 +4,9 @@
 //! register).
 //!
 //! Every lane performs exactly the IEEE operations of the scalar code ([`scalar_drift`],
-//! [`contact::kick_force`], [`scalar_gather`]) in the same order (no fused multiply-add, selects where the scalar code
-//! branches), so the vector and scalar paths give the same bits; tests check it on random
-//! input. Machines without AVX use the scalar path.
+//! [`contact::kick_force`], [`scalar_gather`]) in the same order (no fused multiply-add,
+//! selects where the scalar code branches), so the vector and scalar paths give the same
+//! bits; tests check it on random input. Machines without AVX use the scalar path.
 
 use super::contact::kick_force;
 use super::neighbor::NEGATED;
