@@ -125,7 +125,7 @@ pub struct Engine {
     margin: f64,
     /// Largest squared peculiar displacement since the list build, from the drift pass.
     d2max: f64,
-    pair_force: Vec<[f64; 4]>,
+    pair_force: Vec<[f64; 3]>,
     nl: NeighborList,
     pub timers: Timers,
 }
@@ -328,7 +328,7 @@ impl Engine {
         let t0 = Instant::now();
         if half {
             // Pass 1: each pair once.
-            self.pair_force.resize(nl.pairs.len(), [0.0; 4]);
+            self.pair_force.resize(nl.pairs.len(), [0.0; 3]);
             let params = PairParams {
                 bx: *bx,
                 rate,

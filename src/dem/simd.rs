@@ -64,13 +64,13 @@ impl Isa {
     }
 }
 
-/// Forces of `pairs` into `out` (x, y, z, 0 per pair); false if some overlap exceeds the
+/// Forces of `pairs` into `out` (x, y, z per pair); false if some overlap exceeds the
 /// smaller radius or a force is not finite.
 pub fn pair_pass(
     pairs: &[[u32; 2]],
     pos: &[[f64; 4]],
     vel: &[[f64; 4]],
-    out: &mut [[f64; 4]],
+    out: &mut [[f64; 3]],
     p: &PairParams,
     isa: Isa,
 ) -> bool {
@@ -175,7 +175,7 @@ pub fn gather_pass(
     first: usize,
     off: &[u32],
     entry_pair: &[u32],
-    pair_force: &[[f64; 4]],
+    pair_force: &[[f64; 3]],
     vest: &[[f64; 4]],
     inv_mass: &[f64],
     acc: &mut [[f64; 3]],
@@ -218,7 +218,7 @@ pub(crate) fn scalar_gather(
     first: usize,
     off: &[u32],
     entry_pair: &[u32],
-    pair_force: &[[f64; 4]],
+    pair_force: &[[f64; 3]],
     vest: &[[f64; 4]],
     inv_mass: &[f64],
     acc: &mut [[f64; 3]],
@@ -251,7 +251,7 @@ pub(crate) fn scalar_pass(
     pairs: &[[u32; 2]],
     pos: &[[f64; 4]],
     vel: &[[f64; 4]],
-    out: &mut [[f64; 4]],
+    out: &mut [[f64; 3]],
     p: &PairParams,
 ) -> bool {
     let mut ok = true;
@@ -271,7 +271,7 @@ pub(crate) fn scalar_pass(
         );
         ok &= overlap <= xi[3].min(xj[3]);
         ok &= fc.iter().all(|x| x.is_finite());
-        *f = [fc[0], fc[1], fc[2], 0.0];
+        *f = fc;
     }
     ok
 }
@@ -390,7 +390,7 @@ mod avx {
         first: usize,
         off: &[u32],
         entry_pair: &[u32],
-        pair_force: &[[f64; 4]],
+        pair_force: &[[f64; 3]],
         vest: &[[f64; 4]],
         inv_mass: &[f64],
         acc: &mut [[f64; 3]],
@@ -401,13 +401,15 @@ mod avx {
         // general register.
         const _: () = assert!(NEGATED == 1 << 31);
         let signs: [[f64; 4]; 2] = [[0.0; 4], [-0.0; 4]];
+        // Rows are three wide: the fourth lane is neither read nor summed (it stays 0).
+        let xyz = _mm256_set_epi64x(0, -1, -1, -1);
         let gamma_b = _mm256_set1_pd(c.gamma_b);
         let mut ok = true;
         for (kk, (a_out, v_out)) in acc.iter_mut().zip(vel.iter_mut()).enumerate() {
             let i = first + kk;
             let mut f = _mm256_setzero_pd();
             for &e in &entry_pair[off[i] as usize..off[i + 1] as usize] {
-                let fc = _mm256_loadu_pd(pair_force[(e & !NEGATED) as usize].as_ptr());
+                let fc = _mm256_maskload_pd(pair_force[(e & !NEGATED) as usize].as_ptr(), xyz);
                 let s = _mm256_loadu_pd(signs[(e >> 31) as usize].as_ptr());
                 f = _mm256_add_pd(f, _mm256_xor_pd(fc, s));
             }
@@ -481,22 +483,21 @@ mod avx {
         ]
     }
 
-    /// Columns x, y, z of four rows stored as rows (x, y, z, 0).
+    /// Columns x, y, z of four rows stored as rows (x, y, z).
     #[inline(always)]
-    unsafe fn store4(out: &mut [[f64; 4]], f: [__m256d; 3]) {
-        let zero = _mm256_setzero_pd();
-        // [row0.xy, row2.xy], [row1.xy, row3.xy], [row0.z0, row2.z0], [row1.z0, row3.z0]
+    unsafe fn store4(out: &mut [[f64; 3]], f: [__m256d; 3]) {
+        // [row0.xy, row2.xy], [row1.xy, row3.xy]; z of rows 0..4 in f[2]'s lanes.
         let xy02 = _mm256_unpacklo_pd(f[0], f[1]);
         let xy13 = _mm256_unpackhi_pd(f[0], f[1]);
-        let z02 = _mm256_unpacklo_pd(f[2], zero);
-        let z13 = _mm256_unpackhi_pd(f[2], zero);
-        for (t, xy, z) in [(0, xy02, z02), (1, xy13, z13)] {
+        let z01 = _mm256_castpd256_pd128(f[2]);
+        let z23 = _mm256_extractf128_pd(f[2], 1);
+        for (t, xy, z) in [(0, xy02, z01), (1, xy13, _mm_unpackhi_pd(z01, z01))] {
             let lo = out[t].as_mut_ptr();
             _mm_storeu_pd(lo, _mm256_castpd256_pd128(xy));
-            _mm_storeu_pd(lo.add(2), _mm256_castpd256_pd128(z));
+            _mm_store_sd(lo.add(2), z);
             let hi = out[t + 2].as_mut_ptr();
             _mm_storeu_pd(hi, _mm256_extractf128_pd(xy, 1));
-            _mm_storeu_pd(hi.add(2), _mm256_extractf128_pd(z, 1));
+            _mm_store_sd(hi.add(2), if t == 0 { z23 } else { _mm_unpackhi_pd(z23, z23) });
         }
     }
 
@@ -505,7 +506,7 @@ mod avx {
         pairs: &[[u32; 2]],
         pos: &[[f64; 4]],
         vel: &[[f64; 4]],
-        out: &mut [[f64; 4]],
+        out: &mut [[f64; 3]],
         p: &PairParams,
     ) -> bool {
         pair_pass_body(pairs, pos, vel, out, p)
@@ -516,7 +517,7 @@ mod avx {
         pairs: &[[u32; 2]],
         pos: &[[f64; 4]],
         vel: &[[f64; 4]],
-        out: &mut [[f64; 4]],
+        out: &mut [[f64; 3]],
         p: &PairParams,
     ) -> bool {
         pair_pass_body(pairs, pos, vel, out, p)
@@ -528,7 +529,7 @@ mod avx {
         pairs: &[[u32; 2]],
         pos: &[[f64; 4]],
         vel: &[[f64; 4]],
-        out: &mut [[f64; 4]],
+        out: &mut [[f64; 3]],
         p: &PairParams,
     ) -> bool {
         let n = pairs.len().min(out.len());
@@ -698,10 +699,10 @@ mod tests {
             window: 4.6e-5,
         };
         pairs.sort_unstable();
-        let mut a = vec![[0.0; 4]; pairs.len()];
-        let mut b = vec![[0.0; 4]; pairs.len()];
+        let mut a = vec![[0.0; 3]; pairs.len()];
+        let mut b = vec![[0.0; 3]; pairs.len()];
         let ok_a = scalar_pass(&pairs, &pos, &vel, &mut a, &p);
-        let bits = |v: &[f64; 4]| v.map(f64::to_bits);
+        let bits = |v: &[f64; 3]| v.map(f64::to_bits);
         let straddling = pairs.iter().zip(&a).filter(|(_, f)| f[0] != 0.0).count();
         assert!(straddling > 100, "the test must exercise interacting pairs");
         for isa in Isa::available() {
@@ -716,7 +717,7 @@ mod tests {
         wrong[5][1] = n as u32;
         for isa in Isa::available() {
             let r = std::panic::catch_unwind(|| {
-                let mut out = vec![[0.0; 4]; wrong.len()];
+                let mut out = vec![[0.0; 3]; wrong.len()];
                 pair_pass(&wrong, &pos, &vel, &mut out, &p, isa)
             });
             assert!(r.is_err(), "{isa:?}");
@@ -729,17 +730,16 @@ mod tests {
         let n = 300;
         let npair = 2000;
         // Forces over many magnitudes (rounding in the sums matters), some exactly zero.
-        let pair_force: Vec<[f64; 4]> = (0..npair)
+        let pair_force: Vec<[f64; 3]> = (0..npair)
             .map(|t| {
                 if t % 7 == 0 {
-                    return [0.0; 4];
+                    return [0.0; 3];
                 }
                 let s = 10f64.powf(rng.range(-8.0, 2.0));
                 [
                     s * rng.range(-1.0, 1.0),
                     s * rng.range(-1.0, 1.0),
                     s * rng.range(-1.0, 1.0),
-                    0.0,
                 ]
             })
             .collect();
