@@ -11,6 +11,7 @@ pub mod init;
 pub mod neighbor;
 pub mod pbox;
 pub mod rng;
+pub mod sched;
 pub mod simd;
 pub mod state;
 
@@ -22,6 +23,7 @@ use crate::material::{Material, MaterialError};
 use contact::{kick_force, pair};
 use neighbor::{CellGrid, NeighborList, CHUNK};
 use pbox::PeriodicBox;
+use sched::{map_chunks, SplitMut};
 use simd::{drift_pass, gather_pass, pair_pass, Closing, Drift, Isa, PairParams};
 pub use state::State;
 
@@ -221,26 +223,28 @@ impl Engine {
             max_move,
             bx: new,
         };
-        let isa = self.isa;
-        let jobs = self.jobs();
-        let (ok, v2max, d2max) = self
-            .s
-            .pos
-            .par_chunks_mut(CHUNK)
-            .zip(self.s.vel.par_chunks_mut(CHUNK))
-            .zip(self.s.acc.par_chunks(CHUNK))
-            .zip(self.vest.par_chunks_mut(CHUNK))
-            .enumerate()
-            .with_min_len(jobs)
-            .with_max_len(jobs)
-            .map(|(c, (((p, v), a), ve))| {
-                let r = reference.map(|r| &r[c * CHUNK..(c * CHUNK + p.len())]);
-                drift_pass(p, v, a, ve, r, &drift, isa)
-            })
-            .reduce(
-                || (true, 0.0, 0.0),
-                |a, b| (a.0 && b.0, a.1.max(b.1), a.2.max(b.2)),
-            );
+        let (isa, serial) = (self.isa, self.serial());
+        let pos_s = SplitMut::new(&mut self.s.pos, CHUNK);
+        let vel_s = SplitMut::new(&mut self.s.vel, CHUNK);
+        let acc_s = SplitMut::new(&mut self.s.acc, CHUNK);
+        let vest_s = SplitMut::new(&mut self.vest, CHUNK);
+        let out = map_chunks(pos_s.chunks(), serial, |c| {
+            // SAFETY: `c` comes from map_chunks, once each.
+            let (p, v, a, ve) = unsafe {
+                (
+                    pos_s.chunk(c),
+                    vel_s.chunk(c),
+                    acc_s.chunk(c),
+                    vest_s.chunk(c),
+                )
+            };
+            let r = reference.map(|r| &r[c * CHUNK..(c * CHUNK + p.len())]);
+            drift_pass(p, v, a, ve, r, &drift, isa)
+        });
+        // In chunk order: the maxima (and the report of a NaN) do not depend on who ran what.
+        let (ok, v2max, d2max) = out.iter().fold((true, 0.0f64, 0.0f64), |a, b| {
+            (a.0 && b.0, a.1.max(b.1), a.2.max(b.2))
+        });
         self.d2max = d2max;
         self.s.pbox = new;
         self.s.step += 1;
@@ -264,19 +268,12 @@ impl Engine {
         Ok(())
     }
 
-    /// Chunks per rayon job in the step's passes. Each chunk its own job: with rayon's
-    /// default split into quarters, the thread that finished first idled for up to a
-    /// quarter of the pass (2 threads, N = 9261: gather 0.34 → 0.29 s per 3000 steps). A
-    /// system of fewer than `SERIAL_BELOW` particles runs each pass as one job on the
-    /// calling thread: its passes are too short to share (N = 1000: 2.24·10⁷
+    /// Whether a step's passes run on the calling thread alone: those of a system of fewer
+    /// than `SERIAL_BELOW` particles are too short to share (N = 1000: 2.24·10⁷
     /// particle-steps/s on 2 threads against 2.73·10⁷ on one). Bits do not depend on it.
-    fn jobs(&self) -> usize {
+    fn serial(&self) -> bool {
         const SERIAL_BELOW: usize = 1024;
-        if self.s.len() < SERIAL_BELOW {
-            usize::MAX
-        } else {
-            1
-        }
+        self.s.len() < SERIAL_BELOW
     }
 
     fn set_margin(&mut self, v2max: f64) {
@@ -323,7 +320,7 @@ impl Engine {
             self.s.strain_rate,
         );
         let half = self.cfg.half_list;
-        let (isa, jobs) = (self.isa, self.jobs());
+        let (isa, serial) = (self.isa, self.serial());
         let mut ok = true;
         let t0 = Instant::now();
         if half {
@@ -336,80 +333,83 @@ impl Engine {
                 gamma,
                 window,
             };
-            ok = self
-                .pair_force
-                .par_chunks_mut(4 * CHUNK)
-                .zip(nl.pairs.par_chunks(4 * CHUNK))
-                .with_min_len(jobs)
-                .with_max_len(jobs)
-                .map(|(pf, pr)| pair_pass(pr, pos, vest, pf, &params, isa))
-                .reduce(|| true, |a, b| a && b);
+            // Chunk c holds the pairs (i, j) with i in particle chunk c: the same thread
+            // computes them as gathers chunk c and drifts it.
+            let chunks = pos.len().div_ceil(CHUNK);
+            let start = |c: usize| nl.pairs.partition_point(|p| (p[0] as usize) < c * CHUNK);
+            let pf_s = SplitMut::new(&mut self.pair_force, 1);
+            ok = map_chunks(chunks, serial, |c| {
+                let (a, b) = (start(c), start(c + 1));
+                // SAFETY: `c` comes from map_chunks, once each, and the pair ranges of
+                // different chunks do not overlap.
+                let pf = unsafe { pf_s.range(a, b) };
+                pair_pass(&nl.pairs[a..b], pos, vest, pf, &params, isa)
+            })
+            .iter()
+            .all(|&x| x);
         }
         self.timers.pairs += t0.elapsed();
         let pair_force = &self.pair_force;
         let closing = Closing { gamma_b, h, kick };
         // Pass 2 (or the only pass): each particle sums its entries in list order, so both
         // ways give the same bits (the (j, i) side of a pair is exactly the negated force).
-        let ok2 = self
-            .s
-            .acc
-            .par_chunks_mut(CHUNK)
-            .zip(self.s.vel.par_chunks_mut(CHUNK))
-            .enumerate()
-            .with_min_len(jobs)
-            .with_max_len(jobs)
-            .map(|(c, (acc, vel))| {
-                if half {
-                    return gather_pass(
-                        c * CHUNK,
-                        &nl.off,
-                        &nl.entry_pair,
-                        pair_force,
-                        vest,
-                        inv_mass,
-                        acc,
-                        vel,
-                        &closing,
-                        isa,
+        let acc_s = SplitMut::new(&mut self.s.acc, CHUNK);
+        let vel_s = SplitMut::new(&mut self.s.vel, CHUNK);
+        let ok2 = map_chunks(acc_s.chunks(), serial, |c| {
+            // SAFETY: `c` comes from map_chunks, once each.
+            let (acc, vel) = unsafe { (acc_s.chunk(c), vel_s.chunk(c)) };
+            if half {
+                return gather_pass(
+                    c * CHUNK,
+                    &nl.off,
+                    &nl.entry_pair,
+                    pair_force,
+                    vest,
+                    inv_mass,
+                    acc,
+                    vel,
+                    &closing,
+                    isa,
+                );
+            }
+            let mut ok = true;
+            for kk in 0..acc.len() {
+                let i = c * CHUNK + kk;
+                let (xi, vi) = (pos[i], vest[i]);
+                let mut f = [0.0; 3];
+                for &j in nl.neighbors(i) {
+                    let j = j as usize;
+                    let (xj, vj) = (pos[j], vest[j]);
+                    let (fc, overlap) = kick_force(
+                        bx,
+                        xi,
+                        xj,
+                        [vi[0], vi[1], vi[2]],
+                        [vj[0], vj[1], vj[2]],
+                        rate,
+                        k,
+                        gamma,
+                        window,
                     );
+                    ok &= overlap <= xi[3].min(xj[3]);
+                    f[0] += fc[0];
+                    f[1] += fc[1];
+                    f[2] += fc[2];
                 }
-                let mut ok = true;
-                for kk in 0..acc.len() {
-                    let i = c * CHUNK + kk;
-                    let (xi, vi) = (pos[i], vest[i]);
-                    let mut f = [0.0; 3];
-                    for &j in nl.neighbors(i) {
-                        let j = j as usize;
-                        let (xj, vj) = (pos[j], vest[j]);
-                        let (fc, overlap) = kick_force(
-                            bx,
-                            xi,
-                            xj,
-                            [vi[0], vi[1], vi[2]],
-                            [vj[0], vj[1], vj[2]],
-                            rate,
-                            k,
-                            gamma,
-                            window,
-                        );
-                        ok &= overlap <= xi[3].min(xj[3]);
-                        f[0] += fc[0];
-                        f[1] += fc[1];
-                        f[2] += fc[2];
-                    }
-                    for d in 0..3 {
-                        f[d] -= gamma_b * vi[d];
-                    }
-                    let im = inv_mass[i];
-                    ok &= closing.close(
-                        [f[0] * im, f[1] * im, f[2] * im],
-                        &mut acc[kk],
-                        &mut vel[kk],
-                    );
+                for d in 0..3 {
+                    f[d] -= gamma_b * vi[d];
                 }
-                ok
-            })
-            .reduce(|| true, |a, b| a && b);
+                let im = inv_mass[i];
+                ok &= closing.close(
+                    [f[0] * im, f[1] * im, f[2] * im],
+                    &mut acc[kk],
+                    &mut vel[kk],
+                );
+            }
+            ok
+        })
+        .iter()
+        .all(|&x| x);
         if !(ok && ok2) {
             return Err(self.first_force_error());
         }

@@ -489,15 +489,22 @@ mod avx {
         // [row0.xy, row2.xy], [row1.xy, row3.xy]; z of rows 0..4 in f[2]'s lanes.
         let xy02 = _mm256_unpacklo_pd(f[0], f[1]);
         let xy13 = _mm256_unpackhi_pd(f[0], f[1]);
+        // z of row r in the low lane of z[r].
         let z01 = _mm256_castpd256_pd128(f[2]);
         let z23 = _mm256_extractf128_pd(f[2], 1);
-        for (t, xy, z) in [(0, xy02, z01), (1, xy13, _mm_unpackhi_pd(z01, z01))] {
+        let z = [
+            z01,
+            _mm_unpackhi_pd(z01, z01),
+            z23,
+            _mm_unpackhi_pd(z23, z23),
+        ];
+        for (t, xy) in [(0, xy02), (1, xy13)] {
             let lo = out[t].as_mut_ptr();
             _mm_storeu_pd(lo, _mm256_castpd256_pd128(xy));
-            _mm_store_sd(lo.add(2), z);
+            _mm_store_sd(lo.add(2), z[t]);
             let hi = out[t + 2].as_mut_ptr();
             _mm_storeu_pd(hi, _mm256_extractf128_pd(xy, 1));
-            _mm_store_sd(hi.add(2), if t == 0 { z23 } else { _mm_unpackhi_pd(z23, z23) });
+            _mm_store_sd(hi.add(2), z[t + 2]);
         }
     }
 
