@@ -300,16 +300,30 @@ impl CellGrid {
         let cx = c % n[0];
         let cy = (c / n[0]) % n[1];
         let cz = c / (n[0] * n[1]);
+        // The neighbouring cell rows, each a run of consecutive cells (x − 1, x, x + 1),
+        // or two runs where the row wraps around the box; no division in the loop (27
+        // integer divisions per particle were a third of the build).
+        let wrap = |c: usize, d: usize, n: usize| if c + d >= n { c + d - n } else { c + d };
+        let xs = [wrap(cx, n[0] - 1, n[0]), cx, wrap(cx, 1, n[0])];
         for dz in [n[2] - 1, 0, 1] {
-            let z = (cz + dz) % n[2];
+            let z = wrap(cz, dz, n[2]);
             for dy in [n[1] - 1, 0, 1] {
-                let y = (cy + dy) % n[1];
-                for dx in [n[0] - 1, 0, 1] {
-                    let x = (cx + dx) % n[0];
-                    let cell = (z * n[1] + y) * n[0] + x;
-                    for &j in
-                        &self.members[self.start[cell] as usize..self.start[cell + 1] as usize]
-                    {
+                let row = (z * n[1] + wrap(cy, dy, n[1])) * n[0];
+                let members = |a: usize, b: usize| {
+                    &self.members[self.start[row + a] as usize..self.start[row + b + 1] as usize]
+                };
+                // Candidates in the same order as cell by cell (x − 1, x, x + 1).
+                let runs: [&[u32]; 3] = if xs[0] + 2 == xs[2] {
+                    [members(xs[0], xs[2]), &[], &[]]
+                } else {
+                    [
+                        members(xs[0], xs[0]),
+                        members(xs[1], xs[1]),
+                        members(xs[2], xs[2]),
+                    ]
+                };
+                for run in runs {
+                    for &j in run {
                         f(j as usize);
                     }
                 }
