@@ -74,6 +74,16 @@ fn neighbour_list_sees_every_contact_through_large_deformation() {
         let seen = engine_pairs(e.state(), &e.contacts_with_list());
         let truth = brute_force_pairs(e.state());
         assert_eq!(seen, truth, "step {}", e.state().step);
+        // Between its exact checks the rebuild criterion uses a bound: it must hold (up to
+        // the rounding of the build's positions, kept as fractions of the box).
+        if let Some((bound, exact)) = e.displacement_bound_and_exact() {
+            let rounding = 1e-14 * e.state().pbox.l[0];
+            assert!(
+                bound + rounding >= exact,
+                "step {}: {bound} < {exact}",
+                e.state().step
+            );
+        }
         checks += 1;
         with_contacts += usize::from(!truth.is_empty());
         Ok(Flow::Continue)

@@ -125,8 +125,9 @@ pub struct Engine {
     /// Bound on ½|δ̇|·dt over all pairs this step: how far apart a pair may be and still
     /// get a partial dashpot kick.
     margin: f64,
-    /// Largest squared peculiar displacement since the list build, from the drift pass.
-    d2max: f64,
+    /// Bound on the largest peculiar displacement since the list build (exact at the
+    /// steps the drift pass measures it).
+    d_bound: f64,
     pair_force: Vec<[f64; 3]>,
     nl: NeighborList,
     pub timers: Timers,
@@ -157,7 +158,7 @@ impl Engine {
             vest: vec![[0.0; 4]; n],
             isa: if cfg_simd { Isa::best() } else { Isa::Scalar },
             margin: 0.0,
-            d2max: f64::INFINITY,
+            d_bound: f64::INFINITY,
             pair_force: Vec::new(),
             nl: NeighborList::new(skin),
             timers: Timers::default(),
@@ -215,7 +216,16 @@ impl Engine {
         // A particle that moves more than the smallest radius in one step has blown up
         // (at dt = t_c/50 a collision at 1 m/s moves it 5 nm).
         let max_move = self.s.material.r_min();
-        let reference = self.nl.reference();
+        // The exact displacement check reads the build's positions: every
+        // `EXACT_CHECK_EVERY`-th step; in between a bound from the largest move, which can
+        // bring a rebuild forward by at most seven steps' moves of the fastest particle (a
+        // list lasts ~150 steps at φ = 0.66). The drift 0.128 → 0.095 s per 3000 steps
+        // (N = 9261, 2 threads).
+        const EXACT_CHECK_EVERY: u64 = 8;
+        let reference = self
+            .nl
+            .reference()
+            .filter(|_| self.s.step % EXACT_CHECK_EVERY == 0);
         let drift = Drift {
             dt,
             h,
@@ -242,10 +252,17 @@ impl Engine {
             drift_pass(p, v, a, ve, r, &drift, isa)
         });
         // In chunk order: the maxima (and the report of a NaN) do not depend on who ran what.
-        let (ok, v2max, d2max) = out.iter().fold((true, 0.0f64, 0.0f64), |a, b| {
-            (a.0 && b.0, a.1.max(b.1), a.2.max(b.2))
+        let (ok, v2max, d2max, dxmax) = out.iter().fold((true, 0.0f64, 0.0f64, 0.0f64), |a, b| {
+            (a.0 && b.0, a.1.max(b.1), a.2.max(b.2), a.3.max(b.3))
         });
-        self.d2max = d2max;
+        self.d_bound = if reference.is_some() {
+            d2max.sqrt()
+        } else {
+            // |(p + dx)∘scale| ≤ (|p| + √3·max|dx_c|)·max scale, p the peculiar
+            // displacement since the build; the factor covers rounding.
+            let grow = scale.iter().fold(1.0f64, |m, &s| m.max(s));
+            (self.d_bound + 3f64.sqrt() * dxmax) * grow * (1.0 + 1e-12)
+        };
         self.s.pbox = new;
         self.s.step += 1;
         self.s.time += dt;
@@ -257,9 +274,10 @@ impl Engine {
         self.timers.integration += t1 - t0;
         if self
             .nl
-            .needs_rebuild_given(self.d2max, &self.s.pbox, self.margin)
+            .needs_rebuild_given(self.d_bound * self.d_bound, &self.s.pbox, self.margin)
         {
             self.nl.build(&self.s.pos, &self.s.pbox)?;
+            self.d_bound = 0.0;
         }
         let t2 = Instant::now();
         self.timers.neighbor += t2 - t1;
@@ -489,6 +507,22 @@ impl Engine {
         self.s.permute(&perm);
         self.inv_mass = self.s.mass.iter().map(|m| 1.0 / m).collect();
         self.nl.invalidate();
+    }
+
+    /// The bound on the largest displacement since the list build that the rebuild
+    /// criterion uses, and that displacement measured exactly (tests check the bound holds).
+    #[doc(hidden)]
+    pub fn displacement_bound_and_exact(&self) -> Option<(f64, f64)> {
+        let r = self.nl.reference()?;
+        let bx = &self.s.pbox;
+        let exact = self
+            .s
+            .pos
+            .iter()
+            .zip(r)
+            .map(|(x, s)| pbox::norm2(bx.min_image(std::array::from_fn(|a| x[a] - s[a] * bx.l[a]))))
+            .fold(0.0, f64::max);
+        Some((self.d_bound, exact.sqrt()))
     }
 
     /// Every contact of the current state, each pair once, forces from the full-step

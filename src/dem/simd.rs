@@ -100,7 +100,8 @@ pub struct Drift {
 
 /// A chunk of particles: `reference`, when given, holds their fractional positions at the
 /// last list build. Returns (no particle moved more than `max_move`, max |v̂|², max squared
-/// minimum-image displacement from the reference).
+/// minimum-image displacement from the reference (0 without one), the largest |dx| of any
+/// coordinate in this drift).
 pub fn drift_pass(
     pos: &mut [[f64; 4]],
     vel: &mut [[f64; 3]],
@@ -109,7 +110,7 @@ pub fn drift_pass(
     reference: Option<&[[f64; 3]]>,
     d: &Drift,
     isa: Isa,
-) -> (bool, f64, f64) {
+) -> (bool, f64, f64, f64) {
     #[cfg(target_arch = "x86_64")]
     if isa.supported() >= Isa::Avx {
         // SAFETY: `supported` only returns what was detected at run time; every slice
@@ -127,11 +128,12 @@ pub(crate) fn scalar_drift(
     vest: &mut [[f64; 4]],
     reference: Option<&[[f64; 3]]>,
     d: &Drift,
-) -> (bool, f64, f64) {
+) -> (bool, f64, f64, f64) {
     let (dt, h, bx) = (d.dt, d.h, &d.bx);
     let mut ok = true;
     let mut v2max: f64 = 0.0;
     let mut d2max: f64 = 0.0;
+    let mut dxmax: f64 = 0.0;
     let n = pos.len().min(vel.len()).min(acc.len()).min(vest.len());
     for k in 0..n {
         let (x, vk, ak, ve) = (&mut pos[k], &mut vel[k], acc[k], &mut vest[k]);
@@ -139,6 +141,7 @@ pub(crate) fn scalar_drift(
             vk[c] += h * ak[c];
             let dx = dt * vk[c];
             ok &= dx.abs() <= d.max_move;
+            dxmax = dxmax.max(dx.abs());
             x[c] = (x[c] + dx) * d.scale[c];
             ve[c] = vk[c] + h * ak[c];
         }
@@ -154,7 +157,7 @@ pub(crate) fn scalar_drift(
             d2max = d2max.max(norm2(dd));
         }
     }
-    (ok, v2max, d2max)
+    (ok, v2max, d2max, dxmax)
 }
 
 /// What the gather needs besides the forces: the background damping γ_b and, when `kick`,
@@ -323,7 +326,7 @@ mod avx {
         vest: &mut [[f64; 4]],
         reference: Option<&[[f64; 3]]>,
         d: &Drift,
-    ) -> (bool, f64, f64) {
+    ) -> (bool, f64, f64, f64) {
         let n = pos.len().min(vel.len()).min(acc.len()).min(vest.len());
         if let Some(r) = reference {
             assert!(r.len() >= n);
@@ -343,15 +346,16 @@ mod avx {
         let mut bad = _mm256_setzero_pd();
         let mut v2max = _mm_setzero_pd();
         let mut d2max = _mm_setzero_pd();
+        let mut dxmax = _mm256_setzero_pd();
         for k in 0..n {
             let a = load3(&acc[k]);
             let mut v = load3(&vel[k]);
             v = _mm256_add_pd(v, _mm256_mul_pd(h, a));
             let dx = _mm256_mul_pd(dt, v);
-            bad = _mm256_or_pd(
-                bad,
-                _mm256_cmp_pd(_mm256_andnot_pd(sign, dx), max_move, _CMP_NLE_UQ),
-            );
+            let adx = _mm256_andnot_pd(sign, dx);
+            bad = _mm256_or_pd(bad, _mm256_cmp_pd(adx, max_move, _CMP_NLE_UQ));
+            // NaN goes to `bad`; the maximum only needs to be right when all is finite.
+            dxmax = _mm256_max_pd(adx, dxmax);
             let x0 = _mm256_loadu_pd(pos[k].as_ptr());
             let x1 = _mm256_mul_pd(_mm256_add_pd(x0, dx), scale);
             let ve = _mm256_add_pd(v, _mm256_mul_pd(h, a));
@@ -377,10 +381,13 @@ mod avx {
                 d2max = max_into(d2max, norm2_xyz(dd));
             }
         }
+        let mut lanes = [0.0; 4];
+        _mm256_storeu_pd(lanes.as_mut_ptr(), dxmax);
         (
             _mm256_movemask_pd(bad) == 0,
             _mm_cvtsd_f64(v2max),
             _mm_cvtsd_f64(d2max),
+            lanes[0].max(lanes[1]).max(lanes[2]),
         )
     }
 
@@ -887,11 +894,17 @@ mod tests {
             let (oa, pa, va, ea) = run(Isa::Scalar, &vel0);
             assert!(oa.0);
             assert_eq!(with_ref, oa.2 > 0.0);
+            let moves = vel0
+                .iter()
+                .zip(&acc)
+                .flat_map(|(v, a)| (0..3).map(move |c| (dt * (v[c] + 0.5 * dt * a[c])).abs()));
+            assert_eq!(oa.3, moves.fold(0.0, f64::max));
             for isa in Isa::available() {
                 let (ob, pb, vb, eb) = run(isa, &vel0);
                 assert!(ob.0);
                 assert_eq!(oa.1.to_bits(), ob.1.to_bits(), "{isa:?}");
                 assert_eq!(oa.2.to_bits(), ob.2.to_bits(), "{isa:?}");
+                assert_eq!(oa.3.to_bits(), ob.3.to_bits(), "{isa:?}");
                 assert_eq!(bits4(&pa), bits4(&pb), "{isa:?}");
                 assert_eq!(bits3(&va), bits3(&vb), "{isa:?}");
                 assert_eq!(bits4(&ea), bits4(&eb), "{isa:?}");
