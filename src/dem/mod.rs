@@ -1,9 +1,11 @@
 //! The particle engine: soft frictionless polydisperse spheres in a deformable periodic box.
 //!
-//! It knows nothing of stages or files. A step is two data-parallel passes over the
-//! particles (kick–drift–remap, then forces and the closing kick), with a neighbour-list
-//! rebuild between them when the skin is used up. Every per-particle result depends only on
-//! the state, never on the thread count or on when the list was last built.
+//! It knows nothing of stages or files. A step is three data-parallel passes over chunks of
+//! particles (kick–drift–remap; each pair's force once; each particle's sum of its pairs'
+//! forces and the closing kick), with a neighbour-list rebuild after the first when the skin
+//! may be used up; `sched` gives each thread the same chunks in every pass. Every
+//! per-particle result depends only on the state, never on the thread count or on when the
+//! list was last built.
 
 pub mod contact;
 pub mod drive;
