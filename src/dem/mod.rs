@@ -221,7 +221,7 @@ impl Engine {
         // The exact displacement check reads the build's positions: every
         // `EXACT_CHECK_EVERY`-th step; in between a bound from the largest move, which can
         // bring a rebuild forward by at most seven steps' moves of the fastest particle (a
-        // list lasts ~150 steps at φ = 0.66). The drift 0.128 → 0.095 s per 3000 steps
+        // list lasts ~150 steps at φ = 0.66). The drift 0.123 → 0.086 s per 3000 steps
         // (N = 9261, 2 threads).
         const EXACT_CHECK_EVERY: u64 = 8;
         let reference = self
@@ -278,8 +278,7 @@ impl Engine {
             .nl
             .needs_rebuild_given(self.d_bound * self.d_bound, &self.s.pbox, self.margin)
         {
-            self.nl.build(&self.s.pos, &self.s.pbox)?;
-            self.d_bound = 0.0;
+            self.build_list()?;
         }
         let t2 = Instant::now();
         self.timers.neighbor += t2 - t1;
@@ -315,8 +314,15 @@ impl Engine {
             .nl
             .needs_rebuild(&self.s.pos, &self.s.pbox, self.margin)
         {
-            self.nl.build(&self.s.pos, &self.s.pbox)?;
+            self.build_list()?;
         }
+        Ok(())
+    }
+
+    /// A new list: nothing has moved since, the displacement bound starts again from 0.
+    fn build_list(&mut self) -> Result<(), EngineError> {
+        self.nl.build(&self.s.pos, &self.s.pbox)?;
+        self.d_bound = 0.0;
         Ok(())
     }
 
