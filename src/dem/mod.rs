@@ -26,7 +26,7 @@ use contact::{kick_force, pair};
 use neighbor::{CellGrid, NeighborList, CHUNK};
 use pbox::PeriodicBox;
 use sched::{map_chunks, SplitMut};
-use simd::{drift_pass, gather_pass, pair_pass, Closing, Drift, Isa, PairParams};
+use simd::{drift_pass, gather_pass, pair_pass, Closing, Drift, DriftReport, Isa, PairParams};
 pub use state::State;
 
 /// What stops a run. Every variant names what went wrong and where.
@@ -254,9 +254,12 @@ impl Engine {
             drift_pass(p, v, a, ve, r, &drift, isa)
         });
         // In chunk order: the maxima (and the report of a NaN) do not depend on who ran what.
-        let (ok, v2max, d2max, dxmax) = out.iter().fold((true, 0.0f64, 0.0f64, 0.0f64), |a, b| {
-            (a.0 && b.0, a.1.max(b.1), a.2.max(b.2), a.3.max(b.3))
-        });
+        let DriftReport {
+            ok,
+            v2max,
+            d2max,
+            dxmax,
+        } = out.into_iter().fold(DriftReport::NONE, DriftReport::merge);
         self.d_bound = if reference.is_some() {
             d2max.sqrt()
         } else {

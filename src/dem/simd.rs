@@ -98,10 +98,40 @@ pub struct Drift {
     pub bx: PeriodicBox,
 }
 
+/// What a drift found in its particles.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct DriftReport {
+    /// No particle moved more than `max_move` (nor by a non-finite amount).
+    pub ok: bool,
+    /// max |v̂|².
+    pub v2max: f64,
+    /// Max squared minimum-image displacement from the reference (0 without one).
+    pub d2max: f64,
+    /// The largest |dx| of any coordinate in this drift.
+    pub dxmax: f64,
+}
+
+impl DriftReport {
+    /// The report of no particles.
+    pub const NONE: DriftReport = DriftReport {
+        ok: true,
+        v2max: 0.0,
+        d2max: 0.0,
+        dxmax: 0.0,
+    };
+
+    pub fn merge(self, o: DriftReport) -> DriftReport {
+        DriftReport {
+            ok: self.ok && o.ok,
+            v2max: self.v2max.max(o.v2max),
+            d2max: self.d2max.max(o.d2max),
+            dxmax: self.dxmax.max(o.dxmax),
+        }
+    }
+}
+
 /// A chunk of particles: `reference`, when given, holds their fractional positions at the
-/// last list build. Returns (no particle moved more than `max_move`, max |v̂|², max squared
-/// minimum-image displacement from the reference (0 without one), the largest |dx| of any
-/// coordinate in this drift).
+/// last list build.
 pub fn drift_pass(
     pos: &mut [[f64; 4]],
     vel: &mut [[f64; 3]],
@@ -110,7 +140,7 @@ pub fn drift_pass(
     reference: Option<&[[f64; 3]]>,
     d: &Drift,
     isa: Isa,
-) -> (bool, f64, f64, f64) {
+) -> DriftReport {
     #[cfg(target_arch = "x86_64")]
     if isa.supported() >= Isa::Avx {
         // SAFETY: `supported` only returns what was detected at run time; every slice
@@ -128,7 +158,7 @@ pub(crate) fn scalar_drift(
     vest: &mut [[f64; 4]],
     reference: Option<&[[f64; 3]]>,
     d: &Drift,
-) -> (bool, f64, f64, f64) {
+) -> DriftReport {
     let (dt, h, bx) = (d.dt, d.h, &d.bx);
     let mut ok = true;
     let mut v2max: f64 = 0.0;
@@ -157,7 +187,12 @@ pub(crate) fn scalar_drift(
             d2max = d2max.max(norm2(dd));
         }
     }
-    (ok, v2max, d2max, dxmax)
+    DriftReport {
+        ok,
+        v2max,
+        d2max,
+        dxmax,
+    }
 }
 
 /// What the gather needs besides the forces: the background damping γ_b and, when `kick`,
@@ -281,7 +316,7 @@ pub(crate) fn scalar_pass(
 
 #[cfg(target_arch = "x86_64")]
 mod avx {
-    use super::{scalar_pass, Closing, Drift, PairParams, NEGATED};
+    use super::{scalar_pass, Closing, Drift, DriftReport, PairParams, NEGATED};
     use std::arch::x86_64::*;
 
     /// (a0·a0 + a1·a1) + a2·a2, the scalar `norm2`'s order, in lane 0.
@@ -326,7 +361,7 @@ mod avx {
         vest: &mut [[f64; 4]],
         reference: Option<&[[f64; 3]]>,
         d: &Drift,
-    ) -> (bool, f64, f64, f64) {
+    ) -> DriftReport {
         let n = pos.len().min(vel.len()).min(acc.len()).min(vest.len());
         if let Some(r) = reference {
             assert!(r.len() >= n);
@@ -383,12 +418,12 @@ mod avx {
         }
         let mut lanes = [0.0; 4];
         _mm256_storeu_pd(lanes.as_mut_ptr(), dxmax);
-        (
-            _mm256_movemask_pd(bad) == 0,
-            _mm_cvtsd_f64(v2max),
-            _mm_cvtsd_f64(d2max),
-            lanes[0].max(lanes[1]).max(lanes[2]),
-        )
+        DriftReport {
+            ok: _mm256_movemask_pd(bad) == 0,
+            v2max: _mm_cvtsd_f64(v2max),
+            d2max: _mm_cvtsd_f64(d2max),
+            dxmax: lanes[0].max(lanes[1]).max(lanes[2]),
+        }
     }
 
     #[target_feature(enable = "avx")]
@@ -892,19 +927,19 @@ mod tests {
             let bits4 = |v: &[[f64; 4]]| v.iter().map(|x| x.map(f64::to_bits)).collect::<Vec<_>>();
             let bits3 = |v: &[[f64; 3]]| v.iter().map(|x| x.map(f64::to_bits)).collect::<Vec<_>>();
             let (oa, pa, va, ea) = run(Isa::Scalar, &vel0);
-            assert!(oa.0);
-            assert_eq!(with_ref, oa.2 > 0.0);
+            assert!(oa.ok);
+            assert_eq!(with_ref, oa.d2max > 0.0);
             let moves = vel0
                 .iter()
                 .zip(&acc)
                 .flat_map(|(v, a)| (0..3).map(move |c| (dt * (v[c] + 0.5 * dt * a[c])).abs()));
-            assert_eq!(oa.3, moves.fold(0.0, f64::max));
+            assert_eq!(oa.dxmax, moves.fold(0.0, f64::max));
             for isa in Isa::available() {
                 let (ob, pb, vb, eb) = run(isa, &vel0);
-                assert!(ob.0);
-                assert_eq!(oa.1.to_bits(), ob.1.to_bits(), "{isa:?}");
-                assert_eq!(oa.2.to_bits(), ob.2.to_bits(), "{isa:?}");
-                assert_eq!(oa.3.to_bits(), ob.3.to_bits(), "{isa:?}");
+                assert!(ob.ok);
+                assert_eq!(oa.v2max.to_bits(), ob.v2max.to_bits(), "{isa:?}");
+                assert_eq!(oa.d2max.to_bits(), ob.d2max.to_bits(), "{isa:?}");
+                assert_eq!(oa.dxmax.to_bits(), ob.dxmax.to_bits(), "{isa:?}");
                 assert_eq!(bits4(&pa), bits4(&pb), "{isa:?}");
                 assert_eq!(bits3(&va), bits3(&vb), "{isa:?}");
                 assert_eq!(bits4(&ea), bits4(&eb), "{isa:?}");
@@ -918,7 +953,7 @@ mod tests {
                 let mut v = vel0.clone();
                 v[n - 3][2] = bad;
                 for isa in Isa::available() {
-                    assert!(!run(isa, &v).0 .0, "{isa:?} {bad}");
+                    assert!(!run(isa, &v).0.ok, "{isa:?} {bad}");
                 }
             }
         }
