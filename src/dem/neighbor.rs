@@ -301,8 +301,8 @@ impl CellGrid {
         let cy = (c / n[0]) % n[1];
         let cz = c / (n[0] * n[1]);
         // The neighbouring cell rows, each a run of consecutive cells (x − 1, x, x + 1),
-        // or two runs where the row wraps around the box; no division in the loop (27
-        // integer divisions per particle were a third of the build).
+        // or cell by cell where the row wraps around the box; no division in the loop (27
+        // integer divisions per particle were a fifth of the build).
         let wrap = |c: usize, d: usize, n: usize| if c + d >= n { c + d - n } else { c + d };
         let xs = [wrap(cx, n[0] - 1, n[0]), cx, wrap(cx, 1, n[0])];
         for dz in [n[2] - 1, 0, 1] {
