@@ -524,16 +524,10 @@ impl Engine {
     /// criterion uses, and that displacement measured exactly (tests check the bound holds).
     #[doc(hidden)]
     pub fn displacement_bound_and_exact(&self) -> Option<(f64, f64)> {
-        let r = self.nl.reference()?;
-        let bx = &self.s.pbox;
-        let exact = self
-            .s
-            .pos
-            .iter()
-            .zip(r)
-            .map(|(x, s)| pbox::norm2(bx.min_image(std::array::from_fn(|a| x[a] - s[a] * bx.l[a]))))
-            .fold(0.0, f64::max);
-        Some((self.d_bound, exact.sqrt()))
+        self.nl.is_valid().then(|| {
+            let exact = self.nl.max_displacement2(&self.s.pos, &self.s.pbox).sqrt();
+            (self.d_bound, exact)
+        })
     }
 
     /// Every contact of the current state, each pair once, forces from the full-step

@@ -64,12 +64,29 @@ impl NeighborList {
     /// The largest peculiar displacement since the build, counted as the rebuild criterion
     /// needs it: `2·D + s·(2 r_max + skin)` (compare with the skin).
     pub fn staleness(&self, pos: &[[f64; 4]], bx: &PeriodicBox) -> f64 {
+        self.staleness_given(self.max_displacement2(pos, bx), bx)
+    }
+
+    /// [`staleness`](Self::staleness) from a measured (or bounded) squared displacement.
+    fn staleness_given(&self, d2max: f64, bx: &PeriodicBox) -> f64 {
         if !self.valid {
             return f64::INFINITY;
         }
+        let mut strain: f64 = 0.0;
+        for a in 0..3 {
+            strain = strain.max((bx.l[a] / self.ref_l[a] - 1.0).abs());
+        }
+        2.0 * d2max.sqrt() + strain * (2.0 * self.r_max + self.skin)
+    }
+
+    /// The largest squared minimum-image peculiar displacement since the build (0 without a
+    /// valid list).
+    pub fn max_displacement2(&self, pos: &[[f64; 4]], bx: &PeriodicBox) -> f64 {
+        if !self.valid {
+            return 0.0;
+        }
         let l = bx.l;
-        let d2max = pos
-            .par_chunks(CHUNK)
+        pos.par_chunks(CHUNK)
             .zip(self.ref_frac.par_chunks(CHUNK))
             .map(|(p, r)| {
                 let mut m: f64 = 0.0;
@@ -80,12 +97,7 @@ impl NeighborList {
                 }
                 m
             })
-            .reduce(|| 0.0, f64::max);
-        let mut strain: f64 = 0.0;
-        for a in 0..3 {
-            strain = strain.max((l[a] / self.ref_l[a] - 1.0).abs());
-        }
-        2.0 * d2max.sqrt() + strain * (2.0 * self.r_max + self.skin)
+            .reduce(|| 0.0, f64::max)
     }
 
     /// `margin`: pairs up to this far apart must also be in the list.
@@ -96,14 +108,7 @@ impl NeighborList {
     /// As [`needs_rebuild`](Self::needs_rebuild) with the largest squared peculiar
     /// displacement already measured (the drift pass does it on the fly).
     pub fn needs_rebuild_given(&self, d2max: f64, bx: &PeriodicBox, margin: f64) -> bool {
-        if !self.valid {
-            return true;
-        }
-        let mut strain: f64 = 0.0;
-        for a in 0..3 {
-            strain = strain.max((bx.l[a] / self.ref_l[a] - 1.0).abs());
-        }
-        2.0 * d2max.sqrt() + strain * (2.0 * self.r_max + self.skin) > self.skin - margin
+        self.staleness_given(d2max, bx) > self.skin - margin
     }
 
     /// Fractional positions at the build, if the list is valid (for the drift pass).
