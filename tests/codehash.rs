@@ -21,7 +21,7 @@ fn tree(root: &Path) {
     for (f, text) in [
         ("Cargo.toml", TOML),
         ("Cargo.lock", LOCK),
-        ("src/a.rs", "fn a() {}"),
+        ("src/a.rs", "fn a() { fast::go() }"),
         ("src/b.rs", "fn b() {}"),
         ("src/shared/util.rs", "fn util() {}"),
         ("src/unrelated.rs", "fn other() {}"),
@@ -59,14 +59,67 @@ fn an_edit_changes_exactly_the_closures_that_contain_it() {
         fs::write(root.join("Cargo.lock"), LOCK.replace(from, to)).unwrap();
         hash_all(&root, DECL).unwrap()
     };
-    assert_eq!(changed(&bump("3.1.0", "3.1.1")), ["alpha", "beta"]);
-    assert_eq!(changed(&bump("1.0.0", "1.0.1")), ["alpha", "beta"]);
+    // Only the closure whose sources name the crate (alpha: `fast::go()`) depends on it
+    // and on what it pulls in (deep).
+    assert_eq!(changed(&bump("3.1.0", "3.1.1")), ["alpha"]);
+    assert_eq!(changed(&bump("1.0.0", "1.0.1")), ["alpha"]);
     assert!(changed(&bump("2.0.0", "2.0.1")).is_empty());
     assert!(changed(&after("src/unrelated.rs")).is_empty());
     // A new file inside a closure folder counts too.
     tree(&root);
     fs::write(root.join("src/shared/new.rs"), "fn new() {}").unwrap();
     assert_eq!(changed(&hash_all(&root, DECL).unwrap()), ["alpha"]);
+    let _ = fs::remove_dir_all(&root);
+}
+
+/// A crate added to `[dependencies]` changes the keys of exactly the stage kinds whose
+/// sources name it: none while nothing uses it, then the one that does.
+#[test]
+fn a_new_dependency_changes_only_the_closures_that_use_it() {
+    let root = std::env::temp_dir().join(format!("memjam-codehash-dep-{}", std::process::id()));
+    let _ = fs::remove_dir_all(&root);
+    tree(&root);
+    // The sources are as they will be; only the manifest and the lock change below.
+    fs::write(root.join("src/unrelated.rs"), "fn other() { signal_extra::hook() }").unwrap();
+    let base = hash_all(&root, DECL).unwrap();
+    let changed = |h: &std::collections::BTreeMap<String, String>| -> Vec<String> {
+        h.iter()
+            .filter(|(k, v)| base[*k] != **v)
+            .map(|(k, _)| k.clone())
+            .collect()
+    };
+    let add_dependency = || {
+        fs::write(
+            root.join("Cargo.toml"),
+            TOML.replace("fast = \"1\"\n", "fast = \"1\"\nsignal-extra = \"0.3\"\n"),
+        )
+        .unwrap();
+        fs::write(
+            root.join("Cargo.lock"),
+            format!("{LOCK}\n[[package]]\nname = \"signal-extra\"\nversion = \"0.3.1\"\ndependencies = [\"deep\"]\n"),
+        )
+        .unwrap();
+    };
+    add_dependency();
+    assert!(changed(&hash_all(&root, DECL).unwrap()).is_empty(), "used outside every closure");
+    // Now beta's source names it: adding the crate changes beta's hash and nothing else.
+    tree(&root);
+    fs::write(root.join("src/b.rs"), "use signal_extra::hook;\nfn b() { hook() }").unwrap();
+    let before = hash_all(&root, DECL).unwrap();
+    add_dependency();
+    let after = hash_all(&root, DECL).unwrap();
+    let moved: Vec<&String> = after.keys().filter(|k| before[*k] != after[*k]).collect();
+    assert_eq!(moved, ["beta"]);
+    // A name that only contains the crate's is not a use of it.
+    assert!(memjam::pipeline::codehash::crates_named(
+        "my_fast::x(); fastest::y(); a::fast::z()",
+        &["fast".to_string()]
+    )
+    .is_empty());
+    assert_eq!(
+        memjam::pipeline::codehash::crates_named("use signal_extra;", &["signal-extra".to_string()]),
+        ["signal-extra"]
+    );
     let _ = fs::remove_dir_all(&root);
 }
 
@@ -85,6 +138,25 @@ fn baked_hashes_match_the_source_tree_and_cover_every_kind() {
         "a test-only crate is not part of the results' code"
     );
     let declared = parse_closures(&decl).unwrap();
+    // The command line's crates are in no stage's closure: adding or bumping them keeps
+    // every stored result's key.
+    let direct = memjam::pipeline::codehash::direct_dependencies(root).unwrap();
+    for (kind, entries) in &declared {
+        let files = memjam::pipeline::codehash::closure_files(root, entries).unwrap();
+        let sources: String = files
+            .iter()
+            .filter(|f| f.extension().is_some_and(|x| x == "rs"))
+            .map(|f| fs::read_to_string(f).unwrap())
+            .collect();
+        let used = memjam::pipeline::codehash::crates_named(&sources, &direct);
+        for cli_only in ["clap", "signal-hook", "libc"] {
+            assert!(!used.contains(&cli_only.to_string()), "{kind} names {cli_only}: {used:?}");
+        }
+        assert!(used.contains(&"parquet".to_string()), "{kind}: {used:?}");
+        if kind == "prepare" {
+            assert!(used.contains(&"rayon".to_string()), "{used:?}");
+        }
+    }
     for kind in stages::registry() {
         assert!(
             declared.contains_key(kind.name),

@@ -359,3 +359,120 @@ fn edited_command_lines_exit_cleanly() {
     let _ = std::fs::remove_dir_all(&dir);
     result.unwrap();
 }
+
+/// One byte-level edit of a stored file: replace, insert or delete at a position.
+#[derive(Clone, Debug)]
+enum ByteEdit {
+    Set(Index, u8),
+    Insert(Index, String),
+    Delete(Index, usize),
+}
+
+fn byte_edit() -> impl Strategy<Value = ByteEdit> {
+    prop_oneof![
+        (any::<Index>(), any::<u8>()).prop_map(|(i, b)| ByteEdit::Set(i, b)),
+        (
+            any::<Index>(),
+            prop::sample::select(vec!["\"", "00", "é", "..", "/", "{", "]", ",", "null", "1e999", "-1", "\n"])
+        )
+            .prop_map(|(i, s)| ByteEdit::Insert(i, s.to_string())),
+        (any::<Index>(), 1usize..40).prop_map(|(i, n)| ByteEdit::Delete(i, n)),
+    ]
+}
+
+fn apply_bytes(bytes: &[u8], edits: &[ByteEdit]) -> Vec<u8> {
+    let mut b = bytes.to_vec();
+    for e in edits {
+        if b.is_empty() {
+            break;
+        }
+        match e {
+            ByteEdit::Set(i, v) => {
+                let k = i.index(b.len());
+                b[k] = *v;
+            }
+            ByteEdit::Insert(i, s) => {
+                let k = i.index(b.len());
+                b.splice(k..k, s.bytes());
+            }
+            ByteEdit::Delete(i, n) => {
+                let k = i.index(b.len());
+                let end = (k + n).min(b.len());
+                b.drain(k..end);
+            }
+        }
+    }
+    b
+}
+
+/// The store's readers take whatever is on disk: an edited manifest or event file is
+/// refused or read, never a panic, and `verify` never calls a changed manifest clean.
+#[test]
+fn edited_manifests_and_event_files_never_panic_a_reader() {
+    use memjam::pipeline::{events, queries, store::Store};
+    let dir = std::env::temp_dir().join(format!("memjam-fuzz-store-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let toy = Path::new(env!("CARGO_MANIFEST_DIR")).join("pipelines/toy.toml");
+    let o = Command::new(BIN)
+        .arg("run")
+        .arg(&toy)
+        .arg("--store")
+        .arg(&dir)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let st = Store::open(&dir).unwrap();
+    let plan = Plan::load(&toy, &Stages).unwrap();
+    let code_hash = |k: &str| memjam::stages::code_hash(k);
+    let keys = st.keys().unwrap();
+    let ev_file = std::fs::read_dir(dir.join("events")).unwrap().next().unwrap().unwrap().path();
+    let ev_good = std::fs::read(&ev_file).unwrap();
+    let manifests: Vec<(String, Vec<u8>)> = keys
+        .iter()
+        .map(|k| (k.clone(), std::fs::read(st.object_dir(k).join("manifest.json")).unwrap()))
+        .collect();
+    let result = runner(600, 77).run(
+        &(any::<Index>(), prop::collection::vec(byte_edit(), 1..6), any::<bool>()),
+        |(which, edits, on_events)| {
+            let (key, good) = &manifests[which.index(manifests.len())];
+            let path = st.object_dir(key).join("manifest.json");
+            let (target, original) = if on_events {
+                (ev_file.clone(), ev_good.clone())
+            } else {
+                (path.clone(), good.clone())
+            };
+            let bad = apply_bytes(&original, &edits);
+            std::fs::write(&target, &bad).unwrap();
+            let read = std::panic::catch_unwind(|| {
+                let evs = events::read_all(&st, &mut |_| {});
+                let _ = queries::status(&plan, &st, &evs, &code_hash);
+                let _ = queries::why(&plan, &st, &evs, &code_hash, "total");
+                for k in &keys {
+                    let _ = st.manifest(k);
+                    let _ = queries::provenance(&st, k);
+                    let _ = st.check(k);
+                }
+                let _ = queries::unreachable(std::slice::from_ref(&plan), &st, &code_hash);
+            });
+            std::fs::write(&target, &original).unwrap();
+            prop_assert!(read.is_ok(), "a reader panicked on {:?}", String::from_utf8_lossy(&bad));
+            if !on_events && bad != original {
+                // Checked without moving it: `check` is what verify quarantines on.
+                std::fs::write(&path, &bad).unwrap();
+                let verdict = st.check(key);
+                std::fs::write(&path, &original).unwrap();
+                // An edit that leaves the JSON's meaning unchanged (whitespace) is harmless.
+                let same = serde_json::from_slice::<serde_json::Value>(&bad).ok()
+                    == serde_json::from_slice::<serde_json::Value>(&original).ok();
+                prop_assert!(
+                    verdict.is_some() || same,
+                    "verify would call a changed manifest clean: {:?}",
+                    String::from_utf8_lossy(&bad)
+                );
+            }
+            Ok(())
+        },
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+    result.unwrap();
+}

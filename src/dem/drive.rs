@@ -12,29 +12,105 @@ use std::f64::consts::PI;
 
 use super::{Engine, EngineError};
 
-/// Rate profile of a leg.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+/// How a leg's strain rate is chosen: a fixed profile in time at the leg's rate, or a law
+/// that follows the packing's state, with the leg's rate as its ceiling.
+///
+/// In a pipeline file: `profile = "cosine"`, or
+/// `profile = { inertial = { i = 1e-3, floor_tc = 1e-5 } }`, or
+/// `profile = { agitation = { ratio = 1e-3, floor_tc = 1e-5 } }`.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Profile {
     /// Constant true strain rate.
     Constant,
     /// e(t) follows (1 − cos πt/T)/2: zero rate at both ends, the peak rate mid-leg.
     Cosine,
+    /// Quasi-static by the inertial number (GDR MiDi 2004; da Cruz et al. 2005): the rate
+    /// that keeps I = ε̇·d·√(ρ/P) at `i` for the momentary contact pressure P, with d the
+    /// mean diameter 2⟨r⟩ and ε̇ the leg's rate (per axis for isotropic legs, ė of
+    /// ±ė(−1, 1, 0) for shear), within [floor, the leg's rate]. Where P = 0 (below jamming,
+    /// where I is undefined) the floor rules.
+    Inertial {
+        i: f64,
+        /// The slowest rate, ε̇·t_c.
+        floor_tc: f64,
+        /// Steps between two evaluations of the law (the rate is held in between).
+        #[serde(default = "law_every")]
+        every: u64,
+    },
+    /// Slow while agitated: the rate is multiplied by √(ratio / R), within [½, 2] per
+    /// evaluation, where R = E_kin/E_el is the kinetic energy (relative to the affine flow)
+    /// over the elastic energy of the contacts, then kept within [floor, the leg's rate]. A
+    /// packing that relaxes faster than it is deformed (R ≪ ratio) speeds up; an agitated
+    /// one, or one without contacts (R = ∞), slows down. Each leg starts at the floor.
+    Agitation {
+        ratio: f64,
+        floor_tc: f64,
+        #[serde(default = "law_every")]
+        every: u64,
+    },
+}
+
+fn law_every() -> u64 {
+    50
 }
 
 impl Profile {
     fn g(self, u: f64) -> f64 {
         match self {
-            Profile::Constant => u,
             Profile::Cosine => 0.5 * (1.0 - (PI * u).cos()),
+            _ => u,
         }
     }
 
-    /// Leg duration for a strain |Δe| at peak rate `rate`.
-    fn duration(self, de: f64, rate: f64) -> f64 {
+    /// Leg duration for a strain |Δe| at peak rate `rate` (for a state-controlled law: at
+    /// its floor, the longest it can take).
+    fn duration(self, de: f64, rate: f64, t_c: f64) -> f64 {
         match self {
             Profile::Constant => de / rate,
             Profile::Cosine => PI * de / (2.0 * rate),
+            Profile::Inertial { floor_tc, .. } | Profile::Agitation { floor_tc, .. } => {
+                de / (floor_tc / t_c).min(rate)
+            }
+        }
+    }
+
+    /// Whether the rate follows the state (the leg then advances by strain, not by time).
+    pub fn follows_state(self) -> bool {
+        matches!(self, Profile::Inertial { .. } | Profile::Agitation { .. })
+    }
+
+    /// The law's parameters, refused with the reason when they cannot work.
+    pub fn check(self) -> Result<(), String> {
+        let positive = |name: &str, v: f64| {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(format!("{name} = {v} must be finite and positive"))
+            }
+        };
+        match self {
+            Profile::Constant | Profile::Cosine => Ok(()),
+            Profile::Inertial { i, floor_tc, every } => {
+                positive("profile.inertial.i", i)?;
+                positive("profile.inertial.floor_tc", floor_tc)?;
+                if every == 0 {
+                    return Err("profile.inertial.every must be at least 1".into());
+                }
+                Ok(())
+            }
+            Profile::Agitation {
+                ratio,
+                floor_tc,
+                every,
+            } => {
+                positive("profile.agitation.ratio", ratio)?;
+                positive("profile.agitation.floor_tc", floor_tc)?;
+                if every == 0 {
+                    return Err("profile.agitation.every must be at least 1".into());
+                }
+                Ok(())
+            }
         }
     }
 }
@@ -46,7 +122,9 @@ impl std::str::FromStr for Profile {
             "constant" => Ok(Profile::Constant),
             "cosine" => Ok(Profile::Cosine),
             _ => Err(format!(
-                "unknown rate profile '{s}' (expected constant or cosine)"
+                "unknown rate profile '{s}' (expected constant or cosine; the state-controlled \
+                 laws take parameters: {{ inertial = {{ i, floor_tc }} }} or \
+                 {{ agitation = {{ ratio, floor_tc }} }})"
             )),
         }
     }
@@ -78,17 +156,24 @@ pub struct Leg {
     pub dir: [f64; 3],
     pub e0: f64,
     pub e1: f64,
+    /// Steps of the leg (for a state-controlled law: the most it can take, at its floor).
     pub steps: u64,
     pub done: u64,
+    /// A state-controlled leg's strain so far and its current rate [1/s] (the law's memory,
+    /// so that a resumed leg continues exactly). Zero, and not written, for a profile in
+    /// time: states saved inside such legs keep their bytes.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub e_now: f64,
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub rate_now: f64,
+}
+
+fn is_zero(x: &f64) -> bool {
+    *x == 0.0
 }
 
 impl Leg {
-    fn lengths_at(&self, k: u64) -> [f64; 3] {
-        let e = if k >= self.steps {
-            self.e1
-        } else {
-            self.e0 + (self.e1 - self.e0) * self.profile.g(k as f64 / self.steps as f64)
-        };
+    fn lengths_at_strain(&self, e: f64) -> [f64; 3] {
         std::array::from_fn(|a| {
             if self.dir[a] == 0.0 {
                 self.origin[a]
@@ -96,6 +181,24 @@ impl Leg {
                 self.origin[a] * (self.dir[a] * e).exp()
             }
         })
+    }
+
+    fn lengths_at(&self, k: u64) -> [f64; 3] {
+        let e = if k >= self.steps {
+            self.e1
+        } else {
+            self.e0 + (self.e1 - self.e0) * self.profile.g(k as f64 / self.steps as f64)
+        };
+        self.lengths_at_strain(e)
+    }
+
+    /// The fraction of the leg done (by strain for a state-controlled law).
+    pub fn fraction(&self) -> f64 {
+        if self.profile.follows_state() && self.e1 != self.e0 {
+            ((self.e_now - self.e0) / (self.e1 - self.e0)).clamp(0.0, 1.0)
+        } else {
+            self.done as f64 / self.steps.max(1) as f64
+        }
     }
 }
 
@@ -256,8 +359,9 @@ impl Engine {
         e0: f64,
         e1: f64,
     ) -> Leg {
+        let t_c = self.s.material.contact_time();
         let steps = if rate > 0.0 {
-            (profile.duration((e1 - e0).abs(), rate) / self.dt)
+            (profile.duration((e1 - e0).abs(), rate, t_c) / self.dt)
                 .ceil()
                 .max(1.0) as u64
         } else {
@@ -273,7 +377,68 @@ impl Engine {
             e1,
             steps,
             done: 0,
+            e_now: if profile.follows_state() { e0 } else { 0.0 },
+            rate_now: 0.0,
         }
+    }
+
+    /// The box lengths after the next step of `leg`: from the profile, or, for a law that
+    /// follows the state, one step at the law's rate (re-evaluated every `every` steps), the
+    /// last step landing exactly on the leg's end.
+    fn next_lengths(&mut self, leg: &mut Leg) -> Result<[f64; 3], EngineError> {
+        let (floor_tc, every) = match leg.profile {
+            Profile::Constant | Profile::Cosine => return Ok(leg.lengths_at(leg.done + 1)),
+            Profile::Inertial { floor_tc, every, .. } | Profile::Agitation { floor_tc, every, .. } => {
+                (floor_tc, every)
+            }
+        };
+        let t_c = self.s.material.contact_time();
+        let (floor, ceiling) = ((floor_tc / t_c).min(leg.rate), leg.rate);
+        if leg.done % every == 0 || leg.rate_now == 0.0 {
+            let wanted = match leg.profile {
+                Profile::Inertial { i, .. } => {
+                    let (pressure, _) = self.pressure_and_elastic()?;
+                    let m = &self.s.material;
+                    if pressure > 0.0 {
+                        i * (pressure / m.rho).sqrt() / (2.0 * m.r_mean)
+                    } else {
+                        0.0
+                    }
+                }
+                Profile::Agitation { ratio, .. } => {
+                    let (_, elastic) = self.pressure_and_elastic()?;
+                    let r = self.kinetic_energy() / elastic;
+                    let prev = if leg.rate_now > 0.0 { leg.rate_now } else { floor };
+                    let factor = if r.is_finite() && r > 0.0 {
+                        (ratio / r).sqrt().clamp(0.5, 2.0)
+                    } else if r == 0.0 {
+                        2.0
+                    } else {
+                        0.5
+                    };
+                    prev * factor
+                }
+                _ => unreachable!("a profile in time returned above"),
+            };
+            leg.rate_now = wanted.clamp(floor, ceiling);
+        }
+        let step = leg.rate_now * self.dt;
+        let left = leg.e1 - leg.e_now;
+        leg.e_now = if left.abs() <= step { leg.e1 } else { leg.e_now + step.copysign(left) };
+        Ok(leg.lengths_at_strain(leg.e_now))
+    }
+
+    /// The contact pressure P = Σ_c f_c·|l_c| / 3V [Pa] and elastic energy Σ_c ½kδ² [J] of
+    /// the current state (summed in the contacts' fixed order).
+    fn pressure_and_elastic(&mut self) -> Result<(f64, f64), EngineError> {
+        let k = self.s.material.k;
+        let contacts = self.contacts()?;
+        let (mut w, mut el) = (0.0, 0.0);
+        for c in &contacts {
+            w += c.fnorm * super::pbox::norm2(c.branch).sqrt();
+            el += 0.5 * k * c.overlap * c.overlap;
+        }
+        Ok((w / (3.0 * self.s.pbox.volume()), el))
     }
 
     fn run_leg(&mut self, sampler: &mut Sampler) -> Result<LegReport, EngineError> {
@@ -299,12 +464,17 @@ impl Engine {
             }
         }
         let start = leg.done;
-        while leg.done < leg.steps {
-            let next = leg.lengths_at(leg.done + 1);
+        let by_strain = leg.profile.follows_state();
+        while leg.done < leg.steps || (by_strain && leg.e_now != leg.e1) {
+            let next = self.next_lengths(&mut leg)?;
             self.step_to(next)?;
             leg.done += 1;
             self.s.leg = Some(leg.clone());
-            let mut finished = leg.done == leg.steps;
+            let mut finished = if by_strain {
+                leg.e_now == leg.e1
+            } else {
+                leg.done == leg.steps
+            };
             let mut converged = None;
             if let Some((threshold, check_every)) = relax {
                 if leg.done % check_every == 0 || finished {

@@ -44,14 +44,24 @@ fn walk(dir: &Path, out: &mut Vec<PathBuf>) -> io::Result<()> {
     Ok(())
 }
 
-/// The hash of a closure: blake3 over (relative path, length, content) of each file.
+/// The hash of a closure: blake3 over (relative path, length, content) of each file, where
+/// Cargo.lock stands for the locked versions of the crates the closure's own sources name
+/// (see [`crates_named`]) and everything those crates depend on.
 pub fn hash_closure(root: &Path, entries: &[String]) -> io::Result<String> {
+    let files = closure_files(root, entries)?;
+    let mut sources = String::new();
+    for f in files.iter().filter(|f| f.extension().is_some_and(|x| x == "rs")) {
+        sources.push_str(&fs::read_to_string(f)?);
+        sources.push('\n');
+    }
     let mut h = blake3::Hasher::new();
-    h.update(b"memjam-code-v1\0");
-    for f in closure_files(root, entries)? {
+    h.update(b"memjam-code-v2\0");
+    for f in files {
         let rel = f.strip_prefix(root).unwrap_or(&f);
         let bytes = if rel == Path::new("Cargo.lock") {
-            runtime_lock(root)?.into_bytes()
+            let direct = direct_dependencies(root)?;
+            let used: Vec<String> = crates_named(&sources, &direct);
+            locked_closure(root, &used)?.into_bytes()
         } else {
             fs::read(&f)?
         };
@@ -63,23 +73,61 @@ pub fn hash_closure(root: &Path, entries: &[String]) -> io::Result<String> {
     Ok(h.finalize().to_hex().to_string())
 }
 
-/// The part of Cargo.lock a result can depend on: "name version" of every package reachable
-/// from Cargo.toml's `[dependencies]` (not dev- or build-dependencies), sorted. Adding a test
-/// crate therefore leaves every stored result valid; updating a linked crate does not.
-pub fn runtime_lock(root: &Path) -> io::Result<String> {
+/// The crates of Cargo.toml's `[dependencies]` (not dev- or build-dependencies).
+pub fn direct_dependencies(root: &Path) -> io::Result<Vec<String>> {
     let toml = fs::read_to_string(root.join("Cargo.toml"))?;
-    let lock = fs::read_to_string(root.join("Cargo.lock"))?;
     let mut direct = Vec::new();
     let mut section = String::new();
     for line in toml.lines().map(str::trim) {
         if line.starts_with('[') {
             section = line.to_string();
-        } else if section == "[dependencies]" {
+        } else if section == "[dependencies]" && !line.starts_with('#') {
             if let Some((name, _)) = line.split_once('=') {
                 direct.push(name.trim().to_string());
             }
         }
     }
+    Ok(direct)
+}
+
+/// The dependencies (of `direct`) that `sources` names: a path `name::…`, `use name`, or
+/// `extern crate name`, with `-` read as `_` and `name` not preceded by an identifier
+/// character or `::`. A crate is linked into a stage's results only through code that
+/// names it, so this is what a closure depends on; a crate named nowhere in the closure
+/// (the command line's, the progress bars') changes none of its keys.
+pub fn crates_named(sources: &str, direct: &[String]) -> Vec<String> {
+    let ident = |c: char| c.is_ascii_alphanumeric() || c == '_';
+    let mut out: Vec<String> = direct
+        .iter()
+        .filter(|dep| {
+            let id = dep.replace('-', "_");
+            sources.match_indices(id.as_str()).any(|(at, _)| {
+                let before = &sources[..at];
+                let after = &sources[at + id.len()..];
+                let left_ok = !before.ends_with(ident) && !before.ends_with("::");
+                let named = after.starts_with("::")
+                    || (before.trim_end().ends_with("use") && after.starts_with([';', ' ', ',']))
+                    || before.trim_end().ends_with("extern crate");
+                left_ok && named
+            })
+        })
+        .cloned()
+        .collect();
+    out.sort();
+    out.dedup();
+    out
+}
+
+/// The part of Cargo.lock a result can depend on: "name version" of every package reachable
+/// from all of Cargo.toml's `[dependencies]`, sorted. Adding a test crate leaves it as it is.
+#[allow(dead_code)] // build.rs compiles this file without using it
+pub fn runtime_lock(root: &Path) -> io::Result<String> {
+    locked_closure(root, &direct_dependencies(root)?)
+}
+
+/// "name version" of every package of Cargo.lock reachable from `direct`, sorted.
+pub fn locked_closure(root: &Path, direct: &[String]) -> io::Result<String> {
+    let lock = fs::read_to_string(root.join("Cargo.lock"))?;
     // Packages: (name, version, dependencies as written: "name" or "name version").
     let mut pkgs: Vec<(String, String, Vec<String>)> = Vec::new();
     let mut in_deps = false;

@@ -41,6 +41,10 @@ pub struct Event {
     pub run: String,
     pub seq: u64,
     pub event: EventKind,
+    /// The pipeline (its `[pipeline] name`) whose run wrote the record: stage names are
+    /// scoped by it, since several pipelines may share a store (absent in old records).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pipeline: Option<String>,
     /// The stage instance's name in its pipeline.
     pub stage: String,
     pub key: String,
@@ -69,6 +73,7 @@ impl Event {
             run: String::new(),
             seq: 0,
             event,
+            pipeline: None,
             stage: stage.to_string(),
             key: key.to_string(),
             parts: None,
@@ -86,6 +91,7 @@ impl Event {
 pub struct EventLog {
     path: PathBuf,
     run: String,
+    pipeline: std::sync::OnceLock<String>,
     state: Mutex<(fs::File, u64)>,
 }
 
@@ -109,8 +115,14 @@ impl EventLog {
         Ok(EventLog {
             path,
             run,
+            pipeline: std::sync::OnceLock::new(),
             state: Mutex::new((f, 0)),
         })
+    }
+
+    /// Names the pipeline this process runs; its records carry the name from then on.
+    pub fn set_pipeline(&self, name: &str) {
+        let _ = self.pipeline.set(name.to_string());
     }
 
     pub fn run_id(&self) -> &str {
@@ -122,6 +134,9 @@ impl EventLog {
         let mut g = self.state.lock().unwrap_or_else(|p| p.into_inner());
         e.run = self.run.clone();
         e.seq = g.1;
+        if e.pipeline.is_none() {
+            e.pipeline = self.pipeline.get().cloned();
+        }
         e.t = SystemTime::now()
             .duration_since(SystemTime::UNIX_EPOCH)
             .unwrap_or_default()
@@ -168,7 +183,7 @@ pub fn read_all(store: &Store, warn: &mut dyn FnMut(String)) -> Vec<Event> {
                 continue;
             }
             match serde_json::from_str::<Event>(line) {
-                Ok(e) if complete => out.push(e),
+                Ok(e) if complete && e.t.is_finite() => out.push(e),
                 _ => warn(format!(
                     "event file {} line {}: {} record skipped",
                     f.display(),

@@ -16,3 +16,13 @@ pub mod slurm;
 pub mod stage;
 pub mod store;
 pub mod table;
+
+/// The first 12 characters of a key or hash, for messages; never panics on a malformed one.
+pub fn short(key: &str) -> &str {
+    key.get(..12).unwrap_or(key)
+}
+
+/// Whether `s` is a 64-digit lowercase hex string (a blake3 key or hash).
+pub fn is_hash(s: &str) -> bool {
+    s.len() == 64 && s.bytes().all(|b| b.is_ascii_digit() || (b'a'..=b'f').contains(&b))
+}

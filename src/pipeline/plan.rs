@@ -134,9 +134,35 @@ pub struct Plan {
     index: HashMap<String, usize>,
 }
 
-fn line_of(text: &str, offset: usize) -> usize {
-    text[..offset.min(text.len())].matches('\n').count() + 1
+/// Line numbers of byte offsets, by binary search over the line starts (planning stays
+/// linear in the file's size however many spans are asked for).
+struct Lines(Vec<usize>);
+
+impl Lines {
+    fn of(text: &str) -> Lines {
+        let starts = std::iter::once(0)
+            .chain(text.match_indices('\n').map(|(k, _)| k + 1))
+            .collect();
+        Lines(starts)
+    }
+
+    fn line(&self, offset: usize) -> usize {
+        self.0.partition_point(|&start| start <= offset).max(1)
+    }
 }
+
+/// A source line quoted in a message, cut to a readable length.
+fn quoted(src: &str) -> String {
+    const MAX: usize = 120;
+    match src.char_indices().nth(MAX) {
+        Some((cut, _)) => format!("{}…", &src[..cut]),
+        None => src.to_string(),
+    }
+}
+
+/// The most stages a plan may hold: a scene that expands beyond it is a mistake (or needs a
+/// planner that streams), and it is refused with the count before memory runs out.
+pub const MAX_STAGES: usize = 100_000;
 
 impl Plan {
     pub fn load(file: &Path, catalog: &dyn Catalog) -> Result<Plan, PipelineError> {
@@ -158,13 +184,15 @@ impl Plan {
             key,
             msg,
         };
+        let lines = Lines::of(text);
+        let line_of = |_: &str, offset: usize| lines.line(offset);
         let raw: RawFile = toml::from_str(text).map_err(|e| {
             let line = e.span().map(|s| line_of(text, s.start));
             let mut msg = e.message().trim().to_string();
             // Quote the offending line: the parser's message may not name the key.
             if let Some(src) = line.and_then(|l| text.lines().nth(l - 1)).map(str::trim) {
                 if !src.is_empty() {
-                    msg.push_str(&format!(" (at `{src}`)"));
+                    msg.push_str(&format!(" (at `{}`)", quoted(src)));
                 }
             }
             err(line, None, msg)
@@ -242,6 +270,17 @@ impl Plan {
                     "the scene already defines a stage of this name".into(),
                 ));
             }
+        }
+        if decls.len() > MAX_STAGES {
+            return Err(err(
+                None,
+                Some("stage".into()),
+                format!(
+                    "the pipeline has {} stages; at most {MAX_STAGES} are planned at once \
+                     (split it into several pipelines over one store)",
+                    decls.len()
+                ),
+            ));
         }
         if decls.is_empty() {
             return Err(err(
@@ -327,29 +366,58 @@ impl Plan {
                 },
             );
         }
-        // Kahn's algorithm, in name order among the ready ones (a deterministic plan).
-        let mut remaining: BTreeMap<String, Instance> = instances;
-        let mut order: Vec<Instance> = Vec::new();
-        let mut done = std::collections::HashSet::new();
-        while !remaining.is_empty() {
-            let ready: Vec<String> = remaining
-                .iter()
-                .filter(|(_, i)| i.inputs.values().all(|u| done.contains(u)))
-                .map(|(n, _)| n.clone())
-                .collect();
-            if ready.is_empty() {
-                let names: Vec<&str> = remaining.keys().map(String::as_str).collect();
-                return Err(err(
-                    decls[names[0]].line,
-                    Some(format!("stage.{}", names[0])),
-                    format!("the inputs form a cycle among: {}", names.join(", ")),
-                ));
-            }
-            for n in ready {
-                done.insert(n.clone());
-                order.push(remaining.remove(&n).expect("present"));
+        // Kahn's algorithm by levels, in name order within a level (a deterministic plan):
+        // each level is every stage whose inputs all lie in earlier levels.
+        let mut waiting: HashMap<&str, usize> = HashMap::new();
+        let mut consumers: HashMap<&str, Vec<&str>> = HashMap::new();
+        for (name, inst) in &instances {
+            let ups: std::collections::BTreeSet<&str> =
+                inst.inputs.values().map(String::as_str).collect();
+            waiting.insert(name, ups.len());
+            for u in ups {
+                consumers.entry(u).or_default().push(name);
             }
         }
+        let mut level: Vec<&str> = waiting
+            .iter()
+            .filter(|(_, &w)| w == 0)
+            .map(|(n, _)| *n)
+            .collect();
+        let mut ordered: Vec<String> = Vec::with_capacity(instances.len());
+        while !level.is_empty() {
+            level.sort_unstable();
+            let mut next = Vec::new();
+            for &n in &level {
+                for &c in consumers.get(n).into_iter().flatten() {
+                    let w = waiting.get_mut(c).expect("a stage");
+                    *w -= 1;
+                    if *w == 0 {
+                        next.push(c);
+                    }
+                }
+            }
+            ordered.extend(level.iter().map(|n| n.to_string()));
+            level = next;
+        }
+        if ordered.len() < instances.len() {
+            let placed: std::collections::HashSet<&str> =
+                ordered.iter().map(String::as_str).collect();
+            let names: Vec<&str> = instances
+                .keys()
+                .map(String::as_str)
+                .filter(|n| !placed.contains(n))
+                .collect();
+            return Err(err(
+                decls[names[0]].line,
+                Some(format!("stage.{}", names[0])),
+                format!("the inputs form a cycle among: {}", names.join(", ")),
+            ));
+        }
+        let mut instances = instances;
+        let order: Vec<Instance> = ordered
+            .iter()
+            .map(|n| instances.remove(n).expect("present"))
+            .collect();
         let index: HashMap<String, usize> = order
             .iter()
             .enumerate()

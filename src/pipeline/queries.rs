@@ -5,6 +5,7 @@ use serde::Serialize;
 use serde_json::Value;
 use std::collections::{BTreeMap, BTreeSet, HashMap};
 
+use super::short;
 use super::events::{Event, EventKind, KeyParts};
 use super::plan::{key_of, Plan};
 use super::run::parts_of;
@@ -55,6 +56,11 @@ pub fn current_keys(
     (keys, stored)
 }
 
+/// Whether a record was written by a run of `plan` (records name their pipeline).
+fn ours(e: &Event, plan: &Plan) -> bool {
+    e.pipeline.as_deref() == Some(plan.name.as_str())
+}
+
 pub fn status(
     plan: &Plan,
     store: &Store,
@@ -72,8 +78,11 @@ pub fn status(
         ) {
             last_by_key.insert(&e.key, e);
         }
+        // A stage name means something only in its own pipeline.
         if e.event == EventKind::Finished {
-            finished_names.insert(&e.stage);
+            if ours(e, plan) {
+                finished_names.insert(&e.stage);
+            }
             if let Some(s) = e.seconds {
                 seconds.insert(&e.key, s);
             }
@@ -138,7 +147,9 @@ pub fn why(
     let last = events
         .iter()
         .rev()
-        .find(|e| e.stage == stage && e.event == EventKind::Started && e.parts.is_some());
+        .find(|e| {
+            e.stage == stage && e.event == EventKind::Started && e.parts.is_some() && ours(e, plan)
+        });
     let Some(last) = last else {
         return Ok(vec![format!("'{stage}' has never run in this store")]);
     };
@@ -167,7 +178,7 @@ pub fn why(
     if out.is_empty() {
         out.push(format!(
             "nothing changed since its last run: key {} is {}",
-            &key[..12],
+            short(&key),
             if store.has(key) {
                 "stored (a cache hit)"
             } else {
@@ -186,8 +197,8 @@ pub fn diff_parts(old: &KeyParts, now: &KeyParts) -> Vec<String> {
     if old.code_hash != now.code_hash {
         out.push(format!(
             "code changed: {} → {}",
-            &old.code_hash[..12],
-            &now.code_hash[..12]
+            short(&old.code_hash),
+            short(&now.code_hash)
         ));
     }
     let (po, pn) = (flatten(&old.params), flatten(&now.params));
@@ -206,8 +217,8 @@ pub fn diff_parts(old: &KeyParts, now: &KeyParts) -> Vec<String> {
             None => out.push(format!("input {n} added")),
             Some(o) if o != c => out.push(format!(
                 "input {n} changed: content {} → {}",
-                &o[..12],
-                &c[..12]
+                short(&o),
+                short(&c)
             )),
             _ => {}
         }
@@ -253,8 +264,8 @@ pub fn provenance(store: &Store, key: &str) -> Result<Vec<String>, String> {
         out.push(format!(
             "{pad}{via}{} {} (code {}) params {}",
             m.kind,
-            &m.key[..12],
-            &m.code_hash[..12],
+            short(&m.key),
+            short(&m.code_hash),
             serde_json::to_string(&m.params).unwrap_or_default()
         ));
         for f in &m.files {
@@ -262,7 +273,7 @@ pub fn provenance(store: &Store, key: &str) -> Result<Vec<String>, String> {
                 "{pad}    file {} {} bytes blake3 {}",
                 f.name,
                 f.size,
-                &f.blake3[..12]
+                short(&f.blake3)
             ));
         }
         for (name, input) in &m.inputs {
@@ -276,10 +287,18 @@ pub fn provenance(store: &Store, key: &str) -> Result<Vec<String>, String> {
 
 /// Re-hashes every object; moves the corrupt ones to quarantine. Returns (checked, bad).
 pub fn verify(store: &Store) -> Result<(usize, Vec<(String, String)>), String> {
-    let keys = store.keys().map_err(|e| e.to_string())?;
+    // Everything in objects/, so that a folder whose manifest is gone is found too.
+    let keys = store.entries().map_err(|e| e.to_string())?;
     let mut bad = Vec::new();
     for k in &keys {
-        if let Some(why) = store.check(k) {
+        let problem = if !super::is_hash(k) {
+            Some("not an object: its name is not a key".to_string())
+        } else if !store.object_dir(k).join("manifest.json").is_file() {
+            Some("no manifest.json: an incomplete object".to_string())
+        } else {
+            store.check(k)
+        };
+        if let Some(why) = problem {
             store.quarantine(k).map_err(|e| e.to_string())?;
             bad.push((k.clone(), why));
         }

@@ -7,6 +7,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Condvar, Mutex};
 use std::time::{Duration, Instant};
 
+use super::short;
 use super::events::{Event, EventKind, EventLog, KeyParts};
 use super::plan::{key_of, Instance, Plan};
 use super::stage::{Ctx, StageError};
@@ -62,6 +63,20 @@ impl RunSummary {
         format!("ran {ran}, cached {cached}, failed {failed}")
     }
 
+    /// The stages that failed and those not run because of them (or of an interruption),
+    /// one line each, for the closing summary of a run that did not complete.
+    pub fn problems(&self) -> Vec<String> {
+        let mut out = Vec::new();
+        for r in &self.results {
+            match &r.outcome {
+                Outcome::Failed(e) => out.push(format!("failed   {}: {e}", r.name)),
+                Outcome::Skipped(e) => out.push(format!("not run  {}: {e}", r.name)),
+                _ => {}
+            }
+        }
+        out
+    }
+
     pub fn ok(&self) -> bool {
         self.count(|o| matches!(o, Outcome::Failed(_) | Outcome::Skipped(_))) == 0
     }
@@ -87,6 +102,14 @@ enum Slot {
     Bad,
 }
 
+/// What processing one stage ended in, for the scheduler.
+enum Processed {
+    Settled(Slot, StageResult),
+    /// An input's bytes did not match its manifest: it was quarantined, so it and this stage
+    /// go back to pending (the input is recomputed first).
+    Requeue { input: String, result: StageResult },
+}
+
 /// The cores this process may use: Slurm's allocation (`SLURM_CPUS_PER_TASK`) when inside a
 /// job, else what the OS gives it.
 pub fn cores() -> usize {
@@ -95,6 +118,65 @@ pub fn cores() -> usize {
         .and_then(|s| s.trim().parse::<usize>().ok())
         .filter(|&n| n > 0)
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+}
+
+/// Whether a signal asked the run to stop (no new stage starts after it).
+fn stop_requested() -> bool {
+    super::stage::STOP.load(Ordering::Relaxed)
+}
+
+/// Marks every pending stage that can no longer run: one whose input failed or was skipped,
+/// and, once a stop was requested, every stage not yet started. `needed` is in dependency
+/// order, so one forward pass reaches the fixed point.
+fn settle(
+    needed: &[&Instance],
+    index: &HashMap<&str, usize>,
+    slots: &mut [Slot],
+    results: &mut Vec<StageResult>,
+    stop: bool,
+) {
+    for (k, inst) in needed.iter().enumerate() {
+        if !matches!(slots[k], Slot::Pending) {
+            continue;
+        }
+        let failed_input = inst
+            .inputs
+            .values()
+            .find(|u| matches!(slots[index[u.as_str()]], Slot::Bad));
+        let why = match failed_input {
+            Some(u) => format!("its input {u} did not complete"),
+            None if stop => "not started: the run was interrupted".to_string(),
+            None => continue,
+        };
+        slots[k] = Slot::Bad;
+        results.push(StageResult {
+            name: inst.name.clone(),
+            kind: inst.kind.name.to_string(),
+            key: None,
+            outcome: Outcome::Skipped(why),
+        });
+    }
+}
+
+/// The first pending stage whose inputs are all done, with their manifests.
+fn ready(
+    needed: &[&Instance],
+    index: &HashMap<&str, usize>,
+    slots: &[Slot],
+) -> Option<(usize, BTreeMap<String, Manifest>)> {
+    needed.iter().enumerate().find_map(|(k, inst)| {
+        if !matches!(slots[k], Slot::Pending) {
+            return None;
+        }
+        inst.inputs
+            .iter()
+            .map(|(n, u)| match &slots[index[u.as_str()]] {
+                Slot::Done(m) => Some((n.clone(), m.clone())),
+                _ => None,
+            })
+            .collect::<Option<BTreeMap<_, _>>>()
+            .map(|inputs| (k, inputs))
+    })
 }
 
 pub fn run(
@@ -126,6 +208,9 @@ pub fn run(
             ));
         }
     }
+    log.set_pipeline(&plan.name);
+    // What a killed run left half-written; never an object, so never needed.
+    let _ = store.clean_tmp(false);
     let cores = cores();
     let jobs = if opts.jobs == 0 { cores } else { opts.jobs }.max(1);
     let threads = (cores / jobs).max(1);
@@ -139,6 +224,8 @@ pub fn run(
         Vec::<StageResult>::new(),
     ));
     let wake = Condvar::new();
+    let requeued: Vec<std::sync::atomic::AtomicU8> =
+        needed.iter().map(|_| Default::default()).collect();
     // Bars on a terminal, plain lines otherwise.
     let bars = std::io::stderr()
         .is_terminal()
@@ -147,47 +234,17 @@ pub fn run(
         let mut g = state.lock().unwrap_or_else(|p| p.into_inner());
         let job = loop {
             let (slots, results) = &mut *g;
+            settle(&needed, &index, slots, results, stop_requested());
             if slots.iter().all(|s| matches!(s, Slot::Done(_) | Slot::Bad)) {
+                // Wake the others: they may be waiting for a slot that will never come.
+                wake.notify_all();
                 break None;
             }
-            let mut pick = None;
-            for (k, inst) in needed.iter().enumerate() {
-                if !matches!(slots[k], Slot::Pending) {
-                    continue;
-                }
-                let ups: Vec<&Slot> = inst
-                    .inputs
-                    .values()
-                    .map(|u| &slots[index[u.as_str()]])
-                    .collect();
-                if ups.iter().any(|s| matches!(s, Slot::Bad)) {
-                    slots[k] = Slot::Bad;
-                    results.push(StageResult {
-                        name: inst.name.clone(),
-                        kind: inst.kind.name.to_string(),
-                        key: None,
-                        outcome: Outcome::Skipped("an input failed".into()),
-                    });
-                    wake.notify_all();
-                    continue;
-                }
-                if ups.iter().all(|s| matches!(s, Slot::Done(_))) {
-                    let inputs: BTreeMap<String, Manifest> = inst
-                        .inputs
-                        .iter()
-                        .map(|(n, u)| match &slots[index[u.as_str()]] {
-                            Slot::Done(m) => (n.clone(), m.clone()),
-                            _ => unreachable!(),
-                        })
-                        .collect();
-                    pick = Some((k, inputs));
-                    break;
-                }
-            }
-            if let Some((k, inputs)) = pick {
+            if let Some((k, inputs)) = ready(&needed, &index, slots) {
                 slots[k] = Slot::Claimed;
                 break Some((k, inputs));
             }
+            // Nothing ready: some slot is Claimed and its worker will notify when it ends.
             g = wake.wait(g).unwrap_or_else(|p| p.into_inner());
         };
         drop(g);
@@ -206,7 +263,7 @@ pub fn run(
             b.set_prefix(inst.name.clone());
             b
         });
-        let (slot, result) = process(
+        let processed = process(
             inst,
             inputs,
             store,
@@ -220,17 +277,47 @@ pub fn run(
         if let Some(b) = bar {
             b.finish_and_clear();
         }
-        if opts.verbose {
-            match &bars {
-                Some(m) => {
-                    let _ = m.println(describe(&result));
+        let say = |r: &StageResult| {
+            if opts.verbose {
+                match &bars {
+                    Some(m) => {
+                        let _ = m.println(describe(r));
+                    }
+                    None => eprintln!("{}", describe(r)),
                 }
-                None => eprintln!("{}", describe(&result)),
+            }
+        };
+        let mut g = state.lock().unwrap_or_else(|p| p.into_inner());
+        match processed {
+            Processed::Settled(slot, result) => {
+                say(&result);
+                g.0[k] = slot;
+                g.1.push(result);
+            }
+            Processed::Requeue { input, result } => {
+                let up = &needed[k].inputs[&input];
+                let u = index[up.as_str()];
+                let (slots, results) = &mut *g;
+                requeued[k].fetch_add(1, Ordering::Relaxed);
+                if requeued[k].load(Ordering::Relaxed) > 1 {
+                    // Recomputed once and corrupt again: the disk is not keeping bytes.
+                    let msg = format!("input {up} was corrupt again after recomputing it");
+                    let failed = StageResult { outcome: Outcome::Failed(msg), ..result };
+                    say(&failed);
+                    slots[k] = Slot::Bad;
+                    results.push(failed);
+                } else {
+                    say(&result);
+                    // Unless another worker already sent it back: its cache hit was
+                    // reported, the recomputation reports again.
+                    if matches!(slots[u], Slot::Done(_)) {
+                        results.retain(|r| r.name != *up);
+                        slots[u] = Slot::Pending;
+                    }
+                    slots[k] = Slot::Pending;
+                }
             }
         }
-        let mut g = state.lock().unwrap_or_else(|p| p.into_inner());
-        g.0[k] = slot;
-        g.1.push(result);
         wake.notify_all();
     };
     std::thread::scope(|s| {
@@ -253,7 +340,7 @@ pub fn describe(r: &StageResult) -> String {
     let key = r
         .key
         .as_deref()
-        .map_or("-".to_string(), |k| k[..12].to_string());
+        .map_or("-".to_string(), |k| short(k).to_string());
     match &r.outcome {
         Outcome::Ran { seconds, resumed } => format!(
             "ran     {:<28} {:<14} {key} {seconds:.2} s{}",
@@ -282,7 +369,7 @@ fn process(
     force: bool,
     threads: usize,
     bar: Option<indicatif::ProgressBar>,
-) -> (Slot, StageResult) {
+) -> Processed {
     let parts = parts_of(inst, &code_hash(inst.kind.name), &inputs);
     let key = key_of(&parts);
     let result = |outcome: Outcome| StageResult {
@@ -295,19 +382,19 @@ fn process(
         let mut e = Event::new(EventKind::Failed, &inst.name, &key);
         e.error = Some(msg.clone());
         let _ = log.append(e);
-        (Slot::Bad, result(Outcome::Failed(msg)))
+        Processed::Settled(Slot::Bad, result(Outcome::Failed(msg)))
     };
     let mut planned = Event::new(EventKind::Planned, &inst.name, &key);
     planned.parts = Some(parts.clone());
     if let Err(e) = log.append(planned) {
         return fail(e.to_string());
     }
-    let cache_hit = || -> Option<(Slot, StageResult)> {
+    let cache_hit = || -> Option<Processed> {
         let m = store.manifest(&key).ok()?;
         let mut e = Event::new(EventKind::CacheHit, &inst.name, &key);
         e.content = Some(m.content.clone());
         let _ = log.append(e);
-        Some((Slot::Done(m), result(Outcome::Cached)))
+        Some(Processed::Settled(Slot::Done(m), result(Outcome::Cached)))
     };
     if !force {
         if let Some(hit) = cache_hit() {
@@ -316,13 +403,17 @@ fn process(
     }
     if !run_it {
         let msg = "not in the store, and --only excludes it".to_string();
-        return (Slot::Bad, result(Outcome::Skipped(msg)));
+        return Processed::Settled(Slot::Bad, result(Outcome::Skipped(msg)));
     }
     // One process per key: wait for another holder, then take its result.
     let lock = loop {
         match store.try_lock(&key) {
             Ok(Some(l)) => break l,
             Ok(None) => {
+                if stop_requested() {
+                    let msg = "not started: the run was interrupted while another process held its lock";
+                    return Processed::Settled(Slot::Bad, result(Outcome::Skipped(msg.into())));
+                }
                 std::thread::sleep(Duration::from_millis(100));
                 if !force {
                     if let Some(hit) = cache_hit() {
@@ -432,13 +523,28 @@ fn process(
                     e.resumed = Some(resumed);
                     let _ = log.append(e);
                     drop(lock);
-                    (Slot::Done(m), result(Outcome::Ran { seconds, resumed }))
+                    Processed::Settled(Slot::Done(m), result(Outcome::Ran { seconds, resumed }))
                 }
                 Err(e) => {
                     let _ = std::fs::remove_dir_all(&staged);
                     fail(e.to_string())
                 }
             }
+        }
+        Err(StageError::CorruptInput { input, why }) => {
+            let _ = std::fs::remove_dir_all(&staged);
+            let bad = &inputs[&input].key;
+            // Quarantined only if it is still corrupt (another process may have fixed it).
+            if store.object_dir(bad).exists() && store.check(bad).is_some() {
+                if let Err(e) = store.quarantine(bad) {
+                    return fail(format!("input {input} is corrupt ({why}) and cannot be quarantined: {e}"));
+                }
+            }
+            let mut e = Event::new(EventKind::Failed, &inst.name, &key);
+            e.error = Some(format!("input {input} is corrupt ({why}): quarantined, recomputing it"));
+            let _ = log.append(e);
+            let msg = format!("input {input} was corrupt ({why}): quarantined; recomputing it first");
+            Processed::Requeue { input, result: result(Outcome::Skipped(msg)) }
         }
         Err(e) => {
             let _ = std::fs::remove_dir_all(&staged);

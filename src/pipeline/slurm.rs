@@ -20,6 +20,7 @@ use std::fmt::Write as _;
 use std::fs;
 use std::path::{Path, PathBuf};
 
+use super::short;
 use super::events::EventLog;
 use super::plan::{Catalog, Plan};
 use super::queries;
@@ -111,6 +112,13 @@ fn hms(minutes: f64) -> String {
     format!("{:02}:{:02}:00", m / 60, m % 60)
 }
 
+/// A partition or account name as Slurm spells them (a comma separates several).
+fn slurm_name(v: &str) -> bool {
+    !v.is_empty()
+        && v.len() <= 200
+        && v.chars().all(|c| c.is_ascii_alphanumeric() || "_.,-".contains(c))
+}
+
 fn quote(p: &Path) -> String {
     format!("'{}'", p.display().to_string().replace('\'', "'\\''"))
 }
@@ -126,6 +134,22 @@ pub fn emit(
 ) -> Result<Emitted, String> {
     if opts.max_parallel == 0 || opts.cpus == 0 {
         return Err("--max-parallel and --cpus-per-task must be at least 1".into());
+    }
+    // Values that end up in the scripts: a fixed character set, never a line or a command.
+    for (flag, v) in [("--partition", &opts.partition), ("--account", &opts.account)] {
+        if let Some(v) = v {
+            if !slurm_name(v) {
+                return Err(format!(
+                    "{flag} {v:?}: Slurm names use letters, digits and _ . , - only"
+                ));
+            }
+        }
+    }
+    let shown = opts.out.display().to_string();
+    if shown.chars().any(|c| c.is_control() || c == '%') {
+        return Err(format!(
+            "--out {shown:?}: the folder's path may not hold control characters or % (Slurm              reads % in --output as a pattern)"
+        ));
     }
     let needed: Vec<String> = plan
         .needed(targets)?
@@ -231,11 +255,6 @@ pub fn emit(
         let _ = writeln!(s, "#SBATCH --time={}", hms(minutes));
         let _ = writeln!(s, "#SBATCH --requeue");
         let _ = writeln!(s, "#SBATCH --open-mode=append");
-        let _ = writeln!(
-            s,
-            "#SBATCH --output={}/logs/{name}-%A_%a.out",
-            out.display()
-        );
         if let Some(pa) = &opts.partition {
             let _ = writeln!(s, "#SBATCH --partition={pa}");
         }
@@ -277,7 +296,9 @@ pub fn emit(
             format!("--dependency=afterok:{} ", deps.join(":"))
         };
         let var = var_of(*lv, kind);
-        let _ = writeln!(submit, "{var}=$(sbatch --parsable {dep}{name}.sbatch)\necho \"submitted {name} ({} tasks): job ${var}\"", tasks.len());
+        // The log path is given here, where the shell quotes it (a space, a quote in the
+        // folder's name), not in an #SBATCH line that sbatch splits itself.
+        let _ = writeln!(submit, "{var}=$(sbatch --parsable --output=\"$PWD/logs/{name}-%A_%a.out\" {dep}{name}.sbatch)\necho \"submitted {name} ({} tasks): job ${var}\"", tasks.len());
         scripts.push(path);
     }
     let submit_path = out.join("submit.sh");
@@ -339,8 +360,8 @@ pub fn run_key(
         return Err(format!(
             "this memjam binary's code for '{}' ({}) is not the one the plan was made with ({}): re-emit the plan with this binary",
             e.kind,
-            &here[..12],
-            &e.code_hash[..12]
+            short(&here),
+            short(&e.code_hash)
         ));
     }
     let text_path = plans_dir(store).join(format!("{}.toml", e.plan));
@@ -349,7 +370,7 @@ pub fn run_key(
     let plan = Plan::parse(&text_path, &text, catalog).map_err(|err| err.to_string())?;
     let inst = plan
         .get(&e.stage)
-        .ok_or_else(|| format!("plan {} has no stage '{}'", &e.plan[..12], e.stage))?;
+        .ok_or_else(|| format!("plan {} has no stage '{}'", short(&e.plan), e.stage))?;
     if inst.params != e.params {
         return Err(format!(
             "stage '{}': the plan's parameters differ from its pipeline text",
@@ -400,6 +421,14 @@ mod tests {
         assert_ne!(a, planned_id("p", "fit2"));
         assert_ne!(a, planned_id("q", "fit"));
         assert_eq!(a, planned_id("p", "fit"));
+    }
+
+    #[test]
+    fn slurm_names_refuse_what_a_shell_or_sbatch_would_read() {
+        assert!(slurm_name("gpu,cpu_long-2.a"));
+        for bad in ["", "a\nsbatch evil", "a b", "a;b", "$(x)", "a'b", "a\"b", "a#b"] {
+            assert!(!slurm_name(bad), "{bad:?}");
+        }
     }
 
     #[test]

@@ -8,6 +8,7 @@ use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 
+use super::short;
 use super::events::{Event, EventKind, EventLog};
 use super::store::{write_synced, FileEntry, Manifest, Store, StoreError};
 use super::table::{Table, TableError};
@@ -24,6 +25,10 @@ pub enum StageError {
     Store(#[from] StoreError),
     #[error("{0}")]
     Failed(String),
+    /// An input's bytes do not match its manifest (or its object is gone): the scheduler
+    /// quarantines it and recomputes it before this stage runs again.
+    #[error("input {input} is corrupt: {why}")]
+    CorruptInput { input: String, why: String },
     /// Asked to stop (SIGTERM): a checkpoint was written, the key stays unfinished.
     #[error("interrupted; resumable from its last checkpoint")]
     Interrupted,
@@ -126,11 +131,28 @@ impl Ctx<'_> {
             return Err(StageError::Input(format!(
                 "input '{input}' ({} {}) has no table '{table}'",
                 m.kind,
-                &m.key[..12]
+                short(&m.key)
             )));
         }
-        let bytes = self.store.read_file(&m.key, &name)?;
+        let bytes = self.read(input, &name)?;
         Ok(Table::from_parquet(&bytes)?)
+    }
+
+    /// An input's file, checked against its manifest's size and blake3: a stage never
+    /// computes on bytes other than those its key was made from.
+    fn read(&self, input: &str, name: &str) -> Result<Vec<u8>, StageError> {
+        let m = self.input(input)?;
+        self.store.read_verified(m, name).map_err(|e| match e {
+            StoreError::Corrupt { why, .. } => StageError::CorruptInput {
+                input: input.to_string(),
+                why,
+            },
+            StoreError::NoObject(_) => StageError::CorruptInput {
+                input: input.to_string(),
+                why: "its object is no longer in the store".into(),
+            },
+            other => StageError::Store(other),
+        })
     }
 
     /// The stage kind of an input's object.
@@ -144,7 +166,7 @@ impl Ctx<'_> {
         let mut out = BTreeMap::new();
         for f in &m.files {
             if let Some(name) = f.name.strip_suffix(".parquet") {
-                let bytes = self.store.read_file(&m.key, &f.name)?;
+                let bytes = self.read(input, &f.name)?;
                 out.insert(name.to_string(), Table::from_parquet(&bytes)?);
             }
         }
@@ -152,8 +174,7 @@ impl Ctx<'_> {
     }
 
     pub fn input_json(&self, input: &str, doc: &str) -> Result<Value, StageError> {
-        let m = self.input(input)?;
-        let bytes = self.store.read_file(&m.key, &format!("{doc}.json"))?;
+        let bytes = self.read(input, &format!("{doc}.json"))?;
         serde_json::from_slice(&bytes).map_err(|e| StageError::Input(e.to_string()))
     }
 
@@ -189,12 +210,7 @@ impl Ctx<'_> {
 
     /// Any other output (a figure): a plain file name with an extension.
     pub fn write_file(&mut self, name: &str, bytes: &[u8]) -> Result<(), StageError> {
-        let plain = !name.is_empty()
-            && name.contains('.')
-            && !name.starts_with('.')
-            && name
-                .chars()
-                .all(|c| c.is_ascii_alphanumeric() || "._-@".contains(c));
+        let plain = name.contains('.') && super::store::plain_file_name(name);
         if !plain || name.ends_with(".parquet") || name == "manifest.json" {
             return Err(StageError::Failed(format!(
                 "output name '{name}' is not a plain file name (letters, digits, . _ - @; tables go through write_table)"

@@ -19,6 +19,7 @@ use std::path::{Path, PathBuf};
 use std::time::{Duration, SystemTime};
 
 use super::table::ColumnSchema;
+use super::{is_hash, short};
 
 #[derive(Debug, thiserror::Error)]
 pub enum StoreError {
@@ -28,6 +29,12 @@ pub enum StoreError {
     BadManifest { key: String, why: String },
     #[error("store: no object {0}")]
     NoObject(String),
+    #[error("store: object {key}, file {file}: {why}")]
+    Corrupt {
+        key: String,
+        file: String,
+        why: String,
+    },
 }
 
 pub(crate) fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> StoreError + '_ {
@@ -50,6 +57,72 @@ pub struct Manifest {
     pub files: Vec<FileEntry>,
     /// blake3 over the files' names, sizes and hashes: what consumers key on.
     pub content: String,
+}
+
+impl Manifest {
+    /// Refuses a manifest that could not have been written by a commit of `key`: malformed
+    /// hashes, file names that leave the object's folder, a content hash that is not its
+    /// file list's. Everything that reads a manifest goes through here, so no reader needs
+    /// to trust one.
+    pub fn validate(&self, key: &str) -> Result<(), String> {
+        if self.format != 1 {
+            return Err(format!("format {} (this memjam reads format 1)", self.format));
+        }
+        if self.key != key {
+            return Err(format!("it names key {}", short(&self.key)));
+        }
+        for (what, h) in [("key", &self.key), ("code_hash", &self.code_hash), ("content", &self.content)] {
+            if !is_hash(h) {
+                return Err(format!("{what} is not a 64-digit hex hash"));
+            }
+        }
+        for (name, i) in &self.inputs {
+            if !is_hash(&i.key) || !is_hash(&i.content) {
+                return Err(format!("input {name}: key and content must be 64-digit hex hashes"));
+            }
+        }
+        let mut seen = std::collections::BTreeSet::new();
+        for f in &self.files {
+            if !plain_file_name(&f.name) || f.name == "manifest.json" {
+                return Err(format!("file name {:?} is not a plain file name", f.name));
+            }
+            if !is_hash(&f.blake3) {
+                return Err(format!("file {}: blake3 is not a 64-digit hex hash", f.name));
+            }
+            if !seen.insert(&f.name) {
+                return Err(format!("file {} is listed twice", f.name));
+            }
+        }
+        if content_hash(&self.files) != self.content {
+            return Err("its content hash does not match its file list".into());
+        }
+        // The key is the hash of what made the object: a manifest whose kind, code hash,
+        // parameters or inputs were changed no longer hashes to its own key.
+        let parts = super::events::KeyParts {
+            kind: self.kind.clone(),
+            code_hash: self.code_hash.clone(),
+            params: self.params.clone(),
+            inputs: self
+                .inputs
+                .iter()
+                .map(|(n, i)| (n.clone(), i.content.clone()))
+                .collect(),
+        };
+        if super::plan::key_of(&parts) != self.key {
+            return Err("its kind, code hash, parameters and inputs do not hash to its key".into());
+        }
+        Ok(())
+    }
+}
+
+/// A file name an object may hold: letters, digits and `._-@`, not starting with a dot.
+pub fn plain_file_name(name: &str) -> bool {
+    !name.is_empty()
+        && name.len() <= 255
+        && !name.starts_with('.')
+        && name
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || "._-@".contains(c))
 }
 
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -129,16 +202,49 @@ impl Store {
         if !p.is_file() {
             return Err(StoreError::NoObject(key.to_string()));
         }
-        let text = fs::read_to_string(&p).map_err(io_err(&p))?;
-        serde_json::from_str(&text).map_err(|e| StoreError::BadManifest {
+        let bad = |why: String| StoreError::BadManifest {
             key: key.to_string(),
-            why: e.to_string(),
-        })
+            why,
+        };
+        let bytes = fs::read(&p).map_err(io_err(&p))?;
+        let m: Manifest = serde_json::from_slice(&bytes).map_err(|e| bad(e.to_string()))?;
+        m.validate(key).map_err(bad)?;
+        Ok(m)
     }
 
+    /// A file of a stored object, checked against its manifest (size and blake3).
     pub fn read_file(&self, key: &str, name: &str) -> Result<Vec<u8>, StoreError> {
-        let p = self.object_dir(key).join(name);
-        fs::read(&p).map_err(io_err(&p))
+        self.read_verified(&self.manifest(key)?, name)
+    }
+
+    /// A file of the object `m` describes, refused unless its bytes are the ones `m` lists.
+    pub fn read_verified(&self, m: &Manifest, name: &str) -> Result<Vec<u8>, StoreError> {
+        let corrupt = |why: String| StoreError::Corrupt {
+            key: m.key.clone(),
+            file: name.to_string(),
+            why,
+        };
+        let entry = m
+            .files
+            .iter()
+            .find(|f| f.name == name)
+            .ok_or_else(|| corrupt("the manifest lists no such file".into()))?;
+        if !self.object_dir(&m.key).is_dir() {
+            return Err(StoreError::NoObject(m.key.clone()));
+        }
+        let p = self.object_dir(&m.key).join(name);
+        let bytes = fs::read(&p).map_err(io_err(&p))?;
+        if bytes.len() as u64 != entry.size {
+            return Err(corrupt(format!(
+                "{} bytes, the manifest says {}",
+                bytes.len(),
+                entry.size
+            )));
+        }
+        if blake3::hash(&bytes).to_hex().as_str() != entry.blake3 {
+            return Err(corrupt("contents do not match the manifest's blake3".into()));
+        }
+        Ok(bytes)
     }
 
     pub fn keys(&self) -> Result<Vec<String>, StoreError> {
@@ -151,6 +257,18 @@ impl Store {
                     out.push(name.to_string());
                 }
             }
+        }
+        out.sort();
+        Ok(out)
+    }
+
+    /// Every entry of objects/, complete object or not (what `verify` must look at).
+    pub fn entries(&self) -> Result<Vec<String>, StoreError> {
+        let dir = self.root.join("objects");
+        let mut out = Vec::new();
+        for e in fs::read_dir(&dir).map_err(io_err(&dir))? {
+            let e = e.map_err(io_err(&dir))?;
+            out.push(e.file_name().to_string_lossy().into_owned());
         }
         out.sort();
         Ok(out)
@@ -179,10 +297,7 @@ impl Store {
 
     /// A fresh staging folder for an object being written.
     pub fn staging(&self, key: &str) -> Result<PathBuf, StoreError> {
-        let p = self
-            .root
-            .join("tmp")
-            .join(format!("{key}.{}.{}", std::process::id(), nonce()));
+        let p = self.root.join("tmp").join(tmp_name(key));
         fs::create_dir_all(&p).map_err(io_err(&p))?;
         Ok(p)
     }
@@ -203,13 +318,21 @@ impl Store {
         let dest = self.object_dir(&manifest.key);
         if dest.exists() {
             if !replace {
-                let _ = fs::remove_dir_all(staged);
-                return self.manifest(&manifest.key);
+                if let Ok(m) = self.manifest(&manifest.key) {
+                    let _ = fs::remove_dir_all(staged);
+                    return Ok(m);
+                }
+                // In the way but not an object (its manifest is gone or unreadable): keep
+                // it for inspection, out of objects/.
+                self.quarantine(&manifest.key)?;
+                fs::rename(staged, &dest).map_err(io_err(&dest))?;
+                sync_dir(&self.root.join("objects"))?;
+                return Ok(manifest);
             }
             let aside = self
                 .root
                 .join("tmp")
-                .join(format!("{}.old.{}", manifest.key, nonce()));
+                .join(tmp_name(&format!("{}.old", manifest.key)));
             fs::rename(&dest, &aside).map_err(io_err(&dest))?;
             let _ = fs::remove_dir_all(&aside);
         }
@@ -237,8 +360,15 @@ impl Store {
                 }
             }
         }
-        if content_hash(&m.files) != m.content {
-            return Some("content hash does not match the file list".into());
+        let listed: std::collections::BTreeSet<&str> =
+            m.files.iter().map(|f| f.name.as_str()).collect();
+        if let Ok(dir) = fs::read_dir(self.object_dir(key)) {
+            for e in dir.flatten() {
+                let name = e.file_name().to_string_lossy().into_owned();
+                if name != "manifest.json" && !listed.contains(name.as_str()) {
+                    return Some(format!("{name}: not listed in the manifest"));
+                }
+            }
         }
         None
     }
@@ -256,9 +386,49 @@ impl Store {
 
     pub fn remove(&self, key: &str) -> Result<(), StoreError> {
         let p = self.object_dir(key);
-        let aside = self.root.join("tmp").join(format!("{key}.gc.{}", nonce()));
+        let aside = self.root.join("tmp").join(tmp_name(&format!("{key}.gc")));
         fs::rename(&p, &aside).map_err(io_err(&p))?;
         fs::remove_dir_all(&aside).map_err(io_err(&aside))
+    }
+
+    /// Removes what dead processes left in tmp/ (a kill -9 mid-commit, a crash while
+    /// writing): an entry of a process of this host that no longer runs, or one untouched
+    /// for a day whose key nobody holds a live lock on (another host's process cannot be
+    /// asked). Returns the names removed (or that would be, with `dry_run`).
+    pub fn clean_tmp(&self, dry_run: bool) -> Result<Vec<String>, StoreError> {
+        let dir = self.root.join("tmp");
+        let me = host_tag();
+        let mut out = Vec::new();
+        for e in fs::read_dir(&dir).map_err(io_err(&dir))?.flatten() {
+            let name = e.file_name().to_string_lossy().into_owned();
+            let owner = name.rsplitn(3, '.').nth(1).and_then(|o| o.split_once('-'));
+            let dead_here = match owner {
+                Some((pid, tag)) if tag == me => pid
+                    .parse::<u32>()
+                    .is_ok_and(|pid| pid != std::process::id() && !pid_alive(pid)),
+                _ => false,
+            };
+            let key = name.get(..64).unwrap_or("");
+            let abandoned = || {
+                let old = e
+                    .metadata()
+                    .and_then(|m| m.modified())
+                    .ok()
+                    .and_then(|t| SystemTime::now().duration_since(t).ok())
+                    .is_some_and(|age| age > Duration::from_secs(24 * 3600));
+                old && !(is_hash(key) && self.locked(key))
+            };
+            if dead_here || abandoned() {
+                if !dry_run {
+                    let p = e.path();
+                    let r = if p.is_dir() { fs::remove_dir_all(&p) } else { fs::remove_file(&p) };
+                    r.map_err(io_err(&p))?;
+                }
+                out.push(name);
+            }
+        }
+        out.sort();
+        Ok(out)
     }
 
     // ---- checkpoints ----
@@ -382,6 +552,22 @@ fn lock_is_stale(p: &Path) -> bool {
             .unwrap_or(false),
         Err(_) => false,
     }
+}
+
+/// A tmp/ entry's name: `LABEL.PID-HOST.NONCE`, so that a later process can tell whose it
+/// was and whether its owner still runs.
+fn tmp_name(label: &str) -> String {
+    format!("{label}.{}-{}.{}", std::process::id(), host_tag(), nonce())
+}
+
+/// Eight hex digits of this host's name (names may contain dots and dashes).
+fn host_tag() -> String {
+    blake3::hash(host().as_bytes()).to_hex()[..8].to_string()
+}
+
+fn pid_alive(pid: u32) -> bool {
+    // Where /proc is missing, assume alive: never remove what may be in use.
+    !Path::new("/proc").is_dir() || Path::new(&format!("/proc/{pid}")).exists()
 }
 
 pub fn host() -> String {

@@ -179,6 +179,47 @@ pub fn expand(table: &toml::Table) -> Result<Expanded, (String, String)> {
             return Err(("shear_seeds".into(), format!("seed {s} is not in seeds")));
         }
     }
+    // What cannot produce a result is refused here, not hours later in the stage.
+    for &pm in &sc.phi_max {
+        if !(pm > sc.phi_t) {
+            return Err((
+                "phi_max".into(),
+                format!(
+                    "φ_max = {pm} is not above the prepared φ_t = {}: there is nothing to over-compress",
+                    sc.phi_t
+                ),
+            ));
+        }
+    }
+    for set in &sc.shear {
+        for &phi in &set.phi {
+            if !(phi > sc.phi_t && phi < set.phi_max) {
+                return Err((
+                    "shear".into(),
+                    format!(
+                        "shear state φ = {phi}: the unloading branch it is taken from runs from \
+                         φ_max = {} down to φ_t = {}, so φ must lie strictly between them",
+                        set.phi_max, sc.phi_t
+                    ),
+                ));
+            }
+        }
+    }
+    let per_seed = sc.phi_max.len() * 2
+        + sc.shear.iter().map(|s| 3 * s.phi.len()).sum::<usize>()
+        + 1;
+    let stages_needed = sc.seeds.len().saturating_mul(per_seed) + 8;
+    if stages_needed > crate::pipeline::plan::MAX_STAGES {
+        return Err((
+            "seeds".into(),
+            format!(
+                "{} seeds expand to ≈ {stages_needed} stages; at most {} are planned at once \
+                 (split the seeds over several pipelines sharing one store)",
+                sc.seeds.len(),
+                crate::pipeline::plan::MAX_STAGES
+            ),
+        ));
+    }
     for set in &sc.shear {
         if !sc.phi_max.contains(&set.phi_max) {
             return Err((

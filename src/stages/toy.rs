@@ -143,6 +143,14 @@ struct Slow {
     checkpoint_every: u64,
     #[serde(default)]
     seed: u64,
+    /// Whether it checkpoints and stops when asked (false: a stage that cannot be
+    /// interrupted, to test that a second signal ends the process anyway).
+    #[serde(default = "yes")]
+    honour_stop: bool,
+}
+
+fn yes() -> bool {
+    true
 }
 
 fn ten() -> u64 {
@@ -189,10 +197,11 @@ fn slow(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> {
             h.as_bytes()[..8].try_into().expect("8 bytes"),
         ));
         st.step += 1;
-        if st.step % p.checkpoint_every == 0 || ctx.should_stop() {
+        let stop = p.honour_stop && ctx.should_stop();
+        if st.step % p.checkpoint_every == 0 || stop {
             let bytes = serde_json::to_vec(&st).expect("state serialises");
             ctx.save_checkpoint(&bytes, (st.step, p.steps))?;
-            if ctx.should_stop() {
+            if stop {
                 return Err(StageError::Interrupted);
             }
         }

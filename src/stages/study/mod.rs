@@ -120,6 +120,42 @@ pub(super) fn check_phi(name: &str, phi: f64) -> Result<(), String> {
     }
 }
 
+/// Memory a packing of `n` particles needs while a stage runs, generously: measured
+/// ≈ 1.5 kB per particle at N = 9261 (state, neighbour lists, pair forces), doubled for the
+/// samples and the state written out.
+pub(super) fn packing_bytes(n: usize) -> f64 {
+    3000.0 * n as f64
+}
+
+/// This machine's memory, from /proc/meminfo (None where it cannot be read).
+fn machine_memory() -> Option<f64> {
+    let text = std::fs::read_to_string("/proc/meminfo").ok()?;
+    let kb = text
+        .lines()
+        .find_map(|l| l.strip_prefix("MemTotal:"))?
+        .trim()
+        .trim_end_matches("kB")
+        .trim()
+        .parse::<f64>()
+        .ok()?;
+    Some(kb * 1024.0)
+}
+
+/// Refuses a particle count this machine cannot hold, at plan time, with the estimate.
+pub(super) fn check_particles(n: usize) -> Result<(), String> {
+    let need = packing_bytes(n);
+    if let Some(have) = machine_memory() {
+        if need > have {
+            return Err(format!(
+                "n = {n}: a packing this large needs ≈ {:.1} GB of memory, this machine has {:.1} GB",
+                need / 1e9,
+                have / 1e9
+            ));
+        }
+    }
+    Ok(())
+}
+
 pub(super) fn engine_err(e: EngineError) -> StageError {
     StageError::Failed(e.to_string())
 }
@@ -361,7 +397,7 @@ impl<'c, 'a, X: Serialize + serde::de::DeserializeOwned> Runner<'c, 'a, X> {
                 .state()
                 .leg
                 .as_ref()
-                .map_or(0, |l| 1000 * l.done / l.steps.max(1));
+                .map_or(0, |l| (1000.0 * l.fraction()) as u64);
             self.ctx
                 .progress(self.phase * 1000 + within, self.phases.max(1) * 1000);
             self.last_progress = Instant::now();
@@ -417,13 +453,19 @@ pub(super) fn leg<X: Serialize + serde::de::DeserializeOwned>(
 }
 
 /// Steps of a leg of true strain `de` (per axis) at peak rate `rate_tc`.
+/// Estimated steps of a leg of strain `de` (the plan's cost model). A state-controlled law
+/// is estimated as a fifth of the strain at its floor and the rest at its ceiling, the
+/// split the accuracy bench measured on the quick scene's cycles (README, Accuracy).
 pub(super) fn leg_steps(m: &Material, de: f64, rate_tc: f64, profile: Profile) -> f64 {
-    let f = if profile == Profile::Cosine {
-        std::f64::consts::FRAC_PI_2
-    } else {
-        1.0
-    };
-    f * de.abs() / rate_tc / m.dt_over_tc
+    let at = |rate: f64| de.abs() / rate / m.dt_over_tc;
+    match profile {
+        Profile::Cosine => std::f64::consts::FRAC_PI_2 * at(rate_tc),
+        Profile::Constant => at(rate_tc),
+        Profile::Inertial { floor_tc, .. } | Profile::Agitation { floor_tc, .. } => {
+            let floor = floor_tc.min(rate_tc);
+            0.2 * at(floor) + 0.8 * at(rate_tc)
+        }
+    }
 }
 
 pub(super) fn cosine() -> Profile {

@@ -64,6 +64,7 @@ impl Params for Overcompress {
             return Err(format!("cycles = {} must lie in 1..=10000", self.cycles));
         }
         check_rate("rate_tc", self.rate_tc)?;
+        self.profile.check()?;
         for (n, v) in [
             ("dphi", self.dphi),
             ("dphi_fine", self.dphi_fine),

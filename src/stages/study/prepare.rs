@@ -50,6 +50,7 @@ impl Params for Prepare {
         if self.n == 0 {
             return Err("n = 0: a packing needs particles".into());
         }
+        super::check_particles(self.n)?;
         self.material.validate().map_err(|e| e.to_string())?;
         check_phi("phi0", self.phi0)?;
         check_phi("phi_t", self.phi_t)?;
@@ -60,6 +61,7 @@ impl Params for Prepare {
             ));
         }
         check_rate("rate_tc", self.rate_tc)?;
+        self.profile.check()?;
         self.relax.check()?;
         if self.every == 0 {
             return Err("every must be at least 1".into());

@@ -55,6 +55,7 @@ fn deps() -> f64 {
 impl Params for Shear {
     fn check(&self) -> Result<(), String> {
         check_rate("rate_tc", self.rate_tc)?;
+        self.profile.check()?;
         if !(self.amplitude.is_finite() && self.amplitude > 0.0 && self.amplitude <= 2.0) {
             return Err(format!("amplitude = {} must lie in (0, 2]", self.amplitude));
         }

@@ -1,0 +1,401 @@
+//! Measured commands: `bench dem|observables|accuracy|stability` and `material`. A bad
+//! argument exits 2, a benchmark that fails exits 1.
+
+use clap::{Args, Subcommand};
+use std::path::{Path, PathBuf};
+
+use memjam::bench::dem::{run as run_dem_bench, DemBench};
+use memjam::dem::EngineConfig;
+use memjam::material::{Derived, Material};
+
+use super::common::{MaterialArgs, StoreArg};
+use super::{failed, Failure};
+
+#[derive(Subcommand)]
+pub enum BenchCmd {
+    /// Engine throughput on a jammed packing at fixed volume.
+    Dem {
+        #[arg(long, default_value_t = 9261)]
+        n: usize,
+        #[arg(long, default_value_t = 0.66)]
+        phi: f64,
+        #[arg(long, default_value_t = 2000)]
+        steps: u64,
+        /// Worker threads (default: all cores).
+        #[arg(long)]
+        threads: Option<usize>,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Verlet skin in units of ⟨r⟩.
+        #[arg(long, default_value_t = EngineConfig::default().skin)]
+        skin: f64,
+        /// Peak strain rate of the untimed preparation, ε̇·t_c.
+        #[arg(long, default_value_t = 1e-3)]
+        prep_rate: f64,
+        /// Keep the prepared packing in DIR and reuse it (the timed steps start from the
+        /// same bits as a fresh preparation would give).
+        #[arg(long, value_name = "DIR")]
+        cache: Option<PathBuf>,
+        #[command(flatten)]
+        mat: MaterialArgs,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Run time against error: one over-compression cycle with one knob at a time varied
+    /// (dt, rate, N and seeds, profile, skin), run through the pipeline into the store.
+    Accuracy {
+        /// Stop starting new runs once this much wall time is spent [minutes].
+        #[arg(long, default_value_t = 20.0)]
+        budget: f64,
+        /// Seeds at each N.
+        #[arg(long, default_value_t = 3)]
+        seeds: u64,
+        /// Where accuracy.parquet and the plot go.
+        #[arg(long, default_value = "bench-accuracy")]
+        out: PathBuf,
+        /// Tolerances for the summary: φ_J, p(φ_max) relative, C*(φ_max), ε_SJ(φ = 0.66).
+        #[arg(long, default_value_t = 1e-3)]
+        tol_phi_j: f64,
+        #[arg(long, default_value_t = 0.02)]
+        tol_p: f64,
+        #[arg(long, default_value_t = 0.05)]
+        tol_c_star: f64,
+        #[arg(long, default_value_t = 0.02)]
+        tol_eps_sj: f64,
+        #[arg(long)]
+        json: bool,
+        #[command(flatten)]
+        store: StoreArg,
+    },
+    /// The engine under stress: dt up to past the stability limit (energy error and order),
+    /// extreme compression and rates, tiny systems, a long isochoric shear.
+    Stability {
+        /// Steps of the long isochoric shear (the issue asks for 10⁷; a minute per 10⁶ here).
+        #[arg(long, default_value_t = 1_000_000)]
+        shear_steps: u64,
+        /// Steps of the energy bookkeeping at dt = t_c/50 (twice as many at t_c/100, the
+        /// same physical time); powers are sampled every step, ≈ 2 engine steps each.
+        #[arg(long, default_value_t = 100_000)]
+        energy_steps: u64,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Cost of each observable relative to one engine step, on a jammed packing.
+    Observables {
+        #[arg(long, default_value_t = 9261)]
+        n: usize,
+        #[arg(long, default_value_t = 0.66)]
+        phi: f64,
+        /// Engine steps timed for the reference step cost.
+        #[arg(long, default_value_t = 500)]
+        steps: u64,
+        /// Repetitions of each measurement (the median is reported).
+        #[arg(long, default_value_t = 11)]
+        reps: usize,
+        #[arg(long)]
+        threads: Option<usize>,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+
+#[derive(Args)]
+pub struct MaterialCmd {
+    #[command(flatten)]
+    mat: MaterialArgs,
+    /// One JSON object instead of a table.
+    #[arg(long)]
+    json: bool,
+}
+
+fn thread_pool(threads: Option<usize>) -> Result<rayon::ThreadPool, Failure> {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads.unwrap_or(0))
+        .build()
+        .map_err(failed)
+}
+
+fn check_bench_phi(phi: f64) -> Result<(), Failure> {
+    if phi > 0.3 && phi < 1.0 {
+        Ok(())
+    } else {
+        Err(Failure::Input(format!(
+            "--phi {phi}: the benchmark packing needs 0.3 < φ < 1"
+        )))
+    }
+}
+
+pub fn bench(which: BenchCmd) -> Result<(), Failure> {
+    match which {
+        BenchCmd::Accuracy {
+            budget,
+            seeds,
+            out,
+            tol_phi_j,
+            tol_p,
+            tol_c_star,
+            tol_eps_sj,
+            json,
+            store,
+        } => accuracy(
+            budget,
+            seeds,
+            &out,
+            [tol_phi_j, tol_p, tol_c_star, tol_eps_sj],
+            json,
+            &store,
+        ),
+        BenchCmd::Stability {
+            shear_steps,
+            energy_steps,
+            json,
+        } => stability(shear_steps, energy_steps, json),
+        BenchCmd::Observables {
+            n,
+            phi,
+            steps,
+            reps,
+            threads,
+            seed,
+            json,
+        } => {
+            check_bench_phi(phi)?;
+            let b = DemBench {
+                n,
+                phi,
+                steps,
+                seed,
+                material: Material::default(),
+                config: EngineConfig::default(),
+                prep_rate_tc: 1e-3,
+                cache: None,
+            };
+            let r = thread_pool(threads)?
+                .install(|| memjam::bench::observables::run(&b, reps))
+                .map_err(failed)?;
+            if json {
+                println!("{}", serde_json::to_string(&r).map_err(failed)?);
+                return Ok(());
+            }
+            println!(
+                "N = {}, φ = {:.4}, {} threads: one engine step {:.3e} s",
+                r.n, r.phi, r.threads, r.step_seconds
+            );
+            for c in std::iter::once(&r.contacts).chain(&r.observables) {
+                println!(
+                    "{:<14} {:.3e} s  = {:>7.3} steps",
+                    c.name, c.seconds, c.steps
+                );
+            }
+            Ok(())
+        }
+        BenchCmd::Dem {
+            n,
+            phi,
+            steps,
+            threads,
+            seed,
+            skin,
+            prep_rate,
+            cache,
+            mat,
+            json,
+        } => {
+            check_bench_phi(phi)?;
+            let b = DemBench {
+                n,
+                phi,
+                steps,
+                seed,
+                material: mat.material()?,
+                config: EngineConfig {
+                    skin,
+                    ..EngineConfig::default()
+                },
+                prep_rate_tc: prep_rate,
+                cache,
+            };
+            let r = thread_pool(threads)?
+                .install(|| run_dem_bench(&b))
+                .map_err(failed)?;
+            if json {
+                println!("{}", serde_json::to_string(&r).map_err(failed)?);
+                return Ok(());
+            }
+            println!("n                     {}", r.n);
+            println!("phi                   {:.6}", r.phi);
+            println!("steps                 {}", r.steps);
+            println!("threads               {}", r.threads);
+            println!("seconds               {:.4}", r.seconds);
+            println!("particle_steps_per_s  {:.4e}", r.particle_steps_per_s);
+            println!(
+                "split                 forces {:.3} s (pair pass {:.3} s) · neighbour {:.3} s ({} builds) · integration {:.3} s",
+                r.forces_s, r.pair_pass_s, r.neighbor_s, r.neighbor_builds, r.integration_s
+            );
+            println!("contacts/particle     {:.3}", r.contacts_per_particle);
+            println!("list/particle         {:.3}", r.list_per_particle);
+            println!("prepare (untimed)     {:.2} s", r.prepare_seconds);
+            println!("state_hash            {}", r.state_hash);
+            Ok(())
+        }
+    }
+}
+
+fn stability(shear_steps: u64, energy_steps: u64, json: bool) -> Result<(), Failure> {
+    if shear_steps == 0 || energy_steps == 0 {
+        return Err(Failure::Input(format!(
+            "--shear-steps {shear_steps} --energy-steps {energy_steps}: both need at least one step"
+        )));
+    }
+    let cases = memjam::bench::stability::run(shear_steps, energy_steps, &mut |c| {
+        if !json {
+            println!(
+                "{:<12} {:<55} {:>9} steps {:>7.1} s  {}",
+                c.group, c.name, c.steps, c.seconds, c.outcome
+            );
+        }
+    });
+    if json {
+        println!("{}", serde_json::to_string(&cases).map_err(failed)?);
+    }
+    Ok(())
+}
+
+pub fn material(a: MaterialCmd) -> Result<(), Failure> {
+    let d = Derived::of(&a.mat.material()?);
+    if a.json {
+        println!("{}", serde_json::to_string(&d).map_err(failed)?);
+        return Ok(());
+    }
+    println!("r_min                      {:.6e} m", d.r_min);
+    println!("r_max                      {:.6e} m", d.r_max);
+    println!("m_min                      {:.6e} kg", d.m_min);
+    println!("m_max                      {:.6e} kg", d.m_max);
+    println!("t_c (smallest pair)        {:.6e} s", d.t_c);
+    println!("dt (= {:.4} t_c)         {:.6e} s", d.dt_over_tc, d.dt);
+    println!("stability limit 2/ω        {:.6e} s", d.stability_limit_dt);
+    println!(
+        "restitution (smallest)     {:.6}",
+        d.restitution_smallest_pair
+    );
+    Ok(())
+}
+
+fn accuracy(
+    budget: f64,
+    seeds: u64,
+    out: &Path,
+    tol: [f64; 4],
+    json: bool,
+    store: &StoreArg,
+) -> Result<(), Failure> {
+    use memjam::bench::accuracy;
+    // Written so that NaN fails too.
+    let positive = |x: f64| x > 0.0;
+    if !positive(budget) || seeds == 0 || !tol.into_iter().all(positive) {
+        return Err(Failure::Input(
+            "--budget, --seeds and the tolerances must be positive".into(),
+        ));
+    }
+    let st = store.open()?;
+    let opts = accuracy::Options {
+        budget_minutes: budget,
+        seeds,
+        throughput: 1.7e7,
+    };
+    let rows = accuracy::sweep(&st, &opts, &mut |o| {
+        let s = &o.setting;
+        match &o.skipped {
+            Some(why) => eprintln!("skip {:<9} {:>8} ({why})", s.knob, s.value()),
+            None => eprintln!(
+                "{:<9} {:>8} n={:<5} seed={} φ_J={:.5} p={:.4e} C*={:.3} ε_SJ={:.3} {:.1} s",
+                s.knob,
+                s.value(),
+                s.n,
+                s.seed,
+                o.phi_j,
+                o.p_max,
+                o.c_star_max,
+                o.eps_sj,
+                o.seconds
+            ),
+        }
+    })
+    .map_err(Failure::Run)?;
+    std::fs::create_dir_all(out).map_err(|e| Failure::Run(format!("{}: {e}", out.display())))?;
+    let t = accuracy::table(&rows);
+    let w = |name: &str, bytes: &[u8]| {
+        std::fs::write(out.join(name), bytes)
+            .map_err(|e| Failure::Run(format!("{}: {e}", out.join(name).display())))
+    };
+    w(
+        "accuracy.parquet",
+        &t.to_parquet().map_err(failed)?,
+    )?;
+    let fig = accuracy::figure(&rows);
+    w(
+        "accuracy.svg",
+        fig.svg().map_err(failed)?.as_bytes(),
+    )?;
+    w("accuracy.png", &fig.png().map_err(failed)?)?;
+    let cheapest = accuracy::cheapest(&rows, tol);
+    let spread = accuracy::seed_spread(&rows);
+    if json {
+        let v = serde_json::json!({ "runs": rows, "cheapest": cheapest, "seed_spread": spread });
+        println!("{}", serde_json::to_string(&v).map_err(failed)?);
+        return Ok(());
+    }
+    println!(
+        "{:<9} {:>8} {:>5} {:>4} {:>9} {:>10} {:>7} {:>6} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9}",
+        "knob",
+        "value",
+        "n",
+        "seed",
+        "φ_J",
+        "p(φmax)",
+        "C*",
+        "ε_SJ",
+        "seconds",
+        "p-steps",
+        "|Δφ_J|",
+        "|Δp|/p",
+        "|ΔC*|",
+        "|Δε_SJ|"
+    );
+    for o in &rows {
+        let s = &o.setting;
+        if let Some(why) = &o.skipped {
+            println!(
+                "{:<9} {:>8} {:>5} {:>4} skipped: {why}",
+                s.knob,
+                s.value(),
+                s.n,
+                s.seed
+            );
+            continue;
+        }
+        println!(
+            "{:<9} {:>8} {:>5} {:>4} {:>9.5} {:>10.4e} {:>7.3} {:>6.3} {:>9.1} {:>9.2e} {:>9.1e} {:>9.1e} {:>9.1e} {:>9.1e} {}",
+            s.knob, s.value(), s.n, s.seed, o.phi_j, o.p_max, o.c_star_max, o.eps_sj, o.seconds, o.particle_steps, o.err_phi_j, o.err_p, o.err_c_star, o.err_eps_sj, o.note
+        );
+    }
+    println!();
+    for s in &spread {
+        println!(
+            "seed spread at N = {}: φ_J {:.2e} ({} seeds), ε_SJ {:.2e} ({} seeds that jammed; mean {:.3})",
+            s.n, s.sd[0], s.seeds[0], s.sd[3], s.seeds[3], s.mean[3]
+        );
+    }
+    for l in &cheapest {
+        println!("{l}");
+    }
+    println!(
+        "wrote {}/accuracy.parquet, accuracy.svg, accuracy.png",
+        out.display()
+    );
+    Ok(())
+}
+

@@ -1,0 +1,156 @@
+//! What several commands share: the store and material flags, loading a pipeline, reading
+//! a stored table by stage name.
+
+use clap::Args;
+use std::path::{Path, PathBuf};
+
+use memjam::material::Material;
+use memjam::pipeline::events::{self, Event};
+use memjam::pipeline::plan::Plan;
+use memjam::pipeline::queries;
+use memjam::pipeline::store::Store;
+use memjam::pipeline::table::Table;
+use memjam::stages;
+
+use super::{failed, Failure};
+
+#[derive(Args)]
+pub struct StoreArg {
+    /// The store folder (default: $MEMJAM_STORE, else .memjam in the working directory).
+    #[arg(long, global = true, value_name = "DIR")]
+    pub store: Option<PathBuf>,
+}
+
+impl StoreArg {
+    pub fn open(&self) -> Result<Store, Failure> {
+        Store::open(Store::default_root(self.store.as_deref())).map_err(failed)
+    }
+}
+
+#[derive(Args)]
+pub struct MaterialArgs {
+    /// Contact stiffness k [kg/s²].
+    #[arg(long, default_value_t = Material::default().k)]
+    k: f64,
+    /// Contact viscosity γ [kg/s].
+    #[arg(long, default_value_t = Material::default().gamma)]
+    gamma: f64,
+    /// Background damping γ_b [kg/s].
+    #[arg(long, default_value_t = Material::default().gamma_b)]
+    gamma_b: f64,
+    /// Density ρ [kg/m³].
+    #[arg(long, default_value_t = Material::default().rho)]
+    rho: f64,
+    /// Mean radius ⟨r⟩ [m].
+    #[arg(long, default_value_t = Material::default().r_mean)]
+    r_mean: f64,
+    /// Polydispersity w = r_max/r_min.
+    #[arg(long, default_value_t = Material::default().w)]
+    w: f64,
+    /// Time step dt/t_c.
+    #[arg(long, default_value_t = Material::default().dt_over_tc)]
+    dt_over_tc: f64,
+}
+
+impl MaterialArgs {
+    pub fn material(&self) -> Result<Material, Failure> {
+        let m = Material {
+            k: self.k,
+            gamma: self.gamma,
+            gamma_b: self.gamma_b,
+            rho: self.rho,
+            r_mean: self.r_mean,
+            w: self.w,
+            dt_over_tc: self.dt_over_tc,
+        };
+        m.validate().map_err(|e| Failure::Input(e.to_string()))?;
+        Ok(m)
+    }
+}
+
+/// The embedded default scene.
+const QUICK: &str = include_str!("../../pipelines/quick.toml");
+
+pub fn load_plan(file: &Path) -> Result<Plan, Failure> {
+    Plan::load(file, &stages::Stages).map_err(|e| Failure::Input(e.to_string()))
+}
+
+/// A pipeline file, or the embedded quick scene.
+pub fn plan_or_quick(file: Option<&Path>) -> Result<Plan, Failure> {
+    match file {
+        Some(p) => load_plan(p),
+        None => Plan::parse(
+            Path::new("pipelines/quick.toml (embedded)"),
+            QUICK,
+            &stages::Stages,
+        )
+        .map_err(|e| Failure::Input(e.to_string())),
+    }
+}
+
+pub fn code_hash(kind: &str) -> String {
+    stages::code_hash(kind)
+}
+
+/// The one stage of `kind` in the plan (or the one named `stage`).
+pub fn only_stage_of_kind<'p>(
+    plan: &'p Plan,
+    kind: &str,
+    stage: Option<&str>,
+) -> Result<&'p str, Failure> {
+    let found: Vec<&str> = plan
+        .instances
+        .iter()
+        .filter(|i| i.kind.name == kind && stage.is_none_or(|s| s == i.name))
+        .map(|i| i.name.as_str())
+        .collect();
+    match found.as_slice() {
+        [one] => Ok(one),
+        [] => Err(Failure::Input(match stage {
+            Some(s) => format!("pipeline '{}' has no {kind} stage named '{s}'", plan.name),
+            None => format!("pipeline '{}' has no {kind} stage", plan.name),
+        })),
+        many => Err(Failure::Input(format!(
+            "pipeline '{}' has several {kind} stages ({}): choose one with --stage",
+            plan.name,
+            many.join(", ")
+        ))),
+    }
+}
+
+/// A key prefix, or the object folder named in a path inside the store.
+pub fn object_prefix(object: &str) -> String {
+    Path::new(object)
+        .components()
+        .rev()
+        .find_map(|c| {
+            let s = c.as_os_str().to_str()?;
+            memjam::pipeline::is_hash(s).then(|| s.to_string())
+        })
+        .unwrap_or_else(|| object.to_string())
+}
+
+/// A table of a pipeline stage's stored output under its current key.
+pub fn stored_table(plan: &Plan, store: &Store, stage: &str, table: &str) -> Result<Table, Failure> {
+    if plan.get(stage).is_none() {
+        return Err(Failure::Input(format!(
+            "pipeline '{}' has no stage '{stage}'",
+            plan.name
+        )));
+    }
+    let (_, stored) = queries::current_keys(plan, store, &code_hash);
+    let m = stored.get(stage).ok_or_else(|| {
+        Failure::Run(format!(
+            "stage '{stage}' is not in the store with its current key: run the pipeline first \
+             (memjam run PIPELINE --target {stage})"
+        ))
+    })?;
+    let bytes = store
+        .read_verified(m, &format!("{table}.parquet"))
+        .map_err(failed)?;
+    Table::from_parquet(&bytes).map_err(failed)
+}
+
+pub fn read_events(store: &Store) -> Vec<Event> {
+    events::read_all(store, &mut |w| eprintln!("memjam: warning: {w}"))
+}

@@ -1,0 +1,145 @@
+//! The `memjam` command line: the clap definition, one dispatcher, and the one place that
+//! turns an outcome into an exit code. Each command family lives in its own module and
+//! only parses, calls the library and prints.
+
+use clap::{Parser, Subcommand};
+use std::process::ExitCode;
+
+mod bench;
+mod common;
+mod results;
+mod run;
+mod signals;
+mod store;
+
+#[derive(Parser)]
+#[command(
+    name = "memjam",
+    version,
+    about = "Memory of jamming: the paper's study, reproducible"
+)]
+struct Cli {
+    #[command(subcommand)]
+    cmd: Cmd,
+}
+
+#[derive(Subcommand)]
+enum Cmd {
+    /// Run the stages a pipeline's targets need (cached ones are not run again).
+    Run(run::RunArgs),
+    /// Run every target of a pipeline (the embedded quick scene by default).
+    ReproduceAll(run::ReproduceArgs),
+    /// The plan: every stage, its key (when known), cached or not, estimated cost.
+    Plan(run::PlanArgs),
+    /// The Slurm worker: compute one planned stage (from `plan --emit slurm`), or take the
+    /// cache hit if another worker was first.
+    RunKey(run::RunKeyArgs),
+    /// Per stage: cached, missing, stale, running or failed, and how long it took.
+    Status(store::StatusArgs),
+    /// The event history, of one stage or of all.
+    Log(store::LogArgs),
+    /// The constants of a pipeline's fit stage: ours ± standard error, seed spread, the
+    /// paper's value and the difference in units of our error.
+    Constants(results::ConstantsArgs),
+    /// The constitutive model against the DEM: the RMS difference per quantity of the
+    /// pipeline's `predict` stage (our constants) or `predict@paper` (the paper's).
+    Predict(results::PredictArgs),
+    /// The paper's figures and tables from a pipeline's runs: runs what its report stage
+    /// needs (cached stages are not run again), then writes DIR/index.html, DIR/README.md and
+    /// the figures (SVG and PNG) beside them.
+    Report(results::ReportArgs),
+    /// A stored particle state for ParaView (vtu; network: the strong-force network as
+    /// polylines) or OVITO (xyz).
+    Export(results::ExportArgs),
+    /// Which part of a stage's key changed since its last run.
+    Why(store::WhyArgs),
+    /// The chain of stages, parameters and code hashes behind an object (a key prefix, or a
+    /// path to a file inside the store).
+    Provenance(store::ProvenanceArgs),
+    /// Re-hash every object; corrupt or incomplete ones go to quarantine and are recomputed
+    /// by the next run.
+    Verify(store::VerifyArgs),
+    /// Remove objects that no pipeline file reaches, and what dead processes left in tmp/.
+    Gc(store::GcArgs),
+    /// Measured benchmarks.
+    Bench {
+        #[command(subcommand)]
+        which: bench::BenchCmd,
+    },
+    /// The material's derived quantities (radii, masses, t_c, dt, restitution).
+    Material(bench::MaterialCmd),
+}
+
+/// Why a command did not succeed; [`Failure::code`] is the exit code the README documents.
+#[derive(Debug)]
+pub enum Failure {
+    /// Bad input: a malformed pipeline file, a bad argument, a path outside its place (2).
+    Input(String),
+    /// A stage, a check or an I/O operation failed (1).
+    Run(String),
+}
+
+impl Failure {
+    fn code(&self) -> u8 {
+        match self {
+            Failure::Input(_) => 2,
+            Failure::Run(_) => 1,
+        }
+    }
+
+    fn message(&self) -> &str {
+        match self {
+            Failure::Input(m) | Failure::Run(m) => m,
+        }
+    }
+}
+
+/// Lets library errors that are plain strings (pipeline validation, argument checks) be
+/// propagated with `?` as bad input; failures of a run are mapped explicitly.
+impl From<String> for Failure {
+    fn from(s: String) -> Failure {
+        Failure::Input(s)
+    }
+}
+
+/// A failure of the program or the machine (I/O, a stage), not of the user's input.
+pub fn failed(e: impl std::fmt::Display) -> Failure {
+    Failure::Run(e.to_string())
+}
+
+pub fn main() -> ExitCode {
+    signals::default_sigpipe();
+    let cli = match Cli::try_parse() {
+        Ok(c) => c,
+        Err(e) => {
+            let code = if e.use_stderr() { 2 } else { 0 };
+            let _ = e.print();
+            return ExitCode::from(code);
+        }
+    };
+    let r = match cli.cmd {
+        Cmd::Run(a) => run::run(a),
+        Cmd::ReproduceAll(a) => run::reproduce_all(a),
+        Cmd::Plan(a) => run::plan(a),
+        Cmd::RunKey(a) => run::run_key(a),
+        Cmd::Status(a) => store::status(a),
+        Cmd::Log(a) => store::log(a),
+        Cmd::Why(a) => store::why(a),
+        Cmd::Provenance(a) => store::provenance(a),
+        Cmd::Verify(a) => store::verify(a),
+        Cmd::Gc(a) => store::gc(a),
+        Cmd::Constants(a) => results::constants(a),
+        Cmd::Predict(a) => results::predict(a),
+        Cmd::Report(a) => results::report(a),
+        Cmd::Export(a) => results::export(a),
+        Cmd::Bench { which } => bench::bench(which),
+        Cmd::Material(a) => bench::material(a),
+    };
+    match r {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(f) => {
+            eprintln!("memjam: {}", f.message());
+            ExitCode::from(f.code())
+        }
+    }
+}

@@ -1,0 +1,182 @@
+//! What a run produced: `constants`, `predict`, `report`, `export`.
+
+use clap::Args;
+use std::path::PathBuf;
+
+use memjam::dem::EngineConfig;
+use memjam::pipeline::run::RunOptions;
+use memjam::pipeline::short;
+use memjam::pipeline::store::plain_file_name;
+use memjam::report::constants::{constants_json, constants_text, num};
+use memjam::report::export::Format;
+
+use super::common::{code_hash, load_plan, object_prefix, only_stage_of_kind, plan_or_quick, read_events, stored_table, StoreArg};
+use super::{failed, Failure};
+
+#[derive(Args)]
+pub struct ConstantsArgs {
+    pipeline: PathBuf,
+    /// One JSON object keyed by constant name.
+    #[arg(long)]
+    json: bool,
+    /// The fit stage to read (default: the pipeline's only one).
+    #[arg(long)]
+    stage: Option<String>,
+    #[command(flatten)]
+    store: StoreArg,
+}
+
+#[derive(Args)]
+pub struct PredictArgs {
+    pipeline: PathBuf,
+    /// Whose constants the model ran with: ours (our fit, the paper's where ours are
+    /// missing) or the paper's.
+    #[arg(long, default_value = "ours", value_parser = ["ours", "paper"])]
+    constants: String,
+    #[command(flatten)]
+    store: StoreArg,
+}
+
+#[derive(Args)]
+pub struct ReportArgs {
+    /// A pipeline file (default: the embedded pipelines/quick.toml).
+    pipeline: Option<PathBuf>,
+    /// Where index.html, README.md and the figures go.
+    #[arg(long, default_value = "report", value_name = "DIR")]
+    out: PathBuf,
+    /// The report stage (default: the pipeline's only one).
+    #[arg(long)]
+    stage: Option<String>,
+    /// Include `memjam bench accuracy`'s results (its --out folder).
+    #[arg(long, value_name = "DIR")]
+    accuracy: Option<PathBuf>,
+    /// Stages run side by side (0: the number of cores).
+    #[arg(long, default_value_t = 0)]
+    jobs: usize,
+    #[command(flatten)]
+    store: StoreArg,
+}
+
+#[derive(Args)]
+pub struct ExportArgs {
+    /// An object (key prefix or a path inside the store).
+    object: String,
+    /// vtu (ParaView), xyz (extended XYZ, OVITO), network (the strong-force network as VTK
+    /// polylines).
+    #[arg(long, default_value = "vtu", value_parser = ["vtu", "xyz", "network"])]
+    format: String,
+    /// Which state of the object: the name of one of its JSON states (NAME.json).
+    #[arg(long, default_value = "state")]
+    state: String,
+    /// Output file (default: standard output).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    #[command(flatten)]
+    store: StoreArg,
+}
+
+pub fn constants(a: ConstantsArgs) -> Result<(), Failure> {
+    let plan = load_plan(&a.pipeline)?;
+    let store = a.store.open()?;
+    let fit = only_stage_of_kind(&plan, "fit", a.stage.as_deref())?;
+    let t = stored_table(&plan, &store, fit, "constants")?;
+    if a.json {
+        println!("{}", constants_json(&t).map_err(failed)?);
+    } else {
+        print!("{}", constants_text(&t).map_err(failed)?);
+    }
+    Ok(())
+}
+
+pub fn predict(a: PredictArgs) -> Result<(), Failure> {
+    let stage = if a.constants == "paper" {
+        "predict@paper"
+    } else {
+        "predict"
+    };
+    let plan = load_plan(&a.pipeline)?;
+    let store = a.store.open()?;
+    let t = stored_table(&plan, &store, stage, "rms")?;
+    let proto = t.get_str("protocol").map_err(failed)?;
+    let qty = t.get_str("quantity").map_err(failed)?;
+    let rms = t.get_f64("rms").map_err(failed)?;
+    let n = t.get_u64("points").map_err(failed)?;
+    println!("{stage}: model − DEM, RMS per quantity");
+    for k in 0..t.rows() {
+        println!(
+            "{:<10} {:<11} {:>12} over {} samples",
+            proto[k],
+            qty[k],
+            num(rms[k]),
+            n[k]
+        );
+    }
+    Ok(())
+}
+
+pub fn report(a: ReportArgs) -> Result<(), Failure> {
+    let plan = plan_or_quick(a.pipeline.as_deref())?;
+    let name = only_stage_of_kind(&plan, "report", a.stage.as_deref())?.to_string();
+    let opts = RunOptions {
+        targets: vec![name.clone()],
+        jobs: a.jobs,
+        verbose: true,
+        ..RunOptions::default()
+    };
+    let summary = super::run::run_plan(&plan, &a.store, &opts)?;
+    let st = a.store.open()?;
+    let w = memjam::report::assemble::write(
+        &plan,
+        &st,
+        &read_events(&st),
+        &code_hash,
+        &summary,
+        &name,
+        &a.out,
+        a.accuracy.as_deref(),
+    )
+    .map_err(Failure::Run)?;
+    println!(
+        "wrote {} ({} figures, {} constants)",
+        w.index.display(),
+        w.figures,
+        w.constants
+    );
+    Ok(())
+}
+
+pub fn export(a: ExportArgs) -> Result<(), Failure> {
+    let format: Format = a.format.parse().map_err(Failure::Input)?;
+    let store = a.store.open()?;
+    let key = store.resolve(&object_prefix(&a.object))?;
+    let m = store.manifest(&key).map_err(failed)?;
+    // --state names one of this object's files, nothing else: no path, no other object.
+    let file = format!("{}.json", a.state);
+    let states: Vec<&str> = m
+        .files
+        .iter()
+        .filter_map(|f| f.name.strip_suffix(".json"))
+        .collect();
+    if !plain_file_name(&file) || !states.contains(&a.state.as_str()) {
+        return Err(Failure::Input(format!(
+            "--state {:?}: object {} ({}) has no state of that name (its JSON documents: {})",
+            a.state,
+            short(&key),
+            m.kind,
+            if states.is_empty() { "none".to_string() } else { states.join(", ") }
+        )));
+    }
+    let bytes = store.read_verified(&m, &file).map_err(failed)?;
+    let text = String::from_utf8_lossy(&bytes);
+    let s = memjam::dem::State::from_json(&text).map_err(|e| {
+        Failure::Input(format!("{file} of {} is not a particle state: {e}", short(&key)))
+    })?;
+    let mut e = memjam::dem::Engine::new(s, EngineConfig::default()).map_err(failed)?;
+    let contacts = e.contacts().map_err(failed)?;
+    let doc = memjam::report::export::export(e.state(), &contacts, format, 2.2);
+    match a.out {
+        Some(f) => std::fs::write(&f, doc).map_err(|e| Failure::Run(format!("{}: {e}", f.display())))?,
+        None => print!("{doc}"),
+    }
+    Ok(())
+}

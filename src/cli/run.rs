@@ -1,0 +1,258 @@
+//! Running a pipeline: `run`, `reproduce-all`, `plan` (and its Slurm emitter), `run-key`.
+
+use clap::Args;
+use std::path::PathBuf;
+
+use memjam::pipeline;
+use memjam::pipeline::events::EventLog;
+use memjam::pipeline::plan::Plan;
+use memjam::pipeline::queries;
+use memjam::pipeline::run::{RunOptions, RunSummary};
+use memjam::pipeline::short;
+use memjam::report::constants::constants_text;
+use memjam::stages;
+
+use super::common::{code_hash, load_plan, only_stage_of_kind, plan_or_quick, read_events, stored_table, StoreArg};
+use super::{failed, signals, Failure};
+
+#[derive(Args)]
+pub struct RunArgs {
+    pipeline: PathBuf,
+    /// Run only what these stages or target groups need (default: the pipeline's targets).
+    #[arg(long = "target", value_name = "STAGE|GROUP")]
+    targets: Vec<String>,
+    /// Run only these stages; their inputs must be stored already.
+    #[arg(long, value_name = "STAGE")]
+    only: Vec<String>,
+    /// Recompute these stages even if they are cached.
+    #[arg(long, value_name = "STAGE")]
+    force: Vec<String>,
+    /// Stages run side by side (0: the number of cores; each gets cores/jobs threads).
+    #[arg(long, default_value_t = 0)]
+    jobs: usize,
+    #[command(flatten)]
+    store: StoreArg,
+}
+
+#[derive(Args)]
+pub struct ReproduceArgs {
+    /// A pipeline file (default: the embedded pipelines/quick.toml).
+    pipeline: Option<PathBuf>,
+    /// Stages run side by side (0: the number of cores).
+    #[arg(long, default_value_t = 0)]
+    jobs: usize,
+    #[command(flatten)]
+    store: StoreArg,
+}
+
+#[derive(Args)]
+pub struct PlanArgs {
+    pipeline: PathBuf,
+    /// Engine throughput per core used for the time estimate [particle-steps/s]
+    /// (measured: README, Performance).
+    #[arg(long, default_value_t = 1.7e7)]
+    throughput: f64,
+    /// Write the missing stages as Slurm job arrays into --out.
+    #[arg(long, value_parser = ["slurm"])]
+    emit: Option<String>,
+    /// Where the sbatch scripts and submit.sh go (with --emit).
+    #[arg(long, value_name = "DIR")]
+    out: Option<PathBuf>,
+    /// Only what these stages or groups need (default: the pipeline's targets).
+    #[arg(long = "target", value_name = "STAGE|GROUP")]
+    targets: Vec<String>,
+    /// Slurm partition (letters, digits and _.-, commas between several).
+    #[arg(long)]
+    partition: Option<String>,
+    /// Slurm account (letters, digits and _.-).
+    #[arg(long)]
+    account: Option<String>,
+    /// Array tasks of one script running at once.
+    #[arg(long, default_value_t = 8)]
+    max_parallel: usize,
+    /// CPUs of each DEM task (analysis tasks get one).
+    #[arg(long, default_value_t = 2)]
+    cpus_per_task: usize,
+    /// Time limit = safety × the cost model's estimate (at least --min-minutes).
+    #[arg(long, default_value_t = 3.0)]
+    safety: f64,
+    /// The shortest time limit of a task [minutes].
+    #[arg(long, default_value_t = 10.0)]
+    min_minutes: f64,
+    #[command(flatten)]
+    store: StoreArg,
+}
+
+#[derive(Args)]
+pub struct RunKeyArgs {
+    /// A planned id (or a unique prefix of one).
+    key: String,
+    #[command(flatten)]
+    store: StoreArg,
+}
+
+/// Runs a plan into the store and prints the closing summary: the counts, then every stage
+/// that failed or was not run, and why.
+pub(super) fn run_plan(plan: &Plan, store: &StoreArg, opts: &RunOptions) -> Result<RunSummary, Failure> {
+    let store = store.open()?;
+    let log = EventLog::create(&store).map_err(failed)?;
+    signals::install_stop_handlers();
+    let summary = pipeline::run::run(plan, &store, &log, &code_hash, opts)?;
+    println!("{}", summary.line());
+    if summary.ok() {
+        return Ok(summary);
+    }
+    for line in summary.problems() {
+        eprintln!("  {line}");
+    }
+    let resumable = if signals::stopped() {
+        "; interrupted stages resume from their checkpoints on the next run"
+    } else {
+        ""
+    };
+    Err(Failure::Run(format!(
+        "pipeline '{}' did not complete{resumable}",
+        plan.name
+    )))
+}
+
+pub fn run(a: RunArgs) -> Result<(), Failure> {
+    let opts = RunOptions {
+        targets: a.targets,
+        only: a.only,
+        force: a.force,
+        jobs: a.jobs,
+        verbose: true,
+    };
+    run_plan(&load_plan(&a.pipeline)?, &a.store, &opts).map(|_| ())
+}
+
+pub fn reproduce_all(a: ReproduceArgs) -> Result<(), Failure> {
+    let plan = plan_or_quick(a.pipeline.as_deref())?;
+    let opts = RunOptions {
+        jobs: a.jobs,
+        verbose: true,
+        ..RunOptions::default()
+    };
+    run_plan(&plan, &a.store, &opts)?;
+    // The study's result: its constants, when the pipeline fits them.
+    if plan.instances.iter().any(|i| i.kind.name == "fit") {
+        let fit = only_stage_of_kind(&plan, "fit", None)?;
+        let t = stored_table(&plan, &a.store.open()?, fit, "constants")?;
+        println!();
+        print!("{}", constants_text(&t).map_err(failed)?);
+    }
+    Ok(())
+}
+
+pub fn run_key(a: RunKeyArgs) -> Result<(), Failure> {
+    let st = a.store.open()?;
+    let log = EventLog::create(&st).map_err(failed)?;
+    signals::install_stop_handlers();
+    let summary = pipeline::slurm::run_key(&st, &a.key, &stages::Stages, &code_hash, &log)
+        .map_err(Failure::Run)?;
+    println!("{}", summary.line());
+    if summary.ok() {
+        Ok(())
+    } else {
+        for line in summary.problems() {
+            eprintln!("  {line}");
+        }
+        Err(Failure::Run(format!(
+            "planned stage {} did not complete",
+            a.key
+        )))
+    }
+}
+
+pub fn plan(a: PlanArgs) -> Result<(), Failure> {
+    if !(a.throughput.is_finite() && a.throughput > 0.0) {
+        return Err(Failure::Input(format!(
+            "--throughput {}: must be a finite number of particle-steps/s above 0",
+            a.throughput
+        )));
+    }
+    let plan = load_plan(&a.pipeline)?;
+    let store = a.store.open()?;
+    if a.emit.is_some() {
+        return emit_slurm(&a, &plan, &store);
+    }
+    let st = queries::status(&plan, &store, &read_events(&store), &code_hash);
+    println!(
+        "pipeline {} ({}): {} stages",
+        plan.name,
+        a.pipeline.display(),
+        st.len()
+    );
+    let mut total = 0.0;
+    for (s, inst) in st.iter().zip(&plan.instances) {
+        let inputs: Vec<String> = inst
+            .inputs
+            .iter()
+            .map(|(n, u)| format!("{n}←{u}"))
+            .collect();
+        let cost = s
+            .cost
+            .map_or(String::new(), |c| format!("{c:.3e} particle-steps"));
+        total += s.cost.unwrap_or(0.0);
+        println!(
+            "  {:<8} {:<28} {:<14} {:<12} {:<30} {cost}",
+            s.state,
+            s.name,
+            s.kind,
+            s.key.as_deref().map_or("-", short),
+            inputs.join(" ")
+        );
+    }
+    if total > 0.0 {
+        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+        let hours = total / (a.throughput * cores as f64) / 3600.0;
+        println!(
+            "estimated work: {total:.3e} particle-steps = {hours:.2} hours on this \
+             machine ({cores} cores at {:.2e} particle-steps/s each)",
+            a.throughput
+        );
+    }
+    Ok(())
+}
+
+fn emit_slurm(a: &PlanArgs, plan: &Plan, store: &memjam::pipeline::store::Store) -> Result<(), Failure> {
+    let out = a
+        .out
+        .clone()
+        .ok_or_else(|| Failure::Input("--emit slurm needs --out DIR".into()))?;
+    if !(a.safety.is_finite() && a.safety >= 1.0 && a.min_minutes.is_finite() && a.min_minutes > 0.0)
+    {
+        return Err(Failure::Input(
+            "--safety must be finite and ≥ 1, --min-minutes finite and > 0".into(),
+        ));
+    }
+    let text = std::fs::read_to_string(&a.pipeline)
+        .map_err(|e| Failure::Input(format!("{}: {e}", a.pipeline.display())))?;
+    let binary = std::env::current_exe()
+        .map_err(|e| Failure::Run(format!("cannot locate this binary: {e}")))?;
+    let opts = pipeline::slurm::SlurmOptions {
+        out,
+        partition: a.partition.clone(),
+        account: a.account.clone(),
+        max_parallel: a.max_parallel,
+        cpus: a.cpus_per_task,
+        throughput: a.throughput,
+        safety: a.safety,
+        floor_minutes: a.min_minutes,
+        binary,
+    };
+    let e = pipeline::slurm::emit(plan, &text, &a.targets, store, &code_hash, &opts)
+        .map_err(Failure::Input)?;
+    println!(
+        "plan {} : {} missing stages in {} job arrays; submit with {}",
+        short(&e.plan),
+        e.missing,
+        e.scripts.len(),
+        e.submit.display()
+    );
+    for s in &e.scripts {
+        println!("  {}", s.display());
+    }
+    Ok(())
+}
