@@ -307,6 +307,8 @@ pub struct Options {
     pub seeds: u64,
     /// Engine throughput per core used to estimate what fits the budget.
     pub throughput: f64,
+    /// Only this knob's settings (and the reference).
+    pub knob: Option<String>,
 }
 
 impl Outcome {
@@ -326,7 +328,10 @@ pub fn sweep(
     let mut out = Vec::new();
     let mut spent = 0.0;
     let cores = crate::pipeline::run::cores() as f64;
-    for s in settings(opts.seeds) {
+    let chosen = settings(opts.seeds)
+        .into_iter()
+        .filter(|s| opts.knob.as_deref().is_none_or(|k| s.knob == k || s.knob == "reference"));
+    for s in chosen {
         // The cost model: one cycle's steps ∝ N / (rate · dt), scaled from the reference run.
         let estimate = out.first().map_or(0.0, |r: &Outcome| {
             let base = r.setting.n as f64 / (r.setting.rate_tc * r.setting.dt_over_tc);

@@ -3,4 +3,5 @@
 pub mod accuracy;
 pub mod dem;
 pub mod observables;
+pub mod rate_law;
 pub mod stability;

@@ -47,9 +47,13 @@ pub enum BenchCmd {
         /// Stop starting new runs once this much wall time is spent [minutes].
         #[arg(long, default_value_t = 20.0)]
         budget: f64,
-        /// Seeds at each N.
-        #[arg(long, default_value_t = 3)]
-        seeds: u64,
+        /// Seeds at each N (default 3), or of each rate-law setting (default 5).
+        #[arg(long)]
+        seeds: Option<u64>,
+        /// Only this knob's sweep (with the reference): dt, rate, n, profile, skin, or
+        /// rate-law (state-controlled rates against a uniform slow reference over 5 cycles).
+        #[arg(long, value_parser = ["dt", "rate", "n", "profile", "skin", "rate-law"])]
+        knob: Option<String>,
         /// Where accuracy.parquet and the plot go.
         #[arg(long, default_value = "bench-accuracy")]
         out: PathBuf,
@@ -131,8 +135,17 @@ fn check_bench_phi(phi: f64) -> Result<(), Failure> {
 pub fn bench(which: BenchCmd) -> Result<(), Failure> {
     match which {
         BenchCmd::Accuracy {
+            knob: Some(k),
+            seeds,
+            out,
+            json,
+            store,
+            ..
+        } if k == "rate-law" => rate_law(seeds.unwrap_or(5), &out, json, &store),
+        BenchCmd::Accuracy {
             budget,
             seeds,
+            knob,
             out,
             tol_phi_j,
             tol_p,
@@ -142,7 +155,8 @@ pub fn bench(which: BenchCmd) -> Result<(), Failure> {
             store,
         } => accuracy(
             budget,
-            seeds,
+            seeds.unwrap_or(3),
+            knob.as_deref(),
             &out,
             [tol_phi_j, tol_p, tol_c_star, tol_eps_sj],
             json,
@@ -284,9 +298,63 @@ pub fn material(a: MaterialCmd) -> Result<(), Failure> {
     Ok(())
 }
 
+fn rate_law(seeds: u64, out: &Path, json: bool, store: &StoreArg) -> Result<(), Failure> {
+    use memjam::bench::rate_law as law;
+    if seeds < 2 {
+        return Err(Failure::Input(format!("--seeds {seeds}: a seed spread needs at least 2")));
+    }
+    let st = store.open()?;
+    let runs = law::sweep(&st, seeds, &mut |r| {
+        eprintln!(
+            "{:<36} seed {} φ_J {:.5} → {:.5} p {:.4e} C* {:.3} ε_SJ {:?} {:.2e} p-steps ({:.2e} shear) {:.0} s",
+            r.setting, r.seed, r.phi_j, r.phi_j_last, r.p_max, r.c_star_max, r.eps_sj,
+            r.particle_steps, r.particle_steps_shear, r.seconds
+        )
+    })
+    .map_err(Failure::Run)?;
+    let summary = law::summarise(&runs);
+    std::fs::create_dir_all(out).map_err(|e| Failure::Run(format!("{}: {e}", out.display())))?;
+    let w = |name: &str, bytes: &[u8]| {
+        std::fs::write(out.join(name), bytes)
+            .map_err(|e| Failure::Run(format!("{}: {e}", out.join(name).display())))
+    };
+    w("rate_law.parquet", &law::table(&runs).to_parquet().map_err(failed)?)?;
+    let fig = law::figure(&summary);
+    w("accuracy-rate-law.svg", fig.svg().map_err(failed)?.as_bytes())?;
+    w("accuracy-rate-law.png", &fig.png().map_err(failed)?)?;
+    let best = law::cheapest(&summary);
+    if json {
+        let v = serde_json::json!({ "runs": runs, "summary": summary, "cheapest": best.map(|b| &b.setting) });
+        println!("{}", serde_json::to_string(&v).map_err(failed)?);
+        return Ok(());
+    }
+    println!(
+        "{:<36} {:>5} {:>9} {:>6} {:>17} {:>17} {:>22}  verdict",
+        "setting", "seeds", "p-steps", "cost", "φ_J first", "φ_J last", "ε_SJ per state"
+    );
+    for s in &summary {
+        let eps: Vec<String> = s.eps_sj.iter().map(|e| format!("{:.3}±{:.3}", e.0, e.1)).collect();
+        println!(
+            "{:<36} {:>5} {:>9.2e} {:>6.3} {:>8.5}±{:.5} {:>8.5}±{:.5} {:>22}  {}",
+            s.setting, s.seeds, s.particle_steps, s.cost_ratio, s.phi_j.0, s.phi_j.1,
+            s.phi_j_last.0, s.phi_j_last.1, eps.join(" "), s.verdict
+        );
+    }
+    match best {
+        Some(b) => println!(
+            "cheapest within φ_J ± {:e} (first and last cycle) and one seed spread in ε_SJ: {} at {:.3} of the reference's particle-steps",
+            law::TOL_PHI_J, b.setting, b.cost_ratio
+        ),
+        None => println!("no law setting is within tolerance of the reference (see the verdicts)"),
+    }
+    println!("wrote {}/rate_law.parquet, accuracy-rate-law.svg, accuracy-rate-law.png", out.display());
+    Ok(())
+}
+
 fn accuracy(
     budget: f64,
     seeds: u64,
+    knob: Option<&str>,
     out: &Path,
     tol: [f64; 4],
     json: bool,
@@ -305,6 +373,7 @@ fn accuracy(
         budget_minutes: budget,
         seeds,
         throughput: 1.7e7,
+        knob: knob.map(str::to_string),
     };
     let rows = accuracy::sweep(&st, &opts, &mut |o| {
         let s = &o.setting;

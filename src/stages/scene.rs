@@ -54,6 +54,13 @@ struct Scene {
     prepare_rate_tc: Option<f64>,
     #[serde(default = "cosine")]
     profile: Profile,
+    /// The preparation's rate profile (default: `profile`): a rate-law sweep keeps one
+    /// prepared packing per seed by preparing every setting the same way.
+    #[serde(default)]
+    prepare_profile: Option<Profile>,
+    /// The shear legs' profile (default: `profile`).
+    #[serde(default)]
+    shear_profile: Option<Profile>,
     #[serde(default)]
     relax: RelaxSpec,
     phi_max: Vec<f64>,
@@ -240,7 +247,7 @@ pub fn expand(table: &toml::Table) -> Result<Expanded, (String, String)> {
                 "n": sc.n, "seed": seed, "material": material, "engine": engine,
                 "phi0": sc.phi0, "phi_t": sc.phi_t,
                 "rate_tc": sc.prepare_rate_tc.unwrap_or(sc.rate_tc),
-                "profile": sc.profile, "relax": relax,
+                "profile": sc.prepare_profile.unwrap_or(sc.profile), "relax": relax,
             }),
             inputs: BTreeMap::new(),
         });
@@ -295,7 +302,8 @@ pub fn expand(table: &toml::Table) -> Result<Expanded, (String, String)> {
                 let mut params = json!({
                     "rate_tc": sc.shear_rate_tc.unwrap_or(sc.rate_tc),
                     "amplitude": sc.shear_amplitude, "cycles": sc.shear_cycles,
-                    "profile": sc.profile, "engine": engine, "percolation": sc.percolation,
+                    "profile": sc.shear_profile.unwrap_or(sc.profile), "engine": engine,
+                    "percolation": sc.percolation,
                     "saturation": shear_relax,
                 });
                 if let Some(d) = sc.shear_deps {

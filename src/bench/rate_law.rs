@@ -1,0 +1,401 @@
+//! `memjam bench accuracy --knob rate-law`: state-controlled strain rates against a uniform
+//! slow reference, on the memory protocol, not one cycle only.
+//!
+//! Each setting runs, for every seed, M = [`CYCLES`] over-compression cycles to φ_max = 0.82
+//! (φ_J of the first and of the last unloading branch, p and C* at φ_max) and a loading-only
+//! shear of the packings saved on the first unloading at [`SHEAR_PHI`] (ε_SJ by the C*
+//! criterion), as a scene through the ordinary pipeline (cached; one prepared packing per
+//! seed for all settings). The reference is a uniform (constant-profile) rate of
+//! [`REFERENCE_RATE`]·t_c⁻¹ everywhere; the laws run with that rate as their floor, or a
+//! higher one, and 10⁻³ as their ceiling.
+
+use serde::Serialize;
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use crate::pipeline::events::{read_all, EventKind, EventLog};
+use crate::pipeline::plan::Plan;
+use crate::pipeline::run::{run, RunOptions};
+use crate::pipeline::store::Store;
+use crate::pipeline::table::Table;
+use crate::report::plot::{Corner, Figure, Mark, Panel, Series};
+
+pub const CYCLES: u64 = 5;
+pub const N: usize = 1000;
+/// ε̇·t_c of the uniform reference (the issue's "≤ 10⁻⁵").
+pub const REFERENCE_RATE: f64 = 1e-5;
+/// The fastest any law may go, ε̇·t_c.
+pub const CEILING: f64 = 1e-3;
+/// Shear states between φ_c (0.656 at N = 1000) and the first-cycle φ_J at slow rates
+/// (0.6645 at 10⁻⁵, the one-knob bench): unjammed, and jammed by the shear.
+pub const SHEAR_PHI: [f64; 2] = [0.659, 0.662];
+pub const SHEAR_AMPLITUDE: f64 = 0.5;
+
+/// One rate law at one setting.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct LawSetting {
+    /// What the tables and plots call it; the reference's starts with "uniform".
+    pub label: String,
+    /// The scene's `profile` value (TOML).
+    pub profile: String,
+    /// Uniform rate, or the law's ceiling, ε̇·t_c.
+    pub rate_tc: f64,
+}
+
+impl LawSetting {
+    pub fn is_reference(&self) -> bool {
+        self.label.starts_with("uniform")
+    }
+
+    fn scene(&self, seed: u64) -> String {
+        let phis: Vec<String> = SHEAR_PHI.iter().map(|p| format!("{p}")).collect();
+        format!(
+            "[pipeline]\nname = \"bench-rate-law\"\ntargets = [\"analysis\"]\n\n[scene]\nn = {N}\n\
+             seeds = [{seed}]\nrate_tc = {:e}\nprepare_rate_tc = 1e-3\nprepare_profile = \"cosine\"\n\
+             profile = {}\nphi_max = [0.82]\ncycles = {CYCLES}\n\
+             relax = {{ ke_tol = 1e-10, max_steps = 60000, check_every = 1000 }}\n\
+             shear = [{{ phi_max = 0.82, phi = [{}] }}]\nshear_rate_tc = {:e}\n\
+             shear_amplitude = {SHEAR_AMPLITUDE:?}\nshear_loading_only = true\n\
+             shear_relax = {{ ke_tol = 1e-9, max_steps = 1, check_every = 1 }}\n",
+            self.rate_tc,
+            self.profile,
+            phis.join(", "),
+            self.rate_tc
+        )
+    }
+}
+
+/// The reference and each law at a few settings, cheapest last within a law.
+pub fn settings() -> Vec<LawSetting> {
+    let mut v = vec![LawSetting {
+        label: format!("uniform {REFERENCE_RATE:e}"),
+        profile: "\"constant\"".into(),
+        rate_tc: REFERENCE_RATE,
+    }];
+    for (i, floor) in [(1e-4, 1e-5), (3e-4, 1e-5), (1e-3, 1e-5), (3e-4, 3e-5)] {
+        v.push(LawSetting {
+            label: format!("inertial I={i:e} floor={floor:e}"),
+            profile: format!("{{ inertial = {{ i = {i:e}, floor_tc = {floor:e} }} }}"),
+            rate_tc: CEILING,
+        });
+    }
+    for (ratio, floor) in [(1e-3, 1e-5), (1e-2, 1e-5)] {
+        v.push(LawSetting {
+            label: format!("agitation R={ratio:e} floor={floor:e}"),
+            profile: format!("{{ agitation = {{ ratio = {ratio:e}, floor_tc = {floor:e} }} }}"),
+            rate_tc: CEILING,
+        });
+    }
+    v
+}
+
+/// One seed of one setting.
+#[derive(Clone, Debug, Serialize)]
+pub struct LawRun {
+    pub knob: &'static str,
+    pub setting: String,
+    pub seed: u64,
+    pub particle_steps: f64,
+    /// Of those, the isotropic cycles' and the shears'.
+    pub particle_steps_iso: f64,
+    pub particle_steps_shear: f64,
+    pub seconds: f64,
+    /// φ_J of the first and of the last unloading branch (NaN where the fit failed).
+    pub phi_j: f64,
+    pub phi_j_last: f64,
+    pub p_max: f64,
+    pub c_star_max: f64,
+    /// ε_SJ at each of SHEAR_PHI (0: jammed before the shear; NaN: not jammed for good).
+    pub eps_sj: Vec<f64>,
+    pub note: String,
+}
+
+fn measure(s: &LawSetting, seed: u64, store: &Store, log: &EventLog) -> Result<LawRun, String> {
+    let text = s.scene(seed);
+    let plan = Plan::parse(Path::new("bench-rate-law.toml"), &text, &crate::stages::Stages)
+        .map_err(|e| e.to_string())?;
+    let code_hash = |k: &str| crate::stages::code_hash(k);
+    let summary = run(&plan, store, log, &code_hash, &RunOptions::default())?;
+    if !summary.ok() {
+        return Err(format!("{} seed {seed}: {}", s.label, summary.problems().join("; ")));
+    }
+    let key = |name: &str| {
+        summary
+            .results
+            .iter()
+            .find(|r| r.name == name)
+            .and_then(|r| r.key.clone())
+            .ok_or_else(|| format!("no stage {name}"))
+    };
+    let read = |key: &str, t: &str| -> Result<Table, String> {
+        Table::from_parquet(&store.read_file(key, &format!("{t}.parquet")).map_err(|e| e.to_string())?)
+            .map_err(|e| e.to_string())
+    };
+    let e = |x: crate::pipeline::table::TableError| x.to_string();
+    let pj = read(&key(&format!("analyse@s{seed}@0.82"))?, "phi_j")?;
+    let (cy, ok, v) = (pj.get_u64("cycle").map_err(e)?, pj.get_bool("converged").map_err(e)?, pj.get_f64("phi_j").map_err(e)?);
+    let at = |c: u64| (0..pj.rows()).find(|&i| cy[i] == c && ok[i]).map_or(f64::NAN, |i| v[i]);
+    let series = read(&key(&format!("comp@s{seed}@0.82"))?, "series")?;
+    let phi = series.get_f64("phi").map_err(e)?;
+    let top = (0..phi.len()).max_by(|&a, &b| phi[a].total_cmp(&phi[b])).ok_or("empty series")?;
+    let mut note = String::new();
+    let mut eps_sj = Vec::new();
+    for phi in SHEAR_PHI {
+        let sj = read(&key(&format!("analyse@s{seed}@0.82@{phi}"))?, "summary")?;
+        if sj.get_bool("jammed_initially").map_err(e)?[0] {
+            note.push_str(&format!("jammed at φ = {phi} before the shear; "));
+            eps_sj.push(0.0);
+        } else {
+            eps_sj.push(sj.get_f64("eps_sj_cstar").map_err(e)?[0]);
+        }
+    }
+    let ev = read_all(store, &mut |_| {});
+    let (mut secs, mut iso, mut shear) = (0.0, 0.0, 0.0);
+    for r in &summary.results {
+        if r.kind == "prepare" {
+            continue; // the same prepared packing for every setting
+        }
+        if let Some(f) = ev.iter().rev().find(|f| f.event == EventKind::Finished && Some(&f.key) == r.key.as_ref()) {
+            secs += f.seconds.unwrap_or(0.0);
+            let w = f.work.unwrap_or(0.0);
+            if r.kind == "shear" || r.kind == "relax" {
+                shear += w;
+            } else {
+                iso += w;
+            }
+        }
+    }
+    Ok(LawRun {
+        knob: "rate-law",
+        setting: s.label.clone(),
+        seed,
+        particle_steps: iso + shear,
+        particle_steps_iso: iso,
+        particle_steps_shear: shear,
+        seconds: secs,
+        phi_j: at(1),
+        phi_j_last: at(CYCLES),
+        p_max: series.get_f64("p").map_err(e)?[top],
+        c_star_max: series.get_f64("c_star").map_err(e)?[top],
+        eps_sj,
+        note: note.trim().to_string(),
+    })
+}
+
+/// Runs every setting for seeds 1..=seeds (all seeds of one setting before the next).
+pub fn sweep(store: &Store, seeds: u64, progress: &mut dyn FnMut(&LawRun)) -> Result<Vec<LawRun>, String> {
+    let log = EventLog::create(store).map_err(|e| e.to_string())?;
+    let mut out = Vec::new();
+    for s in settings() {
+        for seed in 1..=seeds {
+            let r = measure(&s, seed, store, &log)?;
+            progress(&r);
+            out.push(r);
+        }
+    }
+    Ok(out)
+}
+
+/// Mean and sample standard deviation of the finite values.
+fn mean_sd(x: impl Iterator<Item = f64>) -> (f64, f64, usize) {
+    let v: Vec<f64> = x.filter(|x| x.is_finite()).collect();
+    let n = v.len();
+    if n == 0 {
+        return (f64::NAN, f64::NAN, 0);
+    }
+    let m = v.iter().sum::<f64>() / n as f64;
+    let sd = if n > 1 { (v.iter().map(|y| (y - m).powi(2)).sum::<f64>() / (n - 1) as f64).sqrt() } else { f64::NAN };
+    (m, sd, n)
+}
+
+/// A setting's seed statistics against the reference's.
+#[derive(Clone, Debug, Serialize)]
+pub struct LawSummary {
+    pub setting: String,
+    pub seeds: usize,
+    pub particle_steps: f64,
+    /// Particle-steps over the reference's (seed means).
+    pub cost_ratio: f64,
+    pub phi_j: (f64, f64),
+    pub phi_j_last: (f64, f64),
+    pub p_max: (f64, f64),
+    pub c_star_max: (f64, f64),
+    /// Mean, sd and seeds that jammed for good, per shear state.
+    pub eps_sj: Vec<(f64, f64, usize)>,
+    /// |mean − reference mean| of φ_J first and last, and of ε_SJ per state.
+    pub d_phi_j: f64,
+    pub d_phi_j_last: f64,
+    pub d_eps_sj: Vec<f64>,
+    /// Within 5·10⁻⁴ in both φ_J's and within one reference seed spread in every ε_SJ.
+    pub passes: bool,
+    /// What failed, in words.
+    pub verdict: String,
+}
+
+pub const TOL_PHI_J: f64 = 5e-4;
+
+pub fn summarise(runs: &[LawRun]) -> Vec<LawSummary> {
+    let mut by: BTreeMap<usize, (String, Vec<&LawRun>)> = BTreeMap::new();
+    let order: Vec<String> = settings().into_iter().map(|s| s.label).collect();
+    for r in runs {
+        let k = order.iter().position(|l| *l == r.setting).unwrap_or(usize::MAX);
+        by.entry(k).or_insert_with(|| (r.setting.clone(), Vec::new())).1.push(r);
+    }
+    let stats = |rs: &[&LawRun]| {
+        let f = |g: fn(&LawRun) -> f64| { let (m, s, _) = mean_sd(rs.iter().map(|r| g(r))); (m, s) };
+        let eps: Vec<(f64, f64, usize)> = (0..SHEAR_PHI.len()).map(|q| mean_sd(rs.iter().map(|r| r.eps_sj.get(q).copied().unwrap_or(f64::NAN)))).collect();
+        (f(|r| r.particle_steps).0, f(|r| r.phi_j), f(|r| r.phi_j_last), f(|r| r.p_max), f(|r| r.c_star_max), eps)
+    };
+    let reference = by.values().find(|(l, _)| l.starts_with("uniform")).map(|(_, rs)| stats(rs));
+    by.into_values()
+        .map(|(label, rs)| {
+            let (cost, pj, pjl, p, c, eps) = stats(&rs);
+            let (rcost, rpj, rpjl, reps) = match &reference {
+                Some((rc, a, b, _, _, e)) => (*rc, a.0, b.0, e.clone()),
+                None => (f64::NAN, f64::NAN, f64::NAN, Vec::new()),
+            };
+            let d_eps: Vec<f64> = eps.iter().zip(&reps).map(|(a, b)| (a.0 - b.0).abs()).collect();
+            let mut why = Vec::new();
+            let (d1, d2) = ((pj.0 - rpj).abs(), (pjl.0 - rpjl).abs());
+            if !(d1 <= TOL_PHI_J) {
+                why.push(format!("φ_J first off by {d1:.1e}"));
+            }
+            if !(d2 <= TOL_PHI_J) {
+                why.push(format!("φ_J last off by {d2:.1e}"));
+            }
+            for (q, (d, r)) in d_eps.iter().zip(&reps).enumerate() {
+                if !(*d <= r.1) {
+                    why.push(format!("ε_SJ(φ = {}) off by {d:.3} > seed sd {:.3}", SHEAR_PHI[q], r.1));
+                }
+            }
+            let is_ref = label.starts_with("uniform");
+            LawSummary {
+                setting: label,
+                seeds: rs.len(),
+                particle_steps: cost,
+                cost_ratio: cost / rcost,
+                phi_j: pj,
+                phi_j_last: pjl,
+                p_max: p,
+                c_star_max: c,
+                eps_sj: eps,
+                d_phi_j: d1,
+                d_phi_j_last: d2,
+                d_eps_sj: d_eps,
+                passes: !is_ref && why.is_empty(),
+                verdict: if is_ref { "reference".into() } else if why.is_empty() { "within tolerance".into() } else { why.join("; ") },
+            }
+        })
+        .collect()
+}
+
+/// The cheapest setting that passes, if any.
+pub fn cheapest(s: &[LawSummary]) -> Option<&LawSummary> {
+    s.iter().filter(|x| x.passes).min_by(|a, b| a.particle_steps.total_cmp(&b.particle_steps))
+}
+
+/// Per setting, seed means: |Δφ_J| (first, last) and |Δε_SJ| against particle-steps.
+pub fn figure(s: &[LawSummary]) -> Figure {
+    let panel = |name: &str, f: &dyn Fn(&LawSummary) -> f64| {
+        let mut p = Panel::new(name, "particle-steps (seed mean)", name).log_x().log_y().legend_at(Corner::UpperRight);
+        for (k, x) in s.iter().filter(|x| !x.setting.starts_with("uniform")).enumerate() {
+            p.push(Series::new(&x.setting, vec![(x.particle_steps, f(x).max(1e-7))], [Mark::Circle, Mark::Square, Mark::Triangle, Mark::Cross][k % 4], k).size(5));
+        }
+        if let Some(r) = s.iter().find(|x| x.setting.starts_with("uniform")) {
+            p.push(Series::new(&format!("{} (reference cost)", r.setting), vec![(r.particle_steps, 1e-7), (r.particle_steps, 1.0)], Mark::Dashed, 7));
+        }
+        p
+    };
+    Figure {
+        id: "accuracy-rate-law".into(),
+        title: "State-controlled rate laws against a uniform slow rate".into(),
+        caption: format!("N = {N}, {CYCLES} cycles to φ_max = 0.82, shear states at φ = {:?} sheared to ε_d = {SHEAR_AMPLITUDE}; seed means against the uniform ε̇·t_c = {REFERENCE_RATE:e} reference's; ceiling {CEILING:e}.", SHEAR_PHI),
+        panels: vec![
+            panel("|Δφ_J| first cycle", &|x| x.d_phi_j),
+            panel(&format!("|Δφ_J| cycle {CYCLES}"), &|x| x.d_phi_j_last),
+            panel("|Δε_SJ| (worst state)", &|x| x.d_eps_sj.iter().copied().fold(0.0, f64::max)),
+        ],
+        cols: 3,
+    }
+}
+
+pub fn table(runs: &[LawRun]) -> Table {
+    let col = |f: fn(&LawRun) -> f64| runs.iter().map(f).collect::<Vec<f64>>();
+    let mut t = Table::new()
+        .str("knob", runs.iter().map(|r| r.knob.to_string()).collect())
+        .str("setting", runs.iter().map(|r| r.setting.clone()).collect())
+        .u64("seed", "1", runs.iter().map(|r| r.seed).collect())
+        .f64("particle_steps", "1", col(|r| r.particle_steps))
+        .f64("particle_steps_iso", "1", col(|r| r.particle_steps_iso))
+        .f64("particle_steps_shear", "1", col(|r| r.particle_steps_shear))
+        .f64("seconds", "s", col(|r| r.seconds))
+        .f64("phi_j", "1", col(|r| r.phi_j))
+        .f64("phi_j_last", "1", col(|r| r.phi_j_last))
+        .f64("p_max", "1", col(|r| r.p_max))
+        .f64("c_star_max", "1", col(|r| r.c_star_max));
+    for (q, phi) in SHEAR_PHI.iter().enumerate() {
+        t = t.f64(&format!("eps_sj_{phi}"), "1", runs.iter().map(|r| r.eps_sj.get(q).copied().unwrap_or(f64::NAN)).collect());
+    }
+    t.str("note", runs.iter().map(|r| r.note.clone()).collect())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn run(setting: &str, seed: u64, phi_j: f64, eps: f64, steps: f64) -> LawRun {
+        LawRun {
+            knob: "rate-law",
+            setting: setting.into(),
+            seed,
+            particle_steps: steps,
+            particle_steps_iso: steps,
+            particle_steps_shear: 0.0,
+            seconds: 1.0,
+            phi_j,
+            phi_j_last: phi_j + 1e-3,
+            p_max: 0.1,
+            c_star_max: 9.0,
+            eps_sj: vec![eps, eps],
+            note: String::new(),
+        }
+    }
+
+    #[test]
+    fn every_setting_parses_as_a_scene_and_the_reference_comes_first() {
+        let v = settings();
+        assert!(v[0].is_reference() && v.iter().skip(1).all(|s| !s.is_reference()));
+        for s in &v {
+            let p = Plan::parse(Path::new("x.toml"), &s.scene(1), &crate::stages::Stages);
+            assert!(p.is_ok(), "{}: {}", s.label, p.err().unwrap());
+        }
+        // One prepared packing per seed for every setting.
+        let prep = |s: &LawSetting| {
+            let p = Plan::parse(Path::new("x.toml"), &s.scene(2), &crate::stages::Stages).unwrap();
+            p.get("prepare@s2").unwrap().params.clone()
+        };
+        assert!(v.iter().all(|s| prep(s) == prep(&v[0])));
+    }
+
+    #[test]
+    fn a_setting_passes_only_within_both_tolerances() {
+        let r = settings()[0].label.clone();
+        let a = settings()[1].label.clone();
+        let b = settings()[2].label.clone();
+        let runs = vec![
+            run(&r, 1, 0.6640, 0.20, 100.0),
+            run(&r, 2, 0.6650, 0.30, 100.0),
+            run(&a, 1, 0.6642, 0.22, 20.0),
+            run(&a, 2, 0.6651, 0.31, 20.0),
+            run(&b, 1, 0.6660, 0.25, 10.0),
+            run(&b, 2, 0.6660, 0.25, 10.0),
+        ];
+        let s = summarise(&runs);
+        assert_eq!(s.len(), 3);
+        assert!(!s[0].passes && s[0].verdict == "reference");
+        assert!(s[1].passes, "{}", s[1].verdict);
+        assert!((s[1].cost_ratio - 0.2).abs() < 1e-12);
+        assert!(!s[2].passes && s[2].verdict.contains("φ_J first"), "{}", s[2].verdict);
+        assert_eq!(cheapest(&s).unwrap().setting, a);
+    }
+}
