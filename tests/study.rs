@@ -402,3 +402,45 @@ fn a_run_killed_between_two_saved_states_resumes_to_the_same_bytes() {
     }
     assert!(caught, "no attempt was killed between the two saved states");
 }
+
+/// `plan`'s cost model against what the stages did: a scene that halves dt and changes N
+/// (both set upstream of the stages that pay for them) and uses a state-controlled law on
+/// one leg family. Cosine legs are estimated to the step; the law to within its model.
+#[test]
+fn the_plan_estimates_the_particle_steps_the_stages_take() {
+    let s = scratch("cost");
+    let p = s.join("cost.toml");
+    fs::write(
+        &p,
+        "[pipeline]\nname = \"cost\"\ntargets = [\"shear\"]\n[scene]\nn = 250\nseeds = [1]\n\
+         material = { dt_over_tc = 0.01 }\nrate_tc = 1e-3\nphi_max = [0.7]\ncycles = 1\n\
+         shear = [{ phi_max = 0.7, phi = [0.68] }]\nshear_rate_tc = 2e-3\nshear_amplitude = 0.1\n\
+         shear_loading_only = true\n",
+    )
+    .unwrap();
+    let store = s.join("store");
+    run(&p, &store, &[]);
+    let o = Command::new(BIN)
+        .args(["status", p.to_str().unwrap(), "--json", "--store"])
+        .arg(&store)
+        .output()
+        .unwrap();
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let ev = events(&store);
+    for stage in ["comp@s1@0.7", "shear@s1@0.7@0.68"] {
+        let st = v["stages"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|x| x["name"] == stage)
+            .unwrap();
+        let planned = st["cost"].as_f64().unwrap();
+        let done = ev
+            .iter()
+            .find(|e| e.event == EventKind::Finished && e.stage == stage)
+            .and_then(|e| e.work)
+            .unwrap();
+        let rel = (planned / done - 1.0).abs();
+        assert!(rel < 0.02, "{stage}: planned {planned:.4e}, took {done:.4e} particle-steps");
+    }
+}

@@ -88,19 +88,23 @@ pub fn status(
             }
         }
     }
-    // Particle count: a stage's own `n` parameter, else its first input's.
-    let mut count: HashMap<&str, f64> = HashMap::new();
-    for inst in &plan.instances {
-        let n = inst.params.get("n").and_then(Value::as_f64).or_else(|| {
-            inst.inputs
-                .values()
-                .next()
-                .and_then(|u| count.get(u.as_str()).copied())
-        });
-        if let Some(n) = n {
-            count.insert(&inst.name, n);
+    // Each stage's upstream parameters, nearest first (breadth-first over its inputs).
+    let upstream = |inst: &super::plan::Instance| -> Vec<&Value> {
+        let mut out = Vec::new();
+        let mut seen = BTreeSet::new();
+        let mut queue: std::collections::VecDeque<&str> =
+            inst.inputs.values().map(String::as_str).collect();
+        while let Some(u) = queue.pop_front() {
+            if !seen.insert(u) {
+                continue;
+            }
+            if let Some(up) = plan.get(u) {
+                out.push(&up.params);
+                queue.extend(up.inputs.values().map(String::as_str));
+            }
         }
-    }
+        out
+    };
     plan.instances
         .iter()
         .map(|inst| {
@@ -124,8 +128,12 @@ pub fn status(
                 seconds: key.as_deref().and_then(|k| seconds.get(k).copied()),
                 key,
                 state,
-                cost: (inst.kind.cost)(&inst.params)
-                    .map(|steps| steps * count.get(inst.name.as_str()).copied().unwrap_or(1.0)),
+                cost: inst.kind.cost.and_then(|cost| {
+                    cost(&super::stage::CostInput {
+                        params: &inst.params,
+                        upstream: upstream(inst),
+                    })
+                }),
             }
         })
         .collect()

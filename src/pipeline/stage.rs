@@ -52,9 +52,27 @@ pub struct StageKind {
     /// form that enters the key.
     pub params: fn(&Value) -> Result<Value, String>,
     pub run: fn(&Value, &mut Ctx) -> Result<(), StageError>,
-    /// Estimated engine steps, when the kind can tell (the plan multiplies by the particle
-    /// count `n` of the nearest upstream stage that sets one).
-    pub cost: fn(&Value) -> Option<f64>,
+    /// Estimated work in particle-steps, when the kind can tell, from its parameters and
+    /// those of the stages upstream of it (the particle count, the material and the
+    /// prepared φ are set upstream of most DEM stages).
+    pub cost: Option<fn(&CostInput) -> Option<f64>>,
+}
+
+/// What a cost model sees: the stage's normalised parameters and its upstream stages',
+/// nearest first. The pipeline knows no physics: which parameter matters is the kind's
+/// business.
+pub struct CostInput<'a> {
+    pub params: &'a Value,
+    pub upstream: Vec<&'a Value>,
+}
+
+impl CostInput<'_> {
+    /// `key` from the stage's own parameters, else from the nearest upstream stage's.
+    pub fn inherited(&self, key: &str) -> Option<&Value> {
+        self.params
+            .get(key)
+            .or_else(|| self.upstream.iter().find_map(|u| u.get(key)))
+    }
 }
 
 impl StageKind {
@@ -79,9 +97,6 @@ pub fn parse<P: Params>(v: &Value) -> Result<P, StageError> {
     serde_json::from_value(v.clone()).map_err(|e| StageError::Params(e.to_string()))
 }
 
-pub fn no_cost(_: &Value) -> Option<f64> {
-    None
-}
 
 /// Set by the SIGTERM handler: long stages checkpoint and return `Interrupted`.
 pub static STOP: AtomicBool = AtomicBool::new(false);

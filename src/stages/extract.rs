@@ -17,7 +17,7 @@ use crate::model::constants::{Constants, Source};
 use crate::model::constitutive::Model;
 use crate::model::extract::{from_c_star, from_f_nr, from_pressure};
 use crate::model::rms_difference;
-use crate::pipeline::stage::{no_cost, normalise, parse, Ctx, Params, StageError, StageKind};
+use crate::pipeline::stage::{normalise, parse, Ctx, Params, StageError, StageKind};
 use crate::pipeline::table::Table;
 
 pub static KINDS: [StageKind; 1] = [StageKind {
@@ -25,7 +25,7 @@ pub static KINDS: [StageKind; 1] = [StageKind {
     inputs: &["constants", "iso", "iso_fit", "shear", "start"],
     params: normalise::<Extract>,
     run: extract,
-    cost: no_cost,
+    cost: None,
 }];
 
 #[derive(Clone, Debug, Serialize, Deserialize)]

@@ -32,7 +32,7 @@ use crate::fit::relations::{
     fit_strexp, fit_zero_crossing, scaled, StrexpData,
 };
 use crate::fit::{label, mean_sd, FitError, FitResult};
-use crate::pipeline::stage::{no_cost, normalise, parse, Ctx, Params, StageError, StageKind};
+use crate::pipeline::stage::{normalise, parse, Ctx, Params, StageError, StageKind};
 use crate::pipeline::table::Table;
 
 pub static KINDS: [StageKind; 1] = [StageKind {
@@ -40,7 +40,7 @@ pub static KINDS: [StageKind; 1] = [StageKind {
     inputs: &["iso/*", "shear/*"],
     params: normalise::<FitParams>,
     run: fit_stage,
-    cost: no_cost,
+    cost: None,
 }];
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]

@@ -17,7 +17,7 @@ use crate::fit::curve::{fit_curve, Param};
 use crate::fit::relations::{fit_strexp, StrexpData};
 use crate::fit::{mean_sd, FitResult};
 use crate::model::meso::{Ensemble, Landscape};
-use crate::pipeline::stage::{no_cost, normalise, parse, Ctx, Params, StageError, StageKind};
+use crate::pipeline::stage::{normalise, parse, Ctx, Params, StageError, StageKind};
 use crate::pipeline::table::Table;
 
 pub static KINDS: [StageKind; 1] = [StageKind {
@@ -25,7 +25,7 @@ pub static KINDS: [StageKind; 1] = [StageKind {
     inputs: &[],
     params: normalise::<Meso>,
     run: meso,
-    cost: no_cost,
+    cost: None,
 }];
 
 #[derive(Clone, Debug, Serialize, Deserialize)]

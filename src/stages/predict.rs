@@ -18,7 +18,7 @@ use serde_json::Value;
 use crate::model::constants::{Constants, Source};
 use crate::model::constitutive::{Model, Point, Shear};
 use crate::model::rms_difference;
-use crate::pipeline::stage::{no_cost, normalise, parse, Ctx, Params, StageError, StageKind};
+use crate::pipeline::stage::{normalise, parse, Ctx, Params, StageError, StageKind};
 use crate::pipeline::table::Table;
 
 pub static KINDS: [StageKind; 1] = [StageKind {
@@ -26,7 +26,7 @@ pub static KINDS: [StageKind; 1] = [StageKind {
     inputs: &["constants", "iso", "shear", "start"],
     params: normalise::<Predict>,
     run: predict,
-    cost: no_cost,
+    cost: None,
 }];
 
 #[derive(Clone, Debug, Serialize, Deserialize)]

@@ -12,7 +12,7 @@
 use serde::{Deserialize, Serialize};
 use serde_json::{json, Value};
 
-use crate::pipeline::stage::{no_cost, normalise, parse, Ctx, Params, StageError, StageKind};
+use crate::pipeline::stage::{normalise, parse, Ctx, Params, StageError, StageKind};
 use crate::report::figures::{self, Data, Focus, Run};
 
 pub static KINDS: [StageKind; 1] = [StageKind {
@@ -27,7 +27,7 @@ pub static KINDS: [StageKind; 1] = [StageKind {
     ],
     params: normalise::<Report>,
     run: report,
-    cost: no_cost,
+    cost: None,
 }];
 
 #[derive(Clone, Debug, Serialize, Deserialize)]

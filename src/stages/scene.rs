@@ -468,7 +468,11 @@ mod tests {
         );
         let p = Plan::parse(Path::new("t.toml"), &text, &crate::stages::Stages).unwrap();
         let sh = p.instances.iter().find(|i| i.kind.name == "shear").unwrap();
-        ((sh.kind.cost)(&sh.params).unwrap(), sh.params.clone())
+        let input = crate::pipeline::stage::CostInput {
+            params: &sh.params,
+            upstream: vec![&p.get("prepare@s1").unwrap().params],
+        };
+        ((sh.kind.cost.unwrap())(&input).unwrap(), sh.params.clone())
     }
 
     #[test]

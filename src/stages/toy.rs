@@ -6,7 +6,7 @@ use serde_json::{json, Value};
 use std::time::Duration;
 
 use crate::dem::rng::Rng;
-use crate::pipeline::stage::{no_cost, normalise, parse, Ctx, Params, StageError, StageKind};
+use crate::pipeline::stage::{normalise, parse, Ctx, Params, StageError, StageKind};
 use crate::pipeline::table::Table;
 
 pub static KINDS: [StageKind; 5] = [
@@ -15,35 +15,35 @@ pub static KINDS: [StageKind; 5] = [
         inputs: &[],
         params: normalise::<Numbers>,
         run: numbers,
-        cost: no_cost,
+        cost: None,
     },
     StageKind {
         name: "toy.square",
         inputs: &["numbers"],
         params: normalise::<NoParams>,
         run: square,
-        cost: no_cost,
+        cost: None,
     },
     StageKind {
         name: "toy.sum",
         inputs: &["values"],
         params: normalise::<Sum>,
         run: sum,
-        cost: no_cost,
+        cost: None,
     },
     StageKind {
         name: "toy.slow",
         inputs: &[],
         params: normalise::<Slow>,
         run: slow,
-        cost: no_cost,
+        cost: None,
     },
     StageKind {
         name: "toy.fail",
         inputs: &[],
         params: normalise::<Fail>,
         run: fail,
-        cost: no_cost,
+        cost: None,
     },
 ];
 

@@ -17,7 +17,7 @@ mod shear;
 pub use iso::AnalyseIso;
 pub use shear::AnalyseShear;
 
-use crate::pipeline::stage::{no_cost, normalise, StageKind};
+use crate::pipeline::stage::{normalise, StageKind};
 
 pub static KINDS: [StageKind; 2] = [
     StageKind {
@@ -25,14 +25,14 @@ pub static KINDS: [StageKind; 2] = [
         inputs: &["series"],
         params: normalise::<AnalyseIso>,
         run: iso::analyse_iso,
-        cost: no_cost,
+        cost: None,
     },
     StageKind {
         name: "analyse.shear",
         inputs: &["series"],
         params: normalise::<AnalyseShear>,
         run: shear::analyse_shear,
-        cost: no_cost,
+        cost: None,
     },
 ];
 

@@ -6,6 +6,7 @@
 //! seconds (default 60) and on SIGTERM; a resumed run continues bit for bit, so its outputs
 //! equal an uninterrupted run's.
 
+use crate::pipeline::stage::CostInput;
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
 use std::time::{Duration, Instant};
@@ -38,28 +39,28 @@ pub static KINDS: [StageKind; 4] = [
         inputs: &[],
         params: normalise::<Prepare>,
         run: prepare,
-        cost: prepare_cost,
+        cost: Some(prepare_cost),
     },
     StageKind {
         name: "overcompress",
         inputs: &["prepared"],
         params: normalise::<Overcompress>,
         run: overcompress,
-        cost: overcompress_cost,
+        cost: Some(overcompress_cost),
     },
     StageKind {
         name: "relax",
         inputs: &["source"],
         params: normalise::<Relax>,
         run: relax,
-        cost: relax_cost,
+        cost: Some(relax_cost),
     },
     StageKind {
         name: "shear",
         inputs: &["relaxed"],
         params: normalise::<Shear>,
         run: shear,
-        cost: shear_cost,
+        cost: Some(shear_cost),
     },
 ];
 
@@ -453,6 +454,24 @@ pub(super) fn leg<X: Serialize + serde::de::DeserializeOwned>(
 }
 
 /// Steps of a leg of true strain `de` (per axis) at peak rate `rate_tc`.
+/// What a DEM stage's cost depends on that is set upstream: the particle count, the
+/// material (dt), and the prepared φ (where over-compression cycles return to).
+pub(super) struct Inherited {
+    pub n: f64,
+    pub material: Material,
+    pub phi_t: f64,
+}
+
+pub(super) fn inherited(c: &CostInput) -> Option<Inherited> {
+    let n = c.inherited("n")?.as_f64()?;
+    let material = match c.inherited("material") {
+        Some(m) => serde_json::from_value(m.clone()).ok()?,
+        None => Material::default(),
+    };
+    let phi_t = c.inherited("phi_t").and_then(Value::as_f64).unwrap_or(0.64);
+    Some(Inherited { n, material, phi_t })
+}
+
 /// Estimated steps of a leg of strain `de` (the plan's cost model). A state-controlled law
 /// is estimated as a fifth of the strain at its floor and the rest at its ceiling, the
 /// split the accuracy bench measured on the quick scene's cycles (README, Accuracy).

@@ -1,6 +1,7 @@
 //! overcompress: M cycles φ_t → φ_max → φ_t, dense sampling where p → 0 on unloading,
 //! saved states on one unloading branch (the shear experiments' starting points).
 
+use crate::pipeline::stage::CostInput;
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
 
@@ -93,11 +94,13 @@ impl Params for Overcompress {
     }
 }
 
-pub(super) fn overcompress_cost(v: &Value) -> Option<f64> {
-    let p: Overcompress = serde_json::from_value(v.clone()).ok()?;
-    let m = Material::default();
-    let de = (p.phi_max / p.phi_t.unwrap_or(0.64)).ln() / 3.0;
-    Some(2.0 * p.cycles as f64 * leg_steps(&m, de, p.rate_tc, p.profile))
+pub(super) fn overcompress_cost(c: &CostInput) -> Option<f64> {
+    let p: Overcompress = serde_json::from_value(c.params.clone()).ok()?;
+    let up = super::inherited(c)?;
+    // Cycles return to the prepared φ unless the stage sets its own.
+    let phi_t = p.phi_t.unwrap_or(up.phi_t);
+    let de = (p.phi_max / phi_t).ln() / 3.0;
+    Some(up.n * 2.0 * p.cycles as f64 * leg_steps(&up.material, de, p.rate_tc, p.profile))
 }
 
 #[derive(Clone, Default, Serialize, Deserialize)]
@@ -190,7 +193,9 @@ pub(super) fn overcompress(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> {
         })?;
         run.next_phase(&e)?;
     }
-    let steps = e.state().step;
+    // This stage's own steps: the prepared state's step count is where it started.
+    let start_step = run.samples.first().map_or(0, |s| s.step);
+    let steps = e.state().step - start_step;
     let rows = std::mem::take(&mut run.samples);
     let saved = std::mem::take(&mut run.extra.states);
     let ctx = run.ctx;

@@ -1,5 +1,6 @@
 //! prepare: a random gas at φ₀, isotropic compression to φ_t, relaxation.
 
+use crate::pipeline::stage::CostInput;
 use serde::{Deserialize, Serialize};
 use serde_json::{json, Value};
 
@@ -70,15 +71,15 @@ impl Params for Prepare {
     }
 }
 
-pub(super) fn prepare_cost(v: &Value) -> Option<f64> {
-    let p: Prepare = serde_json::from_value(v.clone()).ok()?;
+pub(super) fn prepare_cost(c: &CostInput) -> Option<f64> {
+    let p: Prepare = serde_json::from_value(c.params.clone()).ok()?;
     let steps = leg_steps(
         &p.material,
         (p.phi_t / p.phi0).ln() / 3.0,
         p.rate_tc,
         p.profile,
     ) + p.relax.max_steps as f64 * 0.2;
-    Some(steps)
+    Some(p.n as f64 * steps)
 }
 
 pub(super) fn prepare(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> {

@@ -2,6 +2,7 @@
 //! the state at the end of each half cycle, relaxed at fixed box; `relaxed` says whether it
 //! met the criterion within the step limit).
 
+use crate::pipeline::stage::CostInput;
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
 
@@ -69,13 +70,13 @@ impl Params for Shear {
     }
 }
 
-pub(super) fn shear_cost(v: &Value) -> Option<f64> {
-    let p: Shear = serde_json::from_value(v.clone()).ok()?;
-    let m = Material::default();
+pub(super) fn shear_cost(c: &CostInput) -> Option<f64> {
+    let p: Shear = serde_json::from_value(c.params.clone()).ok()?;
+    let up = super::inherited(c)?;
     let de = p.amplitude / 3f64.sqrt();
     // The first loading goes 0 → amplitude, every later half cycle twice as far.
     let legs = 1.0 + 2.0 * (p.halves() - 1) as f64;
-    Some(legs * leg_steps(&m, de, p.rate_tc, p.profile))
+    Some(up.n * legs * leg_steps(&up.material, de, p.rate_tc, p.profile))
 }
 
 pub(super) fn shear(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> {
