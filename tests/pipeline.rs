@@ -569,3 +569,48 @@ fn provenance_and_gc() {
     assert_eq!(st.keys().unwrap().len(), 3);
     assert!(ok(&memjam(&["run", p.to_str().unwrap()], &store)).contains("cached 3"));
 }
+
+/// Outside a terminal a run says what it is doing: a start line per stage with its place in
+/// the run, timestamps, and `log` in ISO 8601; `plan` speaks json, dot and mermaid.
+#[test]
+fn a_run_into_a_log_file_can_be_followed_and_plans_export() {
+    let s = Scratch::new("log");
+    let p = s.write("toy.toml", &toy(40, "", ""));
+    let store = s.path("store");
+    let o = memjam(&["run", p.to_str().unwrap()], &store);
+    ok(&o);
+    let err = String::from_utf8_lossy(&o.stderr);
+    let starts: Vec<&str> = err.lines().filter(|l| l.contains(" start   ")).collect();
+    assert_eq!(starts.len(), 3, "{err}");
+    assert!(starts.iter().any(|l| l.contains("stage 1 of 3")), "{err}");
+    for l in err.lines() {
+        assert!(l.starts_with("20") && l.as_bytes()[10] == b'T' && l[..20].ends_with('Z'), "{l}");
+    }
+    let log = ok(&memjam(&["log"], &store));
+    let first = log.lines().next().unwrap();
+    assert!(first.len() > 24 && first.as_bytes()[10] == b'T' && &first[23..24] == "Z", "{first}");
+
+    let json = ok(&memjam(&["plan", p.to_str().unwrap(), "--format", "json"], &store));
+    let v: serde_json::Value = serde_json::from_str(&json).unwrap();
+    assert_eq!(v["stages"].as_array().unwrap().len(), 3);
+    assert!(v["stages"].as_array().unwrap().iter().all(|s| s["state"] == "cached"));
+    let dot = ok(&memjam(&["plan", p.to_str().unwrap(), "--format", "dot"], &store));
+    assert!(dot.starts_with("digraph") && dot.matches(" -> ").count() == 2, "{dot}");
+    let mm = ok(&memjam(&["plan", p.to_str().unwrap(), "--format", "mermaid"], &store));
+    assert!(mm.starts_with("flowchart LR") && mm.matches(" --> ").count() == 2, "{mm}");
+    let o = memjam(&["plan", p.to_str().unwrap(), "--format", "yaml"], &store);
+    assert_eq!(o.status.code(), Some(2));
+
+    // A long stage reports its fraction and an estimate of the time left.
+    let slow = s.write("slow.toml", &slow_pipeline(120, 10));
+    let o = Command::new(BIN)
+        .args(["run", slow.to_str().unwrap(), "--store"])
+        .arg(&store)
+        .env("MEMJAM_PROGRESS_SECS", "0.3")
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    let running: Vec<&str> = err.lines().filter(|l| l.contains(" running chain")).collect();
+    assert!(running.len() >= 2, "{err}");
+    assert!(running.iter().all(|l| l.contains(" % after ") && l.contains("eta")), "{err}");
+}

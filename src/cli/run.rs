@@ -52,6 +52,10 @@ pub struct PlanArgs {
     /// (measured: README, Performance).
     #[arg(long, default_value_t = 1.7e7)]
     throughput: f64,
+    /// text (one line per stage, long input lists summarised), json, dot (Graphviz) or
+    /// mermaid.
+    #[arg(long, default_value = "text", value_parser = ["text", "json", "dot", "mermaid"])]
+    format: String,
     /// Write the missing stages as Slurm job arrays into --out.
     #[arg(long, value_parser = ["slurm"])]
     emit: Option<String>,
@@ -178,42 +182,135 @@ pub fn plan(a: PlanArgs) -> Result<(), Failure> {
         return emit_slurm(&a, &plan, &store);
     }
     let st = queries::status(&plan, &store, &read_events(&store), &code_hash);
-    println!(
-        "pipeline {} ({}): {} stages",
-        plan.name,
-        a.pipeline.display(),
-        st.len()
-    );
-    let mut total = 0.0;
-    for (s, inst) in st.iter().zip(&plan.instances) {
-        let inputs: Vec<String> = inst
-            .inputs
-            .iter()
-            .map(|(n, u)| format!("{n}←{u}"))
-            .collect();
-        let cost = s
-            .cost
-            .map_or(String::new(), |c| format!("{c:.3e} particle-steps"));
-        total += s.cost.unwrap_or(0.0);
-        println!(
-            "  {:<8} {:<28} {:<14} {:<12} {:<30} {cost}",
-            s.state,
-            s.name,
-            s.kind,
-            s.key.as_deref().map_or("-", short),
-            inputs.join(" ")
-        );
-    }
-    if total > 0.0 {
-        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
-        let hours = total / (a.throughput * cores as f64) / 3600.0;
-        println!(
-            "estimated work: {total:.3e} particle-steps = {hours:.2} hours on this \
-             machine ({cores} cores at {:.2e} particle-steps/s each)",
-            a.throughput
-        );
+    let total = st.iter().filter_map(|s| s.cost).fold(0.0, |a, b| a + b);
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let hours = total / (a.throughput * cores as f64) / 3600.0;
+    match a.format.as_str() {
+        "json" => {
+            let stages: Vec<serde_json::Value> = st
+                .iter()
+                .zip(&plan.instances)
+                .map(|(s, inst)| {
+                    serde_json::json!({
+                        "name": s.name, "kind": s.kind, "state": s.state, "key": s.key,
+                        "particle_steps": s.cost, "inputs": inst.inputs,
+                    })
+                })
+                .collect();
+            let v = serde_json::json!({
+                "pipeline": plan.name, "file": a.pipeline, "stages": stages,
+                "particle_steps": total, "hours": hours, "cores": cores,
+                "throughput_per_core": a.throughput,
+            });
+            println!("{}", serde_json::to_string_pretty(&v).map_err(failed)?);
+        }
+        "dot" => print!("{}", dot(&plan, &st)),
+        "mermaid" => print!("{}", mermaid(&plan, &st)),
+        _ => {
+            println!(
+                "pipeline {} ({}): {} stages",
+                plan.name,
+                a.pipeline.display(),
+                st.len()
+            );
+            for (s, inst) in st.iter().zip(&plan.instances) {
+                let cost = s
+                    .cost
+                    .map_or(String::new(), |c| format!("{c:.3e} particle-steps"));
+                println!(
+                    "  {:<8} {:<28} {:<14} {:<12} {:<30} {cost}",
+                    s.state,
+                    s.name,
+                    s.kind,
+                    s.key.as_deref().map_or("-", short),
+                    inputs_summary(&inst.inputs)
+                );
+            }
+            if total > 0.0 {
+                println!(
+                    "estimated work: {total:.3e} particle-steps = {hours:.2} hours on this \
+                     machine ({cores} cores at {:.2e} particle-steps/s each)",
+                    a.throughput
+                );
+            }
+        }
     }
     Ok(())
+}
+
+/// A stage's inputs in one short phrase: each `name←upstream` when there are few, else the
+/// count per family (`iso/… ×9`).
+fn inputs_summary(inputs: &std::collections::BTreeMap<String, String>) -> String {
+    if inputs.len() <= 3 {
+        return inputs
+            .iter()
+            .map(|(n, u)| format!("{n}←{u}"))
+            .collect::<Vec<_>>()
+            .join(" ");
+    }
+    let mut families: std::collections::BTreeMap<&str, usize> = Default::default();
+    for n in inputs.keys() {
+        *families.entry(n.split_once('/').map_or(n.as_str(), |f| f.0)).or_default() += 1;
+    }
+    let parts: Vec<String> = families
+        .iter()
+        .map(|(f, k)| if *k > 1 { format!("{f}/… ×{k}") } else { f.to_string() })
+        .collect();
+    format!("{} inputs: {}", inputs.len(), parts.join(", "))
+}
+
+fn colour(state: &str) -> &'static str {
+    match state {
+        "cached" => "#b7e1b0",
+        "running" => "#9ecae1",
+        "failed" => "#f4a6a6",
+        "stale" => "#fdd49e",
+        _ => "#eeeeee",
+    }
+}
+
+/// The DAG for Graphviz (`dot -Tsvg`), stages coloured by state.
+fn dot(plan: &Plan, st: &[queries::StageStatus]) -> String {
+    let esc = |s: &str| s.replace('\\', "\\\\").replace('"', "\\\"");
+    let mut out = format!(
+        "digraph \"{}\" {{\n  rankdir=LR;\n  node [shape=box, style=filled, fontname=\"sans-serif\"];\n",
+        esc(&plan.name)
+    );
+    for (s, inst) in st.iter().zip(&plan.instances) {
+        out.push_str(&format!(
+            "  \"{}\" [label=\"{}\\n{} · {}\", fillcolor=\"{}\"];\n",
+            esc(&s.name),
+            esc(&s.name),
+            esc(&s.kind),
+            s.state,
+            colour(s.state)
+        ));
+        for up in inst.inputs.values() {
+            out.push_str(&format!("  \"{}\" -> \"{}\";\n", esc(up), esc(&s.name)));
+        }
+    }
+    out.push_str("}\n");
+    out
+}
+
+/// The DAG as a Mermaid flowchart (renders in GitHub Markdown).
+fn mermaid(plan: &Plan, st: &[queries::StageStatus]) -> String {
+    let id: std::collections::HashMap<&str, usize> =
+        plan.instances.iter().enumerate().map(|(k, i)| (i.name.as_str(), k)).collect();
+    let mut out = String::from("flowchart LR\n");
+    for (k, s) in st.iter().enumerate() {
+        let label = format!("{}<br/>{} · {}", s.name, s.kind, s.state).replace('"', "'");
+        out.push_str(&format!("  n{k}[\"{label}\"]:::{}\n", s.state));
+    }
+    for (k, inst) in plan.instances.iter().enumerate() {
+        for up in inst.inputs.values() {
+            out.push_str(&format!("  n{} --> n{k}\n", id[up.as_str()]));
+        }
+    }
+    for state in ["cached", "running", "failed", "stale", "missing"] {
+        out.push_str(&format!("  classDef {state} fill:{}\n", colour(state)));
+    }
+    out
 }
 
 fn emit_slurm(a: &PlanArgs, plan: &Plan, store: &memjam::pipeline::store::Store) -> Result<(), Failure> {

@@ -102,8 +102,8 @@ pub fn log(a: LogArgs) -> Result<(), Failure> {
             extra.push_str(&format!(" error: {err}"));
         }
         println!(
-            "{:.3} {} {:<10} {:<28} {}{extra}",
-            e.t,
+            "{} {} {:<10} {:<28} {}{extra}",
+            memjam::pipeline::stage::iso8601(e.t, true),
             e.run,
             serde_json::to_value(e.event)
                 .ok()

@@ -263,6 +263,12 @@ pub fn run(
             b.set_prefix(inst.name.clone());
             b
         });
+        // Outside a terminal (a Slurm log, `2>log`, a pipe): a start line with the stage's
+        // place in the run, and a progress line every 30 s.
+        let lines = (opts.verbose && bars.is_none()).then(|| {
+            let done = state.lock().unwrap_or_else(|p| p.into_inner()).1.len();
+            super::stage::Lines::new(done + 1, needed.len())
+        });
         let processed = process(
             inst,
             inputs,
@@ -273,6 +279,7 @@ pub fn run(
             force,
             threads,
             bar.clone(),
+            lines,
         );
         if let Some(b) = bar {
             b.finish_and_clear();
@@ -283,7 +290,7 @@ pub fn run(
                     Some(m) => {
                         let _ = m.println(describe(r));
                     }
-                    None => eprintln!("{}", describe(r)),
+                    None => eprintln!("{} {}", super::stage::now_iso(), describe(r)),
                 }
             }
         };
@@ -369,6 +376,7 @@ fn process(
     force: bool,
     threads: usize,
     bar: Option<indicatif::ProgressBar>,
+    lines: Option<super::stage::Lines>,
 ) -> Processed {
     let parts = parts_of(inst, &code_hash(inst.kind.name), &inputs);
     let key = key_of(&parts);
@@ -441,6 +449,9 @@ fn process(
         Ok(p) => p,
         Err(e) => return fail(e.to_string()),
     };
+    if let Some(l) = &lines {
+        l.start(&inst.name, inst.kind.name, resumed);
+    }
     let t0 = Instant::now();
     let mut ctx = Ctx {
         store,
@@ -454,6 +465,7 @@ fn process(
         work: 0.0,
         threads,
         bar,
+        lines,
         last_progress_event: None,
     };
     let beating = AtomicBool::new(true);

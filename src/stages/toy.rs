@@ -197,6 +197,7 @@ fn slow(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> {
             h.as_bytes()[..8].try_into().expect("8 bytes"),
         ));
         st.step += 1;
+        ctx.progress(st.step, p.steps);
         let stop = p.honour_stop && ctx.should_stop();
         if st.step % p.checkpoint_every == 0 || stop {
             let bytes = serde_json::to_vec(&st).expect("state serialises");
