@@ -7,7 +7,6 @@
 use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
 
-use crate::dem::rng::Rng;
 
 /// Invalid material or derived time step.
 #[derive(Debug, thiserror::Error, PartialEq)]
@@ -172,11 +171,12 @@ impl Material {
         2.0 / (self.k / self.reduced_mass_smallest()).sqrt()
     }
 
-    /// Radii uniform in [r_min, r_max], deterministic from the seed on every platform
-    /// (integer RNG and one multiply-add per radius: no platform math functions).
-    pub fn sample_radii(&self, n: usize, rng: &mut Rng) -> Vec<f64> {
+    /// Radii uniform in [r_min, r_max] from `uniform` draws in [0, 1): one multiply-add per
+    /// radius, no platform math functions, so a platform-independent stream (the engine's
+    /// RNG) gives the same radii everywhere.
+    pub fn sample_radii(&self, n: usize, mut uniform: impl FnMut() -> f64) -> Vec<f64> {
         let (lo, hi) = (self.r_min(), self.r_max());
-        (0..n).map(|_| lo + (hi - lo) * rng.uniform()).collect()
+        (0..n).map(|_| lo + (hi - lo) * uniform()).collect()
     }
 
     /// Expected particle volume ⟨4/3 π r³⟩ for radii uniform in [r_min, r_max].
@@ -225,6 +225,7 @@ impl Derived {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::dem::rng::Rng;
 
     #[test]
     fn paper_contact_time() {
@@ -276,9 +277,12 @@ mod tests {
     #[test]
     fn radii_in_range_and_reproducible() {
         let m = Material::default();
-        let a = m.sample_radii(1000, &mut Rng::from_seed(7));
-        let b = m.sample_radii(1000, &mut Rng::from_seed(7));
-        let c = m.sample_radii(1000, &mut Rng::from_seed(8));
+        let mut r7 = Rng::from_seed(7);
+        let a = m.sample_radii(1000, || r7.uniform());
+        let mut r7b = Rng::from_seed(7);
+        let b = m.sample_radii(1000, || r7b.uniform());
+        let mut r8 = Rng::from_seed(8);
+        let c = m.sample_radii(1000, || r8.uniform());
         assert_eq!(a, b);
         assert_ne!(a, c);
         assert!(a.iter().all(|&r| (m.r_min()..=m.r_max()).contains(&r)));

@@ -45,7 +45,7 @@ pub fn random_gas(material: &Material, spec: &GasSpec) -> Result<State, EngineEr
         )));
     }
     let mut rng = Rng::from_seed(spec.seed);
-    let radii = material.sample_radii(spec.n, &mut rng);
+    let radii = material.sample_radii(spec.n, || rng.uniform());
     let solid: f64 = radii
         .iter()
         .map(|r| 4.0 / 3.0 * std::f64::consts::PI * r * r * r)
