@@ -180,7 +180,7 @@ params = {{ table = "chain", column = "value" }}
     )
 }
 
-/// 1. A failed stage with dependents ends the run at every --jobs, naming the failed stage
+/// Item 1: A failed stage with dependents ends the run at every --jobs, naming the failed stage
 /// and each dependent not run.
 #[test]
 fn a_failed_stage_with_dependents_ends_the_run_at_every_jobs_count() {
@@ -199,7 +199,7 @@ fn a_failed_stage_with_dependents_ends_the_run_at_every_jobs_count() {
     }
 }
 
-/// 1. SIGTERM mid-stage: a checkpoint, exit 1 within seconds, the stage and its dependent
+/// Item 1: SIGTERM mid-stage: a checkpoint, exit 1 within seconds, the stage and its dependent
 /// named; the next run resumes to the bytes of an uninterrupted run.
 #[test]
 fn sigterm_mid_stage_checkpoints_ends_the_run_and_resumes_to_the_same_bytes() {
@@ -226,7 +226,7 @@ fn sigterm_mid_stage_checkpoints_ends_the_run_and_resumes_to_the_same_bytes() {
     assert_eq!(objects(&store), objects(&clean));
 }
 
-/// 1. SIGINT works like SIGTERM; a second signal ends a stage that does not stop at once.
+/// Item 1: SIGINT works like SIGTERM; a second signal ends a stage that does not stop at once.
 #[test]
 fn a_second_signal_ends_the_process_at_once() {
     let s = scratch("rel", "twice");
@@ -246,7 +246,7 @@ fn a_second_signal_ends_the_process_at_once() {
     assert_eq!(e.code(), Some(1));
 }
 
-/// 1. A full disk: the write error names the cause and the run ends.
+/// Item 1: A full disk: the write error names the cause and the run ends.
 #[test]
 fn a_full_disk_fails_the_stage_and_ends_the_run() {
     let s = scratch("rel", "full");
@@ -284,7 +284,7 @@ fn a_full_disk_fails_the_stage_and_ends_the_run() {
     assert!(e.stderr.contains("not run  squares"), "{}", e.stderr);
 }
 
-/// 1. A torn checkpoint: the stage fails naming the file to remove; the run ends.
+/// Item 1: A torn checkpoint: the stage fails naming the file to remove; the run ends.
 #[test]
 fn a_torn_checkpoint_fails_the_stage_and_ends_the_run() {
     let s = scratch("rel", "torn");
@@ -305,7 +305,7 @@ fn a_torn_checkpoint_fails_the_stage_and_ends_the_run() {
     assert!(e.stderr.contains("not run  total"), "{}", e.stderr);
 }
 
-/// 1. `run --only` on an empty store and `run-key` before its inputs exist end with the
+/// Item 1: `run --only` on an empty store and `run-key` before its inputs exist end with the
 /// reason.
 #[test]
 fn missing_inputs_end_the_run_with_the_reason() {
@@ -350,7 +350,7 @@ fn flip_one_byte(path: &Path) {
     fs::write(path, b).unwrap();
 }
 
-/// 2. A stage refuses an input whose bytes are not its manifest's: with --only it stores
+/// Item 2: A stage refuses an input whose bytes are not its manifest's: with --only it stores
 /// nothing and says why; otherwise the input is quarantined, recomputed, and the stage's
 /// output is the reference's.
 #[test]
@@ -391,7 +391,7 @@ fn a_corrupt_input_is_never_computed_on() {
     ok(&memjam(&["verify"], &store, 30));
 }
 
-/// 3. An object folder without its manifest is found by verify and replaced by a run.
+/// Item 3: An object folder without its manifest is found by verify and replaced by a run.
 #[test]
 fn a_deleted_manifest_is_found_and_the_object_recomputed() {
     let s = scratch("rel", "manifest");
@@ -414,7 +414,7 @@ fn a_deleted_manifest_is_found_and_the_object_recomputed() {
     assert_eq!(objects(&store), reference);
 }
 
-/// 4. Hostile manifests: every reader refuses them with a message, none panics.
+/// Item 4: Hostile manifests: every reader refuses them with a message, none panics.
 #[test]
 fn hostile_manifests_are_refused_not_panicked_on() {
     let s = scratch("rel", "hostile");
@@ -456,7 +456,7 @@ fn hostile_manifests_are_refused_not_panicked_on() {
     }
 }
 
-/// 5. --state names one of the object's states and nothing else.
+/// Item 5: --state names one of the object's states and nothing else.
 #[test]
 fn export_reads_only_the_objects_own_states() {
     let s = scratch("rel", "export");
@@ -483,7 +483,7 @@ fn export_reads_only_the_objects_own_states() {
     assert!(ok(&e).lines().count() > 300);
 }
 
-/// 6. Nothing a user types reaches the generated scripts as a line of its own.
+/// Item 6: Nothing a user types reaches the generated scripts as a line of its own.
 #[test]
 fn slurm_values_are_validated_and_paths_quoted() {
     let s = scratch("rel", "slurm");
@@ -530,7 +530,7 @@ fn bash_n(p: &Path) -> bool {
     Command::new("bash").arg("-n").arg(p).status().unwrap().success()
 }
 
-/// 7. Resource limits at plan time, with the estimate; planning linear in the file's size.
+/// Item 7: Resource limits at plan time, with the estimate; planning linear in the file's size.
 #[test]
 fn impossible_sizes_are_refused_at_plan_time_and_planning_is_linear() {
     let s = scratch("rel", "limits");
@@ -579,7 +579,7 @@ fn impossible_sizes_are_refused_at_plan_time_and_planning_is_linear() {
     assert!(e.stderr.len() < 2_000, "{} bytes of error", e.stderr.len());
 }
 
-/// 8. What cannot produce a result is refused by plan, with the reason.
+/// Item 8: What cannot produce a result is refused by plan, with the reason.
 #[test]
 fn inputs_that_cannot_work_are_refused_at_plan_time() {
     let s = scratch("rel", "nowork");
@@ -608,7 +608,7 @@ fn inputs_that_cannot_work_are_refused_at_plan_time() {
     }
 }
 
-/// 9. Two pipelines in one store: a stage name of one says nothing about the other's.
+/// Item 9: Two pipelines in one store: a stage name of one says nothing about the other's.
 #[test]
 fn two_pipelines_share_a_store_without_mixing_their_stage_names() {
     let s = scratch("rel", "two");
@@ -639,7 +639,7 @@ fn two_pipelines_share_a_store_without_mixing_their_stage_names() {
     assert!(ok(&st).lines().all(|l| l.starts_with("cached")), "{}", st.stdout);
 }
 
-/// 10. What a killed process left in tmp/ is removed by the next run (and by gc).
+/// Item 10: What a killed process left in tmp/ is removed by the next run (and by gc).
 #[test]
 fn leftovers_of_a_killed_run_are_removed() {
     let s = scratch("rel", "tmp");

@@ -257,14 +257,16 @@ pub fn summarise(runs: &[LawRun]) -> Vec<LawSummary> {
             let d_eps: Vec<f64> = eps.iter().zip(&reps).map(|(a, b)| (a.0 - b.0).abs()).collect();
             let mut why = Vec::new();
             let (d1, d2) = ((pj.0 - rpj).abs(), (pjl.0 - rpjl).abs());
-            if !(d1 <= TOL_PHI_J) {
+            // A NaN (a fit that failed, a state that never jammed) is never within.
+            let within = |d: f64, tol: f64| d <= tol;
+            if !within(d1, TOL_PHI_J) {
                 why.push(format!("φ_J first off by {d1:.1e}"));
             }
-            if !(d2 <= TOL_PHI_J) {
+            if !within(d2, TOL_PHI_J) {
                 why.push(format!("φ_J last off by {d2:.1e}"));
             }
             for (q, (d, r)) in d_eps.iter().zip(&reps).enumerate() {
-                if !(*d <= r.1) {
+                if !within(*d, r.1) {
                     why.push(format!("ε_SJ(φ = {}) off by {d:.3} > seed sd {:.3}", SHEAR_PHI[q], r.1));
                 }
             }
@@ -302,7 +304,7 @@ pub fn figure(s: &[LawSummary]) -> Figure {
             p.push(Series::new(&x.setting, vec![(x.particle_steps, f(x).max(1e-7))], [Mark::Circle, Mark::Square, Mark::Triangle, Mark::Cross][k % 4], k).size(5));
         }
         if let Some(r) = s.iter().find(|x| x.setting.starts_with("uniform")) {
-            p.push(Series::new(&format!("{} (reference cost)", r.setting), vec![(r.particle_steps, 1e-7), (r.particle_steps, 1.0)], Mark::Dashed, 7));
+            p.push(Series::new(format!("{} (reference cost)", r.setting), vec![(r.particle_steps, 1e-7), (r.particle_steps, 1.0)], Mark::Dashed, 7));
         }
         p
     };

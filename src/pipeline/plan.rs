@@ -413,7 +413,6 @@ impl Plan {
                 format!("the inputs form a cycle among: {}", names.join(", ")),
             ));
         }
-        let mut instances = instances;
         let order: Vec<Instance> = ordered
             .iter()
             .map(|n| instances.remove(n).expect("present"))

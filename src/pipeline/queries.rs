@@ -186,7 +186,7 @@ pub fn why(
     if out.is_empty() {
         out.push(format!(
             "nothing changed since its last run: key {} is {}",
-            short(&key),
+            short(key),
             if store.has(key) {
                 "stored (a cache hit)"
             } else {
@@ -225,8 +225,8 @@ pub fn diff_parts(old: &KeyParts, now: &KeyParts) -> Vec<String> {
             None => out.push(format!("input {n} added")),
             Some(o) if o != c => out.push(format!(
                 "input {n} changed: content {} → {}",
-                short(&o),
-                short(&c)
+                short(o),
+                short(c)
             )),
             _ => {}
         }

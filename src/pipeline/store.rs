@@ -401,7 +401,7 @@ impl Store {
         let mut out = Vec::new();
         for e in fs::read_dir(&dir).map_err(io_err(&dir))?.flatten() {
             let name = e.file_name().to_string_lossy().into_owned();
-            let owner = name.rsplitn(3, '.').nth(1).and_then(|o| o.split_once('-'));
+            let owner = name.rsplit('.').nth(1).and_then(|o| o.split_once('-'));
             let dead_here = match owner {
                 Some((pid, tag)) if tag == me => pid
                     .parse::<u32>()

@@ -188,7 +188,7 @@ pub fn expand(table: &toml::Table) -> Result<Expanded, (String, String)> {
     }
     // What cannot produce a result is refused here, not hours later in the stage.
     for &pm in &sc.phi_max {
-        if !(pm > sc.phi_t) {
+        if pm <= sc.phi_t || pm.is_nan() {
             return Err((
                 "phi_max".into(),
                 format!(
@@ -200,7 +200,7 @@ pub fn expand(table: &toml::Table) -> Result<Expanded, (String, String)> {
     }
     for set in &sc.shear {
         for &phi in &set.phi {
-            if !(phi > sc.phi_t && phi < set.phi_max) {
+            if phi <= sc.phi_t || phi >= set.phi_max || phi.is_nan() {
                 return Err((
                     "shear".into(),
                     format!(
