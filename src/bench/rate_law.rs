@@ -72,14 +72,17 @@ pub fn settings() -> Vec<LawSetting> {
         profile: "\"constant\"".into(),
         rate_tc: REFERENCE_RATE,
     }];
-    for (i, floor) in [(1e-4, 1e-5), (3e-4, 1e-5), (1e-3, 1e-5), (3e-4, 3e-5)] {
+    // I = 1e-4 keeps the rate at a 1e-5 floor nearly everywhere (ε̇·t_c = 0.57·I·√p for
+    // this material: 1.8e-5 at p = 0.1; measured on seed 1, 0.92 of the reference's cost),
+    // so the sweep starts at I = 1e-3.
+    for (i, floor) in [(1e-3, 1e-5), (3e-3, 1e-5), (1e-3, 3e-5)] {
         v.push(LawSetting {
             label: format!("inertial I={i:e} floor={floor:e}"),
             profile: format!("{{ inertial = {{ i = {i:e}, floor_tc = {floor:e} }} }}"),
             rate_tc: CEILING,
         });
     }
-    for (ratio, floor) in [(1e-3, 1e-5), (1e-2, 1e-5)] {
+    for (ratio, floor) in [(1e-2, 1e-5), (1e-3, 1e-5)] {
         v.push(LawSetting {
             label: format!("agitation R={ratio:e} floor={floor:e}"),
             profile: format!("{{ agitation = {{ ratio = {ratio:e}, floor_tc = {floor:e} }} }}"),
