@@ -74,21 +74,25 @@ pub fn settings() -> Vec<LawSetting> {
     }];
     // I = 1e-4 keeps the rate at a 1e-5 floor nearly everywhere (ε̇·t_c = 0.57·I·√p for
     // this material: 1.8e-5 at p = 0.1; measured on seed 1, 0.92 of the reference's cost),
-    // so the sweep starts at I = 1e-3.
-    for (i, floor) in [(1e-3, 1e-5), (3e-3, 1e-5), (1e-3, 3e-5)] {
-        v.push(LawSetting {
-            label: format!("inertial I={i:e} floor={floor:e}"),
-            profile: format!("{{ inertial = {{ i = {i:e}, floor_tc = {floor:e} }} }}"),
-            rate_tc: CEILING,
-        });
-    }
-    for (ratio, floor) in [(1e-2, 1e-5), (1e-3, 1e-5)] {
-        v.push(LawSetting {
-            label: format!("agitation R={ratio:e} floor={floor:e}"),
-            profile: format!("{{ agitation = {{ ratio = {ratio:e}, floor_tc = {floor:e} }} }}"),
-            rate_tc: CEILING,
-        });
-    }
+    // so the sweep starts at I = 1e-3; the most informative settings come first.
+    let inertial = |i: f64, floor: f64| LawSetting {
+        label: format!("inertial I={i:e} floor={floor:e}"),
+        profile: format!("{{ inertial = {{ i = {i:e}, floor_tc = {floor:e} }} }}"),
+        rate_tc: CEILING,
+    };
+    let agitation = |ratio: f64, floor: f64| LawSetting {
+        label: format!("agitation R={ratio:e} floor={floor:e}"),
+        profile: format!("{{ agitation = {{ ratio = {ratio:e}, floor_tc = {floor:e} }} }}"),
+        rate_tc: CEILING,
+    };
+    v.extend([
+        inertial(1e-3, 1e-5),
+        inertial(3e-4, 1e-5),
+        agitation(1e-2, 1e-5),
+        agitation(1e-3, 1e-5),
+        inertial(3e-3, 1e-5),
+        inertial(1e-3, 3e-5),
+    ]);
     v
 }
 
