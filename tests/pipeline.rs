@@ -614,3 +614,19 @@ fn a_run_into_a_log_file_can_be_followed_and_plans_export() {
     assert!(running.len() >= 2, "{err}");
     assert!(running.iter().all(|l| l.contains(" % after ") && l.contains("eta")), "{err}");
 }
+
+/// Shell completions and the manual page come from the clap definition.
+#[test]
+fn completions_and_the_man_page_are_generated() {
+    let s = Scratch::new("complete");
+    let out = Command::new(BIN).args(["completions", "bash"]).output().unwrap();
+    assert!(out.status.success());
+    let f = s.write("memjam.bash", &String::from_utf8_lossy(&out.stdout));
+    assert!(Command::new("bash").arg("-n").arg(&f).status().unwrap().success());
+    assert!(String::from_utf8_lossy(&out.stdout).contains("reproduce-all"));
+    let man = Command::new(BIN).arg("man").output().unwrap();
+    let text = String::from_utf8_lossy(&man.stdout);
+    assert!(man.status.success() && text.contains(".TH memjam 1"), "{text}");
+    let bad = Command::new(BIN).args(["completions", "tcsh"]).output().unwrap();
+    assert_eq!(bad.status.code(), Some(2));
+}

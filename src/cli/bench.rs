@@ -15,15 +15,19 @@ use super::{failed, Failure};
 pub enum BenchCmd {
     /// Engine throughput on a jammed packing at fixed volume.
     Dem {
+        /// Particles.
         #[arg(long, default_value_t = 9261)]
         n: usize,
+        /// Volume fraction of the packing (0.3 < φ < 1).
         #[arg(long, default_value_t = 0.66)]
         phi: f64,
+        /// Engine steps timed.
         #[arg(long, default_value_t = 2000)]
         steps: u64,
         /// Worker threads (default: all cores).
         #[arg(long)]
         threads: Option<usize>,
+        /// Seed of the random initial gas.
         #[arg(long, default_value_t = 1)]
         seed: u64,
         /// Verlet skin in units of ⟨r⟩.
@@ -38,6 +42,7 @@ pub enum BenchCmd {
         cache: Option<PathBuf>,
         #[command(flatten)]
         mat: MaterialArgs,
+        /// One JSON document on standard output instead of tables.
         #[arg(long)]
         json: bool,
     },
@@ -60,12 +65,16 @@ pub enum BenchCmd {
         /// Tolerances for the summary: φ_J, p(φ_max) relative, C*(φ_max), ε_SJ(φ = 0.66).
         #[arg(long, default_value_t = 1e-3)]
         tol_phi_j: f64,
+        /// Tolerance of p(φ_max), relative.
         #[arg(long, default_value_t = 0.02)]
         tol_p: f64,
+        /// Tolerance of C*(φ_max).
         #[arg(long, default_value_t = 0.05)]
         tol_c_star: f64,
+        /// Tolerance of ε_SJ(φ = 0.66).
         #[arg(long, default_value_t = 0.02)]
         tol_eps_sj: f64,
+        /// One JSON document on standard output instead of tables.
         #[arg(long)]
         json: bool,
         #[command(flatten)]
@@ -81,13 +90,16 @@ pub enum BenchCmd {
         /// same physical time); powers are sampled every step, ≈ 2 engine steps each.
         #[arg(long, default_value_t = 100_000)]
         energy_steps: u64,
+        /// One JSON document on standard output instead of tables.
         #[arg(long)]
         json: bool,
     },
     /// Cost of each observable relative to one engine step, on a jammed packing.
     Observables {
+        /// Particles.
         #[arg(long, default_value_t = 9261)]
         n: usize,
+        /// Volume fraction of the packing (0.3 < φ < 1).
         #[arg(long, default_value_t = 0.66)]
         phi: f64,
         /// Engine steps timed for the reference step cost.
@@ -96,10 +108,13 @@ pub enum BenchCmd {
         /// Repetitions of each measurement (the median is reported).
         #[arg(long, default_value_t = 11)]
         reps: usize,
+        /// Worker threads (default: all cores).
         #[arg(long)]
         threads: Option<usize>,
+        /// Seed of the random initial gas.
         #[arg(long, default_value_t = 1)]
         seed: u64,
+        /// One JSON document on standard output instead of tables.
         #[arg(long)]
         json: bool,
     },

@@ -68,6 +68,15 @@ enum Cmd {
     },
     /// The material's derived quantities (radii, masses, t_c, dt, restitution).
     Material(bench::MaterialCmd),
+    /// A shell completion script on standard output (e.g. `memjam completions bash >
+    /// ~/.local/share/bash-completion/completions/memjam`).
+    Completions {
+        /// The shell to complete for.
+        #[arg(value_parser = ["bash", "zsh", "fish", "elvish", "powershell"])]
+        shell: String,
+    },
+    /// The manual page (roff) on standard output (`memjam man | man -l -`).
+    Man,
 }
 
 /// Why a command did not succeed; [`Failure::code`] is the exit code the README documents.
@@ -107,6 +116,23 @@ pub fn failed(e: impl std::fmt::Display) -> Failure {
     Failure::Run(e.to_string())
 }
 
+fn completions(shell: &str) -> Result<(), Failure> {
+    use clap::CommandFactory;
+    use clap_complete::Shell;
+    let sh: Shell = shell
+        .parse()
+        .map_err(|_| Failure::Input(format!("unknown shell '{shell}'")))?;
+    clap_complete::generate(sh, &mut Cli::command(), "memjam", &mut std::io::stdout());
+    Ok(())
+}
+
+fn man() -> Result<(), Failure> {
+    use clap::CommandFactory;
+    clap_mangen::Man::new(Cli::command())
+        .render(&mut std::io::stdout())
+        .map_err(failed)
+}
+
 pub fn main() -> ExitCode {
     signals::default_sigpipe();
     let cli = match Cli::try_parse() {
@@ -134,6 +160,8 @@ pub fn main() -> ExitCode {
         Cmd::Export(a) => results::export(a),
         Cmd::Bench { which } => bench::bench(which),
         Cmd::Material(a) => bench::material(a),
+        Cmd::Completions { shell } => completions(&shell),
+        Cmd::Man => man(),
     };
     match r {
         Ok(()) => ExitCode::SUCCESS,
@@ -141,5 +169,34 @@ pub fn main() -> ExitCode {
             eprintln!("memjam: {}", f.message());
             ExitCode::from(f.code())
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Cli;
+    use clap::CommandFactory;
+
+    /// Every flag and argument of every command says what it is (and a fixed set of values
+    /// is listed by clap from its value parser).
+    #[test]
+    fn every_argument_has_help_text() {
+        fn walk(cmd: &clap::Command, path: &str, missing: &mut Vec<String>) {
+            for a in cmd.get_arguments() {
+                let id = a.get_id().as_str();
+                if id == "help" || id == "version" {
+                    continue;
+                }
+                if a.get_help().is_none() && a.get_long_help().is_none() {
+                    missing.push(format!("{path} {id}"));
+                }
+            }
+            for sub in cmd.get_subcommands() {
+                walk(sub, &format!("{path} {}", sub.get_name()), missing);
+            }
+        }
+        let mut missing = Vec::new();
+        walk(&Cli::command(), "memjam", &mut missing);
+        assert!(missing.is_empty(), "arguments without help: {missing:#?}");
     }
 }

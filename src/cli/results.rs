@@ -15,6 +15,7 @@ use super::{failed, Failure};
 
 #[derive(Args)]
 pub struct ConstantsArgs {
+    /// The pipeline file (TOML: explicit stages or a [scene]).
     pipeline: PathBuf,
     /// One JSON object keyed by constant name.
     #[arg(long)]
@@ -28,6 +29,7 @@ pub struct ConstantsArgs {
 
 #[derive(Args)]
 pub struct PredictArgs {
+    /// The pipeline file (TOML: explicit stages or a [scene]).
     pipeline: PathBuf,
     /// Whose constants the model ran with: ours (our fit, the paper's where ours are
     /// missing) or the paper's.

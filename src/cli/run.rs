@@ -17,6 +17,7 @@ use super::{failed, signals, Failure};
 
 #[derive(Args)]
 pub struct RunArgs {
+    /// The pipeline file (TOML: explicit stages or a [scene]).
     pipeline: PathBuf,
     /// Run only what these stages or target groups need (default: the pipeline's targets).
     #[arg(long = "target", value_name = "STAGE|GROUP")]
@@ -47,6 +48,7 @@ pub struct ReproduceArgs {
 
 #[derive(Args)]
 pub struct PlanArgs {
+    /// The pipeline file (TOML: explicit stages or a [scene]).
     pipeline: PathBuf,
     /// Engine throughput per core used for the time estimate [particle-steps/s]
     /// (measured: README, Performance).

@@ -11,6 +11,7 @@ use super::{failed, Failure};
 
 #[derive(Args)]
 pub struct StatusArgs {
+    /// The pipeline file (TOML: explicit stages or a [scene]).
     pipeline: PathBuf,
     /// One JSON object: the pipeline's name and every stage's state, key and cost.
     #[arg(long)]
@@ -29,7 +30,9 @@ pub struct LogArgs {
 
 #[derive(Args)]
 pub struct WhyArgs {
+    /// The pipeline file (TOML: explicit stages or a [scene]).
     pipeline: PathBuf,
+    /// The stage to explain.
     stage: String,
     #[command(flatten)]
     store: StoreArg,
