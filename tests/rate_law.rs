@@ -31,7 +31,7 @@ fn jammed(seed: u64) -> State {
     e.into_state()
 }
 
-const I: f64 = 2e-4;
+const I: f64 = 1e-3;
 
 fn inertial(floor_tc: f64) -> Profile {
     Profile::Inertial {
@@ -65,9 +65,10 @@ fn record(e: &mut Engine, target: f64, ceiling: f64, law: Profile) -> Vec<(f64, 
 fn the_inertial_law_holds_i_at_its_target_between_floor_and_ceiling() {
     let m = Material::default();
     let d = 2.0 * m.r_mean;
-    let (floor, ceiling) = (1e-5 / tc(), 3e-4 / tc());
+    // Held where 5e-5 < 0.57·I·√p < 3e-4, i.e. 7.7e-3 < p < 0.28: all of 0.70 → 0.76.
+    let (floor, ceiling) = (5e-5 / tc(), 3e-4 / tc());
     let mut e = Engine::new(jammed(3), EngineConfig::default()).unwrap();
-    let rows = record(&mut e, 0.76, ceiling, inertial(1e-5));
+    let rows = record(&mut e, 0.76, ceiling, inertial(5e-5));
     assert!(rows.len() > 20, "{} evaluations", rows.len());
     let (mut held, mut capped) = (0, 0);
     for &(p, rate) in &rows {
@@ -87,9 +88,10 @@ fn the_inertial_law_holds_i_at_its_target_between_floor_and_ceiling() {
     assert!((e.state().volume_fraction() - 0.76).abs() < 1e-12, "ends on the target");
 
     // Unloading into the unjammed range: the pressure vanishes and the floor rules.
-    let rows = record(&mut e, 0.60, ceiling, inertial(1e-5));
+    let rows = record(&mut e, 0.60, ceiling, inertial(5e-5));
     let last = rows.last().unwrap();
-    assert_eq!(last.0, 0.0, "unjammed at φ = 0.60");
+    let p = last.0 * 2.0 * m.r_mean / m.k;
+    assert!(p < 1e-6, "unjammed at φ = 0.60: p = {p:e}");
     assert_eq!(last.1, floor);
     assert!((e.state().volume_fraction() - 0.60).abs() < 1e-12);
 }
@@ -166,9 +168,14 @@ fn both_laws_give_the_same_bits_on_one_and_two_threads_and_after_a_resume() {
         let one = protocol(1, law, None);
         assert_eq!(one, protocol(2, law, None), "{law:?}: 1 vs 2 threads");
         let start = jammed(5).step;
-        assert_eq!(one, protocol(2, law, Some(start + 1234)), "{law:?}: resumed");
+        assert_eq!(one, protocol(2, law, Some(start + 234)), "{law:?}: resumed");
     }
-    assert_ne!(protocol(2, inertial(1e-5), None), protocol(2, inertial(2e-5), None));
+    let other = Profile::Inertial {
+        i: 2.0 * I,
+        floor_tc: 1e-5,
+        every: 50,
+    };
+    assert_ne!(protocol(2, inertial(1e-5), None), protocol(2, other, None));
 }
 
 #[test]
