@@ -40,6 +40,8 @@ pub struct LawSetting {
     pub profile: String,
     /// Uniform rate, or the law's ceiling, ε̇·t_c.
     pub rate_tc: f64,
+    /// The law on the isotropic legs only; the shears at the reference's uniform rate.
+    pub shear_uniform: bool,
 }
 
 impl LawSetting {
@@ -55,12 +57,14 @@ impl LawSetting {
              profile = {}\nphi_max = [0.82]\ncycles = {CYCLES}\n\
              relax = {{ ke_tol = 1e-10, max_steps = 60000, check_every = 1000 }}\n\
              shear = [{{ phi_max = 0.82, phi = [{}] }}]\nshear_rate_tc = {:e}\n\
+             shear_profile = {}\n\
              shear_amplitude = {SHEAR_AMPLITUDE:?}\nshear_loading_only = true\n\
              shear_relax = {{ ke_tol = 1e-9, max_steps = 1, check_every = 1 }}\n",
             self.rate_tc,
             self.profile,
             phis.join(", "),
-            self.rate_tc
+            if self.shear_uniform { REFERENCE_RATE } else { self.rate_tc },
+            if self.shear_uniform { "\"constant\"" } else { &self.profile },
         )
     }
 }
@@ -71,6 +75,7 @@ pub fn settings() -> Vec<LawSetting> {
         label: format!("uniform {REFERENCE_RATE:e}"),
         profile: "\"constant\"".into(),
         rate_tc: REFERENCE_RATE,
+        shear_uniform: false,
     }];
     // I = 1e-4 keeps the rate at a 1e-5 floor nearly everywhere (ε̇·t_c = 0.57·I·√p for
     // this material: 1.8e-5 at p = 0.1; measured on seed 1, 0.92 of the reference's cost),
@@ -79,16 +84,28 @@ pub fn settings() -> Vec<LawSetting> {
         label: format!("inertial I={i:e} floor={floor:e}"),
         profile: format!("{{ inertial = {{ i = {i:e}, floor_tc = {floor:e} }} }}"),
         rate_tc: CEILING,
+        shear_uniform: false,
     };
     let agitation = |ratio: f64, floor: f64| LawSetting {
         label: format!("agitation R={ratio:e} floor={floor:e}"),
         profile: format!("{{ agitation = {{ ratio = {ratio:e}, floor_tc = {floor:e} }} }}"),
         rate_tc: CEILING,
+        shear_uniform: false,
+    };
+    // The same laws on the isotropic legs only: a faster shear after jamming makes the
+    // "for good" of ε_SJ easier to satisfy, so the shears are also run at the reference's
+    // rate to tell the packing's history from the shear's own rate.
+    let iso_only = |mut s: LawSetting| {
+        s.label.push_str(" shear-uniform");
+        s.shear_uniform = true;
+        s
     };
     v.extend([
         inertial(1e-3, 1e-5),
         inertial(3e-4, 1e-5),
         agitation(1e-2, 1e-5),
+        iso_only(agitation(1e-2, 1e-5)),
+        iso_only(inertial(1e-3, 1e-5)),
         agitation(1e-3, 1e-5),
         inertial(3e-3, 1e-5),
         inertial(1e-3, 3e-5),
