@@ -226,6 +226,8 @@ pub fn run(
     let wake = Condvar::new();
     let requeued: Vec<std::sync::atomic::AtomicU8> =
         needed.iter().map(|_| Default::default()).collect();
+    // Stages taken up so far, for "stage k of N" in a log.
+    let taken = std::sync::atomic::AtomicUsize::new(0);
     // Bars on a terminal, plain lines otherwise.
     let bars = std::io::stderr()
         .is_terminal()
@@ -265,10 +267,9 @@ pub fn run(
         });
         // Outside a terminal (a Slurm log, `2>log`, a pipe): a start line with the stage's
         // place in the run, and a progress line every 30 s.
-        let lines = (opts.verbose && bars.is_none()).then(|| {
-            let done = state.lock().unwrap_or_else(|p| p.into_inner()).1.len();
-            super::stage::Lines::new(done + 1, needed.len())
-        });
+        let k_of_n = taken.fetch_add(1, Ordering::Relaxed) + 1;
+        let lines = (opts.verbose && bars.is_none())
+            .then(|| super::stage::Lines::new(k_of_n, needed.len()));
         let processed = process(
             inst,
             inputs,
