@@ -7,7 +7,6 @@
 use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
 
-
 /// Invalid material or derived time step.
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum MaterialError {

@@ -80,7 +80,11 @@ fn a_new_dependency_changes_only_the_closures_that_use_it() {
     let _ = fs::remove_dir_all(&root);
     tree(&root);
     // The sources are as they will be; only the manifest and the lock change below.
-    fs::write(root.join("src/unrelated.rs"), "fn other() { signal_extra::hook() }").unwrap();
+    fs::write(
+        root.join("src/unrelated.rs"),
+        "fn other() { signal_extra::hook() }",
+    )
+    .unwrap();
     let base = hash_all(&root, DECL).unwrap();
     let changed = |h: &std::collections::BTreeMap<String, String>| -> Vec<String> {
         h.iter()
@@ -101,10 +105,17 @@ fn a_new_dependency_changes_only_the_closures_that_use_it() {
         .unwrap();
     };
     add_dependency();
-    assert!(changed(&hash_all(&root, DECL).unwrap()).is_empty(), "used outside every closure");
+    assert!(
+        changed(&hash_all(&root, DECL).unwrap()).is_empty(),
+        "used outside every closure"
+    );
     // Now beta's source names it: adding the crate changes beta's hash and nothing else.
     tree(&root);
-    fs::write(root.join("src/b.rs"), "use signal_extra::hook;\nfn b() { hook() }").unwrap();
+    fs::write(
+        root.join("src/b.rs"),
+        "use signal_extra::hook;\nfn b() { hook() }",
+    )
+    .unwrap();
     let before = hash_all(&root, DECL).unwrap();
     add_dependency();
     let after = hash_all(&root, DECL).unwrap();
@@ -117,7 +128,10 @@ fn a_new_dependency_changes_only_the_closures_that_use_it() {
     )
     .is_empty());
     assert_eq!(
-        memjam::pipeline::codehash::crates_named("use signal_extra;", &["signal-extra".to_string()]),
+        memjam::pipeline::codehash::crates_named(
+            "use signal_extra;",
+            &["signal-extra".to_string()]
+        ),
         ["signal-extra"]
     );
     let _ = fs::remove_dir_all(&root);
@@ -150,7 +164,10 @@ fn baked_hashes_match_the_source_tree_and_cover_every_kind() {
             .collect();
         let used = memjam::pipeline::codehash::crates_named(&sources, &direct);
         for cli_only in ["clap", "signal-hook", "libc"] {
-            assert!(!used.contains(&cli_only.to_string()), "{kind} names {cli_only}: {used:?}");
+            assert!(
+                !used.contains(&cli_only.to_string()),
+                "{kind} names {cli_only}: {used:?}"
+            );
         }
         assert!(used.contains(&"parquet".to_string()), "{kind}: {used:?}");
         if kind == "prepare" {

@@ -373,7 +373,9 @@ fn byte_edit() -> impl Strategy<Value = ByteEdit> {
         (any::<Index>(), any::<u8>()).prop_map(|(i, b)| ByteEdit::Set(i, b)),
         (
             any::<Index>(),
-            prop::sample::select(vec!["\"", "00", "é", "..", "/", "{", "]", ",", "null", "1e999", "-1", "\n"])
+            prop::sample::select(vec![
+                "\"", "00", "é", "..", "/", "{", "]", ",", "null", "1e999", "-1", "\n"
+            ])
         )
             .prop_map(|(i, s)| ByteEdit::Insert(i, s.to_string())),
         (any::<Index>(), 1usize..40).prop_map(|(i, n)| ByteEdit::Delete(i, n)),
@@ -425,14 +427,28 @@ fn edited_manifests_and_event_files_never_panic_a_reader() {
     let plan = Plan::load(&toy, &Stages).unwrap();
     let code_hash = |k: &str| memjam::stages::code_hash(k);
     let keys = st.keys().unwrap();
-    let ev_file = std::fs::read_dir(dir.join("events")).unwrap().next().unwrap().unwrap().path();
+    let ev_file = std::fs::read_dir(dir.join("events"))
+        .unwrap()
+        .next()
+        .unwrap()
+        .unwrap()
+        .path();
     let ev_good = std::fs::read(&ev_file).unwrap();
     let manifests: Vec<(String, Vec<u8>)> = keys
         .iter()
-        .map(|k| (k.clone(), std::fs::read(st.object_dir(k).join("manifest.json")).unwrap()))
+        .map(|k| {
+            (
+                k.clone(),
+                std::fs::read(st.object_dir(k).join("manifest.json")).unwrap(),
+            )
+        })
         .collect();
     let result = runner(600, 77).run(
-        &(any::<Index>(), prop::collection::vec(byte_edit(), 1..6), any::<bool>()),
+        &(
+            any::<Index>(),
+            prop::collection::vec(byte_edit(), 1..6),
+            any::<bool>(),
+        ),
         |(which, edits, on_events)| {
             let (key, good) = &manifests[which.index(manifests.len())];
             let path = st.object_dir(key).join("manifest.json");
@@ -455,7 +471,11 @@ fn edited_manifests_and_event_files_never_panic_a_reader() {
                 let _ = queries::unreachable(std::slice::from_ref(&plan), &st, &code_hash);
             });
             std::fs::write(&target, &original).unwrap();
-            prop_assert!(read.is_ok(), "a reader panicked on {:?}", String::from_utf8_lossy(&bad));
+            prop_assert!(
+                read.is_ok(),
+                "a reader panicked on {:?}",
+                String::from_utf8_lossy(&bad)
+            );
             if !on_events && bad != original {
                 // Checked without moving it: `check` is what verify quarantines on.
                 std::fs::write(&path, &bad).unwrap();

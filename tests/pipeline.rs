@@ -584,20 +584,45 @@ fn a_run_into_a_log_file_can_be_followed_and_plans_export() {
     assert_eq!(starts.len(), 3, "{err}");
     assert!(starts.iter().any(|l| l.contains("stage 1 of 3")), "{err}");
     for l in err.lines() {
-        assert!(l.starts_with("20") && l.as_bytes()[10] == b'T' && l[..20].ends_with('Z'), "{l}");
+        assert!(
+            l.starts_with("20") && l.as_bytes()[10] == b'T' && l[..20].ends_with('Z'),
+            "{l}"
+        );
     }
     let log = ok(&memjam(&["log"], &store));
     let first = log.lines().next().unwrap();
-    assert!(first.len() > 24 && first.as_bytes()[10] == b'T' && &first[23..24] == "Z", "{first}");
+    assert!(
+        first.len() > 24 && first.as_bytes()[10] == b'T' && &first[23..24] == "Z",
+        "{first}"
+    );
 
-    let json = ok(&memjam(&["plan", p.to_str().unwrap(), "--format", "json"], &store));
+    let json = ok(&memjam(
+        &["plan", p.to_str().unwrap(), "--format", "json"],
+        &store,
+    ));
     let v: serde_json::Value = serde_json::from_str(&json).unwrap();
     assert_eq!(v["stages"].as_array().unwrap().len(), 3);
-    assert!(v["stages"].as_array().unwrap().iter().all(|s| s["state"] == "cached"));
-    let dot = ok(&memjam(&["plan", p.to_str().unwrap(), "--format", "dot"], &store));
-    assert!(dot.starts_with("digraph") && dot.matches(" -> ").count() == 2, "{dot}");
-    let mm = ok(&memjam(&["plan", p.to_str().unwrap(), "--format", "mermaid"], &store));
-    assert!(mm.starts_with("flowchart LR") && mm.matches(" --> ").count() == 2, "{mm}");
+    assert!(v["stages"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .all(|s| s["state"] == "cached"));
+    let dot = ok(&memjam(
+        &["plan", p.to_str().unwrap(), "--format", "dot"],
+        &store,
+    ));
+    assert!(
+        dot.starts_with("digraph") && dot.matches(" -> ").count() == 2,
+        "{dot}"
+    );
+    let mm = ok(&memjam(
+        &["plan", p.to_str().unwrap(), "--format", "mermaid"],
+        &store,
+    ));
+    assert!(
+        mm.starts_with("flowchart LR") && mm.matches(" --> ").count() == 2,
+        "{mm}"
+    );
     let o = memjam(&["plan", p.to_str().unwrap(), "--format", "yaml"], &store);
     assert_eq!(o.status.code(), Some(2));
 
@@ -610,23 +635,45 @@ fn a_run_into_a_log_file_can_be_followed_and_plans_export() {
         .output()
         .unwrap();
     let err = String::from_utf8_lossy(&o.stderr);
-    let running: Vec<&str> = err.lines().filter(|l| l.contains(" running chain")).collect();
+    let running: Vec<&str> = err
+        .lines()
+        .filter(|l| l.contains(" running chain"))
+        .collect();
     assert!(running.len() >= 2, "{err}");
-    assert!(running.iter().all(|l| l.contains(" % after ") && l.contains("eta")), "{err}");
+    assert!(
+        running
+            .iter()
+            .all(|l| l.contains(" % after ") && l.contains("eta")),
+        "{err}"
+    );
 }
 
 /// Shell completions and the manual page come from the clap definition.
 #[test]
 fn completions_and_the_man_page_are_generated() {
     let s = Scratch::new("complete");
-    let out = Command::new(BIN).args(["completions", "bash"]).output().unwrap();
+    let out = Command::new(BIN)
+        .args(["completions", "bash"])
+        .output()
+        .unwrap();
     assert!(out.status.success());
     let f = s.write("memjam.bash", &String::from_utf8_lossy(&out.stdout));
-    assert!(Command::new("bash").arg("-n").arg(&f).status().unwrap().success());
+    assert!(Command::new("bash")
+        .arg("-n")
+        .arg(&f)
+        .status()
+        .unwrap()
+        .success());
     assert!(String::from_utf8_lossy(&out.stdout).contains("reproduce-all"));
     let man = Command::new(BIN).arg("man").output().unwrap();
     let text = String::from_utf8_lossy(&man.stdout);
-    assert!(man.status.success() && text.contains(".TH memjam 1"), "{text}");
-    let bad = Command::new(BIN).args(["completions", "tcsh"]).output().unwrap();
+    assert!(
+        man.status.success() && text.contains(".TH memjam 1"),
+        "{text}"
+    );
+    let bad = Command::new(BIN)
+        .args(["completions", "tcsh"])
+        .output()
+        .unwrap();
     assert_eq!(bad.status.code(), Some(2));
 }

@@ -72,7 +72,10 @@ fn the_inertial_law_holds_i_at_its_target_between_floor_and_ceiling() {
     assert!(rows.len() > 20, "{} evaluations", rows.len());
     let (mut held, mut capped) = (0, 0);
     for &(p, rate) in &rows {
-        assert!(rate >= floor * (1.0 - 1e-12) && rate <= ceiling * (1.0 + 1e-12), "{rate}");
+        assert!(
+            rate >= floor * (1.0 - 1e-12) && rate <= ceiling * (1.0 + 1e-12),
+            "{rate}"
+        );
         // P one step after the evaluation: I = ε̇·d·√(ρ/P) within 1 %.
         let i = rate * d * (m.rho / p).sqrt();
         let wanted = I * (p / m.rho).sqrt() / d;
@@ -84,8 +87,14 @@ fn the_inertial_law_holds_i_at_its_target_between_floor_and_ceiling() {
             capped += 1;
         }
     }
-    assert!(held > 10, "{held} evaluations held I, {capped} at the ceiling");
-    assert!((e.state().volume_fraction() - 0.76).abs() < 1e-12, "ends on the target");
+    assert!(
+        held > 10,
+        "{held} evaluations held I, {capped} at the ceiling"
+    );
+    assert!(
+        (e.state().volume_fraction() - 0.76).abs() < 1e-12,
+        "ends on the target"
+    );
 
     // Unloading into the unjammed range: the pressure vanishes and the floor rules.
     let rows = record(&mut e, 0.60, ceiling, inertial(5e-5));
@@ -107,9 +116,14 @@ fn the_agitation_law_speeds_up_when_calm_and_ends_on_target() {
     let mut e = Engine::new(jammed(4), EngineConfig::default()).unwrap();
     let rows = record(&mut e, 0.74, ceiling, law);
     assert_eq!(rows[0].1, floor, "a leg starts at the floor");
-    assert!(rows.iter().all(|r| r.1 >= floor * (1.0 - 1e-12) && r.1 <= ceiling * (1.0 + 1e-12)));
+    assert!(rows
+        .iter()
+        .all(|r| r.1 >= floor * (1.0 - 1e-12) && r.1 <= ceiling * (1.0 + 1e-12)));
     let top = rows.iter().map(|r| r.1).fold(0.0, f64::max);
-    assert!(top > 10.0 * floor, "a relaxed jammed packing is driven faster: {top:e}");
+    assert!(
+        top > 10.0 * floor,
+        "a relaxed jammed packing is driven faster: {top:e}"
+    );
     // Each evaluation changes the rate by at most ×2.
     for w in rows.windows(2) {
         assert!(w[1].1 <= 2.0 * w[0].1 * (1.0 + 1e-12) && w[1].1 >= 0.5 * w[0].1 * (1.0 - 1e-12));
@@ -120,7 +134,11 @@ fn the_agitation_law_speeds_up_when_calm_and_ends_on_target() {
         .shear_to(0.02, ceiling, law, &mut Sampler::none())
         .unwrap();
     assert!(r.completed);
-    assert!((e.state().shear_strain() - 0.02).abs() < 1e-12, "{}", e.state().shear_strain());
+    assert!(
+        (e.state().shear_strain() - 0.02).abs() < 1e-12,
+        "{}",
+        e.state().shear_strain()
+    );
 }
 
 /// Compression and shear under each law: the state's hash.
@@ -150,7 +168,8 @@ fn protocol(threads: usize, law: Profile, stop_at: Option<u64>) -> String {
         e.isotropic_to(0.72, ceiling, law, &mut Sampler::none())
             .unwrap();
         e.begin_shear();
-        e.shear_to(0.01, ceiling, law, &mut Sampler::none()).unwrap();
+        e.shear_to(0.01, ceiling, law, &mut Sampler::none())
+            .unwrap();
         e.state().hash()
     })
 }

@@ -49,8 +49,18 @@ fn wait_bounded(mut child: Child, limit: Duration, what: &str) -> Ended {
             text
         })
     };
-    let out = drain(child.stdout.take().map(|o| Box::new(o) as Box<dyn Read + Send>));
-    let err = drain(child.stderr.take().map(|e| Box::new(e) as Box<dyn Read + Send>));
+    let out = drain(
+        child
+            .stdout
+            .take()
+            .map(|o| Box::new(o) as Box<dyn Read + Send>),
+    );
+    let err = drain(
+        child
+            .stderr
+            .take()
+            .map(|e| Box::new(e) as Box<dyn Read + Send>),
+    );
     loop {
         if let Some(status) = child.try_wait().unwrap() {
             return Ended {
@@ -162,7 +172,11 @@ inputs = {{ numbers = "numbers" }}
 
 /// A stage that checkpoints every 10 of its steps, and a dependent.
 fn slow(steps: u64, honour_stop: bool) -> String {
-    let stop = if honour_stop { "" } else { ", honour_stop = false" };
+    let stop = if honour_stop {
+        ""
+    } else {
+        ", honour_stop = false"
+    };
     format!(
         r#"
 [pipeline]
@@ -192,10 +206,26 @@ fn a_failed_stage_with_dependents_ends_the_run_at_every_jobs_count() {
         let e = memjam(&["run", p.to_str().unwrap(), "--jobs", jobs], &store, 20);
         assert_eq!(e.code(), Some(1), "--jobs {jobs}: {}", e.stderr);
         assert!(e.took < Duration::from_secs(10), "{:?}", e.took);
-        assert!(e.stdout.contains("ran 1, cached 0, failed 3"), "{}", e.stdout);
-        assert!(e.stderr.contains("failed   bad: toy.fail: deliberate"), "{}", e.stderr);
-        assert!(e.stderr.contains("not run  after: its input bad"), "{}", e.stderr);
-        assert!(e.stderr.contains("not run  later: its input after"), "{}", e.stderr);
+        assert!(
+            e.stdout.contains("ran 1, cached 0, failed 3"),
+            "{}",
+            e.stdout
+        );
+        assert!(
+            e.stderr.contains("failed   bad: toy.fail: deliberate"),
+            "{}",
+            e.stderr
+        );
+        assert!(
+            e.stderr.contains("not run  after: its input bad"),
+            "{}",
+            e.stderr
+        );
+        assert!(
+            e.stderr.contains("not run  later: its input after"),
+            "{}",
+            e.stderr
+        );
     }
 }
 
@@ -212,17 +242,40 @@ fn sigterm_mid_stage_checkpoints_ends_the_run_and_resumes_to_the_same_bytes() {
     signal(&child, "TERM");
     let e = wait_bounded(child, Duration::from_secs(10), "run after SIGTERM");
     assert_eq!(e.code(), Some(1), "{}", e.stderr);
-    assert!(e.stderr.contains("failed   chain: interrupted"), "{}", e.stderr);
+    assert!(
+        e.stderr.contains("failed   chain: interrupted"),
+        "{}",
+        e.stderr
+    );
     assert!(e.stderr.contains("not run  total"), "{}", e.stderr);
-    assert!(e.stderr.contains("resume from their checkpoints"), "{}", e.stderr);
+    assert!(
+        e.stderr.contains("resume from their checkpoints"),
+        "{}",
+        e.stderr
+    );
     let st = Store::open(&store).unwrap();
-    assert!(st.keys().unwrap().is_empty(), "no object from an interrupted stage");
+    assert!(
+        st.keys().unwrap().is_empty(),
+        "no object from an interrupted stage"
+    );
     assert_eq!(fs::read_dir(store.join("checkpoints")).unwrap().count(), 1);
-    let resumed = memjam(&["run", p.to_str().unwrap(), "--target", "chain"], &store, 60);
+    let resumed = memjam(
+        &["run", p.to_str().unwrap(), "--target", "chain"],
+        &store,
+        60,
+    );
     assert!(ok(&resumed).contains("ran 1"));
-    assert!(resumed.stderr.contains("resumed from checkpoint"), "{}", resumed.stderr);
+    assert!(
+        resumed.stderr.contains("resumed from checkpoint"),
+        "{}",
+        resumed.stderr
+    );
     let clean = s.join("clean");
-    ok(&memjam(&["run", p.to_str().unwrap(), "--target", "chain"], &clean, 60));
+    ok(&memjam(
+        &["run", p.to_str().unwrap(), "--target", "chain"],
+        &clean,
+        60,
+    ));
     assert_eq!(objects(&store), objects(&clean));
 }
 
@@ -295,7 +348,11 @@ fn a_torn_checkpoint_fails_the_stage_and_ends_the_run() {
     await_checkpoints(&store, 1);
     signal(&child, "TERM");
     wait_bounded(child, Duration::from_secs(10), "run after SIGTERM");
-    let dir = fs::read_dir(store.join("checkpoints")).unwrap().next().unwrap().unwrap();
+    let dir = fs::read_dir(store.join("checkpoints"))
+        .unwrap()
+        .next()
+        .unwrap()
+        .unwrap();
     let f = dir.path().join("checkpoint.bin");
     let bytes = fs::read(&f).unwrap();
     fs::write(&f, &bytes[..bytes.len() / 2]).unwrap();
@@ -313,14 +370,29 @@ fn missing_inputs_end_the_run_with_the_reason() {
     let p = s.join("toy.toml");
     fs::write(&p, toy(10)).unwrap();
     let store = s.join("store");
-    let e = memjam(&["run", p.to_str().unwrap(), "--only", "squares"], &store, 20);
+    let e = memjam(
+        &["run", p.to_str().unwrap(), "--only", "squares"],
+        &store,
+        20,
+    );
     assert_eq!(e.code(), Some(1));
-    assert!(e.stderr.contains("not run  numbers: not in the store"), "{}", e.stderr);
+    assert!(
+        e.stderr.contains("not run  numbers: not in the store"),
+        "{}",
+        e.stderr
+    );
     assert!(e.stderr.contains("not run  squares"), "{}", e.stderr);
 
     let jobs = s.join("jobs");
     let emitted = memjam(
-        &["plan", p.to_str().unwrap(), "--emit", "slurm", "--out", jobs.to_str().unwrap()],
+        &[
+            "plan",
+            p.to_str().unwrap(),
+            "--emit",
+            "slurm",
+            "--out",
+            jobs.to_str().unwrap(),
+        ],
         &store,
         20,
     );
@@ -366,7 +438,14 @@ fn a_corrupt_input_is_never_computed_on() {
 
     flip_one_byte(&file);
     let e = memjam(
-        &["run", p.to_str().unwrap(), "--force", "squares", "--only", "squares"],
+        &[
+            "run",
+            p.to_str().unwrap(),
+            "--force",
+            "squares",
+            "--only",
+            "squares",
+        ],
         &store,
         30,
     );
@@ -378,15 +457,27 @@ fn a_corrupt_input_is_never_computed_on() {
         .into_iter()
         .filter(|o| o.1 == "toy.square")
         .collect();
-    let want: Vec<_> = reference.iter().filter(|o| o.1 == "toy.square").cloned().collect();
+    let want: Vec<_> = reference
+        .iter()
+        .filter(|o| o.1 == "toy.square")
+        .cloned()
+        .collect();
     assert_eq!(squares, want, "the output under the key is the reference's");
 
     // Without --only: the input is recomputed, then the stage runs on good bytes.
     ok(&memjam(&["run", p.to_str().unwrap()], &store, 30));
     flip_one_byte(&file);
-    let e = memjam(&["run", p.to_str().unwrap(), "--force", "squares"], &store, 30);
+    let e = memjam(
+        &["run", p.to_str().unwrap(), "--force", "squares"],
+        &store,
+        30,
+    );
     ok(&e);
-    assert!(e.stderr.contains("quarantined; recomputing it first"), "{}", e.stderr);
+    assert!(
+        e.stderr.contains("quarantined; recomputing it first"),
+        "{}",
+        e.stderr
+    );
     assert_eq!(objects(&store), reference);
     ok(&memjam(&["verify"], &store, 30));
 }
@@ -444,7 +535,12 @@ fn hostile_manifests_are_refused_not_panicked_on() {
             vec!["log"],
         ] {
             let e = memjam(&args, &store, 20);
-            assert_ne!(e.code(), Some(101), "{args:?} panicked on {bad:?}: {}", e.stderr);
+            assert_ne!(
+                e.code(),
+                Some(101),
+                "{args:?} panicked on {bad:?}: {}",
+                e.stderr
+            );
             assert!(!e.stderr.contains("panicked"), "{args:?}: {}", e.stderr);
         }
         let e = memjam(&["verify"], &store, 20);
@@ -462,7 +558,12 @@ fn export_reads_only_the_objects_own_states() {
     let s = scratch("rel", "export");
     let store = s.join("store");
     ok(&memjam(
-        &["run", common::smoke().to_str().unwrap(), "--only", "prepare@s1"],
+        &[
+            "run",
+            common::smoke().to_str().unwrap(),
+            "--only",
+            "prepare@s1",
+        ],
         &store,
         120,
     ));
@@ -474,10 +575,20 @@ fn export_reads_only_the_objects_own_states() {
         outside.join("state.json"),
     )
     .unwrap();
-    for state in ["../../../outside/state", "/etc/passwd", "../state", "state.json", ""] {
+    for state in [
+        "../../../outside/state",
+        "/etc/passwd",
+        "../state",
+        "state.json",
+        "",
+    ] {
         let e = memjam(&["export", &key[..12], "--state", state], &store, 20);
         assert_eq!(e.code(), Some(2), "--state {state:?}: {}", e.stderr);
-        assert!(e.stderr.contains("has no state of that name"), "{}", e.stderr);
+        assert!(
+            e.stderr.contains("has no state of that name"),
+            "{}",
+            e.stderr
+        );
     }
     let e = memjam(&["export", &key[..12], "--format", "xyz"], &store, 20);
     assert!(ok(&e).lines().count() > 300);
@@ -493,7 +604,16 @@ fn slurm_values_are_validated_and_paths_quoted() {
     let out = s.join("jobs with space");
     let flag = |f: &str, v: &str| {
         memjam(
-            &["plan", p.to_str().unwrap(), "--emit", "slurm", "--out", out.to_str().unwrap(), f, v],
+            &[
+                "plan",
+                p.to_str().unwrap(),
+                "--emit",
+                "slurm",
+                "--out",
+                out.to_str().unwrap(),
+                f,
+                v,
+            ],
             &store,
             20,
         )
@@ -514,12 +634,22 @@ fn slurm_values_are_validated_and_paths_quoted() {
         let text = fs::read_to_string(e.path()).unwrap_or_default();
         if e.path().extension().is_some_and(|x| x == "sbatch") {
             assert!(bash_n(&e.path()));
-            assert!(text.lines().all(|l| !l.starts_with("#SBATCH --output")), "{text}");
+            assert!(
+                text.lines().all(|l| !l.starts_with("#SBATCH --output")),
+                "{text}"
+            );
         }
     }
     let pct = s.join("jobs%A");
     let e = memjam(
-        &["plan", p.to_str().unwrap(), "--emit", "slurm", "--out", pct.to_str().unwrap()],
+        &[
+            "plan",
+            p.to_str().unwrap(),
+            "--emit",
+            "slurm",
+            "--out",
+            pct.to_str().unwrap(),
+        ],
         &store,
         20,
     );
@@ -527,7 +657,12 @@ fn slurm_values_are_validated_and_paths_quoted() {
 }
 
 fn bash_n(p: &Path) -> bool {
-    Command::new("bash").arg("-n").arg(p).status().unwrap().success()
+    Command::new("bash")
+        .arg("-n")
+        .arg(p)
+        .status()
+        .unwrap()
+        .success()
 }
 
 /// Item 7: Resource limits at plan time, with the estimate; planning linear in the file's size.
@@ -544,7 +679,13 @@ fn impossible_sizes_are_refused_at_plan_time_and_planning_is_linear() {
         ("n = 1000000000000\nseeds = [1]", "GB of memory"),
         ("n = 100000000\nseeds = [1]", "GB of memory"),
         (
-            &format!("n = 100\nseeds = [{}]", (1..=40_000).map(|k| k.to_string()).collect::<Vec<_>>().join(", ")),
+            &format!(
+                "n = 100\nseeds = [{}]",
+                (1..=40_000)
+                    .map(|k| k.to_string())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            ),
             "stages; at most",
         ),
     ] {
@@ -570,10 +711,20 @@ fn impossible_sizes_are_refused_at_plan_time_and_planning_is_linear() {
         t0.elapsed().as_secs_f64()
     };
     let (small, large) = (explicit(5_000), explicit(20_000));
-    assert!(large < 8.0 * small.max(0.05), "5k stages {small:.2} s, 20k stages {large:.2} s");
+    assert!(
+        large < 8.0 * small.max(0.05),
+        "5k stages {small:.2} s, 20k stages {large:.2} s"
+    );
     // A long line is quoted cut short.
     let p = s.join("long.toml");
-    fs::write(&p, format!("[pipeline]\nname = \"x\"\nbad = \"{}\" x\n", "a".repeat(400_000))).unwrap();
+    fs::write(
+        &p,
+        format!(
+            "[pipeline]\nname = \"x\"\nbad = \"{}\" x\n",
+            "a".repeat(400_000)
+        ),
+    )
+    .unwrap();
     let e = memjam(&["plan", p.to_str().unwrap()], &store, 20);
     assert_eq!(e.code(), Some(2));
     assert!(e.stderr.len() < 2_000, "{} bytes of error", e.stderr.len());
@@ -629,14 +780,22 @@ fn two_pipelines_share_a_store_without_mixing_their_stage_names() {
     ok(&memjam(&["run", b.to_str().unwrap()], &store, 30));
     for p in [&a, &b] {
         let st = memjam(&["status", p.to_str().unwrap()], &store, 20);
-        assert!(ok(&st).lines().all(|l| l.starts_with("cached")), "{}", st.stdout);
+        assert!(
+            ok(&st).lines().all(|l| l.starts_with("cached")),
+            "{}",
+            st.stdout
+        );
     }
     // An edit of a makes its stage stale in a, and only there.
     fs::write(&a, toy(12)).unwrap();
     let st = memjam(&["status", a.to_str().unwrap()], &store, 20);
     assert!(ok(&st).contains("stale    numbers"), "{}", st.stdout);
     let st = memjam(&["status", b.to_str().unwrap()], &store, 20);
-    assert!(ok(&st).lines().all(|l| l.starts_with("cached")), "{}", st.stdout);
+    assert!(
+        ok(&st).lines().all(|l| l.starts_with("cached")),
+        "{}",
+        st.stdout
+    );
 }
 
 /// Item 10: What a killed process left in tmp/ is removed by the next run (and by gc).
@@ -651,15 +810,29 @@ fn leftovers_of_a_killed_run_are_removed() {
     let st = Store::open(&store).unwrap();
     let tag = &blake3::hash(memjam::pipeline::store::host().as_bytes()).to_hex()[..8];
     let dead = format!("{}.4194305-{tag}.abcdef012345", "a".repeat(64));
-    let alive = format!("{}.{}-{tag}.abcdef012345", "b".repeat(64), std::process::id());
+    let alive = format!(
+        "{}.{}-{tag}.abcdef012345",
+        "b".repeat(64),
+        std::process::id()
+    );
     for d in [&dead, &alive] {
         fs::create_dir_all(st.root.join("tmp").join(d)).unwrap();
         fs::write(st.root.join("tmp").join(d).join("x.parquet"), b"half").unwrap();
     }
     let e = memjam(&["gc", p.to_str().unwrap(), "--dry-run"], &store, 20);
-    assert!(ok(&e).contains(&format!("would remove tmp/{dead}")), "{}", e.stdout);
+    assert!(
+        ok(&e).contains(&format!("would remove tmp/{dead}")),
+        "{}",
+        e.stdout
+    );
     assert!(st.root.join("tmp").join(&dead).exists());
     ok(&memjam(&["run", p.to_str().unwrap()], &store, 30));
-    assert!(!st.root.join("tmp").join(&dead).exists(), "the run removed it");
-    assert!(st.root.join("tmp").join(&alive).exists(), "a live process's is kept");
+    assert!(
+        !st.root.join("tmp").join(&dead).exists(),
+        "the run removed it"
+    );
+    assert!(
+        st.root.join("tmp").join(&alive).exists(),
+        "a live process's is kept"
+    );
 }

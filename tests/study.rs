@@ -441,6 +441,9 @@ fn the_plan_estimates_the_particle_steps_the_stages_take() {
             .and_then(|e| e.work)
             .unwrap();
         let rel = (planned / done - 1.0).abs();
-        assert!(rel < 0.02, "{stage}: planned {planned:.4e}, took {done:.4e} particle-steps");
+        assert!(
+            rel < 0.02,
+            "{stage}: planned {planned:.4e}, took {done:.4e} particle-steps"
+        );
     }
 }

@@ -328,9 +328,11 @@ pub fn sweep(
     let mut out = Vec::new();
     let mut spent = 0.0;
     let cores = crate::pipeline::run::cores() as f64;
-    let chosen = settings(opts.seeds)
-        .into_iter()
-        .filter(|s| opts.knob.as_deref().is_none_or(|k| s.knob == k || s.knob == "reference"));
+    let chosen = settings(opts.seeds).into_iter().filter(|s| {
+        opts.knob
+            .as_deref()
+            .is_none_or(|k| s.knob == k || s.knob == "reference")
+    });
     for s in chosen {
         // The cost model: one cycle's steps ∝ N / (rate · dt), scaled from the reference run.
         let estimate = out.first().map_or(0.0, |r: &Outcome| {

@@ -136,12 +136,20 @@ pub struct LawRun {
 
 fn measure(s: &LawSetting, seed: u64, store: &Store, log: &EventLog) -> Result<LawRun, String> {
     let text = s.scene(seed);
-    let plan = Plan::parse(Path::new("bench-rate-law.toml"), &text, &crate::stages::Stages)
-        .map_err(|e| e.to_string())?;
+    let plan = Plan::parse(
+        Path::new("bench-rate-law.toml"),
+        &text,
+        &crate::stages::Stages,
+    )
+    .map_err(|e| e.to_string())?;
     let code_hash = |k: &str| crate::stages::code_hash(k);
     let summary = run(&plan, store, log, &code_hash, &RunOptions::default())?;
     if !summary.ok() {
-        return Err(format!("{} seed {seed}: {}", s.label, summary.problems().join("; ")));
+        return Err(format!(
+            "{} seed {seed}: {}",
+            s.label,
+            summary.problems().join("; ")
+        ));
     }
     let key = |name: &str| {
         summary
@@ -152,16 +160,30 @@ fn measure(s: &LawSetting, seed: u64, store: &Store, log: &EventLog) -> Result<L
             .ok_or_else(|| format!("no stage {name}"))
     };
     let read = |key: &str, t: &str| -> Result<Table, String> {
-        Table::from_parquet(&store.read_file(key, &format!("{t}.parquet")).map_err(|e| e.to_string())?)
-            .map_err(|e| e.to_string())
+        Table::from_parquet(
+            &store
+                .read_file(key, &format!("{t}.parquet"))
+                .map_err(|e| e.to_string())?,
+        )
+        .map_err(|e| e.to_string())
     };
     let e = |x: crate::pipeline::table::TableError| x.to_string();
     let pj = read(&key(&format!("analyse@s{seed}@0.82"))?, "phi_j")?;
-    let (cy, ok, v) = (pj.get_u64("cycle").map_err(e)?, pj.get_bool("converged").map_err(e)?, pj.get_f64("phi_j").map_err(e)?);
-    let at = |c: u64| (0..pj.rows()).find(|&i| cy[i] == c && ok[i]).map_or(f64::NAN, |i| v[i]);
+    let (cy, ok, v) = (
+        pj.get_u64("cycle").map_err(e)?,
+        pj.get_bool("converged").map_err(e)?,
+        pj.get_f64("phi_j").map_err(e)?,
+    );
+    let at = |c: u64| {
+        (0..pj.rows())
+            .find(|&i| cy[i] == c && ok[i])
+            .map_or(f64::NAN, |i| v[i])
+    };
     let series = read(&key(&format!("comp@s{seed}@0.82"))?, "series")?;
     let phi = series.get_f64("phi").map_err(e)?;
-    let top = (0..phi.len()).max_by(|&a, &b| phi[a].total_cmp(&phi[b])).ok_or("empty series")?;
+    let top = (0..phi.len())
+        .max_by(|&a, &b| phi[a].total_cmp(&phi[b]))
+        .ok_or("empty series")?;
     let mut note = String::new();
     let mut eps_sj = Vec::new();
     for phi in SHEAR_PHI {
@@ -179,7 +201,11 @@ fn measure(s: &LawSetting, seed: u64, store: &Store, log: &EventLog) -> Result<L
         if r.kind == "prepare" {
             continue; // the same prepared packing for every setting
         }
-        if let Some(f) = ev.iter().rev().find(|f| f.event == EventKind::Finished && Some(&f.key) == r.key.as_ref()) {
+        if let Some(f) = ev
+            .iter()
+            .rev()
+            .find(|f| f.event == EventKind::Finished && Some(&f.key) == r.key.as_ref())
+        {
             secs += f.seconds.unwrap_or(0.0);
             let w = f.work.unwrap_or(0.0);
             if r.kind == "shear" || r.kind == "relax" {
@@ -207,7 +233,11 @@ fn measure(s: &LawSetting, seed: u64, store: &Store, log: &EventLog) -> Result<L
 }
 
 /// Runs every setting for seeds 1..=seeds (all seeds of one setting before the next).
-pub fn sweep(store: &Store, seeds: u64, progress: &mut dyn FnMut(&LawRun)) -> Result<Vec<LawRun>, String> {
+pub fn sweep(
+    store: &Store,
+    seeds: u64,
+    progress: &mut dyn FnMut(&LawRun),
+) -> Result<Vec<LawRun>, String> {
     let log = EventLog::create(store).map_err(|e| e.to_string())?;
     let mut out = Vec::new();
     for s in settings() {
@@ -228,7 +258,11 @@ fn mean_sd(x: impl Iterator<Item = f64>) -> (f64, f64, usize) {
         return (f64::NAN, f64::NAN, 0);
     }
     let m = v.iter().sum::<f64>() / n as f64;
-    let sd = if n > 1 { (v.iter().map(|y| (y - m).powi(2)).sum::<f64>() / (n - 1) as f64).sqrt() } else { f64::NAN };
+    let sd = if n > 1 {
+        (v.iter().map(|y| (y - m).powi(2)).sum::<f64>() / (n - 1) as f64).sqrt()
+    } else {
+        f64::NAN
+    };
     (m, sd, n)
 }
 
@@ -262,15 +296,41 @@ pub fn summarise(runs: &[LawRun]) -> Vec<LawSummary> {
     let mut by: BTreeMap<usize, (String, Vec<&LawRun>)> = BTreeMap::new();
     let order: Vec<String> = settings().into_iter().map(|s| s.label).collect();
     for r in runs {
-        let k = order.iter().position(|l| *l == r.setting).unwrap_or(usize::MAX);
-        by.entry(k).or_insert_with(|| (r.setting.clone(), Vec::new())).1.push(r);
+        let k = order
+            .iter()
+            .position(|l| *l == r.setting)
+            .unwrap_or(usize::MAX);
+        by.entry(k)
+            .or_insert_with(|| (r.setting.clone(), Vec::new()))
+            .1
+            .push(r);
     }
     let stats = |rs: &[&LawRun]| {
-        let f = |g: fn(&LawRun) -> f64| { let (m, s, _) = mean_sd(rs.iter().map(|r| g(r))); (m, s) };
-        let eps: Vec<(f64, f64, usize)> = (0..SHEAR_PHI.len()).map(|q| mean_sd(rs.iter().map(|r| r.eps_sj.get(q).copied().unwrap_or(f64::NAN)))).collect();
-        (f(|r| r.particle_steps).0, f(|r| r.phi_j), f(|r| r.phi_j_last), f(|r| r.p_max), f(|r| r.c_star_max), eps)
+        let f = |g: fn(&LawRun) -> f64| {
+            let (m, s, _) = mean_sd(rs.iter().map(|r| g(r)));
+            (m, s)
+        };
+        let eps: Vec<(f64, f64, usize)> = (0..SHEAR_PHI.len())
+            .map(|q| {
+                mean_sd(
+                    rs.iter()
+                        .map(|r| r.eps_sj.get(q).copied().unwrap_or(f64::NAN)),
+                )
+            })
+            .collect();
+        (
+            f(|r| r.particle_steps).0,
+            f(|r| r.phi_j),
+            f(|r| r.phi_j_last),
+            f(|r| r.p_max),
+            f(|r| r.c_star_max),
+            eps,
+        )
     };
-    let reference = by.values().find(|(l, _)| l.starts_with("uniform")).map(|(_, rs)| stats(rs));
+    let reference = by
+        .values()
+        .find(|(l, _)| l.starts_with("uniform"))
+        .map(|(_, rs)| stats(rs));
     by.into_values()
         .map(|(label, rs)| {
             let (cost, pj, pjl, p, c, eps) = stats(&rs);
@@ -278,7 +338,11 @@ pub fn summarise(runs: &[LawRun]) -> Vec<LawSummary> {
                 Some((rc, a, b, _, _, e)) => (*rc, a.0, b.0, e.clone()),
                 None => (f64::NAN, f64::NAN, f64::NAN, Vec::new()),
             };
-            let d_eps: Vec<f64> = eps.iter().zip(&reps).map(|(a, b)| (a.0 - b.0).abs()).collect();
+            let d_eps: Vec<f64> = eps
+                .iter()
+                .zip(&reps)
+                .map(|(a, b)| (a.0 - b.0).abs())
+                .collect();
             let mut why = Vec::new();
             let (d1, d2) = ((pj.0 - rpj).abs(), (pjl.0 - rpjl).abs());
             // A NaN (a fit that failed, a state that never jammed) is never within.
@@ -291,7 +355,10 @@ pub fn summarise(runs: &[LawRun]) -> Vec<LawSummary> {
             }
             for (q, (d, r)) in d_eps.iter().zip(&reps).enumerate() {
                 if !within(*d, r.1) {
-                    why.push(format!("ε_SJ(φ = {}) off by {d:.3} > seed sd {:.3}", SHEAR_PHI[q], r.1));
+                    why.push(format!(
+                        "ε_SJ(φ = {}) off by {d:.3} > seed sd {:.3}",
+                        SHEAR_PHI[q], r.1
+                    ));
                 }
             }
             let is_ref = label.starts_with("uniform");
@@ -309,7 +376,13 @@ pub fn summarise(runs: &[LawRun]) -> Vec<LawSummary> {
                 d_phi_j_last: d2,
                 d_eps_sj: d_eps,
                 passes: !is_ref && why.is_empty(),
-                verdict: if is_ref { "reference".into() } else if why.is_empty() { "within tolerance".into() } else { why.join("; ") },
+                verdict: if is_ref {
+                    "reference".into()
+                } else if why.is_empty() {
+                    "within tolerance".into()
+                } else {
+                    why.join("; ")
+                },
             }
         })
         .collect()
@@ -317,18 +390,40 @@ pub fn summarise(runs: &[LawRun]) -> Vec<LawSummary> {
 
 /// The cheapest setting that passes, if any.
 pub fn cheapest(s: &[LawSummary]) -> Option<&LawSummary> {
-    s.iter().filter(|x| x.passes).min_by(|a, b| a.particle_steps.total_cmp(&b.particle_steps))
+    s.iter()
+        .filter(|x| x.passes)
+        .min_by(|a, b| a.particle_steps.total_cmp(&b.particle_steps))
 }
 
 /// Per setting, seed means: |Δφ_J| (first, last) and |Δε_SJ| against particle-steps.
 pub fn figure(s: &[LawSummary]) -> Figure {
     let panel = |name: &str, f: &dyn Fn(&LawSummary) -> f64| {
-        let mut p = Panel::new(name, "particle-steps (seed mean)", name).log_x().log_y().legend_at(Corner::UpperRight);
-        for (k, x) in s.iter().filter(|x| !x.setting.starts_with("uniform")).enumerate() {
-            p.push(Series::new(&x.setting, vec![(x.particle_steps, f(x).max(1e-7))], [Mark::Circle, Mark::Square, Mark::Triangle, Mark::Cross][k % 4], k).size(5));
+        let mut p = Panel::new(name, "particle-steps (seed mean)", name)
+            .log_x()
+            .log_y()
+            .legend_at(Corner::UpperRight);
+        for (k, x) in s
+            .iter()
+            .filter(|x| !x.setting.starts_with("uniform"))
+            .enumerate()
+        {
+            p.push(
+                Series::new(
+                    &x.setting,
+                    vec![(x.particle_steps, f(x).max(1e-7))],
+                    [Mark::Circle, Mark::Square, Mark::Triangle, Mark::Cross][k % 4],
+                    k,
+                )
+                .size(5),
+            );
         }
         if let Some(r) = s.iter().find(|x| x.setting.starts_with("uniform")) {
-            p.push(Series::new(format!("{} (reference cost)", r.setting), vec![(r.particle_steps, 1e-7), (r.particle_steps, 1.0)], Mark::Dashed, 7));
+            p.push(Series::new(
+                format!("{} (reference cost)", r.setting),
+                vec![(r.particle_steps, 1e-7), (r.particle_steps, 1.0)],
+                Mark::Dashed,
+                7,
+            ));
         }
         p
     };
@@ -360,7 +455,13 @@ pub fn table(runs: &[LawRun]) -> Table {
         .f64("p_max", "1", col(|r| r.p_max))
         .f64("c_star_max", "1", col(|r| r.c_star_max));
     for (q, phi) in SHEAR_PHI.iter().enumerate() {
-        t = t.f64(&format!("eps_sj_{phi}"), "1", runs.iter().map(|r| r.eps_sj.get(q).copied().unwrap_or(f64::NAN)).collect());
+        t = t.f64(
+            &format!("eps_sj_{phi}"),
+            "1",
+            runs.iter()
+                .map(|r| r.eps_sj.get(q).copied().unwrap_or(f64::NAN))
+                .collect(),
+        );
     }
     t.str("note", runs.iter().map(|r| r.note.clone()).collect())
 }
@@ -421,7 +522,11 @@ mod tests {
         assert!(!s[0].passes && s[0].verdict == "reference");
         assert!(s[1].passes, "{}", s[1].verdict);
         assert!((s[1].cost_ratio - 0.2).abs() < 1e-12);
-        assert!(!s[2].passes && s[2].verdict.contains("φ_J first"), "{}", s[2].verdict);
+        assert!(
+            !s[2].passes && s[2].verdict.contains("φ_J first"),
+            "{}",
+            s[2].verdict
+        );
         assert_eq!(cheapest(&s).unwrap().setting, a);
     }
 }

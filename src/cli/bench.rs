@@ -120,7 +120,6 @@ pub enum BenchCmd {
     },
 }
 
-
 #[derive(Args)]
 pub struct MaterialCmd {
     #[command(flatten)]
@@ -316,7 +315,9 @@ pub fn material(a: MaterialCmd) -> Result<(), Failure> {
 fn rate_law(seeds: u64, out: &Path, json: bool, store: &StoreArg) -> Result<(), Failure> {
     use memjam::bench::rate_law as law;
     if seeds < 2 {
-        return Err(Failure::Input(format!("--seeds {seeds}: a seed spread needs at least 2")));
+        return Err(Failure::Input(format!(
+            "--seeds {seeds}: a seed spread needs at least 2"
+        )));
     }
     let st = store.open()?;
     let runs = law::sweep(&st, seeds, &mut |r| {
@@ -333,9 +334,15 @@ fn rate_law(seeds: u64, out: &Path, json: bool, store: &StoreArg) -> Result<(), 
         std::fs::write(out.join(name), bytes)
             .map_err(|e| Failure::Run(format!("{}: {e}", out.join(name).display())))
     };
-    w("rate_law.parquet", &law::table(&runs).to_parquet().map_err(failed)?)?;
+    w(
+        "rate_law.parquet",
+        &law::table(&runs).to_parquet().map_err(failed)?,
+    )?;
     let fig = law::figure(&summary);
-    w("accuracy-rate-law.svg", fig.svg().map_err(failed)?.as_bytes())?;
+    w(
+        "accuracy-rate-law.svg",
+        fig.svg().map_err(failed)?.as_bytes(),
+    )?;
     w("accuracy-rate-law.png", &fig.png().map_err(failed)?)?;
     let best = law::cheapest(&summary);
     if json {
@@ -348,11 +355,23 @@ fn rate_law(seeds: u64, out: &Path, json: bool, store: &StoreArg) -> Result<(), 
         "setting", "seeds", "p-steps", "cost", "φ_J first", "φ_J last", "ε_SJ per state"
     );
     for s in &summary {
-        let eps: Vec<String> = s.eps_sj.iter().map(|e| format!("{:.3}±{:.3}", e.0, e.1)).collect();
+        let eps: Vec<String> = s
+            .eps_sj
+            .iter()
+            .map(|e| format!("{:.3}±{:.3}", e.0, e.1))
+            .collect();
         println!(
             "{:<36} {:>5} {:>9.2e} {:>6.3} {:>8.5}±{:.5} {:>8.5}±{:.5} {:>22}  {}",
-            s.setting, s.seeds, s.particle_steps, s.cost_ratio, s.phi_j.0, s.phi_j.1,
-            s.phi_j_last.0, s.phi_j_last.1, eps.join(" "), s.verdict
+            s.setting,
+            s.seeds,
+            s.particle_steps,
+            s.cost_ratio,
+            s.phi_j.0,
+            s.phi_j.1,
+            s.phi_j_last.0,
+            s.phi_j_last.1,
+            eps.join(" "),
+            s.verdict
         );
     }
     match best {
@@ -362,7 +381,10 @@ fn rate_law(seeds: u64, out: &Path, json: bool, store: &StoreArg) -> Result<(), 
         ),
         None => println!("no law setting is within tolerance of the reference (see the verdicts)"),
     }
-    println!("wrote {}/rate_law.parquet, accuracy-rate-law.svg, accuracy-rate-law.png", out.display());
+    println!(
+        "wrote {}/rate_law.parquet, accuracy-rate-law.svg, accuracy-rate-law.png",
+        out.display()
+    );
     Ok(())
 }
 
@@ -415,15 +437,9 @@ fn accuracy(
         std::fs::write(out.join(name), bytes)
             .map_err(|e| Failure::Run(format!("{}: {e}", out.join(name).display())))
     };
-    w(
-        "accuracy.parquet",
-        &t.to_parquet().map_err(failed)?,
-    )?;
+    w("accuracy.parquet", &t.to_parquet().map_err(failed)?)?;
     let fig = accuracy::figure(&rows);
-    w(
-        "accuracy.svg",
-        fig.svg().map_err(failed)?.as_bytes(),
-    )?;
+    w("accuracy.svg", fig.svg().map_err(failed)?.as_bytes())?;
     w("accuracy.png", &fig.png().map_err(failed)?)?;
     let cheapest = accuracy::cheapest(&rows, tol);
     let spread = accuracy::seed_spread(&rows);
@@ -482,4 +498,3 @@ fn accuracy(
     );
     Ok(())
 }
-

@@ -131,7 +131,12 @@ pub fn object_prefix(object: &str) -> String {
 }
 
 /// A table of a pipeline stage's stored output under its current key.
-pub fn stored_table(plan: &Plan, store: &Store, stage: &str, table: &str) -> Result<Table, Failure> {
+pub fn stored_table(
+    plan: &Plan,
+    store: &Store,
+    stage: &str,
+    table: &str,
+) -> Result<Table, Failure> {
     if plan.get(stage).is_none() {
         return Err(Failure::Input(format!(
             "pipeline '{}' has no stage '{stage}'",

@@ -10,7 +10,10 @@ use memjam::pipeline::store::plain_file_name;
 use memjam::report::constants::{constants_json, constants_text, num};
 use memjam::report::export::Format;
 
-use super::common::{code_hash, load_plan, object_prefix, only_stage_of_kind, plan_or_quick, read_events, stored_table, StoreArg};
+use super::common::{
+    code_hash, load_plan, object_prefix, only_stage_of_kind, plan_or_quick, read_events,
+    stored_table, StoreArg,
+};
 use super::{failed, Failure};
 
 #[derive(Args)]
@@ -165,19 +168,28 @@ pub fn export(a: ExportArgs) -> Result<(), Failure> {
             a.state,
             short(&key),
             m.kind,
-            if states.is_empty() { "none".to_string() } else { states.join(", ") }
+            if states.is_empty() {
+                "none".to_string()
+            } else {
+                states.join(", ")
+            }
         )));
     }
     let bytes = store.read_verified(&m, &file).map_err(failed)?;
     let text = String::from_utf8_lossy(&bytes);
     let s = memjam::dem::State::from_json(&text).map_err(|e| {
-        Failure::Input(format!("{file} of {} is not a particle state: {e}", short(&key)))
+        Failure::Input(format!(
+            "{file} of {} is not a particle state: {e}",
+            short(&key)
+        ))
     })?;
     let mut e = memjam::dem::Engine::new(s, EngineConfig::default()).map_err(failed)?;
     let contacts = e.contacts().map_err(failed)?;
     let doc = memjam::report::export::export(e.state(), &contacts, format, 2.2);
     match a.out {
-        Some(f) => std::fs::write(&f, doc).map_err(|e| Failure::Run(format!("{}: {e}", f.display())))?,
+        Some(f) => {
+            std::fs::write(&f, doc).map_err(|e| Failure::Run(format!("{}: {e}", f.display())))?
+        }
         None => print!("{doc}"),
     }
     Ok(())

@@ -12,7 +12,9 @@ use memjam::pipeline::short;
 use memjam::report::constants::constants_text;
 use memjam::stages;
 
-use super::common::{code_hash, load_plan, only_stage_of_kind, plan_or_quick, read_events, stored_table, StoreArg};
+use super::common::{
+    code_hash, load_plan, only_stage_of_kind, plan_or_quick, read_events, stored_table, StoreArg,
+};
 use super::{failed, signals, Failure};
 
 #[derive(Args)]
@@ -99,7 +101,11 @@ pub struct RunKeyArgs {
 
 /// Runs a plan into the store and prints the closing summary: the counts, then every stage
 /// that failed or was not run, and why.
-pub(super) fn run_plan(plan: &Plan, store: &StoreArg, opts: &RunOptions) -> Result<RunSummary, Failure> {
+pub(super) fn run_plan(
+    plan: &Plan,
+    store: &StoreArg,
+    opts: &RunOptions,
+) -> Result<RunSummary, Failure> {
     let store = store.open()?;
     let log = EventLog::create(&store).map_err(failed)?;
     signals::install_stop_handlers();
@@ -252,11 +258,19 @@ fn inputs_summary(inputs: &std::collections::BTreeMap<String, String>) -> String
     }
     let mut families: std::collections::BTreeMap<&str, usize> = Default::default();
     for n in inputs.keys() {
-        *families.entry(n.split_once('/').map_or(n.as_str(), |f| f.0)).or_default() += 1;
+        *families
+            .entry(n.split_once('/').map_or(n.as_str(), |f| f.0))
+            .or_default() += 1;
     }
     let parts: Vec<String> = families
         .iter()
-        .map(|(f, k)| if *k > 1 { format!("{f}/… ×{k}") } else { f.to_string() })
+        .map(|(f, k)| {
+            if *k > 1 {
+                format!("{f}/… ×{k}")
+            } else {
+                f.to_string()
+            }
+        })
         .collect();
     format!("{} inputs: {}", inputs.len(), parts.join(", "))
 }
@@ -297,8 +311,12 @@ fn dot(plan: &Plan, st: &[queries::StageStatus]) -> String {
 
 /// The DAG as a Mermaid flowchart (renders in GitHub Markdown).
 fn mermaid(plan: &Plan, st: &[queries::StageStatus]) -> String {
-    let id: std::collections::HashMap<&str, usize> =
-        plan.instances.iter().enumerate().map(|(k, i)| (i.name.as_str(), k)).collect();
+    let id: std::collections::HashMap<&str, usize> = plan
+        .instances
+        .iter()
+        .enumerate()
+        .map(|(k, i)| (i.name.as_str(), k))
+        .collect();
     let mut out = String::from("flowchart LR\n");
     for (k, s) in st.iter().enumerate() {
         let label = format!("{}<br/>{} · {}", s.name, s.kind, s.state).replace('"', "'");
@@ -315,12 +333,19 @@ fn mermaid(plan: &Plan, st: &[queries::StageStatus]) -> String {
     out
 }
 
-fn emit_slurm(a: &PlanArgs, plan: &Plan, store: &memjam::pipeline::store::Store) -> Result<(), Failure> {
+fn emit_slurm(
+    a: &PlanArgs,
+    plan: &Plan,
+    store: &memjam::pipeline::store::Store,
+) -> Result<(), Failure> {
     let out = a
         .out
         .clone()
         .ok_or_else(|| Failure::Input("--emit slurm needs --out DIR".into()))?;
-    if !(a.safety.is_finite() && a.safety >= 1.0 && a.min_minutes.is_finite() && a.min_minutes > 0.0)
+    if !(a.safety.is_finite()
+        && a.safety >= 1.0
+        && a.min_minutes.is_finite()
+        && a.min_minutes > 0.0)
     {
         return Err(Failure::Input(
             "--safety must be finite and ≥ 1, --min-minutes finite and > 0".into(),

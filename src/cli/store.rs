@@ -185,6 +185,9 @@ pub fn gc(a: GcArgs) -> Result<(), Failure> {
     }
     let dry = if a.dry_run { " (dry run)" } else { "" };
     println!("{} unreachable objects{dry}", dead.len());
-    println!("{} leftovers of dead processes in tmp/{dry}", leftovers.len());
+    println!(
+        "{} leftovers of dead processes in tmp/{dry}",
+        leftovers.len()
+    );
     Ok(())
 }

@@ -388,9 +388,12 @@ impl Engine {
     fn next_lengths(&mut self, leg: &mut Leg) -> Result<[f64; 3], EngineError> {
         let (floor_tc, every) = match leg.profile {
             Profile::Constant | Profile::Cosine => return Ok(leg.lengths_at(leg.done + 1)),
-            Profile::Inertial { floor_tc, every, .. } | Profile::Agitation { floor_tc, every, .. } => {
-                (floor_tc, every)
+            Profile::Inertial {
+                floor_tc, every, ..
             }
+            | Profile::Agitation {
+                floor_tc, every, ..
+            } => (floor_tc, every),
         };
         let t_c = self.s.material.contact_time();
         let (floor, ceiling) = ((floor_tc / t_c).min(leg.rate), leg.rate);
@@ -408,7 +411,11 @@ impl Engine {
                 Profile::Agitation { ratio, .. } => {
                     let (_, elastic) = self.pressure_and_elastic()?;
                     let r = self.kinetic_energy() / elastic;
-                    let prev = if leg.rate_now > 0.0 { leg.rate_now } else { floor };
+                    let prev = if leg.rate_now > 0.0 {
+                        leg.rate_now
+                    } else {
+                        floor
+                    };
                     let factor = if r.is_finite() && r > 0.0 {
                         (ratio / r).sqrt().clamp(0.5, 2.0)
                     } else if r == 0.0 {
@@ -424,7 +431,11 @@ impl Engine {
         }
         let step = leg.rate_now * self.dt;
         let left = leg.e1 - leg.e_now;
-        leg.e_now = if left.abs() <= step { leg.e1 } else { leg.e_now + step.copysign(left) };
+        leg.e_now = if left.abs() <= step {
+            leg.e1
+        } else {
+            leg.e_now + step.copysign(left)
+        };
         Ok(leg.lengths_at_strain(leg.e_now))
     }
 

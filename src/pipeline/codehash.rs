@@ -50,7 +50,10 @@ fn walk(dir: &Path, out: &mut Vec<PathBuf>) -> io::Result<()> {
 pub fn hash_closure(root: &Path, entries: &[String]) -> io::Result<String> {
     let files = closure_files(root, entries)?;
     let mut sources = String::new();
-    for f in files.iter().filter(|f| f.extension().is_some_and(|x| x == "rs")) {
+    for f in files
+        .iter()
+        .filter(|f| f.extension().is_some_and(|x| x == "rs"))
+    {
         sources.push_str(&fs::read_to_string(f)?);
         sources.push('\n');
     }

@@ -24,5 +24,7 @@ pub fn short(key: &str) -> &str {
 
 /// Whether `s` is a 64-digit lowercase hex string (a blake3 key or hash).
 pub fn is_hash(s: &str) -> bool {
-    s.len() == 64 && s.bytes().all(|b| b.is_ascii_digit() || (b'a'..=b'f').contains(&b))
+    s.len() == 64
+        && s.bytes()
+            .all(|b| b.is_ascii_digit() || (b'a'..=b'f').contains(&b))
 }

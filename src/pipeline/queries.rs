@@ -5,10 +5,10 @@ use serde::Serialize;
 use serde_json::Value;
 use std::collections::{BTreeMap, BTreeSet, HashMap};
 
-use super::short;
 use super::events::{Event, EventKind, KeyParts};
 use super::plan::{key_of, Plan};
 use super::run::parts_of;
+use super::short;
 use super::store::{Manifest, Store};
 
 #[derive(Clone, Debug, Serialize)]
@@ -152,12 +152,9 @@ pub fn why(
         .get(stage)
         .ok_or_else(|| format!("'{stage}' is not a stage of pipeline '{}'", plan.name))?;
     let (keys, stored) = current_keys(plan, store, code_hash);
-    let last = events
-        .iter()
-        .rev()
-        .find(|e| {
-            e.stage == stage && e.event == EventKind::Started && e.parts.is_some() && ours(e, plan)
-        });
+    let last = events.iter().rev().find(|e| {
+        e.stage == stage && e.event == EventKind::Started && e.parts.is_some() && ours(e, plan)
+    });
     let Some(last) = last else {
         return Ok(vec![format!("'{stage}' has never run in this store")]);
     };

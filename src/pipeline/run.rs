@@ -7,9 +7,9 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Condvar, Mutex};
 use std::time::{Duration, Instant};
 
-use super::short;
 use super::events::{Event, EventKind, EventLog, KeyParts};
 use super::plan::{key_of, Instance, Plan};
+use super::short;
 use super::stage::{Ctx, StageError};
 use super::store::{InputRef, Manifest, Store};
 
@@ -107,7 +107,10 @@ enum Processed {
     Settled(Slot, StageResult),
     /// An input's bytes did not match its manifest: it was quarantined, so it and this stage
     /// go back to pending (the input is recomputed first).
-    Requeue { input: String, result: StageResult },
+    Requeue {
+        input: String,
+        result: StageResult,
+    },
 }
 
 /// The cores this process may use: Slurm's allocation (`SLURM_CPUS_PER_TASK`) when inside a
@@ -310,7 +313,10 @@ pub fn run(
                 if requeued[k].load(Ordering::Relaxed) > 1 {
                     // Recomputed once and corrupt again: the disk is not keeping bytes.
                     let msg = format!("input {up} was corrupt again after recomputing it");
-                    let failed = StageResult { outcome: Outcome::Failed(msg), ..result };
+                    let failed = StageResult {
+                        outcome: Outcome::Failed(msg),
+                        ..result
+                    };
                     say(&failed);
                     slots[k] = Slot::Bad;
                     results.push(failed);
@@ -420,7 +426,8 @@ fn process(
             Ok(Some(l)) => break l,
             Ok(None) => {
                 if stop_requested() {
-                    let msg = "not started: the run was interrupted while another process held its lock";
+                    let msg =
+                        "not started: the run was interrupted while another process held its lock";
                     return Processed::Settled(Slot::Bad, result(Outcome::Skipped(msg.into())));
                 }
                 std::thread::sleep(Duration::from_millis(100));
@@ -550,14 +557,22 @@ fn process(
             // Quarantined only if it is still corrupt (another process may have fixed it).
             if store.object_dir(bad).exists() && store.check(bad).is_some() {
                 if let Err(e) = store.quarantine(bad) {
-                    return fail(format!("input {input} is corrupt ({why}) and cannot be quarantined: {e}"));
+                    return fail(format!(
+                        "input {input} is corrupt ({why}) and cannot be quarantined: {e}"
+                    ));
                 }
             }
             let mut e = Event::new(EventKind::Failed, &inst.name, &key);
-            e.error = Some(format!("input {input} is corrupt ({why}): quarantined, recomputing it"));
+            e.error = Some(format!(
+                "input {input} is corrupt ({why}): quarantined, recomputing it"
+            ));
             let _ = log.append(e);
-            let msg = format!("input {input} was corrupt ({why}): quarantined; recomputing it first");
-            Processed::Requeue { input, result: result(Outcome::Skipped(msg)) }
+            let msg =
+                format!("input {input} was corrupt ({why}): quarantined; recomputing it first");
+            Processed::Requeue {
+                input,
+                result: result(Outcome::Skipped(msg)),
+            }
         }
         Err(e) => {
             let _ = std::fs::remove_dir_all(&staged);

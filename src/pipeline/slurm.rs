@@ -20,11 +20,11 @@ use std::fmt::Write as _;
 use std::fs;
 use std::path::{Path, PathBuf};
 
-use super::short;
 use super::events::EventLog;
 use super::plan::{Catalog, Plan};
 use super::queries;
 use super::run::{run, RunOptions, RunSummary};
+use super::short;
 use super::store::{write_synced, Store};
 
 /// One missing stage, as a worker needs it (no pipeline file).
@@ -116,7 +116,8 @@ fn hms(minutes: f64) -> String {
 fn slurm_name(v: &str) -> bool {
     !v.is_empty()
         && v.len() <= 200
-        && v.chars().all(|c| c.is_ascii_alphanumeric() || "_.,-".contains(c))
+        && v.chars()
+            .all(|c| c.is_ascii_alphanumeric() || "_.,-".contains(c))
 }
 
 fn quote(p: &Path) -> String {
@@ -136,7 +137,10 @@ pub fn emit(
         return Err("--max-parallel and --cpus-per-task must be at least 1".into());
     }
     // Values that end up in the scripts: a fixed character set, never a line or a command.
-    for (flag, v) in [("--partition", &opts.partition), ("--account", &opts.account)] {
+    for (flag, v) in [
+        ("--partition", &opts.partition),
+        ("--account", &opts.account),
+    ] {
         if let Some(v) = v {
             if !slurm_name(v) {
                 return Err(format!(
@@ -426,7 +430,16 @@ mod tests {
     #[test]
     fn slurm_names_refuse_what_a_shell_or_sbatch_would_read() {
         assert!(slurm_name("gpu,cpu_long-2.a"));
-        for bad in ["", "a\nsbatch evil", "a b", "a;b", "$(x)", "a'b", "a\"b", "a#b"] {
+        for bad in [
+            "",
+            "a\nsbatch evil",
+            "a b",
+            "a;b",
+            "$(x)",
+            "a'b",
+            "a\"b",
+            "a#b",
+        ] {
             assert!(!slurm_name(bad), "{bad:?}");
         }
     }

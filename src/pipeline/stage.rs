@@ -8,8 +8,8 @@ use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 
-use super::short;
 use super::events::{Event, EventKind, EventLog};
+use super::short;
 use super::store::{write_synced, FileEntry, Manifest, Store, StoreError};
 use super::table::{Table, TableError};
 
@@ -96,7 +96,6 @@ pub fn normalise<P: Params>(v: &Value) -> Result<Value, String> {
 pub fn parse<P: Params>(v: &Value) -> Result<P, StageError> {
     serde_json::from_value(v.clone()).map_err(|e| StageError::Params(e.to_string()))
 }
-
 
 /// Set by the SIGTERM handler: long stages checkpoint and return `Interrupted`.
 pub static STOP: AtomicBool = AtomicBool::new(false);
@@ -316,13 +315,24 @@ impl Lines {
 
     pub fn start(&self, stage: &str, kind: &str, resumed: bool) {
         let (k, n) = self.position;
-        let from = if resumed { ", resuming its checkpoint" } else { "" };
-        eprintln!("{} start   {stage:<28} {kind:<14} stage {k} of {n}{from}", now_iso());
+        let from = if resumed {
+            ", resuming its checkpoint"
+        } else {
+            ""
+        };
+        eprintln!(
+            "{} start   {stage:<28} {kind:<14} stage {k} of {n}{from}",
+            now_iso()
+        );
     }
 
     fn progress(&mut self, stage: &str, done: u64, total: u64) {
         let now = std::time::Instant::now();
-        let f = if total > 0 { done as f64 / total as f64 } else { 0.0 };
+        let f = if total > 0 {
+            done as f64 / total as f64
+        } else {
+            0.0
+        };
         // The pace counts from the first report (a resumed stage starts part way).
         let (t0, f0) = *self.first.get_or_insert((now, f));
         let every = progress_every();

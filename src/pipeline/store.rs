@@ -66,19 +66,28 @@ impl Manifest {
     /// to trust one.
     pub fn validate(&self, key: &str) -> Result<(), String> {
         if self.format != 1 {
-            return Err(format!("format {} (this memjam reads format 1)", self.format));
+            return Err(format!(
+                "format {} (this memjam reads format 1)",
+                self.format
+            ));
         }
         if self.key != key {
             return Err(format!("it names key {}", short(&self.key)));
         }
-        for (what, h) in [("key", &self.key), ("code_hash", &self.code_hash), ("content", &self.content)] {
+        for (what, h) in [
+            ("key", &self.key),
+            ("code_hash", &self.code_hash),
+            ("content", &self.content),
+        ] {
             if !is_hash(h) {
                 return Err(format!("{what} is not a 64-digit hex hash"));
             }
         }
         for (name, i) in &self.inputs {
             if !is_hash(&i.key) || !is_hash(&i.content) {
-                return Err(format!("input {name}: key and content must be 64-digit hex hashes"));
+                return Err(format!(
+                    "input {name}: key and content must be 64-digit hex hashes"
+                ));
             }
         }
         let mut seen = std::collections::BTreeSet::new();
@@ -87,7 +96,10 @@ impl Manifest {
                 return Err(format!("file name {:?} is not a plain file name", f.name));
             }
             if !is_hash(&f.blake3) {
-                return Err(format!("file {}: blake3 is not a 64-digit hex hash", f.name));
+                return Err(format!(
+                    "file {}: blake3 is not a 64-digit hex hash",
+                    f.name
+                ));
             }
             if !seen.insert(&f.name) {
                 return Err(format!("file {} is listed twice", f.name));
@@ -242,7 +254,9 @@ impl Store {
             )));
         }
         if blake3::hash(&bytes).to_hex().as_str() != entry.blake3 {
-            return Err(corrupt("contents do not match the manifest's blake3".into()));
+            return Err(corrupt(
+                "contents do not match the manifest's blake3".into(),
+            ));
         }
         Ok(bytes)
     }
@@ -421,7 +435,11 @@ impl Store {
             if dead_here || abandoned() {
                 if !dry_run {
                     let p = e.path();
-                    let r = if p.is_dir() { fs::remove_dir_all(&p) } else { fs::remove_file(&p) };
+                    let r = if p.is_dir() {
+                        fs::remove_dir_all(&p)
+                    } else {
+                        fs::remove_file(&p)
+                    };
                     r.map_err(io_err(&p))?;
                 }
                 out.push(name);

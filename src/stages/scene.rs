@@ -212,9 +212,8 @@ pub fn expand(table: &toml::Table) -> Result<Expanded, (String, String)> {
             }
         }
     }
-    let per_seed = sc.phi_max.len() * 2
-        + sc.shear.iter().map(|s| 3 * s.phi.len()).sum::<usize>()
-        + 1;
+    let per_seed =
+        sc.phi_max.len() * 2 + sc.shear.iter().map(|s| 3 * s.phi.len()).sum::<usize>() + 1;
     let stages_needed = sc.seeds.len().saturating_mul(per_seed) + 8;
     if stages_needed > crate::pipeline::plan::MAX_STAGES {
         return Err((
