@@ -371,6 +371,16 @@ impl Store {
                     if b.len() as u64 != f.size || blake3::hash(&b).to_hex().as_str() != f.blake3 {
                         return Some(format!("{}: contents do not match the manifest", f.name));
                     }
+                    // The column list is not in any hash: hold it against the table's own.
+                    if f.name.ends_with(".parquet") {
+                        let own = super::table::Table::from_parquet(&b).map(|t| t.schema());
+                        if own.as_ref().ok() != Some(&f.schema) {
+                            return Some(format!(
+                                "{}: the manifest's column list is not the table's",
+                                f.name
+                            ));
+                        }
+                    }
                 }
             }
         }
