@@ -15,7 +15,7 @@ use std::path::Path;
 
 use crate::pipeline::events::{read_all, EventKind, EventLog};
 use crate::pipeline::plan::Plan;
-use crate::pipeline::run::{run, RunOptions};
+use crate::pipeline::run::{run, RunOptions, RunSummary};
 use crate::pipeline::store::Store;
 use crate::pipeline::table::Table;
 use crate::report::plot::{Corner, Figure, Mark, Panel, Series};
@@ -158,28 +158,40 @@ pub struct Outcome {
     pub note: String,
 }
 
+/// Runs a bench scene through the ordinary pipeline into `store` (cached like any run); an
+/// error names every stage that failed or did not run.
+pub(super) fn run_scene(
+    file: &str,
+    text: &str,
+    store: &Store,
+    log: &EventLog,
+) -> Result<RunSummary, String> {
+    let plan =
+        Plan::parse(Path::new(file), text, &crate::stages::Stages).map_err(|e| e.to_string())?;
+    let code_hash = |k: &str| crate::stages::code_hash(k);
+    let summary = run(&plan, store, log, &code_hash, &RunOptions::default())?;
+    if summary.ok() {
+        Ok(summary)
+    } else {
+        Err(format!(
+            "{file}: the run failed: {}",
+            summary.problems().join("; ")
+        ))
+    }
+}
+
+/// A stored object's table, checked against its manifest.
+pub(super) fn stored_table(store: &Store, key: &str, table: &str) -> Result<Table, String> {
+    let bytes = store
+        .read_file(key, &format!("{table}.parquet"))
+        .map_err(|e| e.to_string())?;
+    Table::from_parquet(&bytes).map_err(|e| e.to_string())
+}
+
 /// Runs one setting into `store`; its outputs and the cost of the runs that computed them.
 /// The errors are left NaN: they need the other settings.
 fn measure(s: &Setting, store: &Store, log: &EventLog) -> Result<Outcome, String> {
-    let text = s.scene();
-    let plan = Plan::parse(
-        Path::new("bench-accuracy.toml"),
-        &text,
-        &crate::stages::Stages,
-    )
-    .map_err(|e| e.to_string())?;
-    let code_hash = |k: &str| crate::stages::code_hash(k);
-    let summary = run(&plan, store, log, &code_hash, &RunOptions::default())?;
-    if !summary.ok() {
-        return Err(format!(
-            "the run failed: {:?}",
-            summary
-                .results
-                .iter()
-                .map(|r| &r.outcome)
-                .collect::<Vec<_>>()
-        ));
-    }
+    let summary = run_scene("bench-accuracy.toml", &s.scene(), store, log)?;
     let key_of = |kind: &str| {
         summary
             .results
@@ -192,14 +204,7 @@ fn measure(s: &Setting, store: &Store, log: &EventLog) -> Result<Outcome, String
         key_of("analyse.iso").ok_or("no analyse")?,
         key_of("analyse.shear").ok_or("no analyse.shear")?,
     );
-    let read = |key: &str, t: &str| -> Result<Table, String> {
-        Table::from_parquet(
-            &store
-                .read_file(key, &format!("{t}.parquet"))
-                .map_err(|e| e.to_string())?,
-        )
-        .map_err(|e| e.to_string())
-    };
+    let read = |key: &str, t: &str| stored_table(store, key, t);
     let pj = read(&ana, "phi_j")?;
     let (cy, ok, v) = (
         pj.get_u64("cycle").map_err(|e| e.to_string())?,

@@ -11,11 +11,9 @@
 
 use serde::Serialize;
 use std::collections::BTreeMap;
-use std::path::Path;
 
+use super::accuracy::{run_scene, stored_table};
 use crate::pipeline::events::{read_all, EventKind, EventLog};
-use crate::pipeline::plan::Plan;
-use crate::pipeline::run::{run, RunOptions};
 use crate::pipeline::store::Store;
 use crate::pipeline::table::Table;
 use crate::report::plot::{Corner, Figure, Mark, Panel, Series};
@@ -135,22 +133,12 @@ pub struct LawRun {
 }
 
 fn measure(s: &LawSetting, seed: u64, store: &Store, log: &EventLog) -> Result<LawRun, String> {
-    let text = s.scene(seed);
-    let plan = Plan::parse(
-        Path::new("bench-rate-law.toml"),
-        &text,
-        &crate::stages::Stages,
-    )
-    .map_err(|e| e.to_string())?;
-    let code_hash = |k: &str| crate::stages::code_hash(k);
-    let summary = run(&plan, store, log, &code_hash, &RunOptions::default())?;
-    if !summary.ok() {
-        return Err(format!(
-            "{} seed {seed}: {}",
-            s.label,
-            summary.problems().join("; ")
-        ));
-    }
+    let summary = run_scene(
+        &format!("bench-rate-law ({} seed {seed})", s.label),
+        &s.scene(seed),
+        store,
+        log,
+    )?;
     let key = |name: &str| {
         summary
             .results
@@ -159,14 +147,7 @@ fn measure(s: &LawSetting, seed: u64, store: &Store, log: &EventLog) -> Result<L
             .and_then(|r| r.key.clone())
             .ok_or_else(|| format!("no stage {name}"))
     };
-    let read = |key: &str, t: &str| -> Result<Table, String> {
-        Table::from_parquet(
-            &store
-                .read_file(key, &format!("{t}.parquet"))
-                .map_err(|e| e.to_string())?,
-        )
-        .map_err(|e| e.to_string())
-    };
+    let read = |key: &str, t: &str| stored_table(store, key, t);
     let e = |x: crate::pipeline::table::TableError| x.to_string();
     let pj = read(&key(&format!("analyse@s{seed}@0.82"))?, "phi_j")?;
     let (cy, ok, v) = (
@@ -469,6 +450,8 @@ pub fn table(runs: &[LawRun]) -> Table {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::pipeline::plan::Plan;
+    use std::path::Path;
 
     fn run(setting: &str, seed: u64, phi_j: f64, eps: f64, steps: f64) -> LawRun {
         LawRun {

@@ -136,14 +136,33 @@ fn thread_pool(threads: Option<usize>) -> Result<rayon::ThreadPool, Failure> {
         .map_err(failed)
 }
 
-fn check_bench_phi(phi: f64) -> Result<(), Failure> {
-    if phi > 0.3 && phi < 1.0 {
-        Ok(())
-    } else {
-        Err(Failure::Input(format!(
+/// The engine benchmark's setup (`bench dem` and `bench observables`), its φ checked.
+#[allow(clippy::too_many_arguments)]
+fn dem_bench(
+    n: usize,
+    phi: f64,
+    steps: u64,
+    seed: u64,
+    material: Material,
+    config: EngineConfig,
+    prep_rate_tc: f64,
+    cache: Option<PathBuf>,
+) -> Result<DemBench, Failure> {
+    if !(phi > 0.3 && phi < 1.0) {
+        return Err(Failure::Input(format!(
             "--phi {phi}: the benchmark packing needs 0.3 < φ < 1"
-        )))
+        )));
     }
+    Ok(DemBench {
+        n,
+        phi,
+        steps,
+        seed,
+        material,
+        config,
+        prep_rate_tc,
+        cache,
+    })
 }
 
 pub fn bench(which: BenchCmd) -> Result<(), Failure> {
@@ -190,17 +209,16 @@ pub fn bench(which: BenchCmd) -> Result<(), Failure> {
             seed,
             json,
         } => {
-            check_bench_phi(phi)?;
-            let b = DemBench {
+            let b = dem_bench(
                 n,
                 phi,
                 steps,
                 seed,
-                material: Material::default(),
-                config: EngineConfig::default(),
-                prep_rate_tc: 1e-3,
-                cache: None,
-            };
+                Material::default(),
+                EngineConfig::default(),
+                1e-3,
+                None,
+            )?;
             let r = thread_pool(threads)?
                 .install(|| memjam::bench::observables::run(&b, reps))
                 .map_err(failed)?;
@@ -232,20 +250,20 @@ pub fn bench(which: BenchCmd) -> Result<(), Failure> {
             mat,
             json,
         } => {
-            check_bench_phi(phi)?;
-            let b = DemBench {
+            let config = EngineConfig {
+                skin,
+                ..EngineConfig::default()
+            };
+            let b = dem_bench(
                 n,
                 phi,
                 steps,
                 seed,
-                material: mat.material()?,
-                config: EngineConfig {
-                    skin,
-                    ..EngineConfig::default()
-                },
-                prep_rate_tc: prep_rate,
+                mat.material()?,
+                config,
+                prep_rate,
                 cache,
-            };
+            )?;
             let r = thread_pool(threads)?
                 .install(|| run_dem_bench(&b))
                 .map_err(failed)?;
