@@ -309,8 +309,7 @@ pub fn run(
                 let up = &needed[k].inputs[&input];
                 let u = index[up.as_str()];
                 let (slots, results) = &mut *g;
-                requeued[k].fetch_add(1, Ordering::Relaxed);
-                if requeued[k].load(Ordering::Relaxed) > 1 {
+                if requeued[k].fetch_add(1, Ordering::Relaxed) > 0 {
                     // Recomputed once and corrupt again: the disk is not keeping bytes.
                     let msg = format!("input {up} was corrupt again after recomputing it");
                     let failed = StageResult {
