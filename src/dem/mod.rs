@@ -10,11 +10,11 @@
 pub mod contact;
 pub mod drive;
 pub mod init;
+pub mod kernels;
 pub mod neighbor;
 pub mod pbox;
 pub mod rng;
 pub mod sched;
-pub mod simd;
 pub mod state;
 
 use rayon::prelude::*;
@@ -22,11 +22,14 @@ use serde::{Deserialize, Serialize};
 use std::time::{Duration, Instant};
 
 use crate::material::{Material, MaterialError};
-use contact::{kick_force, pair};
+use contact::{pair, Edges, Law};
+use kernels::{
+    drift_pass, finish_particle, gather_pass, pair_kick, pair_pass, Closing, Drift, DriftReport,
+    Gather, Isa, PairParams,
+};
 use neighbor::{CellGrid, NeighborList, CHUNK};
 use pbox::PeriodicBox;
 use sched::{map_chunks, SplitMut};
-use simd::{drift_pass, gather_pass, pair_pass, Closing, Drift, DriftReport, Isa, PairParams};
 pub use state::State;
 
 /// What stops a run. Every variant names what went wrong and where.
@@ -333,20 +336,25 @@ impl Engine {
     /// `kick`, the closing half kick v ← v + dt/2·a.
     fn forces(&mut self, kick: bool) -> Result<(), EngineError> {
         let m = &self.s.material;
-        let (k, gamma, gamma_b) = (m.k, m.gamma, m.gamma_b);
+        let gamma_b = m.gamma_b;
         let h = 0.5 * self.dt;
         let window = if self.cfg.dashpot_window {
             self.dt
         } else {
             0.0
         };
-        let (pos, vest, inv_mass, nl, bx, rate) = (
+        let law = Law {
+            k: m.k,
+            gamma: m.gamma,
+            window,
+            rate: self.s.strain_rate,
+        };
+        let (pos, vest, inv_mass, nl, bx) = (
             &self.s.pos,
             &self.vest,
             &self.inv_mass,
             &self.nl,
             &self.s.pbox,
-            self.s.strain_rate,
         );
         let half = self.cfg.half_list;
         let (isa, serial) = (self.isa, self.serial());
@@ -355,13 +363,7 @@ impl Engine {
         if half {
             // Pass 1: each pair once.
             self.pair_force.resize(nl.pairs.len(), [0.0; 3]);
-            let params = PairParams {
-                bx: *bx,
-                rate,
-                k,
-                gamma,
-                window,
-            };
+            let params = PairParams { bx: *bx, law };
             // Chunk c holds the pairs (i, j) with i in particle chunk c: the same thread
             // computes them as gathers chunk c and drifts it.
             let chunks = pos.len().div_ceil(CHUNK);
@@ -388,49 +390,35 @@ impl Engine {
             // SAFETY: `c` comes from map_chunks, once each.
             let (acc, vel) = unsafe { (acc_s.chunk(c), vel_s.chunk(c)) };
             if half {
-                return gather_pass(
-                    c * CHUNK,
-                    &nl.off,
-                    &nl.entry_pair,
+                let g = Gather {
+                    off: &nl.off,
+                    entry_pair: &nl.entry_pair,
                     pair_force,
                     vest,
                     inv_mass,
-                    acc,
-                    vel,
-                    &closing,
-                    isa,
-                );
+                    closing,
+                };
+                return gather_pass(&g, c * CHUNK, acc, vel, isa);
             }
+            // The full list: each particle computes every pair of its own.
+            let edges = Edges::of(bx);
             let mut ok = true;
             for kk in 0..acc.len() {
                 let i = c * CHUNK + kk;
-                let (xi, vi) = (pos[i], vest[i]);
                 let mut f = [0.0; 3];
                 for &j in nl.neighbors(i) {
                     let j = j as usize;
-                    let (xj, vj) = (pos[j], vest[j]);
-                    let (fc, overlap) = kick_force(
-                        bx,
-                        xi,
-                        xj,
-                        [vi[0], vi[1], vi[2]],
-                        [vj[0], vj[1], vj[2]],
-                        rate,
-                        k,
-                        gamma,
-                        window,
-                    );
-                    ok &= overlap <= xi[3].min(xj[3]);
-                    f[0] += fc[0];
-                    f[1] += fc[1];
-                    f[2] += fc[2];
+                    let (fc, good) = pair_kick(pos[i], pos[j], vest[i], vest[j], &edges, &law);
+                    ok &= good;
+                    for d in 0..3 {
+                        f[d] += fc[d];
+                    }
                 }
-                for d in 0..3 {
-                    f[d] -= gamma_b * vi[d];
-                }
-                let im = inv_mass[i];
-                ok &= closing.close(
-                    [f[0] * im, f[1] * im, f[2] * im],
+                ok &= finish_particle(
+                    f,
+                    vest[i],
+                    inv_mass[i],
+                    &closing,
                     &mut acc[kk],
                     &mut vel[kk],
                 );
@@ -542,7 +530,13 @@ impl Engine {
     #[doc(hidden)]
     pub fn contacts_with_list(&self) -> Vec<Contact> {
         let m = &self.s.material;
-        let (pos, vel, bx, rate) = (&self.s.pos, &self.s.vel, &self.s.pbox, self.s.strain_rate);
+        let (pos, vel, bx) = (&self.s.pos, &self.s.vel, &self.s.pbox);
+        let law = Law {
+            k: m.k,
+            gamma: m.gamma,
+            window: 0.0,
+            rate: self.s.strain_rate,
+        };
         let parts: Vec<Vec<Contact>> = self
             .nl
             .pairs
@@ -552,7 +546,7 @@ impl Engine {
                 for &[i, j] in pairs {
                     let (i, j) = (i as usize, j as usize);
                     let (p, q) = (pos[i], pos[j]);
-                    if let Some(pf) = pair(bx, p, q, vel[i], vel[j], rate, m.k, m.gamma, 0.0, 0.0) {
+                    if let Some(pf) = pair(bx, p, q, vel[i], vel[j], &law) {
                         let s = pf.fnorm / pf.dist;
                         out.push(Contact {
                             i,

@@ -1,6 +1,7 @@
 //! The orthorhombic periodic box. Its lengths change with the prescribed strain; positions
 //! live in [0, L) on each axis and are remapped affinely when the box deforms.
 
+use super::kernels::lanes;
 use serde::{Deserialize, Serialize};
 
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -19,35 +20,21 @@ impl PeriodicBox {
     }
 
     /// Minimum image of a separation whose components lie in (−L, L), which holds for any
-    /// two wrapped positions. A compare beats `round` in the force loop.
+    /// two wrapped positions.
     #[inline(always)]
     pub fn min_image(&self, mut d: [f64; 3]) -> [f64; 3] {
         for a in 0..3 {
             let l = self.l[a];
-            if d[a] > 0.5 * l {
-                d[a] -= l;
-            } else if d[a] < -0.5 * l {
-                d[a] += l;
-            }
+            d[a] = lanes::min_image(d[a], l, 0.5 * l, -0.5 * l);
         }
         d
     }
 
-    /// Wraps a coordinate that is less than one box length outside [0, L) (the integrator
-    /// stops a particle that moves farther than its radius in one step).
+    /// Wraps a coordinate that is less than one box length outside [0, L).
     #[inline(always)]
     pub fn wrap(&self, x: &mut [f64; 4]) {
         for a in 0..3 {
-            let l = self.l[a];
-            if x[a] >= l {
-                x[a] -= l;
-            } else if x[a] < 0.0 {
-                x[a] += l;
-                // −tiny + L rounds to L: keep the half-open interval.
-                if x[a] >= l {
-                    x[a] = 0.0;
-                }
-            }
+            x[a] = lanes::wrap(x[a], self.l[a]);
         }
     }
 }
