@@ -22,7 +22,9 @@
 //! predict, extract), `report` and `all`. Optional tables:
 //! `shear_relax` (the saturation states' relaxation, default `relax`) and `fit` (parameters
 //! of the fit stage). `shear_loading_only = true` stops each shear after its first loading
-//! (ε_SJ without reversals).
+//! (ε_SJ without reversals). A `shear` set may name its own `seeds`, `cycles`, `amplitude`
+//! and `loading_only` (many states sheared once for the master curve, a few through the
+//! cycles for the reversal law); a state listed twice for one seed is refused.
 
 use serde::{Deserialize, Serialize};
 use serde_json::{json, Value};
@@ -107,6 +109,26 @@ struct Scene {
 struct ShearSet {
     phi_max: f64,
     phi: Vec<f64>,
+    /// This set's seeds (default: `shear_seeds`, or all): a scene can shear many states once
+    /// and a few of them through the full cycles.
+    #[serde(default)]
+    seeds: Option<Vec<u64>>,
+    /// This set's cycles, amplitude and loading-only (default: the scene's `shear_…`).
+    #[serde(default)]
+    cycles: Option<u64>,
+    #[serde(default)]
+    amplitude: Option<f64>,
+    #[serde(default)]
+    loading_only: Option<bool>,
+}
+
+impl ShearSet {
+    fn applies_to(&self, seed: u64, scene_shears_it: bool) -> bool {
+        match &self.seeds {
+            Some(v) => v.contains(&seed),
+            None => scene_shears_it,
+        }
+    }
 }
 
 fn phi0() -> f64 {
@@ -226,7 +248,33 @@ pub fn expand(table: &toml::Table) -> Result<Expanded, (String, String)> {
             ),
         ));
     }
-    for set in &sc.shear {
+    for (k, set) in sc.shear.iter().enumerate() {
+        if let Some(s) = set.seeds.iter().flatten().find(|s| !sc.seeds.contains(s)) {
+            return Err((
+                "shear".into(),
+                format!("shear set {}: seed {s} is not in seeds", k + 1),
+            ));
+        }
+        for &seed in &sc.seeds {
+            let shears_it = sc.shear_seeds.as_ref().is_none_or(|v| v.contains(&seed));
+            for &phi in set.phi.iter().filter(|_| set.applies_to(seed, shears_it)) {
+                let twice = sc.shear[..k].iter().any(|o| {
+                    o.phi_max == set.phi_max
+                        && o.applies_to(seed, shears_it)
+                        && o.phi.contains(&phi)
+                });
+                if twice || set.phi.iter().filter(|&&x| x == phi).count() > 1 {
+                    return Err((
+                        "shear".into(),
+                        format!(
+                            "seed {seed} shears φ = {phi} from φ_max = {} twice (each state \
+                             is one shear stage: list it in one set)",
+                            set.phi_max
+                        ),
+                    ));
+                }
+            }
+        }
         if !sc.phi_max.contains(&set.phi_max) {
             return Err((
                 "shear".into(),
@@ -253,12 +301,13 @@ pub fn expand(table: &toml::Table) -> Result<Expanded, (String, String)> {
         for &pm in &sc.phi_max {
             let comp = format!("comp@s{seed}@{}", label(pm));
             let shears_here = sc.shear_seeds.as_ref().is_none_or(|v| v.contains(&seed));
-            let shear_phis: Vec<f64> = sc
+            let shear_states: Vec<(f64, &ShearSet)> = sc
                 .shear
                 .iter()
-                .filter(|s| s.phi_max == pm && shears_here)
-                .flat_map(|s| s.phi.iter().copied())
+                .filter(|s| s.phi_max == pm && s.applies_to(seed, shears_here))
+                .flat_map(|s| s.phi.iter().map(move |&phi| (phi, s)))
                 .collect();
+            let shear_phis: Vec<f64> = shear_states.iter().map(|s| s.0).collect();
             let mut params = json!({
                 "phi_max": pm, "cycles": sc.cycles, "rate_tc": sc.rate_tc, "profile": sc.profile,
                 "engine": engine, "save_phi": shear_phis,
@@ -288,7 +337,7 @@ pub fn expand(table: &toml::Table) -> Result<Expanded, (String, String)> {
             });
             fit_inputs.insert(format!("iso/{ana}"), ana.clone());
             groups.entry("analysis".into()).or_default().push(ana);
-            for &phi in &shear_phis {
+            for &(phi, set) in &shear_states {
                 let tag = format!("s{seed}@{}@{}", label(pm), label(phi));
                 let rel = format!("relax@{tag}");
                 stages.push(GenStage {
@@ -300,7 +349,8 @@ pub fn expand(table: &toml::Table) -> Result<Expanded, (String, String)> {
                 let sh = format!("shear@{tag}");
                 let mut params = json!({
                     "rate_tc": sc.shear_rate_tc.unwrap_or(sc.rate_tc),
-                    "amplitude": sc.shear_amplitude, "cycles": sc.shear_cycles,
+                    "amplitude": set.amplitude.unwrap_or(sc.shear_amplitude),
+                    "cycles": set.cycles.unwrap_or(sc.shear_cycles),
                     "profile": sc.shear_profile.unwrap_or(sc.profile), "engine": engine,
                     "percolation": sc.percolation,
                     "saturation": shear_relax,
@@ -308,7 +358,7 @@ pub fn expand(table: &toml::Table) -> Result<Expanded, (String, String)> {
                 if let Some(d) = sc.shear_deps {
                     params["deps"] = json!(d);
                 }
-                params["loading_only"] = json!(sc.shear_loading_only);
+                params["loading_only"] = json!(set.loading_only.unwrap_or(sc.shear_loading_only));
                 stages.push(GenStage {
                     name: sh.clone(),
                     kind: "shear".into(),
@@ -482,5 +532,61 @@ mod tests {
         assert_eq!(p1["loading_only"], true);
         // One cycle is two half cycles, 0 → +a and +a → −a: 1 + 2 leg lengths.
         assert!((full / first - 3.0).abs() < 1e-12, "{full} / {first}");
+    }
+
+    fn plan(scene: &str) -> Result<Plan, String> {
+        let text = format!(
+            "[pipeline]\nname = \"t\"\ntargets = [\"shear\"]\n[scene]\nn = 300\nseeds = [1, 2]\n\
+             rate_tc = 1e-3\nphi_max = [0.8]\ncycles = 1\nshear_amplitude = 0.4\n\
+             shear_loading_only = true\n{scene}"
+        );
+        Plan::parse(Path::new("t.toml"), &text, &crate::stages::Stages).map_err(|e| e.to_string())
+    }
+
+    #[test]
+    fn a_shear_set_may_name_its_own_seeds_and_cycles() {
+        let p = plan(
+            "shear = [{ phi_max = 0.8, phi = [0.66, 0.661] },\n\
+             { phi_max = 0.8, phi = [0.662], seeds = [2], cycles = 4, amplitude = 0.3, \
+             loading_only = false }]\n",
+        )
+        .unwrap();
+        let shear = |name: &str| p.get(name).map(|i| i.params.clone());
+        let a = shear("shear@s1@0.8@0.66").unwrap();
+        assert_eq!(
+            (a["loading_only"].clone(), a["amplitude"].clone()),
+            (true.into(), 0.4.into())
+        );
+        let b = shear("shear@s2@0.8@0.662").unwrap();
+        assert_eq!(b["loading_only"], false);
+        assert_eq!(
+            (b["cycles"].clone(), b["amplitude"].clone()),
+            (4.into(), 0.3.into())
+        );
+        assert!(
+            shear("shear@s1@0.8@0.662").is_none(),
+            "seed 1 is not in the set"
+        );
+        // The set's state is saved on seed 2's unloading only.
+        let saved = |s: &str| p.get(s).unwrap().params["save_phi"].clone();
+        assert_eq!(saved("comp@s1@0.8"), serde_json::json!([0.66, 0.661]));
+        assert_eq!(
+            saved("comp@s2@0.8"),
+            serde_json::json!([0.66, 0.661, 0.662])
+        );
+        // One state in two sets of one seed, or a seed the scene lacks, is refused by name.
+        let e = plan(
+            "shear = [{ phi_max = 0.8, phi = [0.66] }, { phi_max = 0.8, phi = [0.66], seeds = [1] }]\n",
+        )
+        .err()
+        .unwrap();
+        assert!(
+            e.contains("seed 1 shears φ = 0.66") && e.contains("twice"),
+            "{e}"
+        );
+        let e = plan("shear = [{ phi_max = 0.8, phi = [0.66], seeds = [7] }]\n")
+            .err()
+            .unwrap();
+        assert!(e.contains("seed 7 is not in seeds"), "{e}");
     }
 }
