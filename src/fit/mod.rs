@@ -6,6 +6,7 @@
 
 pub mod crossing;
 pub mod curve;
+pub mod names;
 pub mod paper;
 pub mod phi_j;
 pub mod relations;

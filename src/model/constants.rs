@@ -1,6 +1,7 @@
 //! The constitutive model's parameters: from our own fit stage (its `constants` table) or,
 //! when asked, from the paper's tables.
 
+use crate::fit::names;
 use crate::fit::paper::reference;
 use crate::pipeline::table::{Table, TableError};
 
@@ -70,15 +71,15 @@ pub enum ConstantsError {
 }
 
 const NAMES: [&str; 27] = [
-    "phi_c",
-    "mu_i",
-    "beta_i",
-    "alpha_max",
-    "beta",
-    "alpha",
-    "eps0",
-    "eps0_r",
-    "phi_cr",
+    names::PHI_C,
+    names::MU_I,
+    names::BETA_I,
+    names::ALPHA_MAX,
+    names::BETA,
+    names::ALPHA,
+    names::EPS0,
+    names::EPS0_R,
+    names::PHI_CR,
     "p0",
     "gamma_p",
     "c1",
@@ -112,18 +113,18 @@ impl Constants {
             psi: g(&format!("{b}_psi")),
         };
         Ok(Constants {
-            phi_c: g("phi_c"),
-            mu: g("mu_i"),
-            beta_i: g("beta_i"),
-            alpha_max: g("alpha_max"),
-            beta: g("beta"),
-            alpha: g("alpha"),
-            eps0: g("eps0"),
-            eps0_r: g("eps0_r"),
-            phi_cr: g("phi_cr"),
+            phi_c: g(names::PHI_C),
+            mu: g(names::MU_I),
+            beta_i: g(names::BETA_I),
+            alpha_max: g(names::ALPHA_MAX),
+            beta: g(names::BETA),
+            alpha: g(names::ALPHA),
+            eps0: g(names::EPS0),
+            eps0_r: g(names::EPS0_R),
+            phi_cr: g(names::PHI_CR),
             p0: g("p0"),
             gamma_p: g("gamma_p"),
-            c0: 6.0,
+            c0: names::C0,
             c1: g("c1"),
             theta: g("theta"),
             fnr_a: g("phi_c_fnr"),
@@ -150,16 +151,28 @@ impl Constants {
         })
     }
 
-    /// The constants `source` asks for, and the names taken from the paper.
-    pub fn select(source: Source, t: &Table) -> Result<(Constants, Vec<String>), ConstantsError> {
-        match source {
-            Source::Paper => Ok((
-                Constants::paper(),
-                NAMES.iter().map(|n| n.to_string()).collect(),
-            )),
-            Source::Ours => Ok((Constants::from_table(t)?, Vec::new())),
-            Source::OursThenPaper => Constants::from_table_or_paper(t),
+    /// The constants `source` asks for, and the names taken from the paper. Ours take C₀
+    /// from the fit's `thresholds` table (the scene's `c0`) where it has one; the paper's
+    /// is the paper's.
+    pub fn select(
+        source: Source,
+        t: &Table,
+        thresholds: Option<&Table>,
+    ) -> Result<(Constants, Vec<String>), ConstantsError> {
+        let (mut k, borrowed) = match source {
+            Source::Paper => {
+                return Ok((
+                    Constants::paper(),
+                    NAMES.iter().map(|n| n.to_string()).collect(),
+                ))
+            }
+            Source::Ours => (Constants::from_table(t)?, Vec::new()),
+            Source::OursThenPaper => Constants::from_table_or_paper(t)?,
+        };
+        if let Some(c0) = thresholds.and_then(|th| scene_threshold(th, "c0")) {
+            k.c0 = c0;
         }
+        Ok((k, borrowed))
     }
 
     /// Ours where fitted, the paper's for the rest, and the names taken from the paper.
@@ -178,6 +191,12 @@ impl Constants {
         let k = Constants::from_lookup(|n| ours(n).or_else(|| reference(n).map(|r| r.0)))?;
         Ok((k, borrowed))
     }
+}
+
+/// A threshold (`c0`, `fnr_threshold`) from the fit's `thresholds` table.
+pub fn scene_threshold(t: &Table, name: &str) -> Option<f64> {
+    let i = t.get_str("name").ok()?.iter().position(|n| n == name)?;
+    t.get_f64("value").ok()?.get(i).copied()
 }
 
 #[cfg(test)]

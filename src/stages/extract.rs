@@ -106,8 +106,9 @@ fn first_phi_j(t: &Table) -> Result<Vec<(u64, f64)>, StageError> {
 fn extract(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> {
     let a: Extract = parse(v)?;
     let table = ctx.input_table("constants", "constants")?;
-    let (k, _) =
-        Constants::select(a.source, &table).map_err(|e| StageError::Input(e.to_string()))?;
+    let thresholds = ctx.input_table("constants", "thresholds").ok();
+    let (k, _) = Constants::select(a.source, &table, thresholds.as_ref())
+        .map_err(|e| StageError::Input(e.to_string()))?;
     let m = Model::new(k.clone());
     let mut summary: Vec<(String, String, u64, u64, f64)> = Vec::new();
 

@@ -12,6 +12,7 @@
 //! or `ours_then_paper` (default: ours where fitted, the paper's for the rest, listed in the
 //! `constants_used` table).
 
+use crate::fit::names;
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
 
@@ -73,8 +74,9 @@ fn model_cols(t: Table, pts: &[Point], shear: bool) -> Table {
 fn predict(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> {
     let a: Predict = parse(v)?;
     let table = ctx.input_table("constants", "constants")?;
+    let thresholds = ctx.input_table("constants", "thresholds").ok();
     let bad = |e: crate::model::constants::ConstantsError| StageError::Input(e.to_string());
-    let (k, borrowed) = Constants::select(a.source, &table).map_err(bad)?;
+    let (k, borrowed) = Constants::select(a.source, &table, thresholds.as_ref()).map_err(bad)?;
     let m = Model::new(k.clone());
     let mut rms_rows: Vec<(String, String, f64, u64)> = Vec::new();
 
@@ -217,15 +219,15 @@ fn predict(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> {
             .u64("points", "1", rms_rows.iter().map(|r| r.3).collect()),
     )?;
     let used = [
-        ("phi_c", k.phi_c),
-        ("mu_i", k.mu),
-        ("beta_i", k.beta_i),
-        ("alpha_max", k.alpha_max),
-        ("beta", k.beta),
-        ("alpha", k.alpha),
-        ("eps0", k.eps0),
-        ("eps0_r", k.eps0_r),
-        ("phi_cr", k.phi_cr),
+        (names::PHI_C, k.phi_c),
+        (names::MU_I, k.mu),
+        (names::BETA_I, k.beta_i),
+        (names::ALPHA_MAX, k.alpha_max),
+        (names::BETA, k.beta),
+        (names::ALPHA, k.alpha),
+        (names::EPS0, k.eps0),
+        (names::EPS0_R, k.eps0_r),
+        (names::PHI_CR, k.phi_cr),
         ("p0", k.p0),
         ("gamma_p", k.gamma_p),
         ("c1", k.c1),

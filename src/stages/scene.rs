@@ -90,6 +90,12 @@ struct Scene {
     /// Record percolation in the shear series.
     #[serde(default)]
     percolation: bool,
+    /// C₀ of the C* jamming criterion and of eq:cstareqn (analyse.shear and the fit).
+    #[serde(default = "c0")]
+    c0: f64,
+    /// f_NR threshold of the f_NR jamming criterion (analyse.shear; the report draws it).
+    #[serde(default = "fnr_threshold")]
+    fnr_threshold: f64,
     /// Relaxation of the shear saturation states (default: `relax`).
     #[serde(default)]
     shear_relax: Option<RelaxSpec>,
@@ -139,6 +145,12 @@ fn phi_t() -> f64 {
 }
 fn cosine() -> Profile {
     Profile::Cosine
+}
+fn c0() -> f64 {
+    crate::fit::names::C0
+}
+fn fnr_threshold() -> f64 {
+    crate::fit::names::FNR_THRESHOLD
 }
 fn amplitude() -> f64 {
     0.3
@@ -369,7 +381,10 @@ pub fn expand(table: &toml::Table) -> Result<Expanded, (String, String)> {
                 stages.push(GenStage {
                     name: ana.clone(),
                     kind: "analyse.shear".into(),
-                    params: json!({ "labels": { "seed": seed, "phi_max": pm } }),
+                    params: json!({
+                        "labels": { "seed": seed, "phi_max": pm },
+                        "c0": sc.c0, "fnr_threshold": sc.fnr_threshold,
+                    }),
                     inputs: BTreeMap::from([("series".to_string(), sh.clone())]),
                 });
                 fit_inputs.insert(format!("shear/{ana}"), ana.clone());
@@ -383,6 +398,15 @@ pub fn expand(table: &toml::Table) -> Result<Expanded, (String, String)> {
         None => json!({}),
     };
     fit_params["scene"] = json!(describe(&sc));
+    for (key, v) in [("c0", sc.c0), ("fnr_threshold", sc.fnr_threshold)] {
+        if fit_params.get(key).is_some() {
+            return Err((
+                format!("fit.{key}"),
+                format!("set {key} once, in [scene] (analyse.shear and the fit both use it)"),
+            ));
+        }
+        fit_params[key] = json!(v);
+    }
     stages.push(GenStage {
         name: "fit".into(),
         kind: "fit".into(),

@@ -2,6 +2,7 @@
 
 use super::super::plot::{Corner, Figure, Guide, Mark, Panel, Series};
 use super::{curve, max_cycle, on, xy, Data};
+use crate::fit::names;
 use crate::fit::relations::{asymptotic, strexp};
 use crate::report::constants::num;
 
@@ -70,12 +71,12 @@ pub fn fig1a(d: &Data) -> Option<Figure> {
         }
     }
     let lo_j = d
-        .constant("phi_c")
+        .constant(names::PHI_C)
         .or_else(|| d.phi_j(Some(seed), pms[0], 1))?;
     let hi_j = d.phi_j(Some(seed), hi, m.max(1)).unwrap_or(lo_j + 0.01);
     inset.x_range = Some((lo_j - 0.006, hi_j + 0.012));
     inset.y_range = Some((1e-6, 1e-2));
-    if let Some(c) = d.constant("phi_c") {
+    if let Some(c) = d.constant(names::PHI_C) {
         inset.guide(Guide::V {
             x: c,
             label: format!("φ_c = {}", num(c)),
@@ -200,12 +201,12 @@ pub fn fig2a(d: &Data) -> Option<Figure> {
         if d.seeds().len() > 1 {
             p.push(Series::new("", each, Mark::Cross, k).size(3));
         }
-        let name = format!("phi_j_inf@{}", crate::fit::label(pm));
+        let name = names::phi_j_inf(pm);
         if let (Some(inf), Some(c), Some(mu), Some(b)) = (
             d.constant(&name),
-            d.constant("phi_c_used"),
-            d.constant("mu_i"),
-            d.constant("beta_i"),
+            d.constant(names::PHI_C_USED),
+            d.constant(names::MU_I),
+            d.constant(names::BETA_I),
         ) {
             p.push(Series::new(
                 "",
@@ -217,7 +218,7 @@ pub fn fig2a(d: &Data) -> Option<Figure> {
             ));
         }
     }
-    if let Some(c) = d.constant("phi_c") {
+    if let Some(c) = d.constant(names::PHI_C) {
         p.guide(Guide::H {
             y: c,
             label: format!("φ_c = {}", num(c)),
@@ -239,14 +240,13 @@ pub fn fig2a(d: &Data) -> Option<Figure> {
 /// [φ_c, φ_J^∞(max)] shaded.
 pub fn fig2b(d: &Data) -> Option<Figure> {
     let pms = d.phi_maxes();
-    let lab = |pm: f64| crate::fit::label(pm);
     let first: Vec<(f64, f64)> = pms
         .iter()
-        .filter_map(|&pm| Some((pm, d.constant(&format!("phi_j_first@{}", lab(pm)))?)))
+        .filter_map(|&pm| Some((pm, d.constant(&names::phi_j_first(pm))?)))
         .collect();
     let inf: Vec<(f64, f64)> = pms
         .iter()
-        .filter_map(|&pm| Some((pm, d.constant(&format!("phi_j_inf@{}", lab(pm)))?)))
+        .filter_map(|&pm| Some((pm, d.constant(&names::phi_j_inf(pm))?)))
         .collect();
     if first.is_empty() && inf.is_empty() {
         return None;
@@ -256,9 +256,9 @@ pub fn fig2b(d: &Data) -> Option<Figure> {
     p.push(Series::new("¹φ_J (M = 1)", first, Mark::Circle, 0).size(4));
     p.push(Series::new("^∞φ_J (eq:strexp)", inf.clone(), Mark::Square, 1).size(4));
     if let (Some(c), Some(a), Some(b)) = (
-        d.constant("phi_c_used"),
-        d.constant("alpha_max"),
-        d.constant("beta"),
+        d.constant(names::PHI_C_USED),
+        d.constant(names::ALPHA_MAX),
+        d.constant(names::BETA),
     ) {
         let (lo, hi) = (pms[0].min(c + 1e-3), pms[pms.len() - 1] + 0.02);
         p.push(Series::new(

@@ -56,6 +56,22 @@ pub struct Data {
 }
 
 impl Data {
+    /// A threshold of the scene's the fit recorded (`c0`, `fnr_threshold`).
+    fn threshold(&self, name: &str) -> Option<f64> {
+        crate::model::constants::scene_threshold(self.fit.as_ref()?.get("thresholds")?, name)
+    }
+
+    /// The scene's C₀ (the C* criterion's threshold).
+    pub fn c0(&self) -> f64 {
+        self.threshold("c0").unwrap_or(crate::fit::names::C0)
+    }
+
+    /// The scene's f_NR threshold.
+    pub fn fnr_threshold(&self) -> f64 {
+        self.threshold("fnr_threshold")
+            .unwrap_or(crate::fit::names::FNR_THRESHOLD)
+    }
+
     /// A fitted constant of ours (None when not fitted).
     pub fn constant(&self, name: &str) -> Option<f64> {
         let t = self.fit.as_ref()?.get("constants")?;

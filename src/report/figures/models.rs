@@ -8,8 +8,9 @@ use crate::report::constants::num;
 
 /// Our constants, the paper's where we have none (named in the caption).
 fn model(d: &Data) -> Option<(Model, Vec<String>)> {
-    let t = d.fit.as_ref()?.get("constants")?;
-    let (k, borrowed) = Constants::select(Source::OursThenPaper, t).ok()?;
+    let fit = d.fit.as_ref()?;
+    let t = fit.get("constants")?;
+    let (k, borrowed) = Constants::select(Source::OursThenPaper, t, fit.get("thresholds")).ok()?;
     Some((Model::new(k), borrowed))
 }
 

@@ -3,12 +3,9 @@
 use super::super::plot::Corner;
 use super::super::plot::{Figure, Guide, Mark, Panel, Series};
 use super::{curve, on, thin, xy, Data};
+use crate::fit::names;
 use crate::fit::relations::{scaled, shear_jamming_strain};
 use crate::report::constants::num;
-
-/// The criteria of analyse.shear (its defaults; the thresholds themselves, not fits).
-const C_STAR_JAMMED: f64 = 6.0;
-const F_NR_JAMMED: f64 = 0.82;
 
 fn has_xi(t: &crate::pipeline::table::Table) -> bool {
     t.get_f64("xi_x")
@@ -32,13 +29,14 @@ pub fn fig3b(d: &Data) -> Option<Figure> {
     let first = on(t, 1, 1);
     let mut a = Panel::new("(b) C* against f_NR, first loading", "f_NR", "C*");
     a.push(Series::new("C*", xy(t, "f_nr", "c_star", &first), Mark::Circle, 0).size(3));
+    let (c0, fnr) = (d.c0(), d.fnr_threshold());
     a.guide(Guide::H {
-        y: C_STAR_JAMMED,
-        label: format!("C* = {C_STAR_JAMMED}"),
+        y: c0,
+        label: format!("C* = {c0}"),
     });
     a.guide(Guide::V {
-        x: F_NR_JAMMED,
-        label: format!("f_NR = {F_NR_JAMMED}"),
+        x: fnr,
+        label: format!("f_NR = {fnr}"),
     });
     let mut panels = vec![a];
     if has_xi(t) {
@@ -62,8 +60,8 @@ pub fn fig3b(d: &Data) -> Option<Figure> {
             );
         }
         b.guide(Guide::V {
-            x: F_NR_JAMMED,
-            label: format!("f_NR = {F_NR_JAMMED}"),
+            x: fnr,
+            label: format!("f_NR = {fnr}"),
         });
         panels.push(b);
     }
@@ -108,9 +106,10 @@ pub fn fig4(d: &Data) -> Option<Figure> {
         "f_NR",
     );
     a.push(Series::new("f_NR", col("f_nr"), Mark::Line, 0));
+    let fnr = d.fnr_threshold();
     a.guide(Guide::H {
-        y: F_NR_JAMMED,
-        label: format!("f_NR = {F_NR_JAMMED}"),
+        y: fnr,
+        label: format!("f_NR = {fnr}"),
     });
     let mut panels = vec![a];
     if has_xi(t) {
@@ -212,7 +211,7 @@ pub fn fig5(d: &Data) -> Option<Figure> {
         p.push(Series::new("shear, φ > ¹φ_J", above, Mark::Cross, 1).size(2));
         p.push(Series::new("relaxed, end of loading", sat_l, Mark::Circle, 5).size(4));
         p.push(Series::new("relaxed, end of unloading", sat_u, Mark::Square, 6).size(4));
-        if let Some(c) = d.constant("phi_c") {
+        if let Some(c) = d.constant(names::PHI_C) {
             p.guide(Guide::V {
                 x: c,
                 label: format!("φ_c = {}", num(c)),
@@ -225,7 +224,7 @@ pub fn fig5(d: &Data) -> Option<Figure> {
             });
         }
         p.x_range = Some((
-            d.constant("phi_c")
+            d.constant(names::PHI_C)
                 .unwrap_or(0.65)
                 .min(d.shear.iter().map(|r| r.phi).fold(1.0, f64::min))
                 - 0.004,
@@ -317,8 +316,10 @@ pub fn fig6a(d: &Data) -> Option<Figure> {
         )
         .size(4),
     );
-    let (c, j) = (d.constant("phi_c"), d.phi_j(None, pm, 1));
-    if let (Some(c), Some(j), Some(e0), Some(a)) = (c, j, d.constant("eps0"), d.constant("alpha")) {
+    let (c, j) = (d.constant(names::PHI_C), d.phi_j(None, pm, 1));
+    if let (Some(c), Some(j), Some(e0), Some(a)) =
+        (c, j, d.constant(names::EPS0), d.constant(names::ALPHA))
+    {
         p.push(Series::new(
             "eq:scalejamming (ours)",
             curve(c + 1e-3 * (j - c), j - 1e-3 * (j - c), 100, false, |phi| {
@@ -362,7 +363,11 @@ pub fn fig6b(d: &Data) -> Option<Figure> {
     pms.sort_by(f64::total_cmp);
     pms.dedup();
     let mut a = Panel::new("(b) ε_SJ against φ", "φ", "ε_SJ");
-    let (c, e0, al) = (d.constant("phi_c"), d.constant("eps0"), d.constant("alpha"));
+    let (c, e0, al) = (
+        d.constant(names::PHI_C),
+        d.constant(names::EPS0),
+        d.constant(names::ALPHA),
+    );
     for (k, &pm) in pms.iter().enumerate() {
         let pts: Vec<(f64, f64)> = rows
             .iter()
@@ -442,10 +447,10 @@ pub fn fig7(d: &Data) -> Option<Figure> {
     );
     let mut b = Panel::new("(inset) collapse", "(φ − φ_c)/(φ_cr − φ_c)", "ε_SJ,R");
     let (c, cr, e0, al) = (
-        d.constant("phi_c_used").or(d.constant("phi_c")),
-        d.constant("phi_cr"),
-        d.constant("eps0_r"),
-        d.constant("alpha"),
+        d.constant(names::PHI_C_USED).or(d.constant(names::PHI_C)),
+        d.constant(names::PHI_CR),
+        d.constant(names::EPS0_R),
+        d.constant(names::ALPHA),
     );
     if let (Some(c), Some(cr)) = (c, cr) {
         let phi = t.get_f64("phi").ok()?;

@@ -19,7 +19,7 @@ use serde_json::Value;
 use super::Labels;
 use crate::fit::crossing::{running_mean, stays_above};
 use crate::fit::relations::fit_approach;
-use crate::fit::{mean_sd, FitResult};
+use crate::fit::{mean_sd, names, FitResult};
 use crate::pipeline::stage::{parse, Ctx, Params, StageError};
 use crate::pipeline::table::Table;
 
@@ -28,10 +28,11 @@ use crate::pipeline::table::Table;
 pub struct AnalyseShear {
     #[serde(default)]
     pub labels: Labels,
-    /// The isostatic C* of frictionless spheres.
+    /// C₀: the C* criterion's threshold (the scene's `c0`, default `names::C0`).
     #[serde(default = "c0")]
     pub c0: f64,
-    /// f_NR above which the strong network percolates in all directions (§3.3: 0.82).
+    /// The f_NR criterion's threshold (the scene's `fnr_threshold`, default
+    /// `names::FNR_THRESHOLD`).
     #[serde(default = "fnr_threshold")]
     pub fnr_threshold: f64,
     /// Half-width of the running mean over samples before a crossing is looked for.
@@ -43,10 +44,10 @@ pub struct AnalyseShear {
 }
 
 fn c0() -> f64 {
-    6.0
+    names::C0
 }
 fn fnr_threshold() -> f64 {
-    0.82
+    names::FNR_THRESHOLD
 }
 fn smooth() -> usize {
     2
@@ -57,15 +58,7 @@ fn min_points() -> usize {
 
 impl Params for AnalyseShear {
     fn check(&self) -> Result<(), String> {
-        if !(self.c0.is_finite() && self.c0 > 0.0) {
-            return Err(format!("c0 = {} must be positive", self.c0));
-        }
-        if !(self.fnr_threshold > 0.0 && self.fnr_threshold < 1.0) {
-            return Err(format!(
-                "fnr_threshold = {} must lie in (0, 1)",
-                self.fnr_threshold
-            ));
-        }
+        names::check_thresholds(self.c0, self.fnr_threshold)?;
         if self.smooth > 50 {
             return Err(format!("smooth = {} samples is more than 50", self.smooth));
         }

@@ -1,0 +1,214 @@
+//! fit: the paper's constants from every experiment of a scene at once.
+//!
+//! Inputs: a family `iso/…` of analyse.iso outputs and a family `shear/…` of analyse.shear
+//! outputs (the scene wires all of them). Output `constants`: one row per constant with its
+//! equation, value, standard error (from the Jacobian at the optimum, or propagated), the
+//! seed-to-seed spread (the same computation on each seed's experiments alone, where the scene
+//! has several), the paper's value and the difference in units of our error. A constant whose
+//! fit fails has no value and says why. Also `master` and `reversal`: the points of the
+//! shear master curves, for the report; and `thresholds`: the scene's C₀ and f_NR threshold
+//! the constants depend on. The constants' names are `fit::names`'s.
+//!
+//! The order of the computation (each step a function of `steps.rs`, using only what the
+//! ones before produced):
+//! 1. φ_J^1 per φ_max: mean over seeds of the first unloading's φ_J.
+//! 2. φ_c: zero crossing of the relaxed saturation p/(φC) (and, as a check, of |τ|) (§3.2.2).
+//! 3. `eq:strexp` with φ_c fixed at step 2's (and a variant with φ_c free): μ_i, β_i, φ_J^∞ per
+//!    φ_max; then `eq:asymptoticrelation` (α_max, β) and `eq:asymptoticrelation_2`'s ratio.
+//! 4. `eq:scalejamming` (ε⁰, α) from (ε_SJ, φ, φ_J^1) of the states with 0 < x < 1, for each
+//!    jamming criterion; `eq:scalejamming_cr` (ε⁰,R, φ_cr) with α from the C* fit.
+//! 5. Table 1 on the isotropic branches (φ_J of each branch) and on the relaxed saturation
+//!    states (φ_J = φ_c: they have forgotten their history); Table 2 from the per-state growth
+//!    fits (φ_J = φ_c by default).
+//!
+//! φ_c in 3–5 is the saturation value, or, when the scene has no jammed saturation states,
+//! the free strexp fit's (the table says which through `phi_c_used`).
+
+mod data;
+mod out;
+mod steps;
+
+use serde::{Deserialize, Serialize};
+use serde_json::Value;
+use std::collections::BTreeMap;
+
+use crate::fit::paper::reference;
+use crate::fit::{mean_sd, names};
+use crate::pipeline::stage::{normalise, parse, Ctx, Params, StageError, StageKind};
+use crate::pipeline::table::Table;
+use data::read;
+use steps::compute;
+
+pub static KINDS: [StageKind; 1] = [StageKind {
+    name: "fit",
+    inputs: &["iso/*", "shear/*"],
+    params: normalise::<FitParams>,
+    run: fit_stage,
+    cost: None,
+}];
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Criterion {
+    CStar,
+    Fnr,
+    Percolation,
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FitParams {
+    /// A free-text description of the scene, copied into the table.
+    #[serde(default)]
+    pub scene: String,
+    /// Table 1 on isotropic branches uses points with 0 < φ/φ_J − 1 ≤ this.
+    #[serde(default = "x_max")]
+    pub table1_x_max: f64,
+    /// A relaxed saturation state counts as jammed above this p (for φ_c and Table 1).
+    #[serde(default = "p_min")]
+    pub sat_p_min: f64,
+    /// Use only saturation states that met the relaxation criterion.
+    #[serde(default = "yes")]
+    pub require_relaxed: bool,
+    /// The jamming criterion of `eq:scalejamming` and `eq:scalejamming_cr`.
+    #[serde(default = "cstar")]
+    pub criterion: Criterion,
+    /// Table 2's φ_J: φ_c (the saturation states' own) or the state's initial φ_J^1.
+    #[serde(default = "yes")]
+    pub table2_phi_c: bool,
+    /// C₀ of `eq:cstareqn` (the scene's `c0`, which analyse.shear's C* criterion also uses).
+    #[serde(default = "c0")]
+    pub c0: f64,
+    /// The scene's f_NR threshold of analyse.shear, recorded with the constants (the report
+    /// draws it).
+    #[serde(default = "fnr_threshold")]
+    pub fnr_threshold: f64,
+}
+
+fn c0() -> f64 {
+    names::C0
+}
+fn fnr_threshold() -> f64 {
+    names::FNR_THRESHOLD
+}
+
+fn x_max() -> f64 {
+    0.25
+}
+fn p_min() -> f64 {
+    1e-6
+}
+fn yes() -> bool {
+    true
+}
+fn cstar() -> Criterion {
+    Criterion::CStar
+}
+
+impl Params for FitParams {
+    fn check(&self) -> Result<(), String> {
+        if !(self.table1_x_max > 0.0 && self.table1_x_max.is_finite()) {
+            return Err(format!(
+                "table1_x_max = {} must be positive",
+                self.table1_x_max
+            ));
+        }
+        if !(self.sat_p_min >= 0.0 && self.sat_p_min.is_finite()) {
+            return Err(format!("sat_p_min = {} must be ≥ 0", self.sat_p_min));
+        }
+        names::check_thresholds(self.c0, self.fnr_threshold)
+    }
+}
+
+fn fit_stage(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> {
+    let p: FitParams = parse(v)?;
+    let d = read(ctx)?;
+    if d.iso.is_empty() && d.shear.is_empty() {
+        return Err(StageError::Input(
+            "no experiments: give inputs iso/… (analyse.iso) or shear/… (analyse.shear)".into(),
+        ));
+    }
+    let all = compute(&d, &p);
+    let seeds = d.seeds();
+    let mut per_seed: BTreeMap<String, Vec<f64>> = BTreeMap::new();
+    if seeds.len() > 1 {
+        for &s in &seeds {
+            for c in compute(&d.of_seed(s), &p).rows {
+                if c.error.is_empty() {
+                    per_seed.entry(c.name).or_default().push(c.value);
+                }
+            }
+        }
+    }
+    let rows = &all.rows;
+    let spread: Vec<(f64, u64)> = rows
+        .iter()
+        .map(|c| match per_seed.get(&c.name) {
+            Some(v) if v.len() > 1 => (mean_sd(v).1, v.len() as u64),
+            Some(v) => (f64::NAN, v.len() as u64),
+            None => (f64::NAN, 0),
+        })
+        .collect();
+    let paper: Vec<(f64, f64)> = rows
+        .iter()
+        .map(|c| match reference(&c.name) {
+            Some((v, pm)) => (v, pm.unwrap_or(f64::NAN)),
+            None => (f64::NAN, f64::NAN),
+        })
+        .collect();
+    let t = Table::new()
+        .str("name", rows.iter().map(|c| c.name.clone()).collect())
+        .str(
+            "equation",
+            rows.iter().map(|c| c.equation.to_string()).collect(),
+        )
+        .f64("value", "1", rows.iter().map(|c| c.value).collect())
+        .f64("stderr", "1", rows.iter().map(|c| c.stderr).collect())
+        .f64("seed_spread", "1", spread.iter().map(|s| s.0).collect())
+        .u64("seeds", "1", spread.iter().map(|s| s.1).collect())
+        .u64(
+            "points",
+            "1",
+            rows.iter().map(|c| c.points as u64).collect(),
+        )
+        .f64("paper", "1", paper.iter().map(|x| x.0).collect())
+        .f64("paper_pm", "1", paper.iter().map(|x| x.1).collect())
+        .f64(
+            "diff_sigma",
+            "1",
+            rows.iter()
+                .zip(&paper)
+                .map(|(c, r)| (c.value - r.0) / c.stderr)
+                .collect(),
+        )
+        .str("scene", vec![p.scene.clone(); rows.len()])
+        .str("error", rows.iter().map(|c| c.error.clone()).collect());
+    ctx.write_table("constants", &t)?;
+    let m = &all.master;
+    ctx.write_table(
+        "master",
+        &Table::new()
+            .u64("seed", "1", m.iter().map(|r| r.0).collect())
+            .f64("phi_max", "1", m.iter().map(|r| r.1).collect())
+            .f64("phi", "1", m.iter().map(|r| r.2).collect())
+            .f64("x", "1", m.iter().map(|r| r.3).collect())
+            .f64("eps_sj", "1", m.iter().map(|r| r.4).collect())
+            .str("criterion", m.iter().map(|r| r.5.to_string()).collect()),
+    )?;
+    let r = &all.reversal;
+    ctx.write_table(
+        "reversal",
+        &Table::new()
+            .u64("seed", "1", r.iter().map(|r| r.0).collect())
+            .f64("phi_max", "1", r.iter().map(|r| r.1).collect())
+            .f64("phi", "1", r.iter().map(|r| r.2).collect())
+            .f64("eps_sj_r", "1", r.iter().map(|r| r.3).collect()),
+    )?;
+    // The scene's thresholds the constants depend on, for whoever reads them (the report).
+    ctx.write_table(
+        "thresholds",
+        &Table::new()
+            .str("name", vec!["c0".into(), "fnr_threshold".into()])
+            .f64("value", "1", vec![p.c0, p.fnr_threshold]),
+    )
+}

@@ -1,0 +1,369 @@
+//! The global fit's steps, in the order they run; each uses only what the ones before put
+//! into `Out` (see the module's documentation for the physics of each).
+
+use std::collections::BTreeMap;
+
+use super::data::{Data, Iso, Point, Sat, ShearExp};
+use super::out::Out;
+use super::{Criterion, FitParams};
+use crate::fit::names::{self, Branches};
+use crate::fit::relations::{
+    fit_asymptotic, fit_c_star, fit_f_nr, fit_master_curve, fit_pressure, fit_qaqc, fit_reversal,
+    fit_strexp, fit_zero_crossing, scaled, StrexpData,
+};
+use crate::fit::{label, FitError};
+
+/// Every step on `d`: the rows of the constants table and the points for the report.
+pub(super) fn compute(d: &Data, p: &FitParams) -> Out {
+    let mut out = Out::default();
+    let phi_maxes = d.phi_maxes();
+    let first = first_cycle_phi_j(&mut out, d, &phi_maxes);
+    let jammed = saturation_phi_c(&mut out, d, p);
+    let Some(phi_c) = memory_of_cycles(&mut out, d, &phi_maxes) else {
+        return out;
+    };
+    asymptotic_relation(&mut out, &phi_maxes, &first, phi_c);
+    master_curves(&mut out, d, p, phi_c);
+    reversal_law(&mut out, d, phi_c);
+    table_one_isotropic(&mut out, d, p);
+    let sat_pts: Vec<_> = jammed
+        .iter()
+        .filter(|s| s.phi > phi_c)
+        .map(|s| (s.phi, phi_c, s.p, s.c, s.c_star, s.f_nr))
+        .collect();
+    table_one(&mut out, Branches::Shear, &sat_pts, p.c0);
+    table_two(&mut out, d, p, phi_c);
+    out
+}
+
+/// Step 1: φ_J after the first cycle, per φ_max: the mean over seeds of the first unloading's.
+/// Returns them by φ_max label.
+fn first_cycle_phi_j(out: &mut Out, d: &Data, phi_maxes: &[f64]) -> BTreeMap<String, f64> {
+    let mut first = BTreeMap::new();
+    for &pm in phi_maxes {
+        let name = names::phi_j_first(pm);
+        let rows: Vec<&Iso> = d
+            .iso
+            .iter()
+            .filter(|r| r.phi_max == pm && r.cycle == 1)
+            .collect();
+        if rows.is_empty() {
+            out.fail(&name, "eq:pstar", "no converged first-cycle fit".into());
+            continue;
+        }
+        let n = rows.len() as f64;
+        let m = rows.iter().map(|r| r.phi_j).sum::<f64>() / n;
+        let se = rows.iter().map(|r| r.se * r.se).sum::<f64>().sqrt() / n;
+        out.ok(&name, "eq:pstar", m, se, rows.len());
+        first.insert(label(pm), m);
+    }
+    first
+}
+
+/// Step 2: φ_c: the zero crossing of the relaxed saturation states' p/(φC), and of |τ| as a
+/// check (§3.2.2). Returns the jammed relaxed saturation states (Table 1's shear branch).
+fn saturation_phi_c<'a>(out: &mut Out, d: &'a Data, p: &FitParams) -> Vec<&'a Sat> {
+    let jam: Vec<&Sat> = d
+        .sat
+        .iter()
+        .filter(|s| (s.relaxed || !p.require_relaxed) && s.p > p.sat_p_min && s.c > 0.0)
+        .collect();
+    let phi: Vec<f64> = jam.iter().map(|s| s.phi).collect();
+    if jam.is_empty() {
+        let why = "no jammed relaxed saturation states".to_string();
+        out.fail(names::PHI_C, "§3.2.2 p/(φC) → 0", why.clone());
+        out.fail(names::PHI_C_TAU, "§3.2.2 τ → 0", why);
+    } else {
+        let y: Vec<f64> = jam.iter().map(|s| s.p / (s.phi * s.c)).collect();
+        out.fit(
+            "§3.2.2 p/(φC) → 0",
+            &[None, Some(names::PHI_C)],
+            fit_zero_crossing(&phi, &y),
+        );
+        let y: Vec<f64> = jam.iter().map(|s| s.tau.abs()).collect();
+        out.fit(
+            "§3.2.2 τ → 0",
+            &[None, Some(names::PHI_C_TAU)],
+            fit_zero_crossing(&phi, &y),
+        );
+    }
+    jam
+}
+
+/// Step 3: `eq:strexp`, the stretched exponential in M: free (its φ_c as a check) and with φ_c
+/// fixed at the saturation value (μ_i, β_i, φ_J^∞ per φ_max). Returns the φ_c the later
+/// steps use: the saturation value, else the free fit's.
+fn memory_of_cycles(out: &mut Out, d: &Data, phi_maxes: &[f64]) -> Option<f64> {
+    let group: Vec<usize> = d
+        .iso
+        .iter()
+        .map(|r| {
+            phi_maxes
+                .iter()
+                .position(|&m| m == r.phi_max)
+                .expect("listed")
+        })
+        .collect();
+    let m: Vec<f64> = d.iso.iter().map(|r| r.cycle as f64).collect();
+    let pj: Vec<f64> = d.iso.iter().map(|r| r.phi_j).collect();
+    let sd = StrexpData {
+        group: &group,
+        m: &m,
+        phi_j: &pj,
+        sigma: None,
+    };
+    let free = fit_strexp(&sd, None);
+    out.fit(
+        "eq:strexp",
+        &[Some(names::PHI_C_STREXP)],
+        free.clone().map(|mut f| {
+            f.theta.truncate(1);
+            f.stderr.truncate(1);
+            f
+        }),
+    );
+    let sat_phi_c = out.value(names::PHI_C);
+    let inf_names: Vec<String> = phi_maxes.iter().map(|&m| names::phi_j_inf(m)).collect();
+    let (fixed, off) = match sat_phi_c {
+        Some(pc) => (fit_strexp(&sd, Some(pc)), 0),
+        None => (free, 1),
+    };
+    let mut cols: Vec<Option<&str>> = vec![None; off];
+    cols.extend([Some(names::MU_I), Some(names::BETA_I)]);
+    cols.extend(inf_names.iter().map(|s| Some(s.as_str())));
+    out.fit("eq:strexp", &cols, fixed);
+    let phi_c = sat_phi_c.or(out.value(names::PHI_C_STREXP));
+    match phi_c {
+        Some(pc) => out.ok(names::PHI_C_USED, "φ_c of 3–5", pc, f64::NAN, 0),
+        None => out.fail(
+            names::PHI_C_USED,
+            "φ_c of 3–5",
+            "neither φ_c nor φ_c_strexp".into(),
+        ),
+    }
+    phi_c
+}
+
+/// Step 3': `eq:asymptoticrelation` (α_max, β: φ_J^∞ against φ_max) and
+/// `eq:asymptoticrelation_2`'s ratio (φ_J^∞ − φ_c)/(φ_J^1 − φ_c), per φ_max and averaged.
+fn asymptotic_relation(
+    out: &mut Out,
+    phi_maxes: &[f64],
+    first: &BTreeMap<String, f64>,
+    phi_c: f64,
+) {
+    let mut pm_ok = Vec::new();
+    let (mut inf, mut inf_se) = (Vec::new(), Vec::new());
+    for &pm in phi_maxes {
+        let n = names::phi_j_inf(pm);
+        if let Some(v) = out.value(&n) {
+            pm_ok.push(pm);
+            inf.push(v);
+            inf_se.push(out.stderr(&n));
+        }
+    }
+    let sig = inf_se
+        .iter()
+        .all(|s| s.is_finite() && *s > 0.0)
+        .then_some(inf_se.as_slice());
+    out.fit(
+        "eq:asymptoticrelation",
+        &[Some(names::ALPHA_MAX), Some(names::BETA)],
+        fit_asymptotic(&pm_ok, &inf, sig, phi_c),
+    );
+    let mut ratios = Vec::new();
+    for (k, &pm) in pm_ok.iter().enumerate() {
+        let name = names::ratio_inf_first(pm);
+        let Some(&f1) = first.get(&label(pm)) else {
+            continue;
+        };
+        let (a, b) = (inf[k] - phi_c, f1 - phi_c);
+        if b <= 0.0 {
+            out.fail(
+                &name,
+                "eq:asymptoticrelation_2",
+                format!("φ_J^1 = {f1:.6} ≤ φ_c = {phi_c:.6}"),
+            );
+            continue;
+        }
+        let se1 = out.stderr(&names::phi_j_first(pm));
+        let se = (a / b) * ((inf_se[k] / a).powi(2) + (se1 / b).powi(2)).sqrt();
+        out.ok(&name, "eq:asymptoticrelation_2", a / b, se, 1);
+        ratios.push((a / b, se));
+    }
+    if !ratios.is_empty() {
+        let n = ratios.len() as f64;
+        let mean = ratios.iter().map(|r| r.0).sum::<f64>() / n;
+        let se = ratios.iter().map(|r| r.1 * r.1).sum::<f64>().sqrt() / n;
+        out.ok(
+            names::RATIO_INF_FIRST,
+            "eq:asymptoticrelation_2",
+            mean,
+            se,
+            ratios.len(),
+        );
+    }
+}
+
+/// The first-cycle φ_J of the packing a shear state was taken from.
+fn phi_j_first_of(d: &Data, s: &ShearExp) -> Option<f64> {
+    d.iso
+        .iter()
+        .find(|r| r.seed == s.seed && r.phi_max == s.phi_max && r.cycle == 1)
+        .map(|r| r.phi_j)
+}
+
+/// Step 4: `eq:scalejamming` (ε⁰, α) from (ε_SJ, x) of the states with 0 < x < 1, for each
+/// jamming criterion; the scene's criterion gives the unsuffixed names.
+fn master_curves(out: &mut Out, d: &Data, p: &FitParams, phi_c: f64) {
+    let crits = [
+        (Criterion::CStar, 0, "cstar"),
+        (Criterion::Fnr, 1, "fnr"),
+        (Criterion::Percolation, 2, "percolation"),
+    ];
+    for (crit, k, tag) in crits {
+        let mut x = Vec::new();
+        let mut e = Vec::new();
+        for s in &d.shear {
+            let Some(j) = phi_j_first_of(d, s) else {
+                continue;
+            };
+            let xs = scaled(s.phi, phi_c, j);
+            if xs > 0.0 && xs < 1.0 && s.eps_sj[k].is_finite() && s.eps_sj[k] > 0.0 {
+                x.push(xs);
+                e.push(s.eps_sj[k]);
+                out.master
+                    .push((s.seed, s.phi_max, s.phi, xs, s.eps_sj[k], tag));
+            }
+        }
+        let suffix = if crit == p.criterion {
+            ""
+        } else {
+            names::criterion_suffix(tag)
+        };
+        let (n0, na) = (
+            format!("{}{suffix}", names::EPS0),
+            format!("{}{suffix}", names::ALPHA),
+        );
+        let r = if x.is_empty() {
+            Err(FitError::TooFewPoints { n: 0, k: 2 })
+        } else {
+            fit_master_curve(&x, &e)
+        };
+        out.fit("eq:scalejamming", &[Some(&n0), Some(&na)], r);
+    }
+}
+
+/// Step 4': `eq:scalejamming_cr` (ε⁰,R, φ_cr) from the reversal strains of the states above φ_c
+/// that re-jammed after every reversal, with α from the C* master curve.
+fn reversal_law(out: &mut Out, d: &Data, phi_c: f64) {
+    let alpha = out.value(names::ALPHA);
+    let rev: Vec<&ShearExp> = d
+        .shear
+        .iter()
+        .filter(|s| s.rejammed > 0 && s.resisted == 0 && s.phi > phi_c && s.eps_sj_r.is_finite())
+        .collect();
+    for s in &rev {
+        out.reversal.push((s.seed, s.phi_max, s.phi, s.eps_sj_r));
+    }
+    match alpha {
+        Some(a) => {
+            let (ph, e): (Vec<f64>, Vec<f64>) = rev.iter().map(|s| (s.phi, s.eps_sj_r)).unzip();
+            out.fit(
+                "eq:scalejamming_cr",
+                &[Some(names::EPS0_R), Some(names::PHI_CR)],
+                fit_reversal(&ph, &e, phi_c, a),
+            );
+        }
+        None => {
+            for n in [names::EPS0_R, names::PHI_CR] {
+                out.fail(
+                    n,
+                    "eq:scalejamming_cr",
+                    "needs α from eq:scalejamming".into(),
+                );
+            }
+        }
+    }
+}
+
+/// Step 5: Table 1 on the isotropic branches, each above its own φ_J (0 < φ/φ_J − 1 ≤
+/// `table1_x_max`).
+fn table_one_isotropic(out: &mut Out, d: &Data, p: &FitParams) {
+    let pts: Vec<&Point> = d
+        .points
+        .iter()
+        .filter(|q| q.phi > q.phi_j && q.phi / q.phi_j - 1.0 <= p.table1_x_max)
+        .collect();
+    table_one(
+        out,
+        Branches::Isotropic,
+        &pts.iter()
+            .map(|q| (q.phi, q.phi_j, q.p, q.c, q.c_star, q.f_nr))
+            .collect::<Vec<_>>(),
+        p.c0,
+    );
+}
+
+/// `eq:cstareqn` (with C₀ = `c0`), `eq:fNReqn` and `eq:pstareqn` on points (φ, φ_J, p, C,
+/// C*, f_NR).
+fn table_one(out: &mut Out, b: Branches, pts: &[(f64, f64, f64, f64, f64, f64)], c0: f64) {
+    let [[c1, th], [fc, fv], [p0, gp]] = names::table_one(b);
+    let cs: Vec<_> = pts.iter().filter(|q| q.4.is_finite()).collect();
+    let (a, b, c): (Vec<f64>, Vec<f64>, Vec<f64>) = (
+        cs.iter().map(|q| q.0).collect(),
+        cs.iter().map(|q| q.1).collect(),
+        cs.iter().map(|q| q.4).collect(),
+    );
+    out.fit(
+        "eq:cstareqn",
+        &[Some(&c1), Some(&th)],
+        fit_c_star(&a, &b, &c, c0),
+    );
+    let (a, b, f): (Vec<f64>, Vec<f64>, Vec<f64>) = (
+        pts.iter().map(|q| q.0).collect(),
+        pts.iter().map(|q| q.1).collect(),
+        pts.iter().map(|q| q.5).collect(),
+    );
+    out.fit("eq:fNReqn", &[Some(&fc), Some(&fv)], fit_f_nr(&a, &b, &f));
+    let (pp, cc): (Vec<f64>, Vec<f64>) = (
+        pts.iter().map(|q| q.2).collect(),
+        pts.iter().map(|q| q.3).collect(),
+    );
+    out.fit(
+        "eq:pstareqn",
+        &[Some(&p0), Some(&gp)],
+        fit_pressure(&a, &cc, &b, &pp),
+    );
+}
+
+/// Step 5': Table 2: `eq:QaQceqn` on each growth quantity of the first loadings against φ/φ_J,
+/// with φ_J = φ_c (`table2_phi_c`) or the state's own first-cycle φ_J.
+fn table_two(out: &mut Out, d: &Data, p: &FitParams, phi_c: f64) {
+    for (g, base) in names::GROWTH.iter().enumerate() {
+        let mut phi = Vec::new();
+        let mut pj = Vec::new();
+        let mut q = Vec::new();
+        let mut se = Vec::new();
+        for s in &d.shear {
+            let (v, e) = s.growth[g];
+            let reference = if p.table2_phi_c {
+                Some(phi_c)
+            } else {
+                phi_j_first_of(d, s)
+            };
+            if let (true, Some(j)) = (v.is_finite() && e.is_finite() && e > 0.0, reference) {
+                phi.push(s.phi);
+                pj.push(j);
+                q.push(v);
+                se.push(e);
+            }
+        }
+        let [qa, qc, psi] = names::table_two(base);
+        out.fit(
+            "eq:QaQceqn",
+            &[Some(&qa), Some(&qc), Some(&psi)],
+            fit_qaqc(&phi, &pj, &q, Some(&se)),
+        );
+    }
+}
