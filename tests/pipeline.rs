@@ -677,3 +677,32 @@ fn completions_and_the_man_page_are_generated() {
         .unwrap();
     assert_eq!(bad.status.code(), Some(2));
 }
+
+/// `plan` prices a scene with rate laws twice: as written, and with each law's legs uniform
+/// at its floor (what the laws save); a scene without laws gets one figure.
+#[test]
+fn plan_shows_the_cost_with_and_without_the_rate_laws() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("pipelines");
+    let s = Scratch::new("plan-laws");
+    let store = s.path("store");
+    let json = |f: &str| -> serde_json::Value {
+        let p = root.join(f);
+        serde_json::from_str(&ok(&memjam(
+            &["plan", p.to_str().unwrap(), "--format", "json"],
+            &store,
+        )))
+        .unwrap()
+    };
+    let with = json("converged.toml");
+    let (total, without) = (
+        with["particle_steps"].as_f64().unwrap(),
+        with["particle_steps_without_laws"].as_f64().unwrap(),
+    );
+    assert!(without > 1.2 * total, "{total} vs {without}");
+    assert!(json("smoke.toml")["particle_steps_without_laws"].is_null());
+    let text = ok(&memjam(
+        &["plan", root.join("converged.toml").to_str().unwrap()],
+        &store,
+    ));
+    assert!(text.contains("without its rate laws"), "{text}");
+}

@@ -193,6 +193,10 @@ pub fn plan(a: PlanArgs) -> Result<(), Failure> {
     let total = st.iter().filter_map(|s| s.cost).fold(0.0, |a, b| a + b);
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
     let hours = total / (a.throughput * cores as f64) / 3600.0;
+    // The same scene without its rate laws (each leg uniform at its law's floor).
+    let uniform = queries::total_cost_with(&plan, &memjam::stages::rate_floor::at_floor);
+    let has_laws = uniform > total * (1.0 + 1e-9);
+    let uniform_hours = uniform / (a.throughput * cores as f64) / 3600.0;
     match a.format.as_str() {
         "json" => {
             let stages: Vec<serde_json::Value> = st
@@ -208,6 +212,7 @@ pub fn plan(a: PlanArgs) -> Result<(), Failure> {
             let v = serde_json::json!({
                 "pipeline": plan.name, "file": a.pipeline, "stages": stages,
                 "particle_steps": total, "hours": hours, "cores": cores,
+                "particle_steps_without_laws": if has_laws { Some(uniform) } else { None },
                 "throughput_per_core": a.throughput,
             });
             println!("{}", serde_json::to_string_pretty(&v).map_err(failed)?);
@@ -239,6 +244,12 @@ pub fn plan(a: PlanArgs) -> Result<(), Failure> {
                     "estimated work: {total:.3e} particle-steps = {hours:.2} hours on this \
                      machine ({cores} cores at {:.2e} particle-steps/s each)",
                     a.throughput
+                );
+            }
+            if has_laws {
+                println!(
+                    "without its rate laws (each such leg uniform at its law's floor): \
+                     {uniform:.3e} particle-steps = {uniform_hours:.2} hours"
                 );
             }
         }

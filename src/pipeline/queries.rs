@@ -88,23 +88,7 @@ pub fn status(
             }
         }
     }
-    // Each stage's upstream parameters, nearest first (breadth-first over its inputs).
-    let upstream = |inst: &super::plan::Instance| -> Vec<&Value> {
-        let mut out = Vec::new();
-        let mut seen = BTreeSet::new();
-        let mut queue: std::collections::VecDeque<&str> =
-            inst.inputs.values().map(String::as_str).collect();
-        while let Some(u) = queue.pop_front() {
-            if !seen.insert(u) {
-                continue;
-            }
-            if let Some(up) = plan.get(u) {
-                out.push(&up.params);
-                queue.extend(up.inputs.values().map(String::as_str));
-            }
-        }
-        out
-    };
+    let upstream = |inst| upstream_params(plan, inst);
     plan.instances
         .iter()
         .map(|inst| {
@@ -137,6 +121,39 @@ pub fn status(
             }
         })
         .collect()
+}
+
+/// Each stage's upstream parameters, nearest first (breadth-first over its inputs).
+fn upstream_params<'a>(plan: &'a Plan, inst: &super::plan::Instance) -> Vec<&'a Value> {
+    let mut out = Vec::new();
+    let mut seen = BTreeSet::new();
+    let mut queue: std::collections::VecDeque<&str> =
+        inst.inputs.values().map(String::as_str).collect();
+    while let Some(u) = queue.pop_front() {
+        if !seen.insert(u) {
+            continue;
+        }
+        if let Some(up) = plan.get(u) {
+            out.push(&up.params);
+            queue.extend(up.inputs.values().map(String::as_str));
+        }
+    }
+    out
+}
+
+/// The plan's estimated work with each stage's own parameters passed through `transform`
+/// first (a what-if: the same scene with other settings, priced by the same cost model).
+pub fn total_cost_with(plan: &Plan, transform: &dyn Fn(&Value) -> Value) -> f64 {
+    plan.instances
+        .iter()
+        .filter_map(|inst| {
+            let params = transform(&inst.params);
+            (inst.kind.cost?)(&super::stage::CostInput {
+                params: &params,
+                upstream: upstream_params(plan, inst),
+            })
+        })
+        .sum()
 }
 
 /// Why a stage would run again: what differs between its current key parts and those of its

@@ -6,6 +6,7 @@ pub mod extract;
 pub mod fit;
 pub mod meso;
 pub mod predict;
+pub mod rate_floor;
 pub mod report;
 pub mod scene;
 pub mod study;
