@@ -67,8 +67,9 @@ pub struct ExportArgs {
     /// An object (key prefix or a path inside the store).
     object: String,
     /// vtu (ParaView), xyz (extended XYZ, OVITO), network (the strong-force network as VTK
-    /// polylines).
-    #[arg(long, default_value = "vtu", value_parser = ["vtu", "xyz", "network"])]
+    /// polylines), lammps-data (a `read_data` file, atom_style sphere, units si), lammps-dump
+    /// (one frame of a text dump: OVITO, LAMMPS `rerun`).
+    #[arg(long, default_value = "vtu", value_parser = ["vtu", "xyz", "network", "lammps-data", "lammps-dump"])]
     format: String,
     /// Which state of the object: the name of one of its JSON states (NAME.json).
     #[arg(long, default_value = "state")]

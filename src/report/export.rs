@@ -1,12 +1,21 @@
 //! A stored particle state for ParaView and OVITO (`memjam export`).
 //!
 //! - `vtu`: VTK XML unstructured grid of vertices, point data radius, velocity (m/s, the
-//!   peculiar velocity the engine keeps), contact count and particle id; ASCII, so it diffs.
+//!   peculiar velocity the engine keeps), contact count and particle id; field data the time
+//!   (`TimeValue`, which ParaView shows) and the box edges; ASCII, so it diffs.
 //! - `xyz`: extended XYZ (OVITO): the box as `Lattice`, columns id, x, y, z, radius,
 //!   vx, vy, vz, contacts.
 //! - `network`: the strong-force network (contacts with f ≥ κ⟨f⟩, κ = 2.2) as VTK polylines
 //!   (`.vtp`), one segment per contact from a particle centre along the minimum-image branch
 //!   vector, so segments through the periodic boundary are drawn whole; cell data the force.
+//! - `lammps-data`: a LAMMPS data file for `atom_style sphere` (`read_data`): the box at the
+//!   origin, one atom type, per atom id (ours + 1: LAMMPS counts from 1), diameter, density
+//!   (the particle's own mass over its volume), position, and the velocities (peculiar: equal
+//!   to LAMMPS's for a box at rest; no rotation, the contacts are frictionless).
+//! - `lammps-dump`: one frame of a LAMMPS text dump (OVITO reads it): time, step, box, and
+//!   per atom id, type, radius, mass, x, y, z, vx, vy, vz and the contact count.
+//!
+//! Numbers are written in the shortest form that reads back to the same f64.
 
 use std::fmt::Write;
 
@@ -17,6 +26,8 @@ pub enum Format {
     Vtu,
     Xyz,
     Network,
+    LammpsData,
+    LammpsDump,
 }
 
 impl std::str::FromStr for Format {
@@ -26,7 +37,11 @@ impl std::str::FromStr for Format {
             "vtu" => Ok(Format::Vtu),
             "xyz" => Ok(Format::Xyz),
             "network" => Ok(Format::Network),
-            _ => Err(format!("unknown format '{s}': choose vtu, xyz or network")),
+            "lammps-data" => Ok(Format::LammpsData),
+            "lammps-dump" => Ok(Format::LammpsDump),
+            _ => Err(format!(
+                "unknown format '{s}': choose vtu, xyz, network, lammps-data or lammps-dump"
+            )),
         }
     }
 }
@@ -65,6 +80,12 @@ pub fn export(s: &State, contacts: &[Contact], format: Format, kappa: f64) -> St
     match format {
         Format::Vtu => {
             out.push_str("<?xml version=\"1.0\"?>\n<VTKFile type=\"UnstructuredGrid\" version=\"1.0\" byte_order=\"LittleEndian\">\n  <UnstructuredGrid>\n");
+            let l = s.pbox.l;
+            let _ = writeln!(
+                out,
+                "    <FieldData>\n      <DataArray type=\"Float64\" Name=\"TimeValue\" NumberOfTuples=\"1\" format=\"ascii\">{:e}</DataArray>\n      <DataArray type=\"Float64\" Name=\"box\" NumberOfComponents=\"3\" NumberOfTuples=\"1\" format=\"ascii\">{:e} {:e} {:e}</DataArray>\n    </FieldData>",
+                s.time, l[0], l[1], l[2]
+            );
             let _ = writeln!(
                 out,
                 "    <Piece NumberOfPoints=\"{n}\" NumberOfCells=\"{n}\">"
@@ -204,6 +225,127 @@ pub fn export(s: &State, contacts: &[Contact], format: Format, kappa: f64) -> St
             );
             out.push_str("      </CellData>\n    </Piece>\n  </PolyData>\n</VTKFile>\n");
         }
+        Format::LammpsData => lammps_data(&mut out, s),
+        Format::LammpsDump => lammps_dump(&mut out, s, &z),
     }
     out
+}
+
+/// The particle's density: its own mass over its volume (LAMMPS recomputes the mass).
+fn density(s: &State, k: usize) -> f64 {
+    let r = s.pos[k][3];
+    s.mass[k] / (4.0 / 3.0 * std::f64::consts::PI * r * r * r)
+}
+
+fn lammps_data(out: &mut String, s: &State) {
+    let (n, l) = (s.len(), s.pbox.l);
+    let _ = writeln!(
+        out,
+        "LAMMPS data file (atom_style sphere, units si) from memjam: step {}, time {:e} s\n",
+        s.step, s.time
+    );
+    let _ = writeln!(out, "{n} atoms\n1 atom types\n");
+    for (a, lo_hi) in ["x", "y", "z"].iter().enumerate() {
+        let _ = writeln!(out, "0 {:e} {lo_hi}lo {lo_hi}hi", l[a]);
+    }
+    out.push_str("\nAtoms # sphere\n\n");
+    for k in 0..n {
+        let p = s.pos[k];
+        let _ = writeln!(
+            out,
+            "{} 1 {:e} {:e} {:e} {:e} {:e}",
+            s.id[k] as u64 + 1,
+            2.0 * p[3],
+            density(s, k),
+            p[0],
+            p[1],
+            p[2]
+        );
+    }
+    out.push_str("\nVelocities\n\n");
+    for k in 0..n {
+        let v = s.vel[k];
+        let _ = writeln!(
+            out,
+            "{} {:e} {:e} {:e} 0 0 0",
+            s.id[k] as u64 + 1,
+            v[0],
+            v[1],
+            v[2]
+        );
+    }
+}
+
+fn lammps_dump(out: &mut String, s: &State, z: &[u32]) {
+    let (n, l) = (s.len(), s.pbox.l);
+    let _ = writeln!(
+        out,
+        "ITEM: TIME\n{:e}\nITEM: TIMESTEP\n{}\nITEM: NUMBER OF ATOMS\n{n}\nITEM: BOX BOUNDS pp pp pp",
+        s.time, s.step
+    );
+    for e in l {
+        let _ = writeln!(out, "0 {e:e}");
+    }
+    out.push_str("ITEM: ATOMS id type radius mass x y z vx vy vz contacts\n");
+    for k in 0..n {
+        let (p, v) = (s.pos[k], s.vel[k]);
+        let _ = writeln!(
+            out,
+            "{} 1 {:e} {:e} {:e} {:e} {:e} {:e} {:e} {:e} {}",
+            s.id[k] as u64 + 1,
+            p[3],
+            s.mass[k],
+            p[0],
+            p[1],
+            p[2],
+            v[0],
+            v[1],
+            v[2],
+            z[k]
+        );
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::dem::init::{random_gas, GasSpec};
+    use crate::material::Material;
+
+    #[test]
+    fn lammps_files_carry_every_particle_and_the_box_exactly() {
+        let s = random_gas(
+            &Material::default(),
+            &GasSpec {
+                n: 40,
+                phi: 0.3,
+                seed: 5,
+                v0: 0.01,
+            },
+        )
+        .unwrap();
+        let data = export(&s, &[], Format::LammpsData, 2.2);
+        let atoms: Vec<&str> = data
+            .split("Atoms # sphere\n\n")
+            .nth(1)
+            .unwrap()
+            .lines()
+            .take_while(|l| !l.is_empty())
+            .collect();
+        assert_eq!(atoms.len(), 40);
+        assert!(data.contains("40 atoms\n1 atom types\n"));
+        // Every number reads back to the same f64: diameter and x of the first atom.
+        let w: Vec<f64> = atoms[0].split(' ').map(|x| x.parse().unwrap()).collect();
+        assert_eq!((w[0] as u32 - 1, w[2], w[4]), (s.id[0], 2.0 * s.pos[0][3], s.pos[0][0]));
+        let m = w[3] * 4.0 / 3.0 * std::f64::consts::PI * s.pos[0][3].powi(3);
+        assert!((m / s.mass[0] - 1.0).abs() < 1e-15);
+        assert!(data.contains(&format!("0 {:e} xlo xhi", s.pbox.l[0])));
+        let dump = export(&s, &[], Format::LammpsDump, 2.2);
+        assert!(dump.starts_with("ITEM: TIME\n"));
+        assert_eq!(dump.lines().count(), 11 + 40);
+        let vtu = export(&s, &[], Format::Vtu, 2.2);
+        assert!(vtu.contains("Name=\"TimeValue\"") && vtu.contains("Name=\"box\""));
+        assert!("lammps-dump".parse::<Format>().is_ok());
+        assert!("lammps".parse::<Format>().unwrap_err().contains("lammps-data"));
+    }
 }

@@ -1,0 +1,199 @@
+//! The same state in LAMMPS: a jammed packing prepared and stored by memjam, exported with
+//! `memjam export --format lammps-data`, run by LAMMPS with the paper's contact law (`pair
+//! granular hooke … damping velocity`, `fix viscous` for the background damping) at fixed
+//! volume. At step 0 the contact pressure and the number of contacts equal memjam's on the
+//! same state to rounding; after a short run both engines' agree to what the README states
+//! (the integrators differ: memjam applies the dashpot over the part of each kick window in
+//! which a pair overlaps, LAMMPS the plain velocity Verlet).
+//!
+//! LAMMPS is Debian's `lammps` package (`lmp`); `.ci/run` installs it. Without it the test
+//! fails, saying so, unless MEMJAM_SKIP_LAMMPS=1.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use memjam::dem::{Engine, EngineConfig, State};
+use memjam::measure::stress::stress;
+
+const BIN: &str = env!("CARGO_BIN_EXE_memjam");
+
+struct Scratch(PathBuf);
+
+impl Drop for Scratch {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+fn memjam(args: &[&str], store: &Path) -> String {
+    let o = Command::new(BIN)
+        .args(args)
+        .arg("--store")
+        .arg(store)
+        .output()
+        .expect("memjam runs");
+    assert!(
+        o.status.success(),
+        "memjam {args:?}: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    String::from_utf8(o.stdout).unwrap()
+}
+
+/// LAMMPS's thermo lines of `c_pv c_nc` (virial pressure, Σ contacts per atom) after each
+/// `run`.
+fn lammps(
+    dir: &Path,
+    dt: f64,
+    k: f64,
+    gamma: f64,
+    gamma_b: f64,
+    steps: u64,
+) -> Vec<(u64, f64, f64)> {
+    let input = format!(
+        "units si\natom_style sphere\nboundary p p p\ncomm_modify vel yes\nnewton off\n\
+         read_data state.data\nneighbor 2e-4 bin\nneigh_modify delay 0 every 1 check yes\n\
+         pair_style granular\n\
+         pair_coeff * * hooke {k:e} {gamma:e} tangential linear_nohistory 0 0 damping velocity\n\
+         fix 1 all nve/sphere\nfix 2 all viscous {gamma_b:e}\ntimestep {dt:e}\n\
+         compute cc all contact/atom\ncompute nc all reduce sum c_cc\n\
+         compute pv all pressure NULL virial\nthermo_style custom step c_pv c_nc\n\
+         thermo_modify format float %.17g\nthermo {steps}\nrun 0\nrun {steps}\n"
+    );
+    std::fs::write(dir.join("in.memjam"), input).unwrap();
+    let o = Command::new("lmp")
+        .args([
+            "-in",
+            "in.memjam",
+            "-log",
+            "none",
+            "-echo",
+            "none",
+            "-screen",
+            "out.txt",
+        ])
+        .current_dir(dir)
+        .output()
+        .expect("lmp runs");
+    let out = std::fs::read_to_string(dir.join("out.txt")).unwrap_or_default();
+    assert!(o.status.success(), "LAMMPS failed:\n{out}");
+    let mut rows = Vec::new();
+    let mut on = false;
+    for line in out.lines() {
+        let w: Vec<&str> = line.split_whitespace().collect();
+        if w.first() == Some(&"Step") {
+            on = true;
+            continue;
+        }
+        if on {
+            match (w.len(), w.first().and_then(|s| s.parse::<u64>().ok())) {
+                (3, Some(step)) => rows.push((step, w[1].parse().unwrap(), w[2].parse().unwrap())),
+                _ => on = false,
+            }
+        }
+    }
+    rows
+}
+
+#[test]
+fn lammps_gives_memjams_pressure_and_contacts_on_the_same_state() {
+    if Command::new("lmp").arg("-h").output().is_err() {
+        if std::env::var("MEMJAM_SKIP_LAMMPS").is_ok_and(|v| v == "1") {
+            eprintln!("LAMMPS (lmp) not installed: skipped as MEMJAM_SKIP_LAMMPS=1 asks");
+            return;
+        }
+        panic!("LAMMPS (lmp) is not installed: apt-get install lammps (or MEMJAM_SKIP_LAMMPS=1)");
+    }
+    let dir = Scratch(std::env::temp_dir().join(format!("memjam-lammps-{}", std::process::id())));
+    let _ = std::fs::remove_dir_all(&dir.0);
+    std::fs::create_dir_all(&dir.0).unwrap();
+    let store = dir.0.join("store");
+    // A jammed packing: N = 500 compressed to φ = 0.70 and relaxed.
+    let pipeline = dir.0.join("p.toml");
+    std::fs::write(
+        &pipeline,
+        "[pipeline]\nname = \"lammps\"\ntargets = [\"packing\"]\n\n[stage.packing]\n\
+         kind = \"prepare\"\n\
+         params = { n = 500, seed = 3, phi_t = 0.70, rate_tc = 1e-3, relax = { ke_tol = 1e-9, max_steps = 20000, check_every = 1000 } }\n",
+    )
+    .unwrap();
+    memjam(&["run", pipeline.to_str().unwrap()], &store);
+    let status = memjam(&["status", pipeline.to_str().unwrap()], &store);
+    let key = status
+        .lines()
+        .find_map(|l| {
+            let w: Vec<&str> = l.split_whitespace().collect();
+            (w.get(1) == Some(&"packing")).then(|| w[3].to_string())
+        })
+        .expect("the packing is stored");
+    let data = dir.0.join("state.data");
+    memjam(
+        &[
+            "export",
+            &key,
+            "--format",
+            "lammps-data",
+            "--out",
+            data.to_str().unwrap(),
+        ],
+        &store,
+    );
+    // memjam's own reading of the same object.
+    let json = memjam(&["export", &key, "--format", "xyz"], &store);
+    assert!(json.starts_with("500\n"));
+    let state_json = std::fs::read_dir(store.join("objects"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .find(|p| p.file_name().unwrap().to_string_lossy().starts_with(&key))
+        .map(|p| std::fs::read_to_string(p.join("state.json")).unwrap())
+        .unwrap();
+    let state = State::from_json(&state_json).unwrap();
+    let m = state.material.clone();
+    let mut e = Engine::new(state, EngineConfig::default()).unwrap();
+    let measure = |e: &mut Engine| {
+        let c = e.contacts().unwrap();
+        (stress(e.state(), &c).pressure, c.len() as f64)
+    };
+    let (p0, n0) = measure(&mut e);
+    assert!(
+        p0 > 0.0 && n0 > 500.0,
+        "a jammed packing: P = {p0}, {n0} contacts"
+    );
+
+    let steps = 2000;
+    let rows = lammps(&dir.0, e.dt(), m.k, m.gamma, m.gamma_b, steps);
+    let at = |s: u64| rows.iter().rev().find(|r| r.0 == s).copied().unwrap();
+    let (_, lp0, lc0) = at(0);
+    assert_eq!(lc0 / 2.0, n0, "contacts at step 0");
+    assert!(
+        ((lp0 - p0) / p0).abs() < 1e-12,
+        "pressure at step 0: LAMMPS {lp0}, memjam {p0}"
+    );
+    // The same steps in memjam at fixed volume.
+    e.relax(
+        1e-300,
+        steps,
+        steps,
+        &mut memjam::dem::drive::Sampler::none(),
+    )
+    .unwrap();
+    let (p1, n1) = measure(&mut e);
+    let (_, lp1, lc1) = at(steps);
+    let dp = (lp1 - p1) / p1;
+    let dn = lc1 / 2.0 - n1;
+    eprintln!(
+        "after {steps} steps: P memjam {p1:.6e} LAMMPS {lp1:.6e} (rel. {dp:.2e}); contacts \
+         memjam {n1} LAMMPS {} (Δ {dn}); at step 0 P {p0:.6e} (rel. {:.2e}), {n0} contacts",
+        lc1 / 2.0,
+        (lp0 - p0) / p0
+    );
+    // Measured: 1.4e-6 and no contact apart (README, "LAMMPS").
+    assert!(
+        dp.abs() < 1e-4,
+        "pressure after the run differs by {dp:.2e}"
+    );
+    assert!(
+        dn.abs() <= 0.005 * n1,
+        "contacts after the run differ by {dn}"
+    );
+}
