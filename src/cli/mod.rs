@@ -11,6 +11,7 @@ mod results;
 mod run;
 mod signals;
 mod store;
+mod tables;
 
 #[derive(Parser)]
 #[command(
@@ -51,6 +52,11 @@ enum Cmd {
     /// A stored particle state for ParaView (vtu; network: the strong-force network as
     /// polylines) or OVITO (xyz).
     Export(results::ExportArgs),
+    /// One stored table of a stage, by the stage's name: Parquet (as stored), CSV or JSON.
+    Table(tables::TableArgs),
+    /// A folder of links to every stored table of a pipeline, partitioned by stage (DuckDB,
+    /// polars and pandas read a kind's table in one line), and catalog.csv listing them.
+    Catalog(tables::CatalogArgs),
     /// Which part of a stage's key changed since its last run.
     Why(store::WhyArgs),
     /// The chain of stages, parameters and code hashes behind an object (a key prefix, or a
@@ -158,6 +164,8 @@ pub fn main() -> ExitCode {
         Cmd::Predict(a) => results::predict(a),
         Cmd::Report(a) => results::report(a),
         Cmd::Export(a) => results::export(a),
+        Cmd::Table(a) => tables::table(a),
+        Cmd::Catalog(a) => tables::catalog(a),
         Cmd::Bench { which } => bench::bench(which),
         Cmd::Material(a) => bench::material(a),
         Cmd::Completions { shell } => completions(&shell),

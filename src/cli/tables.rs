@@ -1,0 +1,249 @@
+//! Tables by stage name, for the tools users already have: `table` (one stored table as
+//! Parquet, CSV or JSON) and `catalog` (a folder DuckDB, polars and pandas read in one line).
+
+use clap::Args;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use memjam::pipeline::plan::Plan;
+use memjam::pipeline::queries;
+use memjam::pipeline::store::{Manifest, Store};
+use memjam::pipeline::table::{Table, Values};
+
+use super::common::{code_hash, load_plan, StoreArg};
+use super::{failed, Failure};
+
+#[derive(Args)]
+pub struct TableArgs {
+    /// The pipeline file (TOML: explicit stages or a [scene]).
+    pipeline: PathBuf,
+    /// A stage of the pipeline (as `memjam status` names it).
+    stage: String,
+    /// Which of the stage's tables (default: its only one; otherwise the error lists them).
+    table: Option<String>,
+    /// parquet (the stored bytes, checked), csv (a header row; missing values empty) or json
+    /// (an array of row objects; missing values null).
+    #[arg(long, default_value = "csv", value_parser = ["parquet", "csv", "json"])]
+    format: String,
+    /// Output file (default: standard output).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    #[command(flatten)]
+    store: StoreArg,
+}
+
+#[derive(Args)]
+pub struct CatalogArgs {
+    /// The pipeline file (TOML: explicit stages or a [scene]).
+    pipeline: PathBuf,
+    /// The folder to write: KIND/TABLE/stage=NAME/TABLE.parquet links into the store (a
+    /// hive-partitioned dataset per stage kind and table) and catalog.csv (one row per
+    /// stored table: stage, kind, key, table, rows, path).
+    #[arg(long, default_value = "catalog", value_name = "DIR")]
+    out: PathBuf,
+    #[command(flatten)]
+    store: StoreArg,
+}
+
+/// The stored manifest of `stage` under its current key.
+fn stored(plan: &Plan, store: &Store, stage: &str) -> Result<Manifest, Failure> {
+    if plan.get(stage).is_none() {
+        return Err(Failure::Input(format!(
+            "pipeline '{}' has no stage '{stage}' (memjam status lists them)",
+            plan.name
+        )));
+    }
+    let (_, stored) = queries::current_keys(plan, store, &code_hash);
+    stored.get(stage).cloned().ok_or_else(|| {
+        Failure::Run(format!(
+            "stage '{stage}' is not in the store with its current key: run the pipeline first \
+             (memjam run PIPELINE --target {stage})"
+        ))
+    })
+}
+
+fn tables_of(m: &Manifest) -> Vec<String> {
+    m.files
+        .iter()
+        .filter_map(|f| f.name.strip_suffix(".parquet").map(str::to_string))
+        .collect()
+}
+
+pub fn table(a: TableArgs) -> Result<(), Failure> {
+    let plan = load_plan(&a.pipeline)?;
+    let store = a.store.open()?;
+    let m = stored(&plan, &store, &a.stage)?;
+    let names = tables_of(&m);
+    let name = match (&a.table, names.as_slice()) {
+        (Some(t), _) if names.contains(t) => t.clone(),
+        (None, [only]) => only.clone(),
+        (t, _) => {
+            return Err(Failure::Input(format!(
+                "stage '{}' ({}) has the tables {}{}",
+                a.stage,
+                m.kind,
+                names.join(", "),
+                match t {
+                    Some(t) => format!("; '{t}' is not one of them"),
+                    None => ": name one".into(),
+                }
+            )))
+        }
+    };
+    let bytes = store
+        .read_verified(&m, &format!("{name}.parquet"))
+        .map_err(failed)?;
+    let out = match a.format.as_str() {
+        "parquet" => bytes,
+        fmt => {
+            let t = Table::from_parquet(&bytes).map_err(failed)?;
+            if fmt == "json" {
+                to_json(&t)
+            } else {
+                to_csv(&t)
+            }
+            .into_bytes()
+        }
+    };
+    match a.out {
+        Some(f) => {
+            std::fs::write(&f, out).map_err(|e| Failure::Run(format!("{}: {e}", f.display())))
+        }
+        None => {
+            use std::io::Write;
+            std::io::stdout().write_all(&out).map_err(failed)
+        }
+    }
+}
+
+/// Row `r` of column `v` as a CSV field (NaN: empty) or a JSON value (NaN: null).
+fn cell(v: &Values, r: usize, json: bool) -> String {
+    let num = |x: f64| {
+        if x.is_finite() {
+            format!("{x:e}")
+        } else if json || x.is_nan() {
+            if json { "null" } else { "" }.to_string()
+        } else {
+            // ±∞ have no JSON form; CSV readers know these words.
+            if x > 0.0 { "inf" } else { "-inf" }.to_string()
+        }
+    };
+    match v {
+        Values::F64(v) => num(v[r]),
+        Values::I64(v) => v[r].to_string(),
+        Values::U64(v) => v[r].to_string(),
+        Values::Bool(v) => v[r].to_string(),
+        Values::Str(v) if json => serde_json::Value::from(v[r].as_str()).to_string(),
+        Values::Str(v) => csv_field(&v[r]),
+    }
+}
+
+fn csv_field(s: &str) -> String {
+    if s.contains([',', '"', '\n', '\r']) {
+        format!("\"{}\"", s.replace('"', "\"\""))
+    } else {
+        s.to_string()
+    }
+}
+
+fn to_csv(t: &Table) -> String {
+    let mut out = String::new();
+    let head: Vec<String> = t.columns.iter().map(|c| csv_field(&c.name)).collect();
+    out.push_str(&head.join(","));
+    out.push('\n');
+    for r in 0..t.rows() {
+        let row: Vec<String> = t
+            .columns
+            .iter()
+            .map(|c| cell(&c.values, r, false))
+            .collect();
+        out.push_str(&row.join(","));
+        out.push('\n');
+    }
+    out
+}
+
+fn to_json(t: &Table) -> String {
+    let mut out = String::from("[");
+    for r in 0..t.rows() {
+        out.push_str(if r == 0 { "\n  {" } else { ",\n  {" });
+        for (k, c) in t.columns.iter().enumerate() {
+            let sep = if k == 0 { "" } else { ", " };
+            let name = serde_json::Value::from(c.name.as_str());
+            let _ = write!(out, "{sep}{name}: {}", cell(&c.values, r, true));
+        }
+        out.push('}');
+    }
+    out.push_str("\n]\n");
+    out
+}
+
+pub fn catalog(a: CatalogArgs) -> Result<(), Failure> {
+    let plan = load_plan(&a.pipeline)?;
+    let store = a.store.open()?;
+    let (_, stored) = queries::current_keys(&plan, &store, &code_hash);
+    let io = |p: &Path, e: std::io::Error| Failure::Run(format!("{}: {e}", p.display()));
+    std::fs::create_dir_all(&a.out).map_err(|e| io(&a.out, e))?;
+    let mut rows = String::from("stage,kind,key,table,rows,path\n");
+    // Each table is read once, checked against its manifest: a link never points at bytes
+    // that are not the key's.
+    let mut count = 0;
+    for inst in &plan.instances {
+        let Some(m) = stored.get(&inst.name) else {
+            continue;
+        };
+        for name in tables_of(m) {
+            let file = store.object_dir(&m.key).join(format!("{name}.parquet"));
+            let file = std::fs::canonicalize(&file).map_err(|e| io(&file, e))?;
+            let dir = a
+                .out
+                .join(&m.kind)
+                .join(&name)
+                .join(format!("stage={}", inst.name));
+            std::fs::create_dir_all(&dir).map_err(|e| io(&dir, e))?;
+            let link = dir.join(format!("{name}.parquet"));
+            let _ = std::fs::remove_file(&link);
+            std::os::unix::fs::symlink(&file, &link).map_err(|e| io(&link, e))?;
+            let bytes = store
+                .read_verified(m, &format!("{name}.parquet"))
+                .map_err(failed)?;
+            let n = Table::from_parquet(&bytes).map_err(failed)?.rows();
+            let _ = writeln!(
+                rows,
+                "{},{},{},{},{n},{}",
+                csv_field(&inst.name),
+                m.kind,
+                m.key,
+                name,
+                csv_field(&file.display().to_string())
+            );
+            count += 1;
+        }
+    }
+    let cat = a.out.join("catalog.csv");
+    std::fs::write(&cat, rows).map_err(|e| io(&cat, e))?;
+    eprintln!(
+        "{count} tables of {} stored stages of '{}' in {} (catalog.csv lists them)",
+        stored.len(),
+        plan.name,
+        a.out.display()
+    );
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn missing_values_are_empty_in_csv_and_null_in_json() {
+        let t = Table::new()
+            .f64("x", "1", vec![1.5, f64::NAN])
+            .str("s", vec!["a,b".into(), "q\"".into()]);
+        assert_eq!(to_csv(&t), "x,s\n1.5e0,\"a,b\"\n,\"q\"\"\"\n");
+        let v: serde_json::Value = serde_json::from_str(&to_json(&t)).unwrap();
+        assert_eq!(v[1]["x"], serde_json::Value::Null);
+        assert_eq!(v[1]["s"], "q\"");
+        assert_eq!(v[0]["x"], 1.5);
+    }
+}

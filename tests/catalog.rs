@@ -1,0 +1,164 @@
+//! Tables by stage name: `memjam table` (CSV, JSON, the stored Parquet) and `memjam
+//! catalog`, and the README's DuckDB and pandas snippets run as written against a catalog
+//! (Python with duckdb and pandas: `.ci/run` installs them; without them the test fails,
+//! saying so, unless MEMJAM_SKIP_PYDATA=1).
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+const BIN: &str = env!("CARGO_BIN_EXE_memjam");
+
+struct Scratch(PathBuf);
+
+impl Drop for Scratch {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+fn memjam(args: &[&str], cwd: &Path) -> Output {
+    Command::new(BIN)
+        .args(args)
+        .current_dir(cwd)
+        .output()
+        .expect("memjam runs")
+}
+
+fn ok(o: Output) -> String {
+    assert!(
+        o.status.success(),
+        "memjam failed: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    String::from_utf8(o.stdout).unwrap()
+}
+
+/// The README's ```python blocks of its "Tables in DuckDB" section.
+fn readme_snippets() -> Vec<String> {
+    let readme =
+        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("README.md")).unwrap();
+    let section = readme
+        .split("## Tables in DuckDB")
+        .nth(1)
+        .expect("the README has the section")
+        .split("\n## ")
+        .next()
+        .unwrap();
+    section
+        .split("```python\n")
+        .skip(1)
+        .map(|b| b.split("```").next().unwrap().to_string())
+        .collect()
+}
+
+#[test]
+fn tables_by_stage_name_and_a_catalog_the_readme_queries() {
+    let dir = Scratch(std::env::temp_dir().join(format!("memjam-catalog-{}", std::process::id())));
+    let _ = std::fs::remove_dir_all(&dir.0);
+    std::fs::create_dir_all(&dir.0).unwrap();
+    let cwd = &dir.0;
+    // A small scene: two seeds, one over-compression cycle each (the store is ./.memjam).
+    std::fs::write(
+        cwd.join("small.toml"),
+        "[pipeline]\nname = \"small\"\ntargets = [\"isotropic\"]\n\n[scene]\nn = 300\n\
+         seeds = [1, 2]\nrate_tc = 1e-3\nphi_max = [0.7]\ncycles = 1\n",
+    )
+    .unwrap();
+    ok(memjam(&["run", "small.toml"], cwd));
+
+    // One table by stage name: the error lists the stage's tables; CSV has a header and
+    // empty fields for missing values; JSON nulls; Parquet the stored bytes.
+    let o = memjam(&["table", "small.toml", "comp@s1@0.7"], cwd);
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("series") && err.contains("name one"), "{err}");
+    let o = memjam(&["table", "small.toml", "comp@s1@0.7", "nosuch"], cwd);
+    assert!(String::from_utf8_lossy(&o.stderr).contains("'nosuch' is not one of them"));
+    let o = memjam(&["table", "small.toml", "nostage"], cwd);
+    assert_eq!(o.status.code(), Some(2));
+    let csv = ok(memjam(
+        &["table", "small.toml", "comp@s1@0.7", "series"],
+        cwd,
+    ));
+    let mut lines = csv.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    assert!(
+        header.contains(&"phi") && header.contains(&"c_star"),
+        "{header:?}"
+    );
+    let rows: Vec<&str> = lines.collect();
+    assert!(rows.len() > 50);
+    let cs = header.iter().position(|h| *h == "c_star").unwrap();
+    assert!(
+        rows.iter().any(|r| r.split(',').nth(cs) == Some("")),
+        "an empty C* (unjammed)"
+    );
+    let json = ok(memjam(
+        &[
+            "table",
+            "small.toml",
+            "comp@s1@0.7",
+            "series",
+            "--format",
+            "json",
+        ],
+        cwd,
+    ));
+    let v: serde_json::Value = serde_json::from_str(&json).unwrap();
+    assert_eq!(v.as_array().unwrap().len(), rows.len());
+    assert!(v.as_array().unwrap().iter().any(|r| r["c_star"].is_null()));
+    ok(memjam(
+        &[
+            "table",
+            "small.toml",
+            "comp@s1@0.7",
+            "series",
+            "--format",
+            "parquet",
+            "--out",
+            "s.parquet",
+        ],
+        cwd,
+    ));
+    assert_eq!(&std::fs::read(cwd.join("s.parquet")).unwrap()[..4], b"PAR1");
+
+    ok(memjam(&["catalog", "small.toml", "--out", "catalog"], cwd));
+    let cat = std::fs::read_to_string(cwd.join("catalog/catalog.csv")).unwrap();
+    assert!(cat.starts_with("stage,kind,key,table,rows,path\n"));
+    assert!(cat
+        .lines()
+        .any(|l| l.starts_with("comp@s2@0.7,overcompress,")));
+    assert!(cwd
+        .join("catalog/overcompress/series/stage=comp@s1@0.7/series.parquet")
+        .exists());
+
+    let python = Command::new("python3")
+        .args(["-c", "import duckdb, pandas"])
+        .output();
+    if !python.is_ok_and(|o| o.status.success()) {
+        if std::env::var("MEMJAM_SKIP_PYDATA").is_ok_and(|v| v == "1") {
+            eprintln!("python3 with duckdb and pandas missing: skipped (MEMJAM_SKIP_PYDATA=1)");
+            return;
+        }
+        panic!("python3 with duckdb and pandas is needed: pip install duckdb pandas (or MEMJAM_SKIP_PYDATA=1)");
+    }
+    let snippets = readme_snippets();
+    assert_eq!(snippets.len(), 2, "one DuckDB and one pandas snippet");
+    for code in snippets {
+        let o = Command::new("python3")
+            .args(["-c", &code])
+            .current_dir(cwd)
+            .output()
+            .unwrap();
+        let out = String::from_utf8_lossy(&o.stdout);
+        assert!(
+            o.status.success(),
+            "{code}\nfailed: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        // Both name each over-compression stage once.
+        for stage in ["comp@s1@0.7", "comp@s2@0.7"] {
+            assert_eq!(out.matches(stage).count(), 1, "{code}\n{out}");
+        }
+    }
+}
