@@ -94,6 +94,17 @@ pub enum BenchCmd {
         #[arg(long)]
         json: bool,
     },
+    /// ε_SJ of a pipeline's stored first shear loadings by several readings of "C* ≥ C₀ for
+    /// good", each with its master-curve fit, scatter and seed-to-seed spread.
+    Criteria {
+        /// The pipeline file whose shears and fit are stored.
+        pipeline: PathBuf,
+        /// One JSON document on standard output instead of tables.
+        #[arg(long)]
+        json: bool,
+        #[command(flatten)]
+        store: StoreArg,
+    },
     /// Cost of each observable relative to one engine step, on a jammed packing.
     Observables {
         /// Particles.
@@ -200,6 +211,11 @@ pub fn bench(which: BenchCmd) -> Result<(), Failure> {
             energy_steps,
             json,
         } => stability(shear_steps, energy_steps, json),
+        BenchCmd::Criteria {
+            pipeline,
+            json,
+            store,
+        } => criteria(&pipeline, json, &store),
         BenchCmd::Observables {
             n,
             phi,
@@ -514,5 +530,42 @@ fn accuracy(
         "wrote {}/accuracy.parquet, accuracy.svg, accuracy.png",
         out.display()
     );
+    Ok(())
+}
+
+fn criteria(pipeline: &Path, json: bool, store: &StoreArg) -> Result<(), Failure> {
+    use memjam::bench::criteria::{compare, gather};
+    let plan = super::common::load_plan(pipeline)?;
+    let st = store.open()?;
+    let (loadings, phi_c, c0) = gather(&plan, &st).map_err(Failure::Run)?;
+    let r = compare(&loadings, phi_c, c0);
+    if json {
+        let v = serde_json::json!({ "phi_c": phi_c, "c0": c0, "loadings": loadings.len(), "criteria": r });
+        println!("{}", serde_json::to_string_pretty(&v).map_err(failed)?);
+        return Ok(());
+    }
+    println!(
+        "{} first loadings, φ_c = {phi_c:.5} (the fit's), C₀ = {c0}; eq:scalejamming per reading:",
+        loadings.len()
+    );
+    println!(
+        "{:<48} {:>9} {:>16} {:>14} {:>11} {:>8}",
+        "reading", "jammed", "ε⁰", "α", "ln scatter", "seed cv"
+    );
+    for c in &r {
+        println!(
+            "{:<48} {:>4}/{:<4} {:>8.4}±{:<7.4} {:>6.3}±{:<7.3} {:>11.3} {:>8.3} {}",
+            c.criterion,
+            c.jammed,
+            c.states,
+            c.eps0,
+            c.eps0_se,
+            c.alpha,
+            c.alpha_se,
+            c.log_scatter,
+            c.seed_cv,
+            c.note
+        );
+    }
     Ok(())
 }
