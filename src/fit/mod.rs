@@ -141,6 +141,35 @@ pub(crate) fn statistics<M: Model>(model: &M, theta: Vec<f64>) -> Result<FitResu
     })
 }
 
+/// Lag-1 autocorrelation of a series (0 for fewer than three values or no variance).
+pub fn lag1(r: &[f64]) -> f64 {
+    let n = r.len();
+    if n < 3 {
+        return 0.0;
+    }
+    let m = r.iter().sum::<f64>() / n as f64;
+    let var: f64 = r.iter().map(|x| (x - m).powi(2)).sum();
+    if var <= 0.0 || !var.is_finite() {
+        return 0.0;
+    }
+    let cov: f64 = r.windows(2).map(|w| (w[0] - m) * (w[1] - m)).sum();
+    cov / var
+}
+
+/// How much a least-squares standard error understates the true one when the residuals,
+/// in the order of the series they come from, are correlated: for an AR(1) series of lag-1
+/// correlation ρ the effective number of points is n(1 − ρ)/(1 + ρ), so the error grows by
+/// √((1 + ρ)/(1 − ρ)) (1 for ρ ≤ 0; ρ capped at 0.95). ρ is the residuals' lag-1
+/// correlation corrected for its small-sample bias (+(1 + 3ρ)/n, Kendall 1954); the fit
+/// itself absorbs some of the noise's correlation, so this still errs small (the coverage
+/// test in `phi_j.rs` measures by how much).
+pub fn correlation_inflation(residuals: &[f64]) -> f64 {
+    let n = residuals.len().max(1) as f64;
+    let r = lag1(residuals);
+    let rho = (r + (1.0 + 3.0 * r) / n).clamp(0.0, 0.95);
+    ((1.0 + rho) / (1.0 - rho)).sqrt()
+}
+
 /// Mean and sample standard deviation (NaN where undefined).
 pub fn mean_sd(v: &[f64]) -> (f64, f64) {
     if v.is_empty() {

@@ -2,7 +2,7 @@
 //! p = (φ·C/φ_J)·p₀·(−ε_v)·(1 − γ_p·(−ε_v)), −ε_v = ln(φ/φ_J),
 //! with φ_J, p₀, γ_p free, or φ_J, γ_p with p₀ fixed.
 
-use super::{fit, FitError, FitResult, Model};
+use super::{correlation_inflation, fit, FitError, FitResult, Model};
 
 /// Points (φ, C, p) of one unloading branch's small-p part.
 pub struct Branch<'a> {
@@ -54,7 +54,10 @@ impl Model for Branch<'_> {
 }
 
 /// φ_J (and p₀, γ_p) of one branch. Starts from the zero crossing of a straight line through
-/// the points; rejects optima with φ_J not below every fitted φ or p₀ ≤ 0.
+/// the points; rejects optima with φ_J not below every fitted φ or p₀ ≤ 0. The points are a
+/// series along the branch and their residuals are correlated (the packing's pressure
+/// fluctuates slowly), so the standard errors are inflated by the residuals' lag-1
+/// correlation (`correlation_inflation`).
 pub fn fit_branch(b: &Branch) -> Result<FitResult, FitError> {
     let n = b.phi.len() as f64;
     if b.phi.len() < 4 {
@@ -94,7 +97,11 @@ pub fn fit_branch(b: &Branch) -> Result<FitResult, FitError> {
     if p0.is_nan() || p0 <= 0.0 {
         return Err(FitError::OutOfRange(format!("p₀ = {p0} ≤ 0")));
     }
-    Ok(r)
+    let inflation = correlation_inflation(&b.residuals(&r.theta));
+    Ok(FitResult {
+        stderr: r.stderr.iter().map(|s| s * inflation).collect(),
+        ..r
+    })
 }
 
 #[cfg(test)]
@@ -158,6 +165,50 @@ mod tests {
                 "param {a}: {frac} within 2σ"
             );
         }
+    }
+
+    #[test]
+    fn errors_cover_the_truth_when_the_noise_is_serially_correlated() {
+        // AR(1) noise of lag-1 correlation 0.7 along the branch, as the DEM's slowly
+        // fluctuating pressure gives (the quick scene's branches: median 0.60).
+        let (phi_j, p0, g) = (0.6612, 0.045, 0.05);
+        let trials = 400;
+        let (mut covered, mut covered_plain) = (0usize, 0usize);
+        for seed in 0..trials {
+            let mut rng = Rng::from_seed(1000 + seed);
+            let phi: Vec<f64> = (0..60)
+                .map(|k| phi_j * (1.0005 + 0.0004 * k as f64))
+                .collect();
+            let c = vec![6.2; phi.len()];
+            let mut e = 0.0;
+            let p: Vec<f64> = phi
+                .iter()
+                .map(|&ph| {
+                    e = 0.7 * e + 2e-5 * (2.0 * rng.uniform() - 1.0);
+                    model(ph, 6.2, phi_j, p0, g) + e
+                })
+                .collect();
+            let b = Branch {
+                phi: &phi,
+                c: &c,
+                p: &p,
+                p0_fixed: None,
+            };
+            let r = fit_branch(&b).unwrap();
+            let plain = r.stderr[0] / correlation_inflation(&b.residuals(&r.theta));
+            let z = (r.theta[0] - phi_j).abs();
+            covered += usize::from(z < r.stderr[0]);
+            covered_plain += usize::from(z < plain);
+        }
+        let (f, f_plain) = (
+            covered as f64 / trials as f64,
+            covered_plain as f64 / trials as f64,
+        );
+        // One standard error covers 68 % when it is right. Measured: 0.59 inflated (the fit
+        // absorbs some of the correlation it is estimated from), 0.31 plain.
+        eprintln!("within 1σ: {f} inflated, {f_plain} plain");
+        assert!((0.55..=0.85).contains(&f), "inflated: {f} within 1σ");
+        assert!(f_plain < 0.4, "plain least squares: {f_plain} within 1σ");
     }
 
     #[test]

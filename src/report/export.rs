@@ -336,7 +336,10 @@ mod tests {
         assert!(data.contains("40 atoms\n1 atom types\n"));
         // Every number reads back to the same f64: diameter and x of the first atom.
         let w: Vec<f64> = atoms[0].split(' ').map(|x| x.parse().unwrap()).collect();
-        assert_eq!((w[0] as u32 - 1, w[2], w[4]), (s.id[0], 2.0 * s.pos[0][3], s.pos[0][0]));
+        assert_eq!(
+            (w[0] as u32 - 1, w[2], w[4]),
+            (s.id[0], 2.0 * s.pos[0][3], s.pos[0][0])
+        );
         let m = w[3] * 4.0 / 3.0 * std::f64::consts::PI * s.pos[0][3].powi(3);
         assert!((m / s.mass[0] - 1.0).abs() < 1e-15);
         assert!(data.contains(&format!("0 {:e} xlo xhi", s.pbox.l[0])));
@@ -346,6 +349,9 @@ mod tests {
         let vtu = export(&s, &[], Format::Vtu, 2.2);
         assert!(vtu.contains("Name=\"TimeValue\"") && vtu.contains("Name=\"box\""));
         assert!("lammps-dump".parse::<Format>().is_ok());
-        assert!("lammps".parse::<Format>().unwrap_err().contains("lammps-data"));
+        assert!("lammps"
+            .parse::<Format>()
+            .unwrap_err()
+            .contains("lammps-data"));
     }
 }

@@ -2,9 +2,12 @@
 //!
 //! Inputs: a family `iso/…` of analyse.iso outputs and a family `shear/…` of analyse.shear
 //! outputs (the scene wires all of them). Output `constants`: one row per constant with its
-//! equation, value, standard error (from the Jacobian at the optimum, or propagated), the
-//! seed-to-seed spread (the same computation on each seed's experiments alone, where the scene
-//! has several), the paper's value and the difference in units of our error. A constant whose
+//! equation, value, standard error, the seed-to-seed spread (the same computation on each
+//! seed's experiments alone, where the scene has several), the paper's value and the
+//! difference in units of the combined error of ours and the paper's. The standard error is
+//! the fit's (`stderr_fit`: from the Jacobian at the optimum, inflated for serially
+//! correlated residuals on the φ_J branches, or propagated), or, where at least two seeds
+//! determine the constant, the seed spread's error of the mean if that is larger. A constant whose
 //! fit fails has no value and says why. Also `master` and `reversal`: the points of the
 //! shear master curves, for the report; and `thresholds`: the scene's C₀ and f_NR threshold
 //! the constants depend on. The constants' names are `fit::names`'s.
@@ -156,6 +159,31 @@ fn fit_stage(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> {
             None => (f64::NAN, f64::NAN),
         })
         .collect();
+    // The error of a constant the seeds determine one by one is at least their spread's
+    // error of the mean: it holds what the fit's own error cannot (the realisation, and
+    // correlations the fit does not model).
+    let stderr: Vec<f64> = rows
+        .iter()
+        .zip(&spread)
+        .map(|(c, &(sd, n))| {
+            let of_seeds = sd / (n as f64).sqrt();
+            if n >= 2 && of_seeds.is_finite() {
+                c.stderr.max(of_seeds)
+            } else {
+                c.stderr
+            }
+        })
+        .collect();
+    // Δ/σ in the combined error of ours and the paper's (where the paper gives one).
+    let diff_sigma: Vec<f64> = rows
+        .iter()
+        .zip(&paper)
+        .zip(&stderr)
+        .map(|((c, r), se)| {
+            let pm = if r.1.is_finite() { r.1 } else { 0.0 };
+            (c.value - r.0) / (se * se + pm * pm).sqrt()
+        })
+        .collect();
     let t = Table::new()
         .str("name", rows.iter().map(|c| c.name.clone()).collect())
         .str(
@@ -163,7 +191,8 @@ fn fit_stage(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> {
             rows.iter().map(|c| c.equation.to_string()).collect(),
         )
         .f64("value", "1", rows.iter().map(|c| c.value).collect())
-        .f64("stderr", "1", rows.iter().map(|c| c.stderr).collect())
+        .f64("stderr", "1", stderr)
+        .f64("stderr_fit", "1", rows.iter().map(|c| c.stderr).collect())
         .f64("seed_spread", "1", spread.iter().map(|s| s.0).collect())
         .u64("seeds", "1", spread.iter().map(|s| s.1).collect())
         .u64(
@@ -173,14 +202,7 @@ fn fit_stage(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> {
         )
         .f64("paper", "1", paper.iter().map(|x| x.0).collect())
         .f64("paper_pm", "1", paper.iter().map(|x| x.1).collect())
-        .f64(
-            "diff_sigma",
-            "1",
-            rows.iter()
-                .zip(&paper)
-                .map(|(c, r)| (c.value - r.0) / c.stderr)
-                .collect(),
-        )
+        .f64("diff_sigma", "1", diff_sigma)
         .str("scene", vec![p.scene.clone(); rows.len()])
         .str("error", rows.iter().map(|c| c.error.clone()).collect());
     ctx.write_table("constants", &t)?;
