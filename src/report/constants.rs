@@ -27,7 +27,7 @@ fn finite(x: f64) -> Value {
 }
 
 /// `{ name: { value, stderr, seed_spread, seeds, paper, paper_pm, diff_sigma, equation,
-/// error } }`, with undefined numbers as null.
+/// error, flag } }`, with undefined numbers (and no error or flag) as null.
 pub fn constants_json(t: &Table) -> Result<Value, TableError> {
     let name = t.get_str("name")?;
     let eq = t.get_str("equation")?;
@@ -36,6 +36,10 @@ pub fn constants_json(t: &Table) -> Result<Value, TableError> {
     let (v, se, sp) = (f("value")?, f("stderr")?, f("seed_spread")?);
     let (pa, pm, ds) = (f("paper")?, f("paper_pm")?, f("diff_sigma")?);
     let seeds = t.get_u64("seeds")?;
+    let flag = |k: usize| match t.get_str("flag").ok().map(|f| f[k].as_str()) {
+        Some(f) if !f.is_empty() => json!(f),
+        _ => Value::Null,
+    };
     let mut m = Map::new();
     for k in 0..t.rows() {
         m.insert(
@@ -45,6 +49,7 @@ pub fn constants_json(t: &Table) -> Result<Value, TableError> {
                 "seeds": seeds[k], "paper": finite(pa[k]), "paper_pm": finite(pm[k]),
                 "diff_sigma": finite(ds[k]), "equation": eq[k],
                 "error": if err[k].is_empty() { Value::Null } else { json!(err[k]) },
+                "flag": flag(k),
             }),
         );
     }
@@ -60,6 +65,11 @@ pub fn constants_text(t: &Table) -> Result<String, TableError> {
     let (v, se, sp) = (f("value")?, f("stderr")?, f("seed_spread")?);
     let (pa, ds) = (f("paper")?, f("diff_sigma")?);
     let scene = t.get_str("scene")?.first().cloned().unwrap_or_default();
+    // Older fits have no flags.
+    let flags: Vec<String> = t
+        .get_str("flag")
+        .map(|f| f.to_vec())
+        .unwrap_or_else(|_| vec![String::new(); t.rows()]);
     let mut s = format!("scene: {scene}\n");
     s.push_str(&format!(
         "{:<22} {:>12} {:>11} {:>11} {:>10} {:>8}  {}\n",
@@ -81,6 +91,9 @@ pub fn constants_text(t: &Table) -> Result<String, TableError> {
                 },
                 eq[k]
             ));
+            if !flags[k].is_empty() {
+                s.push_str(&format!("{:<22} ! {}\n", "", flags[k]));
+            }
         } else {
             s.push_str(&format!(
                 "{:<22} {:>12}  {}: {}\n",

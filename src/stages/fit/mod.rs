@@ -204,7 +204,8 @@ fn fit_stage(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> {
         .f64("paper_pm", "1", paper.iter().map(|x| x.1).collect())
         .f64("diff_sigma", "1", diff_sigma)
         .str("scene", vec![p.scene.clone(); rows.len()])
-        .str("error", rows.iter().map(|c| c.error.clone()).collect());
+        .str("error", rows.iter().map(|c| c.error.clone()).collect())
+        .str("flag", rows.iter().map(|c| c.flag.clone()).collect());
     ctx.write_table("constants", &t)?;
     let m = &all.master;
     ctx.write_table(

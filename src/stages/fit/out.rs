@@ -10,6 +10,8 @@ pub(super) struct Constant {
     pub stderr: f64,
     pub points: usize,
     pub error: String,
+    /// Why a fitted value contradicts another (empty: it does not).
+    pub flag: String,
 }
 
 #[derive(Default)]
@@ -49,6 +51,7 @@ impl Out {
             stderr,
             points,
             error: String::new(),
+            flag: String::new(),
         });
     }
 
@@ -60,7 +63,18 @@ impl Out {
             stderr: f64::NAN,
             points: 0,
             error: why,
+            flag: String::new(),
         });
+    }
+
+    /// Marks the fitted constant `name` as inconsistent with another, saying why.
+    pub(super) fn flag(&mut self, name: &str, why: String) {
+        if let Some(c) = self.rows.iter_mut().find(|c| c.name == name) {
+            if !c.flag.is_empty() {
+                c.flag.push_str("; ");
+            }
+            c.flag.push_str(&why);
+        }
     }
 
     /// The parameters `names[i]` of a fit (`None` = not reported), or each one's failure.

@@ -33,7 +33,52 @@ pub(super) fn compute(d: &Data, p: &FitParams) -> Out {
         .collect();
     table_one(&mut out, Branches::Shear, &sat_pts, p.c0);
     table_two(&mut out, d, p, phi_c);
+    consistency(&mut out, &phi_maxes, phi_c);
     out
+}
+
+/// Flags constants that contradict each other: a first-cycle φ_J at or below φ_c (the
+/// packing would be jammed below the jamming density of infinitely slow shear), and an
+/// average ratio over φ_max values that disagree with each other beyond their errors.
+fn consistency(out: &mut Out, phi_maxes: &[f64], phi_c: f64) {
+    for &pm in phi_maxes {
+        let n = names::phi_j_first(pm);
+        if let Some(v) = out.value(&n).filter(|&v| v <= phi_c) {
+            let se = out.stderr(&n);
+            out.flag(
+                &n,
+                format!("≤ φ_c = {phi_c:.5} by {:.1}σ", (phi_c - v) / se),
+            );
+        }
+    }
+    let ratios: Vec<(f64, f64)> = phi_maxes
+        .iter()
+        .filter_map(|&pm| {
+            let n = names::ratio_inf_first(pm);
+            Some((out.value(&n)?, out.stderr(&n)))
+        })
+        .filter(|r| r.1.is_finite() && r.1 > 0.0)
+        .collect();
+    if ratios.len() >= 2 {
+        let w: f64 = ratios.iter().map(|r| 1.0 / (r.1 * r.1)).sum();
+        let m = ratios.iter().map(|r| r.0 / (r.1 * r.1)).sum::<f64>() / w;
+        let chi2 = ratios
+            .iter()
+            .map(|r| ((r.0 - m) / r.1).powi(2))
+            .sum::<f64>();
+        let dof = (ratios.len() - 1) as f64;
+        // χ²/dof above 4 is beyond chance at any dof here (p < 0.05 needs ≤ 3.84 at dof 1).
+        if chi2 / dof > 4.0 {
+            out.flag(
+                names::RATIO_INF_FIRST,
+                format!(
+                    "the ratios per φ_max disagree: χ²/dof = {:.1} over {}",
+                    chi2 / dof,
+                    ratios.len()
+                ),
+            );
+        }
+    }
 }
 
 /// Step 1: φ_J after the first cycle, per φ_max: the mean over seeds of the first unloading's.
@@ -365,5 +410,31 @@ fn table_two(out: &mut Out, d: &Data, p: &FitParams, phi_c: f64) {
             &[Some(&qa), Some(&qc), Some(&psi)],
             fit_qaqc(&phi, &pj, &q, Some(&se)),
         );
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn contradictions_are_flagged_and_agreement_is_not() {
+        let mut out = Out::default();
+        out.ok(&names::phi_j_first(0.68), "eq:pstar", 0.6560, 2e-4, 3);
+        out.ok(&names::phi_j_first(0.82), "eq:pstar", 0.6640, 2e-4, 3);
+        out.ok(&names::ratio_inf_first(0.68), "r", 2.57, 0.1, 1);
+        out.ok(&names::ratio_inf_first(0.82), "r", 1.61, 0.1, 1);
+        out.ok(names::RATIO_INF_FIRST, "r", 2.09, 0.07, 2);
+        consistency(&mut out, &[0.68, 0.82], 0.6567);
+        let flag = |n: &str| out.rows.iter().find(|c| c.name == n).unwrap().flag.clone();
+        assert!(flag(&names::phi_j_first(0.68)).contains("≤ φ_c"));
+        assert!(flag(&names::phi_j_first(0.82)).is_empty());
+        assert!(flag(names::RATIO_INF_FIRST).contains("disagree"));
+        let mut fine = Out::default();
+        fine.ok(&names::ratio_inf_first(0.68), "r", 1.6, 0.1, 1);
+        fine.ok(&names::ratio_inf_first(0.82), "r", 1.7, 0.1, 1);
+        fine.ok(names::RATIO_INF_FIRST, "r", 1.65, 0.07, 2);
+        consistency(&mut fine, &[0.68, 0.82], 0.6567);
+        assert!(fine.rows.iter().all(|c| c.flag.is_empty()));
     }
 }
