@@ -502,3 +502,20 @@ fn check_report(store: &std::path::Path, constants: usize) {
     );
     assert_eq!(v["constants"].as_u64(), Some(constants as u64), "{v}");
 }
+
+/// The converged scene's constants (`pipelines/converged.toml`, ≈ 1.5 h: not run in CI). With
+/// MEMJAM_CONVERGED_STORE pointing at a store where the scene ran, `cargo test --test constants
+/// -- --ignored converged` holds them against snapshots/converged_constants.snap; the README
+/// says which commit and run produced it.
+#[test]
+#[ignore]
+fn converged_scene_constants() {
+    let store = std::env::var("MEMJAM_CONVERGED_STORE")
+        .expect("MEMJAM_CONVERGED_STORE: a store where pipelines/converged.toml ran");
+    let pipeline =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("pipelines/converged.toml");
+    let c = constants(&pipeline, std::path::Path::new(&store));
+    insta::with_settings!({ snapshot_path => "../snapshots", prepend_module_to_snapshot => false }, {
+        insta::assert_snapshot!("converged_constants", snapshot_text(&c));
+    });
+}
