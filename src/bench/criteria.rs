@@ -28,6 +28,9 @@ pub struct Loading {
     /// ε_d from the start of the loading, and C* (NaN: no non-rattlers).
     pub eps: Vec<f64>,
     pub c_star: Vec<f64>,
+    /// Per sample, along how many axes the strong-force network wraps (ξ/L = 1), where
+    /// the series records percolation.
+    pub wraps: Option<Vec<u8>>,
 }
 
 /// A reading of "C* ≥ C₀ for good".
@@ -43,6 +46,8 @@ pub enum Reading {
         smooth: usize,
         span: f64,
     },
+    /// The strong-force network wraps along at least `axes` axes, smoothed, for good.
+    Wraps { axes: u8, smooth: usize },
 }
 
 impl Reading {
@@ -59,6 +64,9 @@ impl Reading {
                 smooth,
                 span,
             } => format!("sustained over Δε_d = {span}, C* ≥ {threshold}, ±{smooth}"),
+            Reading::Wraps { axes, smooth } => {
+                format!("strong network wraps ≥ {axes} axes, for good, ±{smooth}")
+            }
         }
     }
 
@@ -84,6 +92,15 @@ impl Reading {
             l.eps[k - 1] + f * (l.eps[k] - l.eps[k - 1])
         };
         match *self {
+            Reading::Wraps { axes, smooth } => {
+                let w: Vec<f64> = l
+                    .wraps
+                    .as_ref()?
+                    .iter()
+                    .map(|&n| f64::from(u8::from(n >= axes)))
+                    .collect();
+                stays_above(&l.eps, &w, 0.5, smooth)
+            }
             Reading::ForGood { threshold, smooth } => stays_above(&l.eps, &cs, threshold, smooth),
             Reading::First { threshold, smooth } => {
                 let s = running_mean(&cs, smooth);
@@ -148,6 +165,9 @@ pub fn readings(c0: f64) -> Vec<Reading> {
             smooth: 2,
             span: 0.1,
         },
+        Reading::Wraps { axes: 3, smooth: 2 },
+        Reading::Wraps { axes: 2, smooth: 2 },
+        Reading::Wraps { axes: 1, smooth: 2 },
     ]
 }
 
@@ -342,7 +362,18 @@ pub fn gather(plan: &Plan, store: &Store) -> Result<(Vec<Loading>, f64, f64), St
             continue;
         }
         let e0 = eps[first[0]];
+        let xi: Option<Vec<&[f64]>> = ["xi_x", "xi_y", "xi_z"]
+            .iter()
+            .map(|c| t.get_f64(c).ok())
+            .collect();
+        let wraps = xi.map(|xi| {
+            first
+                .iter()
+                .map(|&r| xi.iter().filter(|a| a[r] >= 1.0).count() as u8)
+                .collect()
+        });
         out.push(Loading {
+            wraps,
             seed,
             phi: phi[first[0]],
             phi_j: pj,
@@ -375,6 +406,7 @@ mod tests {
             phi_j: 0.664,
             eps,
             c_star,
+            wraps: None,
         };
         let first = Reading::First {
             threshold: 6.0,
