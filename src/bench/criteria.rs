@@ -1,6 +1,7 @@
 //! `memjam bench criteria PIPELINE`: the shear-jamming strain of every stored first loading
-//! by several readings of "C* ≥ C₀ for good", and which reading is reproducible across
-//! seeds (issue 19: near φ_c the current one is decided by the last noise dip).
+//! by several readings of "C* crosses C₀" and of the strong network's percolation, and which
+//! reading is reproducible across seeds (near φ_c "for good" is decided by the last noise
+//! dip; analyse.shear's `reading` takes the one this measured best).
 //!
 //! Each criterion gives ε_SJ per state; the master curve eq:scalejamming is fitted to each
 //! criterion's (x, ε_SJ) over all seeds, and two figures tell the criteria apart: the
@@ -11,7 +12,7 @@ use serde::Serialize;
 use std::collections::BTreeMap;
 
 use super::accuracy::stored_table;
-use crate::fit::crossing::{running_mean, stays_above};
+use crate::fit::crossing::{first_above, interpolated, running_mean, stays_above};
 use crate::fit::relations::{fit_master_curve, scaled, shear_jamming_strain};
 use crate::fit::{mean_sd, names};
 use crate::pipeline::plan::{Instance, Plan};
@@ -77,20 +78,6 @@ impl Reading {
             .iter()
             .map(|&c| if c.is_nan() { 0.0 } else { c })
             .collect();
-        let from = |threshold: f64, smooth: usize, k: usize| -> f64 {
-            // Interpolated between the sample before k and k, as stays_above does.
-            let s = running_mean(&cs, smooth);
-            if k == 0 {
-                return l.eps[0];
-            }
-            let (y0, y1) = (s[k - 1], s[k]);
-            let f = if y1 > y0 {
-                ((threshold - y0) / (y1 - y0)).clamp(0.0, 1.0)
-            } else {
-                1.0
-            };
-            l.eps[k - 1] + f * (l.eps[k] - l.eps[k - 1])
-        };
         match *self {
             Reading::Wraps { axes, smooth } => {
                 let w: Vec<f64> = l
@@ -102,11 +89,7 @@ impl Reading {
                 stays_above(&l.eps, &w, 0.5, smooth)
             }
             Reading::ForGood { threshold, smooth } => stays_above(&l.eps, &cs, threshold, smooth),
-            Reading::First { threshold, smooth } => {
-                let s = running_mean(&cs, smooth);
-                let k = s.iter().position(|&v| v >= threshold)?;
-                Some(from(threshold, smooth, k))
-            }
+            Reading::First { threshold, smooth } => first_above(&l.eps, &cs, threshold, smooth),
             Reading::Sustained {
                 threshold,
                 smooth,
@@ -122,7 +105,7 @@ impl Reading {
                                 .take_while(|&j| l.eps[j] <= l.eps[k] + span)
                                 .all(|j| s[j] >= threshold)
                     })
-                    .map(|k| from(threshold, smooth, k))
+                    .map(|k| interpolated(&l.eps, &s, threshold, k))
             }
         }
     }

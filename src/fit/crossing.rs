@@ -1,11 +1,12 @@
 //! Where a noisy signal crosses a threshold for good: the shear-jamming strain of a series
 //! (C* crossing 6, f_NR crossing 0.82, percolation in all three directions).
 //!
-//! A signal of a finite packing fluctuates around its threshold before it settles above it,
-//! so the crossing is the first point from which the signal, smoothed by a running mean over
-//! ±`half` samples (the paper smooths its cluster sizes over two past and two future
-//! snapshots), stays at or above the threshold to the end of the series; the strain is
-//! interpolated linearly between that point and the one before it.
+//! A signal of a finite packing fluctuates around its threshold before it settles above it.
+//! Two readings, both on the signal smoothed by a running mean over ±`half` samples (the
+//! paper smooths its cluster sizes over two past and two future snapshots), the strain
+//! interpolated linearly between the crossing sample and the one before it: the first
+//! crossing ([`first_above`]), or the point from which the signal stays at or above the
+//! threshold to the end of the series ([`stays_above`]).
 
 /// A running mean over ±`half` samples, truncated at both ends.
 pub fn running_mean(y: &[f64], half: usize) -> Vec<f64> {
@@ -27,14 +28,49 @@ pub fn stays_above(x: &[f64], y: &[f64], threshold: f64, half: usize) -> Option<
         None if s.is_empty() => None,
         None => Some(x[0]),
         Some(k) if k + 1 == s.len() => None,
-        Some(k) => {
-            let (y0, y1) = (s[k], s[k + 1]);
-            let f = if y1 > y0 {
-                ((threshold - y0) / (y1 - y0)).clamp(0.0, 1.0)
-            } else {
-                1.0
-            };
-            Some(x[k] + f * (x[k + 1] - x[k]))
+        Some(k) => Some(interpolated(x, &s, threshold, k + 1)),
+    }
+}
+
+/// Where the smoothed `y` first reaches `threshold`, interpolated from the sample before:
+/// the paper's "transition from below to above" read at its first occurrence.
+/// `Some(x[0])` if it is above from the start, `None` if it never gets there.
+pub fn first_above(x: &[f64], y: &[f64], threshold: f64, half: usize) -> Option<f64> {
+    assert_eq!(x.len(), y.len(), "one x per sample");
+    let s = running_mean(y, half);
+    let k = s.iter().position(|&v| v >= threshold)?;
+    Some(interpolated(x, &s, threshold, k))
+}
+
+/// The crossing of `threshold` between samples k − 1 and k of the smoothed `s`.
+pub fn interpolated(x: &[f64], s: &[f64], threshold: f64, k: usize) -> f64 {
+    if k == 0 {
+        return x[0];
+    }
+    let (y0, y1) = (s[k - 1], s[k]);
+    let f = if y1 > y0 {
+        ((threshold - y0) / (y1 - y0)).clamp(0.0, 1.0)
+    } else {
+        1.0
+    };
+    x[k - 1] + f * (x[k] - x[k - 1])
+}
+
+/// How a shear-jamming strain is read off a signal (`analyse.shear`'s `reading`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Reading {
+    /// The first crossing of the threshold ([`first_above`]).
+    First,
+    /// The crossing after which the signal stays above to the end ([`stays_above`]).
+    ForGood,
+}
+
+impl Reading {
+    pub fn crossing(self, x: &[f64], y: &[f64], threshold: f64, half: usize) -> Option<f64> {
+        match self {
+            Reading::First => first_above(x, y, threshold, half),
+            Reading::ForGood => stays_above(x, y, threshold, half),
         }
     }
 }
@@ -64,6 +100,8 @@ mod tests {
         assert_eq!(stays_above(&x[..3], &[7.0, 7.0, f64::NAN], 6.0, 0), None);
         // One noisy dip is smoothed away with half = 1, not without.
         let dip = [5.0, 6.5, 6.5, 5.9, 6.5, 6.5];
+        assert_eq!(first_above(&x[..6], &dip, 6.0, 0), Some(2.0 / 3.0));
+        assert_eq!(first_above(&x[..3], &[5.0, 5.0, 5.5], 6.0, 0), None);
         let c = stays_above(&x[..6], &dip, 6.0, 0).unwrap();
         assert!((c - (3.0 + 1.0 / 6.0)).abs() < 1e-12, "{c}");
         assert_eq!(stays_above(&x[..6], &dip, 6.0, 1), Some(1.0));

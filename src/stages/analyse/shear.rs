@@ -1,10 +1,10 @@
 //! analyse.shear: what a shear series says about shear jamming (§3.3–3.4, §5.1.3).
 //!
 //! Per half cycle h (h = 0 is the first loading, every later one begins at a reversal):
-//! - the strain, counted from the half cycle's start, at which the state jams for good by
-//!   three criteria: C* ≥ C₀ (= 6), f_NR ≥ the percolation threshold (0.82), and the
-//!   strong-force network wrapping in all three directions (when the series records it);
-//!   see `fit::crossing` for "for good" and the smoothing;
+//! - the strain, counted from the half cycle's start, at which the state jams by three
+//!   criteria: C* ≥ C₀ (= 6), f_NR ≥ the percolation threshold (0.82), and the strong-force
+//!   network wrapping in all three directions (when the series records it), read as the
+//!   first crossing or the crossing for good (`reading`; see `fit::crossing`);
 //! - for h ≥ 1: whether the state resisted the reversal (C* never fell below C₀), else the
 //!   reversal strain ε_SJ,R needed to re-jam;
 //! - the relaxed saturation state at the half cycle's end (p, τ, τ/p, C*, f_NR, C, F_v, F_d).
@@ -17,7 +17,7 @@ use serde::{Deserialize, Serialize};
 use serde_json::Value;
 
 use super::Labels;
-use crate::fit::crossing::{running_mean, stays_above};
+use crate::fit::crossing::{running_mean, Reading};
 use crate::fit::relations::fit_approach;
 use crate::fit::{mean_sd, names, FitResult};
 use crate::pipeline::stage::{parse, Ctx, Params, StageError};
@@ -38,6 +38,12 @@ pub struct AnalyseShear {
     /// Half-width of the running mean over samples before a crossing is looked for.
     #[serde(default = "smooth")]
     pub smooth: usize,
+    /// How ε_SJ is read off the smoothed signal: `first` (the first crossing: "a transition
+    /// in C* from below to above its isostatic limit", §3.3) or `for_good` (the crossing
+    /// after which it stays above). `memjam bench criteria` on the converged scene: the first
+    /// crossing scatters least about the master curve and between seeds (README).
+    #[serde(default = "first")]
+    pub reading: Reading,
     /// Minimum number of samples for a growth fit.
     #[serde(default = "min_points")]
     pub min_points: usize,
@@ -48,6 +54,9 @@ fn c0() -> f64 {
 }
 fn fnr_threshold() -> f64 {
     names::FNR_THRESHOLD
+}
+fn first() -> Reading {
+    Reading::First
 }
 fn smooth() -> usize {
     2
@@ -127,11 +136,13 @@ pub(super) fn analyse_shear(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> 
             branch: *br,
             start: origin,
             throughout: running_mean(&sel(&cs), a.smooth).iter().all(|&c| c >= a.c0),
-            cstar: stays_above(&x, &sel(&cs), a.c0, a.smooth),
-            fnr: stays_above(&x, &sel(f_nr), a.fnr_threshold, a.smooth),
+            cstar: a.reading.crossing(&x, &sel(&cs), a.c0, a.smooth),
+            fnr: a
+                .reading
+                .crossing(&x, &sel(f_nr), a.fnr_threshold, a.smooth),
             perc: wrapped
                 .as_ref()
-                .and_then(|w| stays_above(&x, &sel(w), 0.5, a.smooth)),
+                .and_then(|w| a.reading.crossing(&x, &sel(w), 0.5, a.smooth)),
         });
         origin = eps[*idx.last().expect("non-empty")];
     }
