@@ -15,7 +15,7 @@ use super::accuracy::stored_table;
 use crate::fit::crossing::{first_above, interpolated, running_mean, stays_above};
 use crate::fit::relations::{fit_master_curve, scaled, shear_jamming_strain};
 use crate::fit::{mean_sd, names};
-use crate::pipeline::plan::{Instance, Plan};
+use crate::pipeline::plan::Plan;
 use crate::pipeline::queries;
 use crate::pipeline::store::Store;
 
@@ -253,23 +253,6 @@ pub fn compare(loadings: &[Loading], phi_c: f64, c0: f64) -> Vec<CriterionResult
         .collect()
 }
 
-/// The nearest upstream parameter `key` of `inst` (breadth-first over its inputs).
-fn upstream<'a>(plan: &'a Plan, inst: &'a Instance, key: &str) -> Option<&'a serde_json::Value> {
-    let mut queue: Vec<&str> = inst.inputs.values().map(String::as_str).collect();
-    while !queue.is_empty() {
-        let mut next = Vec::new();
-        for name in queue {
-            let up = plan.get(name)?;
-            if let Some(v) = up.params.get(key) {
-                return Some(v);
-            }
-            next.extend(up.inputs.values().map(String::as_str));
-        }
-        queue = next;
-    }
-    None
-}
-
 /// Every stored first loading of `plan`'s shear stages, with the first-cycle φ_J of its
 /// packing (from the analyse.iso stage of the over-compression it came from), φ_c and C₀
 /// from the stored fit.
@@ -327,8 +310,13 @@ pub fn gather(plan: &Plan, store: &Store) -> Result<(Vec<Loading>, f64, f64), St
             .filter_map(|r| plan.get(r))
             .flat_map(|r| r.inputs.values())
             .find_map(|c| phi_j.get(c.as_str()).copied());
-        let (Some(pj), Some(seed)) = (comp, upstream(plan, sh, "seed").and_then(|v| v.as_u64()))
-        else {
+        let (Some(pj), Some(seed)) = (
+            comp,
+            queries::upstream_params(plan, sh)
+                .iter()
+                .find_map(|v| v.get("seed"))
+                .and_then(|v| v.as_u64()),
+        ) else {
             continue;
         };
         let t = stored_table(store, &k, "series")?;

@@ -8,7 +8,7 @@ use memjam::material::Material;
 use memjam::pipeline::events::{self, Event};
 use memjam::pipeline::plan::Plan;
 use memjam::pipeline::queries;
-use memjam::pipeline::store::Store;
+use memjam::pipeline::store::{Manifest, Store};
 use memjam::pipeline::table::Table;
 use memjam::stages;
 
@@ -131,12 +131,8 @@ pub fn object_prefix(object: &str) -> String {
 }
 
 /// A table of a pipeline stage's stored output under its current key.
-pub fn stored_table(
-    plan: &Plan,
-    store: &Store,
-    stage: &str,
-    table: &str,
-) -> Result<Table, Failure> {
+/// The manifest of `stage` stored under its current key.
+pub fn stored_manifest(plan: &Plan, store: &Store, stage: &str) -> Result<Manifest, Failure> {
     if plan.get(stage).is_none() {
         return Err(Failure::Input(format!(
             "pipeline '{}' has no stage '{stage}'",
@@ -144,14 +140,23 @@ pub fn stored_table(
         )));
     }
     let (_, stored) = queries::current_keys(plan, store, &code_hash);
-    let m = stored.get(stage).ok_or_else(|| {
+    stored.get(stage).cloned().ok_or_else(|| {
         Failure::Run(format!(
             "stage '{stage}' is not in the store with its current key: run the pipeline first \
              (memjam run PIPELINE --target {stage})"
         ))
-    })?;
+    })
+}
+
+pub fn stored_table(
+    plan: &Plan,
+    store: &Store,
+    stage: &str,
+    table: &str,
+) -> Result<Table, Failure> {
+    let m = stored_manifest(plan, store, stage)?;
     let bytes = store
-        .read_verified(m, &format!("{table}.parquet"))
+        .read_verified(&m, &format!("{table}.parquet"))
         .map_err(failed)?;
     Table::from_parquet(&bytes).map_err(failed)
 }

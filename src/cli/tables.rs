@@ -5,12 +5,11 @@ use clap::Args;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
-use memjam::pipeline::plan::Plan;
 use memjam::pipeline::queries;
-use memjam::pipeline::store::{Manifest, Store};
+use memjam::pipeline::store::Manifest;
 use memjam::pipeline::table::{Table, Values};
 
-use super::common::{code_hash, load_plan, StoreArg};
+use super::common::{code_hash, load_plan, stored_manifest, StoreArg};
 use super::{failed, Failure};
 
 #[derive(Args)]
@@ -45,23 +44,6 @@ pub struct CatalogArgs {
     store: StoreArg,
 }
 
-/// The stored manifest of `stage` under its current key.
-fn stored(plan: &Plan, store: &Store, stage: &str) -> Result<Manifest, Failure> {
-    if plan.get(stage).is_none() {
-        return Err(Failure::Input(format!(
-            "pipeline '{}' has no stage '{stage}' (memjam status lists them)",
-            plan.name
-        )));
-    }
-    let (_, stored) = queries::current_keys(plan, store, &code_hash);
-    stored.get(stage).cloned().ok_or_else(|| {
-        Failure::Run(format!(
-            "stage '{stage}' is not in the store with its current key: run the pipeline first \
-             (memjam run PIPELINE --target {stage})"
-        ))
-    })
-}
-
 fn tables_of(m: &Manifest) -> Vec<String> {
     m.files
         .iter()
@@ -72,7 +54,7 @@ fn tables_of(m: &Manifest) -> Vec<String> {
 pub fn table(a: TableArgs) -> Result<(), Failure> {
     let plan = load_plan(&a.pipeline)?;
     let store = a.store.open()?;
-    let m = stored(&plan, &store, &a.stage)?;
+    let m = stored_manifest(&plan, &store, &a.stage)?;
     let names = tables_of(&m);
     let name = match (&a.table, names.as_slice()) {
         (Some(t), _) if names.contains(t) => t.clone(),

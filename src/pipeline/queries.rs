@@ -124,7 +124,7 @@ pub fn status(
 }
 
 /// Each stage's upstream parameters, nearest first (breadth-first over its inputs).
-fn upstream_params<'a>(plan: &'a Plan, inst: &super::plan::Instance) -> Vec<&'a Value> {
+pub fn upstream_params<'a>(plan: &'a Plan, inst: &super::plan::Instance) -> Vec<&'a Value> {
     let mut out = Vec::new();
     let mut seen = BTreeSet::new();
     let mut queue: std::collections::VecDeque<&str> =
