@@ -36,6 +36,26 @@ fn show(v: Option<Value>) -> String {
     }
 }
 
+/// A leg's rate profile in words (a state-controlled law with its parameters).
+fn profile(v: Option<Value>) -> String {
+    use crate::dem::drive::Profile;
+    match v
+        .clone()
+        .and_then(|v| serde_json::from_value::<Profile>(v).ok())
+    {
+        Some(Profile::Agitation {
+            ratio, floor_tc, ..
+        }) => format!(
+            "agitation law: faster while E_kin/E_el < {ratio}, slower above, ε̇·t_c between \
+             {floor_tc} and the peak"
+        ),
+        Some(Profile::Inertial { i, floor_tc, .. }) => {
+            format!("inertial law: I = {i}, ε̇·t_c between {floor_tc} and the peak")
+        }
+        _ => show(v),
+    }
+}
+
 /// The protocol's settings next to the paper's (§2 and constants.md).
 fn settings(plan: &Plan) -> Vec<(String, String, String)> {
     let seeds = plan
@@ -74,7 +94,7 @@ fn settings(plan: &Plan) -> Vec<(String, String, String)> {
         ),
         (
             "rate profile".into(),
-            show(param(plan, "overcompress", "profile")),
+            profile(param(plan, "overcompress", "profile")),
             "cosine (walls)".into(),
         ),
         (

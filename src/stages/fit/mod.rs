@@ -167,7 +167,8 @@ fn fit_stage(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> {
         .zip(&spread)
         .map(|(c, &(sd, n))| {
             let of_seeds = sd / (n as f64).sqrt();
-            if n >= 2 && of_seeds.is_finite() {
+            // A constant the fit did not determine keeps no error, whatever the seeds gave.
+            if n >= 2 && of_seeds.is_finite() && c.error.is_empty() {
                 c.stderr.max(of_seeds)
             } else {
                 c.stderr
