@@ -42,6 +42,18 @@ pub fn first_above(x: &[f64], y: &[f64], threshold: f64, half: usize) -> Option<
     Some(interpolated(x, &s, threshold, k))
 }
 
+/// Where the smoothed `y`, having been below `threshold`, first reaches it again: the
+/// strain to re-jam after a reversal (a reversal starts from the jammed state it reverses,
+/// so its first samples are above; what counts is the crossing after it unjams). `None` if
+/// it is never below (it resisted) or never gets back.
+pub fn first_above_from_below(x: &[f64], y: &[f64], threshold: f64, half: usize) -> Option<f64> {
+    assert_eq!(x.len(), y.len(), "one x per sample");
+    let s = running_mean(y, half);
+    let below = s.iter().position(|&v| v.is_nan() || v < threshold)?;
+    let k = (below..s.len()).find(|&k| s[k] >= threshold)?;
+    Some(interpolated(x, &s, threshold, k))
+}
+
 /// The crossing of `threshold` between samples k − 1 and k of the smoothed `s`.
 pub fn interpolated(x: &[f64], s: &[f64], threshold: f64, k: usize) -> f64 {
     if k == 0 {
@@ -67,10 +79,20 @@ pub enum Reading {
 }
 
 impl Reading {
-    pub fn crossing(self, x: &[f64], y: &[f64], threshold: f64, half: usize) -> Option<f64> {
-        match self {
-            Reading::First => first_above(x, y, threshold, half),
-            Reading::ForGood => stays_above(x, y, threshold, half),
+    /// The crossing on a first loading, or, with `reversal`, on a half cycle that starts at
+    /// a reversal (the first reading then counts from the first sample below).
+    pub fn crossing(
+        self,
+        x: &[f64],
+        y: &[f64],
+        threshold: f64,
+        half: usize,
+        reversal: bool,
+    ) -> Option<f64> {
+        match (self, reversal) {
+            (Reading::First, false) => first_above(x, y, threshold, half),
+            (Reading::First, true) => first_above_from_below(x, y, threshold, half),
+            (Reading::ForGood, _) => stays_above(x, y, threshold, half),
         }
     }
 }
@@ -102,6 +124,17 @@ mod tests {
         let dip = [5.0, 6.5, 6.5, 5.9, 6.5, 6.5];
         assert_eq!(first_above(&x[..6], &dip, 6.0, 0), Some(2.0 / 3.0));
         assert_eq!(first_above(&x[..3], &[5.0, 5.0, 5.5], 6.0, 0), None);
+        // A reversal starts jammed: the re-jamming is the crossing after the first dip.
+        let rev = [6.5, 6.2, 5.5, 5.0, 6.5, 6.5];
+        assert_eq!(first_above(&x[..6], &rev, 6.0, 0), Some(0.0));
+        assert_eq!(
+            first_above_from_below(&x[..6], &rev, 6.0, 0),
+            Some(3.0 + 2.0 / 3.0)
+        );
+        assert_eq!(
+            first_above_from_below(&x[..3], &[6.5, 7.0, 6.5], 6.0, 0),
+            None
+        );
         let c = stays_above(&x[..6], &dip, 6.0, 0).unwrap();
         assert!((c - (3.0 + 1.0 / 6.0)).abs() < 1e-12, "{c}");
         assert_eq!(stays_above(&x[..6], &dip, 6.0, 1), Some(1.0));

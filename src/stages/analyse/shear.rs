@@ -128,7 +128,8 @@ pub(super) fn analyse_shear(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> 
     }
     let mut out: Vec<Half> = Vec::new();
     let mut origin = eps[0];
-    for (cy, br, idx) in &halves {
+    for (h, (cy, br, idx)) in halves.iter().enumerate() {
+        let reversal = h > 0;
         let x: Vec<f64> = idx.iter().map(|&k| (eps[k] - origin).abs()).collect();
         let sel = |v: &[f64]| idx.iter().map(|&k| v[k]).collect::<Vec<f64>>();
         out.push(Half {
@@ -136,13 +137,13 @@ pub(super) fn analyse_shear(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> 
             branch: *br,
             start: origin,
             throughout: running_mean(&sel(&cs), a.smooth).iter().all(|&c| c >= a.c0),
-            cstar: a.reading.crossing(&x, &sel(&cs), a.c0, a.smooth),
+            cstar: a.reading.crossing(&x, &sel(&cs), a.c0, a.smooth, reversal),
             fnr: a
                 .reading
-                .crossing(&x, &sel(f_nr), a.fnr_threshold, a.smooth),
+                .crossing(&x, &sel(f_nr), a.fnr_threshold, a.smooth, reversal),
             perc: wrapped
                 .as_ref()
-                .and_then(|w| a.reading.crossing(&x, &sel(w), 0.5, a.smooth)),
+                .and_then(|w| a.reading.crossing(&x, &sel(w), 0.5, a.smooth, reversal)),
         });
         origin = eps[*idx.last().expect("non-empty")];
     }
