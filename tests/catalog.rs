@@ -124,12 +124,17 @@ fn tables_by_stage_name_and_a_catalog_the_readme_queries() {
 
     ok(memjam(&["catalog", "small.toml", "--out", "catalog"], cwd));
     let cat = std::fs::read_to_string(cwd.join("catalog/catalog.csv")).unwrap();
-    assert!(cat.starts_with("stage,kind,key,table,rows,path\n"));
+    // The parameters that tell the stages of a kind apart become partition keys: here the
+    // seed (inherited from prepare); φ_max is the same for both seeds, so not a key.
+    assert!(
+        cat.starts_with("stage,kind,key,table,rows,path,seed"),
+        "{cat}"
+    );
     assert!(cat
         .lines()
-        .any(|l| l.starts_with("comp@s2@0.7,overcompress,")));
+        .any(|l| l.starts_with("comp@s2@0.7,overcompress,") && l.ends_with(",2")));
     assert!(cwd
-        .join("catalog/overcompress/series/stage=comp@s1@0.7/series.parquet")
+        .join("catalog/overcompress/series/stage=comp@s1@0.7/seed=1/series.parquet")
         .exists());
 
     let python = Command::new("python3")
@@ -156,7 +161,8 @@ fn tables_by_stage_name_and_a_catalog_the_readme_queries() {
             "{code}\nfailed: {}",
             String::from_utf8_lossy(&o.stderr)
         );
-        // Both name each over-compression stage once.
+        // Both name each over-compression stage once, and each seed's count of the
+        // jammed samples (NULL C* does not count).
         for stage in ["comp@s1@0.7", "comp@s2@0.7"] {
             assert_eq!(out.matches(stage).count(), 1, "{code}\n{out}");
         }

@@ -5,6 +5,9 @@ use clap::Args;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
+use std::collections::BTreeMap;
+
+use memjam::pipeline::plan::Plan;
 use memjam::pipeline::queries;
 use memjam::pipeline::store::Manifest;
 use memjam::pipeline::table::{Table, Values};
@@ -35,9 +38,11 @@ pub struct TableArgs {
 pub struct CatalogArgs {
     /// The pipeline file (TOML: explicit stages or a [scene]).
     pipeline: PathBuf,
-    /// The folder to write: KIND/TABLE/stage=NAME/TABLE.parquet links into the store (a
-    /// hive-partitioned dataset per stage kind and table) and catalog.csv (one row per
-    /// stored table: stage, kind, key, table, rows, path).
+    /// The folder to write: KIND/TABLE/stage=NAME/K=V/…/TABLE.parquet links into the store
+    /// (a hive-partitioned dataset per stage kind and table; K=V are the parameters, the
+    /// stage's own or inherited from upstream, that tell the kind's stages apart: seed,
+    /// phi_max, phi, …) and catalog.csv (one row per stored table: stage, kind, key,
+    /// table, rows, path, then those parameters).
     #[arg(long, default_value = "catalog", value_name = "DIR")]
     out: PathBuf,
     #[command(flatten)]
@@ -160,13 +165,103 @@ fn to_json(t: &Table) -> String {
     out
 }
 
+/// The scalar parameters of an instance and of everything upstream of it, upstream first;
+/// the nearest stage's value wins, and a key whose upstream branches disagree (a fit over
+/// many seeds) is left out.
+fn lineage(plan: &Plan, name: &str) -> Vec<(String, String)> {
+    let Some(inst) = plan.instances.iter().find(|i| i.name == name) else {
+        return Vec::new();
+    };
+    let mut out: Vec<(String, String)> = Vec::new();
+    let mut conflicting = std::collections::BTreeSet::new();
+    for up in inst.inputs.values() {
+        for (k, v) in lineage(plan, up) {
+            match out.iter().find(|(q, _)| *q == k) {
+                Some((_, w)) if *w != v => {
+                    conflicting.insert(k);
+                }
+                Some(_) => {}
+                None => out.push((k, v)),
+            }
+        }
+    }
+    out.retain(|(k, _)| !conflicting.contains(k));
+    if let Some(own) = inst.params.as_object() {
+        for (k, v) in own {
+            let v = match v {
+                serde_json::Value::String(s) => s.clone(),
+                serde_json::Value::Number(_) | serde_json::Value::Bool(_) => v.to_string(),
+                _ => continue,
+            };
+            match out.iter_mut().find(|(q, _)| q == k) {
+                Some(slot) => slot.1 = v,
+                None => out.push((k.clone(), v)),
+            }
+        }
+    }
+    out
+}
+
+/// Per stage kind, the lineage parameters that tell its instances apart (present in all of
+/// them, not all equal), in lineage order: the catalog's partition keys.
+fn partition_keys(plan: &Plan) -> BTreeMap<&str, Vec<String>> {
+    let mut by_kind: BTreeMap<&str, Vec<Vec<(String, String)>>> = BTreeMap::new();
+    for inst in &plan.instances {
+        by_kind
+            .entry(inst.kind.name)
+            .or_default()
+            .push(lineage(plan, &inst.name));
+    }
+    by_kind
+        .into_iter()
+        .map(|(kind, all)| {
+            let keys = all[0]
+                .iter()
+                .map(|(k, _)| k.clone())
+                .filter(|k| {
+                    let values: Vec<Option<&String>> = all
+                        .iter()
+                        .map(|l| l.iter().find(|(q, _)| q == k).map(|(_, v)| v))
+                        .collect();
+                    values.iter().all(Option::is_some) && values.iter().any(|v| *v != values[0])
+                })
+                .collect();
+            (kind, keys)
+        })
+        .collect()
+}
+
+/// A value as a folder name: no separators, no `=`.
+fn folder_value(v: &str) -> String {
+    v.chars()
+        .map(|c| {
+            if matches!(c, '/' | '\\' | '=') {
+                '_'
+            } else {
+                c
+            }
+        })
+        .collect()
+}
+
 pub fn catalog(a: CatalogArgs) -> Result<(), Failure> {
     let plan = load_plan(&a.pipeline)?;
     let store = a.store.open()?;
     let (_, stored) = queries::current_keys(&plan, &store, &code_hash);
     let io = |p: &Path, e: std::io::Error| Failure::Run(format!("{}: {e}", p.display()));
     std::fs::create_dir_all(&a.out).map_err(|e| io(&a.out, e))?;
-    let mut rows = String::from("stage,kind,key,table,rows,path\n");
+    let partitions = partition_keys(&plan);
+    let mut columns: Vec<&String> = Vec::new();
+    for k in partitions.values().flatten() {
+        if !columns.contains(&k) {
+            columns.push(k);
+        }
+    }
+    let mut rows = String::from("stage,kind,key,table,rows,path");
+    for c in &columns {
+        let _ = write!(rows, ",{}", csv_field(c));
+    }
+    rows.push('\n');
     // Each table is read once, checked against its manifest: a link never points at bytes
     // that are not the key's.
     let mut count = 0;
@@ -174,14 +269,19 @@ pub fn catalog(a: CatalogArgs) -> Result<(), Failure> {
         let Some(m) = stored.get(&inst.name) else {
             continue;
         };
+        let values = lineage(&plan, &inst.name);
+        let value = |k: &str| values.iter().find(|(q, _)| q == k).map(|(_, v)| v.as_str());
         for name in tables_of(m) {
             let file = store.object_dir(&m.key).join(format!("{name}.parquet"));
             let file = std::fs::canonicalize(&file).map_err(|e| io(&file, e))?;
-            let dir = a
+            let mut dir = a
                 .out
                 .join(&m.kind)
                 .join(&name)
-                .join(format!("stage={}", inst.name));
+                .join(format!("stage={}", folder_value(&inst.name)));
+            for k in &partitions[inst.kind.name] {
+                dir = dir.join(format!("{k}={}", folder_value(value(k).unwrap_or(""))));
+            }
             std::fs::create_dir_all(&dir).map_err(|e| io(&dir, e))?;
             let link = dir.join(format!("{name}.parquet"));
             let _ = std::fs::remove_file(&link);
@@ -190,7 +290,7 @@ pub fn catalog(a: CatalogArgs) -> Result<(), Failure> {
                 .read_verified(m, &format!("{name}.parquet"))
                 .map_err(failed)?;
             let n = Table::from_parquet(&bytes).map_err(failed)?.rows();
-            let _ = writeln!(
+            let _ = write!(
                 rows,
                 "{},{},{},{},{n},{}",
                 csv_field(&inst.name),
@@ -199,6 +299,10 @@ pub fn catalog(a: CatalogArgs) -> Result<(), Failure> {
                 name,
                 csv_field(&file.display().to_string())
             );
+            for c in &columns {
+                let _ = write!(rows, ",{}", csv_field(value(c).unwrap_or("")));
+            }
+            rows.push('\n');
             count += 1;
         }
     }

@@ -95,6 +95,28 @@ pub fn parts_of(inst: &Instance, code_hash: &str, inputs: &BTreeMap<String, Mani
     }
 }
 
+/// The file metadata of a stage's tables (see [`Ctx`]'s `provenance`).
+fn provenance(
+    parts: &KeyParts,
+    key: &str,
+    inputs: &BTreeMap<String, Manifest>,
+) -> BTreeMap<String, String> {
+    let input_keys: BTreeMap<&str, &str> = inputs
+        .iter()
+        .map(|(n, m)| (n.as_str(), m.key.as_str()))
+        .collect();
+    BTreeMap::from([
+        ("memjam.kind".to_string(), parts.kind.clone()),
+        ("memjam.key".to_string(), key.to_string()),
+        ("memjam.code_hash".to_string(), parts.code_hash.clone()),
+        ("memjam.params".to_string(), parts.params.to_string()),
+        (
+            "memjam.inputs".to_string(),
+            serde_json::to_string(&input_keys).expect("keys serialise"),
+        ),
+    ])
+}
+
 enum Slot {
     Pending,
     Claimed,
@@ -474,6 +496,7 @@ fn process(
         bar,
         lines,
         last_progress_event: None,
+        provenance: provenance(&parts, &key, &inputs),
     };
     let beating = AtomicBool::new(true);
     let outcome = std::thread::scope(|s| {

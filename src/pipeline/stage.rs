@@ -11,7 +11,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use super::events::{Event, EventKind, EventLog};
 use super::short;
 use super::store::{write_synced, FileEntry, Manifest, Store, StoreError};
-use super::table::{Table, TableError};
+use super::table::{Table, TableError, PROVENANCE};
 
 #[derive(Debug, thiserror::Error)]
 pub enum StageError {
@@ -117,6 +117,10 @@ pub struct Ctx<'a> {
     /// Progress as lines, when it is not.
     pub(crate) lines: Option<Lines>,
     pub(crate) last_progress_event: Option<std::time::Instant>,
+    /// What every table of the stage carries as file metadata: its kind, key, code hash,
+    /// parameters and inputs' keys (all of them determined by the key, never by which
+    /// pipeline or stage name ran it, so the bytes stay the key's).
+    pub(crate) provenance: BTreeMap<String, String>,
 }
 
 impl Ctx<'_> {
@@ -151,7 +155,7 @@ impl Ctx<'_> {
             )));
         }
         let bytes = self.read(input, &name)?;
-        Ok(Table::from_parquet(&bytes)?)
+        Ok(Table::from_parquet(&bytes)?.without_provenance())
     }
 
     /// An input's file, checked against its manifest's size and blake3: a stage never
@@ -183,7 +187,10 @@ impl Ctx<'_> {
         for f in &m.files {
             if let Some(name) = f.name.strip_suffix(".parquet") {
                 let bytes = self.read(input, &f.name)?;
-                out.insert(name.to_string(), Table::from_parquet(&bytes)?);
+                out.insert(
+                    name.to_string(),
+                    Table::from_parquet(&bytes)?.without_provenance(),
+                );
             }
         }
         Ok(out)
@@ -199,6 +206,7 @@ impl Ctx<'_> {
         name: String,
         bytes: &[u8],
         schema: Vec<super::table::ColumnSchema>,
+        data: Option<String>,
     ) -> Result<(), StageError> {
         if self.files.iter().any(|f| f.name == name) {
             return Err(StageError::Failed(format!("output '{name}' written twice")));
@@ -209,19 +217,28 @@ impl Ctx<'_> {
             size: bytes.len() as u64,
             blake3: blake3::hash(bytes).to_hex().to_string(),
             schema,
+            data,
         });
         Ok(())
     }
 
     pub fn write_table(&mut self, name: &str, t: &Table) -> Result<(), StageError> {
+        if let Some(k) = t.meta.keys().find(|k| k.starts_with(PROVENANCE)) {
+            return Err(StageError::Failed(format!(
+                "table '{name}' sets '{k}': metadata keys starting with '{PROVENANCE}' are the pipeline's"
+            )));
+        }
+        let data = t.data_hash();
+        let mut t = t.clone();
+        t.meta.extend(self.provenance.clone());
         let bytes = t.to_parquet()?;
-        self.add_file(format!("{name}.parquet"), &bytes, t.schema())
+        self.add_file(format!("{name}.parquet"), &bytes, t.schema(), Some(data))
     }
 
     pub fn write_json(&mut self, name: &str, v: &Value) -> Result<(), StageError> {
         let mut text = serde_json::to_string_pretty(v).expect("JSON serialises");
         text.push('\n');
-        self.add_file(format!("{name}.json"), text.as_bytes(), Vec::new())
+        self.add_file(format!("{name}.json"), text.as_bytes(), Vec::new(), None)
     }
 
     /// Any other output (a figure): a plain file name with an extension.
@@ -232,7 +249,7 @@ impl Ctx<'_> {
                 "output name '{name}' is not a plain file name (letters, digits, . _ - @; tables go through write_table)"
             )));
         }
-        self.add_file(name.to_string(), bytes, Vec::new())
+        self.add_file(name.to_string(), bytes, Vec::new(), None)
     }
 
     /// The checkpoint left by an earlier, interrupted run of this key.

@@ -95,9 +95,9 @@ impl Manifest {
             if !plain_file_name(&f.name) || f.name == "manifest.json" {
                 return Err(format!("file name {:?} is not a plain file name", f.name));
             }
-            if !is_hash(&f.blake3) {
+            if !is_hash(&f.blake3) || f.data.as_deref().is_some_and(|d| !is_hash(d)) {
                 return Err(format!(
-                    "file {}: blake3 is not a 64-digit hex hash",
+                    "file {}: blake3 and data must be 64-digit hex hashes",
                     f.name
                 ));
             }
@@ -151,6 +151,12 @@ pub struct FileEntry {
     /// Columns of a table (empty for JSON documents).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub schema: Vec<ColumnSchema>,
+    /// A table's data hash ([`super::table::Table::data_hash`]: its columns and its
+    /// non-provenance metadata), which the content hash uses in place of the file's blake3:
+    /// the provenance a file carries (its own key and parameters) must not reach the keys
+    /// downstream, or a change that leaves the data alone would rerun everything after it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub data: Option<String>,
 }
 
 pub fn content_hash(files: &[FileEntry]) -> String {
@@ -161,8 +167,16 @@ pub fn content_hash(files: &[FileEntry]) -> String {
     for f in sorted {
         h.update(f.name.as_bytes());
         h.update(b"\0");
-        h.update(&f.size.to_le_bytes());
-        h.update(f.blake3.as_bytes());
+        match &f.data {
+            Some(d) => {
+                h.update(b"data\0");
+                h.update(d.as_bytes());
+            }
+            None => {
+                h.update(&f.size.to_le_bytes());
+                h.update(f.blake3.as_bytes());
+            }
+        }
     }
     h.finalize().to_hex().to_string()
 }
@@ -373,12 +387,20 @@ impl Store {
                     }
                     // The column list is not in any hash: hold it against the table's own.
                     if f.name.ends_with(".parquet") {
-                        let own = super::table::Table::from_parquet(&b).map(|t| t.schema());
-                        if own.as_ref().ok() != Some(&f.schema) {
+                        let own = super::table::Table::from_parquet(&b);
+                        if own.as_ref().ok().map(|t| t.schema()).as_ref() != Some(&f.schema) {
                             return Some(format!(
                                 "{}: the manifest's column list is not the table's",
                                 f.name
                             ));
+                        }
+                        if let (Some(d), Ok(t)) = (&f.data, &own) {
+                            if &t.data_hash() != d {
+                                return Some(format!(
+                                    "{}: its data hash does not match the manifest",
+                                    f.name
+                                ));
+                            }
                         }
                     }
                 }

@@ -1,10 +1,15 @@
 //! Column tables and their deterministic Parquet form.
 //!
-//! A `Table` is a list of named, typed columns with a unit each. Written as Parquet with a
-//! fixed `created_by`, zstd at a fixed level and no timestamps, the same table always gives
-//! the same bytes; each column's unit travels in its Arrow field metadata (`unit`).
+//! A `Table` is a list of named, typed columns with a unit (and optionally a description)
+//! each, and file-level key-value metadata. Written as Parquet with a fixed `created_by`,
+//! zstd at a fixed level and no timestamps, the same table always gives the same bytes; a
+//! column's unit and description travel in its Arrow field metadata (`unit`, `description`).
+//!
+//! Missing values are Parquet NULLs, so that SQL aggregates skip them: a NaN in an `f64`
+//! column and an empty string in a `str` column are written as NULL and read back as NaN and
+//! "" (the in-memory forms the analysis code uses for "missing").
 
-use std::collections::HashMap;
+use std::collections::{BTreeMap, HashMap};
 use std::sync::Arc;
 
 use arrow_array::{
@@ -14,8 +19,14 @@ use arrow_schema::{DataType, Field, Schema};
 use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
 use parquet::arrow::ArrowWriter;
 use parquet::basic::{Compression, ZstdLevel};
+use parquet::file::metadata::KeyValue;
 use parquet::file::properties::{EnabledStatistics, WriterProperties};
 use serde::{Deserialize, Serialize};
+
+/// Metadata keys starting with this are the pipeline's provenance of a stored file (its
+/// stage kind, key, parameters): not data, so not in [`Table::data_hash`], and not shown to
+/// a stage that reads the table.
+pub const PROVENANCE: &str = "memjam.";
 
 /// The values of one column.
 #[derive(Clone, Debug, PartialEq)]
@@ -58,6 +69,8 @@ pub struct Column {
     pub name: String,
     /// SI unit, or "1" for dimensionless quantities and counts.
     pub unit: String,
+    /// What the column holds, for a reader of the file (empty: not described).
+    pub description: String,
     pub values: Values,
 }
 
@@ -73,6 +86,8 @@ pub struct ColumnSchema {
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct Table {
     pub columns: Vec<Column>,
+    /// File-level key-value metadata (the stage's provenance, a state's box).
+    pub meta: BTreeMap<String, String>,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -107,8 +122,26 @@ impl Table {
         self.columns.push(Column {
             name: name.to_string(),
             unit: unit.to_string(),
+            description: String::new(),
             values,
         });
+        self
+    }
+
+    /// Describes columns by name; a name the table does not have is a programming error.
+    pub fn describe(mut self, descriptions: &[(&str, &str)]) -> Table {
+        for (name, text) in descriptions {
+            match self.columns.iter_mut().find(|c| c.name == *name) {
+                Some(c) => c.description = text.to_string(),
+                None => panic!("describe: no column '{name}'"),
+            }
+        }
+        self
+    }
+
+    /// Sets one file-level metadata entry (builder style).
+    pub fn meta(mut self, key: &str, value: impl Into<String>) -> Table {
+        self.meta.insert(key.to_string(), value.into());
         self
     }
 
@@ -130,6 +163,53 @@ impl Table {
 
     pub fn str(self, name: &str, v: Vec<String>) -> Table {
         self.with(name, "1", Values::Str(v))
+    }
+
+    /// The table without its provenance metadata (what a stage reading it may see).
+    pub fn without_provenance(mut self) -> Table {
+        self.meta.retain(|k, _| !k.starts_with(PROVENANCE));
+        self
+    }
+
+    /// blake3 of what the table holds, independent of the file encoding: column names,
+    /// types, units, descriptions and values (every NaN alike, as the file stores NULL),
+    /// and the metadata that is not provenance.
+    pub fn data_hash(&self) -> String {
+        let mut h = blake3::Hasher::new();
+        let text = |h: &mut blake3::Hasher, s: &str| {
+            h.update(&(s.len() as u64).to_le_bytes());
+            h.update(s.as_bytes());
+        };
+        h.update(b"memjam-table-v1\0");
+        h.update(&(self.columns.len() as u64).to_le_bytes());
+        for c in &self.columns {
+            text(&mut h, &c.name);
+            text(&mut h, c.values.type_name());
+            text(&mut h, &c.unit);
+            text(&mut h, &c.description);
+            h.update(&(c.values.len() as u64).to_le_bytes());
+            match &c.values {
+                Values::F64(v) => v.iter().for_each(|x| {
+                    let x = if x.is_nan() { f64::NAN } else { *x };
+                    h.update(&x.to_bits().to_le_bytes());
+                }),
+                Values::I64(v) => v.iter().for_each(|x| {
+                    h.update(&x.to_le_bytes());
+                }),
+                Values::U64(v) => v.iter().for_each(|x| {
+                    h.update(&x.to_le_bytes());
+                }),
+                Values::Bool(v) => v.iter().for_each(|x| {
+                    h.update(&[*x as u8]);
+                }),
+                Values::Str(v) => v.iter().for_each(|x| text(&mut h, x)),
+            }
+        }
+        for (k, v) in self.meta.iter().filter(|(k, _)| !k.starts_with(PROVENANCE)) {
+            text(&mut h, k);
+            text(&mut h, v);
+        }
+        h.finalize().to_hex().to_string()
     }
 
     pub fn rows(&self) -> usize {
@@ -221,8 +301,11 @@ impl Table {
                     Values::Bool(_) => DataType::Boolean,
                     Values::Str(_) => DataType::Utf8,
                 };
-                Field::new(&c.name, ty, false)
-                    .with_metadata(HashMap::from([("unit".to_string(), c.unit.clone())]))
+                let mut meta = HashMap::from([("unit".to_string(), c.unit.clone())]);
+                if !c.description.is_empty() {
+                    meta.insert("description".to_string(), c.description.clone());
+                }
+                Field::new(&c.name, ty, nullable(&c.values)).with_metadata(meta)
             })
             .collect();
         let schema = Arc::new(Schema::new(fields));
@@ -231,11 +314,19 @@ impl Table {
             .iter()
             .map(|c| -> ArrayRef {
                 match &c.values {
-                    Values::F64(v) => Arc::new(Float64Array::from(v.clone())),
+                    Values::F64(v) => Arc::new(
+                        v.iter()
+                            .map(|x| (!x.is_nan()).then_some(*x))
+                            .collect::<Float64Array>(),
+                    ),
                     Values::I64(v) => Arc::new(Int64Array::from(v.clone())),
                     Values::U64(v) => Arc::new(UInt64Array::from(v.clone())),
                     Values::Bool(v) => Arc::new(BooleanArray::from(v.clone())),
-                    Values::Str(v) => Arc::new(StringArray::from(v.clone())),
+                    Values::Str(v) => Arc::new(
+                        v.iter()
+                            .map(|x| (!x.is_empty()).then_some(x.as_str()))
+                            .collect::<StringArray>(),
+                    ),
                 }
             })
             .collect();
@@ -248,6 +339,12 @@ impl Table {
             .set_created_by("memjam".to_string())
             .set_compression(Compression::ZSTD(ZstdLevel::try_new(3).map_err(pq)?))
             .set_statistics_enabled(EnabledStatistics::Chunk)
+            .set_key_value_metadata((!self.meta.is_empty()).then(|| {
+                self.meta
+                    .iter()
+                    .map(|(k, v)| KeyValue::new(k.clone(), v.clone()))
+                    .collect()
+            }))
             .build();
         let mut buf = Vec::new();
         let mut w = ArrowWriter::try_new(&mut buf, schema, Some(props)).map_err(pq)?;
@@ -257,10 +354,20 @@ impl Table {
     }
 
     pub fn from_parquet(bytes: &[u8]) -> Result<Table, TableError> {
-        let reader = ParquetRecordBatchReaderBuilder::try_new(bytes::Bytes::copy_from_slice(bytes))
-            .map_err(pq)?
-            .build()
-            .map_err(pq)?;
+        let builder =
+            ParquetRecordBatchReaderBuilder::try_new(bytes::Bytes::copy_from_slice(bytes))
+                .map_err(pq)?;
+        // The writer's own entries (the Arrow schema) are not the table's metadata.
+        let meta: BTreeMap<String, String> = builder
+            .metadata()
+            .file_metadata()
+            .key_value_metadata()
+            .into_iter()
+            .flatten()
+            .filter(|kv| kv.key != "ARROW:schema")
+            .map(|kv| (kv.key.clone(), kv.value.clone().unwrap_or_default()))
+            .collect();
+        let reader = builder.build().map_err(pq)?;
         let mut batches = Vec::new();
         for b in reader {
             batches.push(b.map_err(pq)?);
@@ -283,7 +390,13 @@ impl Table {
                 .unwrap_or_else(|| "1".into());
             let values = match field.data_type() {
                 DataType::Float64 => {
-                    Values::F64(collect::<Float64Array, _>(&batches, k, |a, i| a.value(i))?)
+                    Values::F64(collect::<Float64Array, _>(&batches, k, |a, i| {
+                        if a.is_null(i) {
+                            f64::NAN
+                        } else {
+                            a.value(i)
+                        }
+                    })?)
                 }
                 DataType::Int64 => {
                     Values::I64(collect::<Int64Array, _>(&batches, k, |a, i| a.value(i))?)
@@ -295,7 +408,11 @@ impl Table {
                     Values::Bool(collect::<BooleanArray, _>(&batches, k, |a, i| a.value(i))?)
                 }
                 DataType::Utf8 => Values::Str(collect::<StringArray, _>(&batches, k, |a, i| {
-                    a.value(i).to_string()
+                    if a.is_null(i) {
+                        String::new()
+                    } else {
+                        a.value(i).to_string()
+                    }
                 })?),
                 other => {
                     return Err(TableError::Parquet(format!(
@@ -303,14 +420,26 @@ impl Table {
                     )))
                 }
             };
+            let description = field
+                .metadata()
+                .get("description")
+                .cloned()
+                .unwrap_or_default();
             columns.push(Column {
                 name: field.name().clone(),
                 unit,
+                description,
                 values,
             });
         }
-        Ok(Table { columns })
+        Ok(Table { columns, meta })
     }
+}
+
+/// Only the types that have a "missing" form may hold NULLs (a NULL count or flag would
+/// have no in-memory value to come back as).
+fn nullable(v: &Values) -> bool {
+    matches!(v, Values::F64(_) | Values::Str(_))
 }
 
 fn collect<A: Array + 'static, T>(
@@ -368,6 +497,60 @@ mod tests {
         let back = Table::from_parquet(&a).unwrap();
         assert_eq!(back, t);
         assert_eq!(back.column("x").unwrap().unit, "m");
+    }
+
+    #[test]
+    fn missing_values_are_nulls_and_metadata_travels() {
+        let t = Table::new()
+            .f64("x", "m", vec![1.0, f64::NAN, 3.0])
+            .str("s", vec!["a".into(), String::new(), "c".into()])
+            .describe(&[("x", "a length")])
+            .meta("memjam.kind", "toy")
+            .meta("state.step", "7");
+        let bytes = t.to_parquet().unwrap();
+        let reader =
+            ParquetRecordBatchReaderBuilder::try_new(bytes::Bytes::copy_from_slice(&bytes))
+                .unwrap();
+        let kv = reader
+            .metadata()
+            .file_metadata()
+            .key_value_metadata()
+            .unwrap();
+        assert!(kv
+            .iter()
+            .any(|k| k.key == "memjam.kind" && k.value.as_deref() == Some("toy")));
+        let batch = reader.build().unwrap().next().unwrap().unwrap();
+        assert_eq!(batch.column(0).null_count(), 1, "NaN is written as NULL");
+        assert_eq!(batch.column(1).null_count(), 1, "\"\" is written as NULL");
+        assert_eq!(
+            batch.schema().field(0).metadata()["description"],
+            "a length"
+        );
+        let back = Table::from_parquet(&bytes).unwrap();
+        assert!(back.get_f64("x").unwrap()[1].is_nan());
+        assert_eq!(back.get_str("s").unwrap()[1], "");
+        assert_eq!(back.meta["memjam.kind"], "toy");
+        assert_eq!(back.column("x").unwrap().description, "a length");
+        assert_eq!(
+            back.data_hash(),
+            t.data_hash(),
+            "NULL comes back as the same data"
+        );
+        let with_provenance = t.clone().meta("memjam.key", "k");
+        assert_eq!(with_provenance.data_hash(), t.data_hash());
+        assert_eq!(
+            with_provenance.without_provenance().meta,
+            t.clone().without_provenance().meta
+        );
+        assert!(!t
+            .clone()
+            .without_provenance()
+            .meta
+            .contains_key("memjam.kind"));
+        assert_ne!(t.clone().meta("state.step", "1").data_hash(), t.data_hash());
+        let mut changed = t.clone();
+        changed.columns[0].description = "another".into();
+        assert_ne!(changed.data_hash(), t.data_hash());
     }
 
     #[test]

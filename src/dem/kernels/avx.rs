@@ -13,7 +13,7 @@ use std::ops::{Add, Div, Mul, Sub};
 /// make or use one (the type is private to it), so a value's existence means the processor
 /// has AVX: that is what makes the safe trait methods below sound.
 #[derive(Clone, Copy)]
-pub(super) struct F64x4(__m256d);
+struct F64x4(__m256d);
 
 /// A comparison result: all ones or all zeros per lane.
 #[derive(Clone, Copy)]

@@ -274,7 +274,24 @@ pub(super) fn series_table(rows: &[Sample]) -> Table {
         .f64("c", "1", col(|r| r.c))
         .f64("fv", "1", col(|r| r.fv))
         .f64("fd", "1", col(|r| r.fd))
-        .f64("ke_per_particle", "J", col(|r| r.ke));
+        .f64("ke_per_particle", "J", col(|r| r.ke))
+        .describe(&[
+            ("step", "time step of the sample (counted from the prepared gas)"),
+            ("time", "simulated time of the sample"),
+            ("phi", "volume fraction"),
+            ("cycle", "cycle the sample belongs to (1-based: over-compression or shear cycle; 0 in prepare and relax)"),
+            ("branch", "+1 loading (compression, shear towards +amplitude), -1 unloading (towards -amplitude), 0 at rest"),
+            ("eps_d", "deviatoric strain since the shear began, sqrt(3)·e for the strain-rate tensor e·(-1, 1, 0)"),
+            ("p", "dimensionless pressure p = P·2<r>/k (the paper's p)"),
+            ("tau", "dimensionless deviatoric stress Q_d(sigma)·2<r>/k, signed as the paper's Q_d"),
+            ("tau_over_p", "stress ratio tau/p (NULL where p = 0)"),
+            ("c_star", "corrected coordination number C* = M4/N4 (NULL without non-rattlers)"),
+            ("f_nr", "fraction of non-rattlers N4/N (particles with at least 4 contacts)"),
+            ("c", "coordination number of the non-rattlers' contacts per particle, C = M4/N"),
+            ("fv", "isotropic fabric tr(F)"),
+            ("fd", "deviatoric fabric, signed as the paper's Q_d"),
+            ("ke_per_particle", "kinetic energy per particle"),
+        ]);
     if rows.iter().all(|r| r.xi.is_some()) && !rows.is_empty() {
         for (a, name) in ["xi_x", "xi_y", "xi_z"].iter().enumerate() {
             t = t.f64(
@@ -283,12 +300,31 @@ pub(super) fn series_table(rows: &[Sample]) -> Table {
                 rows.iter().map(|r| r.xi.expect("checked")[a]).collect(),
             );
         }
-        t = t.str(
-            "class",
-            rows.iter()
-                .map(|r| r.class.clone().unwrap_or_default())
-                .collect(),
-        );
+        t = t
+            .str(
+                "class",
+                rows.iter()
+                    .map(|r| r.class.clone().unwrap_or_default())
+                    .collect(),
+            )
+            .describe(&[
+                (
+                    "xi_x",
+                    "extent of the largest strong-force cluster along x over L_x",
+                ),
+                (
+                    "xi_y",
+                    "extent of the largest strong-force cluster along y over L_y",
+                ),
+                (
+                    "xi_z",
+                    "extent of the largest strong-force cluster along z over L_z",
+                ),
+                (
+                    "class",
+                    "how the strong-force network wraps the box (NULL: not measured)",
+                ),
+            ]);
     }
     t
 }
@@ -309,8 +345,29 @@ pub(super) fn write_state(ctx: &mut Ctx, name: &str, s: &State) -> Result<(), St
         .f64("radius", "m", pick(&|k| s.pos[k][3]))
         .f64("vx", "m/s", pick(&|k| s.vel[k][0]))
         .f64("vy", "m/s", pick(&|k| s.vel[k][1]))
-        .f64("vz", "m/s", pick(&|k| s.vel[k][2]));
+        .f64("vz", "m/s", pick(&|k| s.vel[k][2]))
+        .describe(&[
+            ("id", "particle id (stable through every stage)"),
+            ("x", "position, wrapped into the box [0, L_x)"),
+            ("radius", "particle radius"),
+            ("vx", "velocity relative to the box's affine flow"),
+        ])
+        .meta("state.box", box_json(s))
+        .meta("state.step", s.step.to_string())
+        .meta("state.time", format!("{:e}", s.time));
     ctx.write_table(&format!("{name}_particles"), &t)
+}
+
+/// The periodic box as a reader of the particle table needs it: edge lengths (m), the
+/// box's strain rate and the volume fraction.
+fn box_json(s: &State) -> String {
+    serde_json::json!({
+        "lx": s.pbox.l[0], "ly": s.pbox.l[1], "lz": s.pbox.l[2],
+        "origin": [0.0, 0.0, 0.0],
+        "strain_rate": s.strain_rate,
+        "phi": s.volume_fraction(),
+    })
+    .to_string()
 }
 
 pub(super) fn read_state(ctx: &Ctx, input: &str, name: &str) -> Result<State, StageError> {
