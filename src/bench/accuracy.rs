@@ -18,7 +18,7 @@ use crate::pipeline::plan::Plan;
 use crate::pipeline::run::{run, RunOptions, RunSummary};
 use crate::pipeline::store::Store;
 use crate::pipeline::table::Table;
-use crate::report::plot::{Corner, Figure, Mark, Panel, Series};
+use crate::report::plot::{Figure, Mark, Panel, Series};
 
 /// The volume fraction of the shear-jamming run: between φ_c (0.656 at N = 1000) and the
 /// first-cycle φ_J of the settings (0.6609 at the reference, 0.6645 at the slowest rate),
@@ -504,10 +504,7 @@ pub fn figure(out: &[Outcome]) -> Figure {
     ];
     let mut panels = Vec::new();
     for (name, f) in outputs {
-        let mut p = Panel::new(name, "particle-steps", name)
-            .log_x()
-            .log_y()
-            .legend_at(Corner::LowerLeft);
+        let mut p = Panel::new(name, "particle-steps", name).log_x().log_y();
         let mut all = Vec::new();
         for (k, knob) in ["dt", "rate", "n", "profile", "skin"].iter().enumerate() {
             // The reference run belongs to every knob's family.

@@ -16,7 +16,7 @@ use super::accuracy::{run_scene, stored_table};
 use crate::pipeline::events::{read_all, EventKind, EventLog};
 use crate::pipeline::store::Store;
 use crate::pipeline::table::Table;
-use crate::report::plot::{Corner, Figure, Mark, Panel, Series};
+use crate::report::plot::{Figure, Mark, Panel, Series};
 
 pub const CYCLES: u64 = 5;
 pub const N: usize = 1000;
@@ -381,8 +381,7 @@ pub fn figure(s: &[LawSummary]) -> Figure {
     let panel = |name: &str, f: &dyn Fn(&LawSummary) -> f64| {
         let mut p = Panel::new(name, "particle-steps (seed mean)", name)
             .log_x()
-            .log_y()
-            .legend_at(Corner::UpperRight);
+            .log_y();
         for (k, x) in s
             .iter()
             .filter(|x| !x.setting.starts_with("uniform"))

@@ -160,13 +160,12 @@ pub fn write(
     let figures: Value = serde_json::from_slice(&read(&manifest.key, "figures.json")?)
         .map_err(|e| format!("figures.json of {}: {e}", &manifest.key[..12]))?;
     let mut copied = 0;
-    for f in manifest
-        .files
-        .iter()
-        .filter(|f| f.name.ends_with(".svg") || f.name.ends_with(".png"))
-    {
+    // Each figure's SVG, PNG and data (Parquet, for re-plotting).
+    for f in manifest.files.iter().filter(|f| {
+        f.name.ends_with(".svg") || f.name.ends_with(".png") || f.name.ends_with(".parquet")
+    }) {
         fs::write(out.join(&f.name), read(&manifest.key, &f.name)?).map_err(io)?;
-        copied += 1;
+        copied += f.name.ends_with(".svg") as usize;
     }
     // The constants of the fit the report drew from.
     let inst = plan
@@ -253,7 +252,7 @@ pub fn write(
     .map_err(io)?;
     Ok(Written {
         index,
-        figures: copied / 2,
+        figures: copied,
         constants: constants.map_or(0, |t| t.rows()),
     })
 }

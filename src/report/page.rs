@@ -8,6 +8,7 @@ use serde_json::Value;
 use std::fmt::Write;
 
 use super::constants::num;
+use super::plot;
 use crate::pipeline::table::{Table, TableError};
 
 /// One stage's cost and identity.
@@ -342,12 +343,21 @@ code{{font-size:0.9em}}\n</style></head><body>\n",
     for f in figures(p) {
         let _ = writeln!(
             h,
-            "<figure id=\"{id}\"><h3>{t}</h3><img src=\"{png}\" alt=\"{t}\"><figcaption>{c} <a href=\"{svg}\">SVG</a></figcaption></figure>",
+            "<figure id=\"{id}\"><h3>{t}</h3><img src=\"{png}\" alt=\"{a}\"{w}><figcaption>{c} <a href=\"{svg}\">SVG</a>{data}</figcaption></figure>",
             id = esc(field(f, "id")),
-            t = esc(field(f, "title")),
+            t = plot::html(field(f, "title"), esc),
+            a = esc(&plot::plain(field(f, "title"))),
             png = esc(field(f, "png")),
             svg = esc(field(f, "svg")),
-            c = esc(field(f, "caption")),
+            c = plot::html(field(f, "caption"), esc),
+            // The PNG has 2× pixels: shown at the SVG's size.
+            w = f["width"]
+                .as_u64()
+                .map_or(String::new(), |w| format!(" width=\"{w}\"")),
+            data = match f["data"].as_str() {
+                Some(d) => format!(" · <a href=\"{}\">data (Parquet)</a>", esc(d)),
+                None => String::new(),
+            },
         );
     }
     h.push_str("<h2>Run cost and keys</h2>\n<table id=\"costs\"><tr><th>stage</th><th>kind</th><th>this run</th><th>wall time [s]</th><th>particle-steps</th><th>key</th><th>code hash</th></tr>\n");
@@ -431,12 +441,16 @@ pub fn markdown(p: &Page) -> Result<String, TableError> {
     for f in figures(p) {
         let _ = write!(
             m,
-            "### {}\n\n![{}]({})\n\n{} ([SVG]({}))\n\n",
+            "### {}\n\n![{}]({})\n\n{} ([SVG]({}){})\n\n",
             field(f, "title"),
             field(f, "id"),
             field(f, "png"),
             field(f, "caption"),
-            field(f, "svg")
+            field(f, "svg"),
+            match f["data"].as_str() {
+                Some(d) => format!(", [data]({d})"),
+                None => String::new(),
+            }
         );
     }
     m.push_str("## Run cost and keys\n\n| stage | kind | this run | wall time [s] | particle-steps | key | code hash |\n|---|---|---|---:|---:|---|---|\n");

@@ -116,6 +116,7 @@ fn report(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> {
         let png = f.png().map_err(|e| StageError::Failed(e.to_string()))?;
         ctx.write_file(&format!("{}.svg", f.id), svg.as_bytes())?;
         ctx.write_file(&format!("{}.png", f.id), &png)?;
+        ctx.write_table(&f.id, &f.table())?;
         let panels: Vec<Value> = f
             .panels
             .iter()
@@ -129,7 +130,9 @@ fn report(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> {
             .collect();
         list.push(json!({
             "id": f.id, "title": f.title, "caption": f.caption,
-            "svg": format!("{}.svg", f.id), "png": format!("{}.png", f.id), "panels": panels,
+            "svg": format!("{}.svg", f.id), "png": format!("{}.png", f.id),
+            "data": format!("{}.parquet", f.id),
+            "width": f.svg_size().0, "height": f.svg_size().1, "panels": panels,
         }));
     }
     ctx.write_json("figures", &json!({ "scene": r.scene, "figures": list }))

@@ -1,9 +1,9 @@
 //! Figs. 1–2: isotropic over-compression cycles and their jamming densities.
 
-use super::super::plot::{Corner, Figure, Guide, Mark, Panel, Series};
+use super::super::plot::{Figure, Guide, Mark, Panel, Series};
 use super::{curve, max_cycle, on, xy, Data};
-use crate::fit::names;
 use crate::fit::relations::{asymptotic, strexp};
+use crate::fit::{names, paper};
 use crate::report::constants::num;
 
 /// The first seed's lowest and highest φ_max (one when the scene has one).
@@ -21,25 +21,21 @@ fn extremes(d: &Data) -> Option<(u64, Vec<f64>)> {
 /// highest φ_max, and cycle M at the highest; the inset zooms into the jamming region.
 pub fn fig1a(d: &Data) -> Option<Figure> {
     let (seed, pms) = extremes(d)?;
-    let mut main = Panel::new("(a) p against φ", "φ", "p")
-        .log_y()
-        .legend_at(Corner::LowerRight);
-    let mut inset = Panel::new("(a, inset) near jamming", "φ", "p")
-        .log_y()
-        .legend_at(Corner::LowerRight);
+    let mut main = Panel::new("(a) p against φ", "φ", "p").log_y();
+    let mut inset = Panel::new("(a, inset) near jamming", "φ", "p").log_y();
     let hi = *pms.last()?;
     let marks = [(Mark::Triangle, 2usize), (Mark::Circle, 0)];
     for (k, &pm) in pms.iter().enumerate() {
         let t = d.comp_of(seed, pm)?;
         let (mark, col) = marks[if pms.len() == 1 { 1 } else { k }];
-        for (b, size, what) in [(1, 2, "loading"), (-1, 4, "unloading")] {
+        for (b, hollow, what) in [(1, true, "loading"), (-1, false, "unloading")] {
             let s = Series::new(
                 format!("φ_max = {pm}, M = 1 {what}"),
                 xy(t, "phi", "p", on(t, 1, b)),
                 mark,
                 col,
             )
-            .size(size);
+            .hollow_if(hollow);
             main.push(s.clone());
             inset.push(s);
         }
@@ -53,20 +49,30 @@ pub fn fig1a(d: &Data) -> Option<Figure> {
     let t = d.comp_of(seed, hi)?;
     let m = max_cycle(t);
     if m > 1 {
-        for (b, size) in [(1, 2), (-1, 3)] {
+        for (b, hollow) in [(1, true), (-1, false)] {
             let name = if b == 1 {
                 format!("φ_max = {hi}, M = {m} loading")
             } else {
                 format!("M = {m} unloading")
             };
-            let s = Series::new(name, xy(t, "phi", "p", on(t, m, b)), Mark::Square, 1).size(size);
+            let s = Series::new(name, xy(t, "phi", "p", on(t, m, b)), Mark::Square, 1)
+                .hollow_if(hollow);
             main.push(s.clone());
             inset.push(s);
         }
         if let Some(pj) = d.phi_j(Some(seed), hi, m) {
             main.guide(Guide::V {
                 x: pj,
-                label: format!("{m}φ_J({hi}) = {}", num(pj)),
+                label: format!("^{{{m}}}φ_J({hi}) = {}", num(pj)),
+            });
+        }
+    }
+    // The paper's values from its caption of Fig. 1a.
+    for pm in [0.68, 0.82] {
+        if let Some((v, _)) = paper::reference(&names::phi_j_first(pm)) {
+            main.guide(Guide::PaperV {
+                x: v,
+                label: format!("paper: ¹φ_J({pm}) = {v}"),
             });
         }
     }
@@ -86,7 +92,7 @@ pub fn fig1a(d: &Data) -> Option<Figure> {
         id: "fig1a".into(),
         title: "Fig. 1a — pressure under isotropic over-compression".into(),
         caption: d.caption(&format!(
-            "Dimensionless pressure p against φ for seed {seed}: compression from φ_t to φ_max and back (small symbols loading, big unloading), M = 1 for φ_max = {}, and cycle {m} for φ_max = {hi}. Vertical lines: our φ_J from eq:pstar fits of the unloading branches.",
+            "Dimensionless pressure p against φ for seed {seed}: compression from φ_t to φ_max and back (open symbols loading, filled unloading), M = 1 for φ_max = {}, and cycle {m} for φ_max = {hi}. Dashed vertical lines: our φ_J from eq:pstar fits of the unloading branches; dotted green: the paper's ¹φ_J from its caption (legend).",
             pms.iter().map(|p| p.to_string()).collect::<Vec<_>>().join(" and ")
         )),
         panels: vec![main, inset],
@@ -100,8 +106,7 @@ pub fn fig1b(d: &Data) -> Option<Figure> {
     let (seed, pms) = extremes(d)?;
     let mut p = Panel::new("(b) scaled pressure", "−ε_v = ln(φ/φ_J)", "p φ_J / (φ C)")
         .log_x()
-        .log_y()
-        .legend_at(Corner::LowerRight);
+        .log_y();
     let styles = [(Mark::Triangle, 2usize), (Mark::Circle, 0)];
     for (k, &pm) in pms.iter().enumerate() {
         let Some(run) = d.iso.iter().find(|r| r.seed == seed && r.phi_max == pm) else {
@@ -174,9 +179,7 @@ pub fn fig1b(d: &Data) -> Option<Figure> {
 /// Fig. 2a: φ_J after M cycles for every φ_max (seed mean, seeds as small crosses) with the
 /// stretched exponential eq:strexp through our fitted μ, β_i and φ_J^∞(φ_max).
 pub fn fig2a(d: &Data) -> Option<Figure> {
-    let mut p = Panel::new("(a) φ_J against M", "M", "φ_J")
-        .log_x()
-        .legend_at(Corner::LowerRight);
+    let mut p = Panel::new("(a) φ_J against M", "M", "φ_J").log_x();
     for (k, &pm) in d.phi_maxes().iter().enumerate() {
         let mut mean = Vec::new();
         let mut each = Vec::new();
@@ -251,8 +254,7 @@ pub fn fig2b(d: &Data) -> Option<Figure> {
     if first.is_empty() && inf.is_empty() {
         return None;
     }
-    let mut p = Panel::new("(b) φ_J^1 and φ_J^∞ against φ_max", "φ_max", "φ_J")
-        .legend_at(Corner::LowerRight);
+    let mut p = Panel::new("(b) φ_J^1 and φ_J^∞ against φ_max", "φ_max", "φ_J");
     p.push(Series::new("¹φ_J (M = 1)", first, Mark::Circle, 0).size(4));
     p.push(Series::new("^∞φ_J (eq:strexp)", inf.clone(), Mark::Square, 1).size(4));
     if let (Some(c), Some(a), Some(b)) = (

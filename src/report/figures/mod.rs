@@ -2,8 +2,11 @@
 //! figure (or nothing, when the scene has none of its data), never drawing itself.
 //!
 //! Reference lines (φ_c, φ_J, the criteria C* = 6 and f_NR = 0.82) come from our own fit and
-//! analysis parameters, labelled with their values; the paper's numbers are not drawn.
+//! analysis parameters, labelled with their values. The paper's values are drawn only as
+//! references in their own style (the laws at the paper's constants in the fits figures),
+//! never as inputs of anything.
 
+mod fits;
 mod iso;
 mod models;
 mod shear;
@@ -186,7 +189,7 @@ fn curve(a: f64, b: f64, n: usize, log: bool, f: impl Fn(f64) -> f64) -> Vec<(f6
 
 /// Every figure the data can make, in the paper's order.
 pub fn all(d: &Data) -> Vec<Figure> {
-    let builders: [fn(&Data) -> Option<Figure>; 16] = [
+    let builders: [fn(&Data) -> Option<Figure>; 18] = [
         iso::fig1a,
         iso::fig1b,
         iso::fig2a,
@@ -203,6 +206,8 @@ pub fn all(d: &Data) -> Vec<Figure> {
         models::fig11c,
         models::fig12,
         models::fig13,
+        fits::fig_table1,
+        fits::fig_table2,
     ];
     builders.iter().filter_map(|b| b(d)).collect()
 }

@@ -140,7 +140,7 @@ fn predict_iso(d: &Data, quantity: &str, ylab: &str, id: &str, title: &str) -> O
         if c == 1 && last == 1 && mark == Mark::Square {
             continue;
         }
-        for (b, size, what) in [(1, 2, "loading"), (-1, 4, "unloading")] {
+        for (b, hollow, what) in [(1, true, "loading"), (-1, false, "unloading")] {
             p.push(
                 Series::new(
                     format!("DEM M = {c} {what}"),
@@ -148,7 +148,8 @@ fn predict_iso(d: &Data, quantity: &str, ylab: &str, id: &str, title: &str) -> O
                     mark,
                     col,
                 )
-                .size(size),
+                .size(3)
+                .hollow_if(hollow),
             );
             p.push(Series::new(
                 "",
@@ -189,7 +190,7 @@ fn predict_iso(d: &Data, quantity: &str, ylab: &str, id: &str, title: &str) -> O
         id: id.into(),
         title: format!("Fig. {} — model against DEM, isotropic cycles", &id[3..]),
         caption: d.caption(&format!(
-            "{ylab} against φ over isotropic cycles to φ_max = {}: DEM (symbols; small loading, big unloading) for M = 1 and M = {last}, and the constitutive model along the same path from φ_J = φ_c, with our constants (solid; dashed orange: the paper's constants, cycle {last}); dashed purple: ours after M = {many} cycles.",
+            "{ylab} against φ over isotropic cycles to φ_max = {}: DEM (symbols; open symbols loading, filled unloading) for M = 1 and M = {last}, and the constitutive model along the same path from φ_J = φ_c, with our constants (solid; dashed orange: the paper's constants, cycle {last}); dashed purple: ours after M = {many} cycles.",
             num(top)
         )),
         panels: vec![p],
@@ -285,7 +286,7 @@ pub fn fig12(d: &Data) -> Option<Figure> {
     let mut p = Panel::new("(a) φ_J(H) from the measured C* and p", "φ", "φ_J(H)");
     for (c, mark) in [(1u64, Mark::Circle), (2, Mark::Square)] {
         for (col, name, k) in [("phi_j_c_star", "C*", 2usize), ("phi_j_p", "p", 0)] {
-            for (b, size, what) in [(1, 2, "loading"), (-1, 4, "unloading")] {
+            for (b, hollow, what) in [(1, true, "loading"), (-1, false, "unloading")] {
                 p.push(
                     Series::new(
                         format!("from {name}, cycle {c} {what}"),
@@ -293,7 +294,8 @@ pub fn fig12(d: &Data) -> Option<Figure> {
                         mark,
                         k,
                     )
-                    .size(size),
+                    .size(3)
+                    .hollow_if(hollow),
                 );
             }
         }

@@ -1,10 +1,9 @@
 //! Figs. 3–7: shear jamming, its criteria, the phase diagram and the reversals.
 
-use super::super::plot::Corner;
 use super::super::plot::{Figure, Guide, Mark, Panel, Series};
 use super::{curve, on, thin, xy, Data};
-use crate::fit::names;
 use crate::fit::relations::{scaled, shear_jamming_strain};
+use crate::fit::{names, paper};
 use crate::report::constants::num;
 
 fn has_xi(t: &crate::pipeline::table::Table) -> bool {
@@ -223,6 +222,17 @@ pub fn fig5(d: &Data) -> Option<Figure> {
                 label: format!("¹φ_J = {}", num(j)),
             });
         }
+        for (name, what) in [
+            (names::PHI_C.to_string(), "φ_c"),
+            (names::phi_j_first(0.82), "¹φ_J(0.82)"),
+        ] {
+            if let Some((v, _)) = paper::reference(&name) {
+                p.guide(Guide::PaperV {
+                    x: v,
+                    label: format!("paper: {what} = {v}"),
+                });
+            }
+        }
         p.x_range = Some((
             d.constant(names::PHI_C)
                 .unwrap_or(0.65)
@@ -238,7 +248,7 @@ pub fn fig5(d: &Data) -> Option<Figure> {
         id: "fig5".into(),
         title: "Fig. 5a–e — isotropic and deviatoric quantities against φ".into(),
         caption: d.caption(&format!(
-            "Black ×: the first isotropic loading to φ_max = {pm} (seed {seed}); green and blue: every sample of the shear cycles of states below and above ¹φ_J; cyan circles and brown squares: the states at the ends of the loading and unloading half cycles after relaxation at fixed box. Vertical lines: our φ_c and ¹φ_J."
+            "Black ×: the first isotropic loading to φ_max = {pm} (seed {seed}); green and blue: every sample of the shear cycles of states below and above ¹φ_J; cyan circles and brown squares: the states at the ends of the loading and unloading half cycles after relaxation at fixed box. Dashed vertical lines: our φ_c and ¹φ_J; dotted green: the paper's (legend)."
         )),
         panels,
         cols: 3,
@@ -282,7 +292,7 @@ pub fn fig6a(d: &Data) -> Option<Figure> {
                 .map(|e| e.iter().fold(0.0f64, |a, b| a.max(b.abs())))
         })
         .fold(0.0, f64::max);
-    let mut p = Panel::new("(a) phase diagram", "φ", "ε_d").legend_at(Corner::UpperRight);
+    let mut p = Panel::new("(a) phase diagram", "φ", "ε_d");
     let pick = |f: &dyn Fn(&Jamming) -> bool, y: &dyn Fn(f64) -> f64| -> Vec<(f64, f64)> {
         rows.iter()
             .filter(|r| r.1 == pm && f(r))
@@ -321,7 +331,7 @@ pub fn fig6a(d: &Data) -> Option<Figure> {
         (c, j, d.constant(names::EPS0), d.constant(names::ALPHA))
     {
         p.push(Series::new(
-            "eq:scalejamming (ours)",
+            format!("master curve, our ε^0 = {}, α = {}", num(e0), num(a)),
             curve(c + 1e-3 * (j - c), j - 1e-3 * (j - c), 100, false, |phi| {
                 shear_jamming_strain(e0, a, scaled(phi, c, j))
             }),
@@ -414,12 +424,13 @@ pub fn fig6b(d: &Data) -> Option<Figure> {
     }
     if let (Some(e0), Some(al)) = (e0, al) {
         b.push(Series::new(
-            "eq:scalejamming (ours)",
+            format!("master curve, our ε^0 = {}, α = {}", num(e0), num(al)),
             curve(0.01, 0.99, 100, false, |x| shear_jamming_strain(e0, al, x)),
             Mark::Line,
             7,
         ));
     }
+    paper_master_curve(&mut b, names::EPS0);
     Some(Figure {
         id: "fig6b".into(),
         title: "Fig. 6b — shear jamming strain and its collapse".into(),
@@ -429,13 +440,32 @@ pub fn fig6b(d: &Data) -> Option<Figure> {
     })
 }
 
+/// The law of a collapse panel (against the scaled distance x) at the paper's strain scale
+/// `eps0` (ε⁰ or ε⁰,R) and α: a reference, dashed.
+fn paper_master_curve(p: &mut Panel, eps0: &str) {
+    if let (Some((e0, _)), Some((al, _))) = (paper::reference(eps0), paper::reference(names::ALPHA))
+    {
+        let what = if eps0 == names::EPS0 {
+            "ε^0"
+        } else {
+            "ε^{0,R}"
+        };
+        p.push(Series::new(
+            format!("paper: {what} = {e0}, α = {al}"),
+            curve(0.01, 0.99, 100, false, |x| shear_jamming_strain(e0, al, x)),
+            Mark::Dashed,
+            7,
+        ));
+    }
+}
+
 /// Fig. 7: the reversal strain ε_SJ,R of states below φ_cr and its collapse.
 pub fn fig7(d: &Data) -> Option<Figure> {
     let t = d.fit.as_ref()?.get("reversal")?;
     if t.rows() == 0 {
         return None;
     }
-    let mut a = Panel::new("ε_SJ,R against φ", "φ", "ε_SJ,R");
+    let mut a = Panel::new("ε^{SJ,R} against φ", "φ", "ε^{SJ,R}");
     a.push(
         Series::new(
             "after the first reversal",
@@ -445,7 +475,7 @@ pub fn fig7(d: &Data) -> Option<Figure> {
         )
         .size(4),
     );
-    let mut b = Panel::new("(inset) collapse", "(φ − φ_c)/(φ_cr − φ_c)", "ε_SJ,R");
+    let mut b = Panel::new("(inset) collapse", "(φ − φ_c)/(φ_cr − φ_c)", "ε^{SJ,R}");
     let (c, cr, e0, al) = (
         d.constant(names::PHI_C_USED).or(d.constant(names::PHI_C)),
         d.constant(names::PHI_CR),
@@ -477,13 +507,21 @@ pub fn fig7(d: &Data) -> Option<Figure> {
         });
         if let (Some(e0), Some(al)) = (e0, al) {
             b.push(Series::new(
-                "eq:scalejamming_cr (ours)",
+                format!(
+                    "re-jamming law, our ε^{{0,R}} = {}, α = {}",
+                    num(e0),
+                    num(al)
+                ),
                 curve(0.01, 0.99, 100, false, |x| shear_jamming_strain(e0, al, x)),
                 Mark::Line,
                 7,
             ));
             a.push(Series::new(
-                "eq:scalejamming_cr (ours)",
+                format!(
+                    "re-jamming law, our ε^{{0,R}} = {}, α = {}",
+                    num(e0),
+                    num(al)
+                ),
                 curve(
                     c + 1e-3 * (cr - c),
                     cr - 1e-3 * (cr - c),
@@ -496,6 +534,7 @@ pub fn fig7(d: &Data) -> Option<Figure> {
             ));
         }
     }
+    paper_master_curve(&mut b, names::EPS0_R);
     Some(Figure {
         id: "fig7".into(),
         title: "Fig. 7 — reversal strains".into(),

@@ -67,6 +67,10 @@ pub struct FitParams {
     /// Table 1 on isotropic branches uses points with 0 < φ/φ_J − 1 ≤ this.
     #[serde(default = "x_max")]
     pub table1_x_max: f64,
+    /// … and φ/φ_J − 1 ≥ this (0: from jamming up; a scan of it shows how much of a Table 1
+    /// constant rests on the points nearest jamming, where the rate matters most).
+    #[serde(default)]
+    pub table1_x_min: f64,
     /// A relaxed saturation state counts as jammed above this p (for φ_c and Table 1).
     #[serde(default = "p_min")]
     pub sat_p_min: f64,
@@ -114,6 +118,12 @@ impl Params for FitParams {
             return Err(format!(
                 "table1_x_max = {} must be positive",
                 self.table1_x_max
+            ));
+        }
+        if !(self.table1_x_min >= 0.0 && self.table1_x_min < self.table1_x_max) {
+            return Err(format!(
+                "table1_x_min = {} must lie in [0, table1_x_max = {})",
+                self.table1_x_min, self.table1_x_max
             ));
         }
         if !(self.sat_p_min >= 0.0 && self.sat_p_min.is_finite()) {
@@ -227,6 +237,29 @@ fn fit_stage(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> {
             .f64("phi_max", "1", r.iter().map(|r| r.1).collect())
             .f64("phi", "1", r.iter().map(|r| r.2).collect())
             .f64("eps_sj_r", "1", r.iter().map(|r| r.3).collect()),
+    )?;
+    let u = &all.used;
+    ctx.write_table(
+        "used",
+        &Table::new()
+            .str("relation", u.iter().map(|r| r.relation.to_string()).collect())
+            .str("quantity", u.iter().map(|r| r.quantity.clone()).collect())
+            .str("branches", u.iter().map(|r| r.branches.to_string()).collect())
+            .f64("x", "1", u.iter().map(|r| r.x).collect())
+            .f64("y", "1", u.iter().map(|r| r.y).collect())
+            .f64("y_se", "1", u.iter().map(|r| r.y_se).collect())
+            .f64("y_fit", "1", u.iter().map(|r| r.y_fit).collect())
+            .f64("y_paper", "1", u.iter().map(|r| r.y_paper).collect())
+            .describe(&[
+                ("relation", "the law fitted (the paper's equation label)"),
+                ("quantity", "what was fitted: c_star, f_nr, p (Table 1), ratio_max, beta_s, fd_max, beta_f (Table 2)"),
+                ("branches", "isotropic branches or the shears' saturation states"),
+                ("x", "phi/phi_J - 1 of the point"),
+                ("y", "the measured value"),
+                ("y_se", "its standard error where the fit weighted by it (NULL: unweighted)"),
+                ("y_fit", "the law at our fitted parameters (NULL: the fit failed)"),
+                ("y_paper", "the law at the paper's parameters (NULL: the paper gives none)"),
+            ]),
     )?;
     // The scene's thresholds the constants depend on, for whoever reads them (the report).
     ctx.write_table(

@@ -14,11 +14,31 @@ pub(super) struct Constant {
     pub flag: String,
 }
 
+/// One data point a fit used, with the fitted law and the paper's law at it: what the
+/// report draws so that a reader sees whether a fit describes its data.
+#[derive(Clone, Debug)]
+pub(super) struct Used {
+    pub relation: &'static str,
+    /// The quantity fitted (`c_star`, `ratio_max`, …).
+    pub quantity: String,
+    /// Which fit of the relation (`isotropic`, `shear`).
+    pub branches: &'static str,
+    pub x: f64,
+    pub y: f64,
+    /// The standard error of `y` where the fit weighted by it (NaN: unweighted).
+    pub y_se: f64,
+    /// The law at the fitted parameters (NaN: the fit failed).
+    pub y_fit: f64,
+    /// The law at the paper's parameters (NaN: the paper gives none).
+    pub y_paper: f64,
+}
+
 #[derive(Default)]
 pub(super) struct Out {
     pub rows: Vec<Constant>,
     pub master: Vec<(u64, f64, f64, f64, f64, &'static str)>,
     pub reversal: Vec<(u64, f64, f64, f64)>,
+    pub used: Vec<Used>,
 }
 
 impl Out {
@@ -74,6 +94,34 @@ impl Out {
                 c.flag.push_str("; ");
             }
             c.flag.push_str(&why);
+        }
+    }
+
+    /// Records the points (x, y, se) a fit of `law` used, with the law at the fitted
+    /// parameters and at the paper's (`paper`: its values of the same parameters, if it
+    /// gives them all); `law(θ, i)` evaluates point `i`.
+    #[allow(clippy::too_many_arguments)]
+    pub(super) fn used(
+        &mut self,
+        relation: &'static str,
+        quantity: &str,
+        branches: &'static str,
+        pts: &[(f64, f64, f64)],
+        fitted: &Result<FitResult, FitError>,
+        paper: Option<Vec<f64>>,
+        law: impl Fn(&[f64], usize) -> f64,
+    ) {
+        for (i, &(x, y, y_se)) in pts.iter().enumerate() {
+            self.used.push(Used {
+                relation,
+                quantity: quantity.to_string(),
+                branches,
+                x,
+                y,
+                y_se,
+                y_fit: fitted.as_ref().map_or(f64::NAN, |f| law(&f.theta, i)),
+                y_paper: paper.as_deref().map_or(f64::NAN, |t| law(t, i)),
+            });
         }
     }
 

@@ -8,8 +8,8 @@ use super::out::Out;
 use super::{Criterion, FitParams};
 use crate::fit::names::{self, Branches};
 use crate::fit::relations::{
-    fit_asymptotic, fit_c_star, fit_f_nr, fit_master_curve, fit_pressure, fit_qaqc, fit_reversal,
-    fit_strexp, fit_zero_crossing, scaled, StrexpData,
+    self, fit_asymptotic, fit_c_star, fit_f_nr, fit_master_curve, fit_pressure, fit_qaqc,
+    fit_reversal, fit_strexp, fit_zero_crossing, scaled, StrexpData,
 };
 use crate::fit::{label, FitError};
 
@@ -332,13 +332,16 @@ fn reversal_law(out: &mut Out, d: &Data, phi_c: f64) {
     }
 }
 
-/// Step 5: Table 1 on the isotropic branches, each above its own φ_J (0 < φ/φ_J − 1 ≤
-/// `table1_x_max`).
+/// Step 5: Table 1 on the isotropic branches, each above its own φ_J (0 < φ/φ_J − 1,
+/// `table1_x_min` ≤ φ/φ_J − 1 ≤ `table1_x_max`).
 fn table_one_isotropic(out: &mut Out, d: &Data, p: &FitParams) {
     let pts: Vec<&Point> = d
         .points
         .iter()
-        .filter(|q| q.phi > q.phi_j && q.phi / q.phi_j - 1.0 <= p.table1_x_max)
+        .filter(|q| {
+            let x = q.phi / q.phi_j - 1.0;
+            x > 0.0 && x >= p.table1_x_min && x <= p.table1_x_max
+        })
         .collect();
     table_one(
         out,
@@ -354,32 +357,70 @@ fn table_one_isotropic(out: &mut Out, d: &Data, p: &FitParams) {
 /// C*, f_NR).
 fn table_one(out: &mut Out, b: Branches, pts: &[(f64, f64, f64, f64, f64, f64)], c0: f64) {
     let [[c1, th], [fc, fv], [p0, gp]] = names::table_one(b);
+    let which = match b {
+        Branches::Isotropic => "isotropic",
+        Branches::Shear => "shear",
+    };
+    let x = |q: &(f64, f64, f64, f64, f64, f64)| q.0 / q.1 - 1.0;
     let cs: Vec<_> = pts.iter().filter(|q| q.4.is_finite()).collect();
     let (a, b, c): (Vec<f64>, Vec<f64>, Vec<f64>) = (
         cs.iter().map(|q| q.0).collect(),
         cs.iter().map(|q| q.1).collect(),
         cs.iter().map(|q| q.4).collect(),
     );
-    out.fit(
+    let r = fit_c_star(&a, &b, &c, c0);
+    let xy: Vec<_> = cs.iter().map(|q| (x(q), q.4, f64::NAN)).collect();
+    out.used(
         "eq:cstareqn",
-        &[Some(&c1), Some(&th)],
-        fit_c_star(&a, &b, &c, c0),
+        "c_star",
+        which,
+        &xy,
+        &r,
+        paper(&[&c1, &th]),
+        |t, i| relations::c_star(c0, t[0], t[1], a[i], b[i]),
     );
+    out.fit("eq:cstareqn", &[Some(&c1), Some(&th)], r);
     let (a, b, f): (Vec<f64>, Vec<f64>, Vec<f64>) = (
         pts.iter().map(|q| q.0).collect(),
         pts.iter().map(|q| q.1).collect(),
         pts.iter().map(|q| q.5).collect(),
     );
-    out.fit("eq:fNReqn", &[Some(&fc), Some(&fv)], fit_f_nr(&a, &b, &f));
+    let r = fit_f_nr(&a, &b, &f);
+    let xy: Vec<_> = pts.iter().map(|q| (x(q), q.5, f64::NAN)).collect();
+    out.used(
+        "eq:fNReqn",
+        "f_nr",
+        which,
+        &xy,
+        &r,
+        paper(&[&fc, &fv]),
+        |t, i| relations::f_nr(t[0], t[1], a[i], b[i]),
+    );
+    out.fit("eq:fNReqn", &[Some(&fc), Some(&fv)], r);
     let (pp, cc): (Vec<f64>, Vec<f64>) = (
         pts.iter().map(|q| q.2).collect(),
         pts.iter().map(|q| q.3).collect(),
     );
-    out.fit(
+    let r = fit_pressure(&a, &cc, &b, &pp);
+    let xy: Vec<_> = pts.iter().map(|q| (x(q), q.2, f64::NAN)).collect();
+    out.used(
         "eq:pstareqn",
-        &[Some(&p0), Some(&gp)],
-        fit_pressure(&a, &cc, &b, &pp),
+        "p",
+        which,
+        &xy,
+        &r,
+        paper(&[&p0, &gp]),
+        |t, i| relations::pressure(t[0], t[1], a[i], cc[i], b[i]),
     );
+    out.fit("eq:pstareqn", &[Some(&p0), Some(&gp)], r);
+}
+
+/// The paper's values of a law's parameters, when it gives every one of them.
+fn paper(names: &[&str]) -> Option<Vec<f64>> {
+    names
+        .iter()
+        .map(|n| crate::fit::paper::reference(n).map(|r| r.0))
+        .collect()
 }
 
 /// Step 5': Table 2: `eq:QaQceqn` on each growth quantity of the first loadings against φ/φ_J,
@@ -405,11 +446,20 @@ fn table_two(out: &mut Out, d: &Data, p: &FitParams, phi_c: f64) {
             }
         }
         let [qa, qc, psi] = names::table_two(base);
-        out.fit(
+        let r = fit_qaqc(&phi, &pj, &q, Some(&se));
+        let xy: Vec<_> = (0..q.len())
+            .map(|i| (phi[i] / pj[i] - 1.0, q[i], se[i]))
+            .collect();
+        out.used(
             "eq:QaQceqn",
-            &[Some(&qa), Some(&qc), Some(&psi)],
-            fit_qaqc(&phi, &pj, &q, Some(&se)),
+            base,
+            "shear",
+            &xy,
+            &r,
+            paper(&[&qa, &qc, &psi]),
+            |t, i| relations::qaqc(t[0], t[1], t[2], phi[i], pj[i]),
         );
+        out.fit("eq:QaQceqn", &[Some(&qa), Some(&qc), Some(&psi)], r);
     }
 }
 
