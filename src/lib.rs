@@ -4,7 +4,8 @@
 //! Layers, each depending only on those listed after it (the binary's `cli` sits on top):
 //! `bench` (measured commands) → `stages` (the study's steps as pipeline stages) →
 //! `pipeline` (keys, store, event log, scheduler; knows no physics) and `report` (figures,
-//! the constants table, exports) → `model` (the paper's models) → `fit` (least squares and
+//! the constants table) → `formats` (particle states in and out of other tools' files) →
+//! `model` (the paper's models) → `fit` (least squares and
 //! the paper's relations) → `measure` (observables of one state) → `dem` (the particle
 //! engine) → `material`. Two arrows run sideways, not up: `report::assemble` reads the
 //! store (it writes the page around a stored report), and `dem::state` holds the drive's
@@ -19,6 +20,7 @@
 pub mod bench;
 pub mod dem;
 pub mod fit;
+pub mod formats;
 pub mod material;
 pub mod measure;
 pub mod model;

@@ -12,7 +12,9 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use memjam::dem::{Engine, EngineConfig, State};
+use memjam::dem::pbox::PeriodicBox;
+use memjam::dem::{state_from_particles, Engine, EngineConfig, State};
+use memjam::formats::import;
 use memjam::measure::stress::stress;
 
 const BIN: &str = env!("CARGO_BIN_EXE_memjam");
@@ -58,7 +60,7 @@ fn lammps(
          fix 1 all nve/sphere\nfix 2 all viscous {gamma_b:e}\ntimestep {dt:e}\n\
          compute cc all contact/atom\ncompute nc all reduce sum c_cc\n\
          compute pv all pressure NULL virial\nthermo_style custom step c_pv c_nc\n\
-         thermo_modify format float %.17g\nthermo {steps}\nrun 0\nrun {steps}\n"
+         thermo_modify format float %.17g\nthermo {steps}\nrun 0\nrun {steps}\nwrite_data after.data\n"
     );
     std::fs::write(dir.join("in.memjam"), input).unwrap();
     let o = Command::new("lmp")
@@ -149,6 +151,7 @@ fn lammps_gives_memjams_pressure_and_contacts_on_the_same_state() {
         .unwrap();
     let state = State::from_json(&state_json).unwrap();
     let m = state.material.clone();
+    let m_box = state.pbox.l;
     let mut e = Engine::new(state, EngineConfig::default()).unwrap();
     let measure = |e: &mut Engine| {
         let c = e.contacts().unwrap();
@@ -196,4 +199,33 @@ fn lammps_gives_memjams_pressure_and_contacts_on_the_same_state() {
         dn.abs() <= 0.005 * n1,
         "contacts after the run differ by {dn}"
     );
+    // LAMMPS's own data file of its final state, read by memjam (what `prepare` from a
+    // file starts from): memjam's pressure on it is LAMMPS's up to the dashpot term, which
+    // LAMMPS's last force call evaluated with the velocities half a step before those the
+    // file holds (measured 5.8e-8 relative; the elastic part agrees to rounding, as at step 0).
+    let text = std::fs::read_to_string(dir.0.join("after.data")).unwrap();
+    let p = import::read(&text, import::Format::LammpsData).unwrap();
+    assert_eq!(p.pos.len(), 500);
+    for a in 0..3 {
+        assert!(
+            (p.l[a] / m_box[a] - 1.0).abs() < 1e-12,
+            "box {:?} vs {m_box:?}",
+            p.l
+        );
+    }
+    let back = state_from_particles(m.clone(), PeriodicBox { l: p.l }, p.pos, p.vel, 1);
+    let c = contacts_of(back);
+    let lp = stress(&c.0, &c.1).pressure;
+    eprintln!("LAMMPS's write_data read back: P {lp:.6e} vs LAMMPS {lp1:.6e}");
+    assert!(
+        ((lp - lp1) / lp1).abs() < 1e-6,
+        "pressure of LAMMPS's data file in memjam {lp}, LAMMPS {lp1}"
+    );
+}
+
+/// The state and its contacts.
+fn contacts_of(s: State) -> (State, Vec<memjam::dem::Contact>) {
+    let mut e = Engine::new(s, EngineConfig::default()).unwrap();
+    let c = e.contacts().unwrap();
+    (e.into_state(), c)
 }

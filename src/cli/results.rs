@@ -4,11 +4,11 @@ use clap::Args;
 use std::path::PathBuf;
 
 use memjam::dem::EngineConfig;
+use memjam::formats::export::Format;
 use memjam::pipeline::run::RunOptions;
 use memjam::pipeline::short;
 use memjam::pipeline::store::plain_file_name;
 use memjam::report::constants::{constants_json, constants_text, num};
-use memjam::report::export::Format;
 
 use super::common::{
     code_hash, load_plan, object_prefix, only_stage_of_kind, plan_or_quick, read_events,
@@ -186,7 +186,7 @@ pub fn export(a: ExportArgs) -> Result<(), Failure> {
     })?;
     let mut e = memjam::dem::Engine::new(s, EngineConfig::default()).map_err(failed)?;
     let contacts = e.contacts().map_err(failed)?;
-    let doc = memjam::report::export::export(e.state(), &contacts, format, 2.2);
+    let doc = memjam::formats::export::export(e.state(), &contacts, format, 2.2);
     match a.out {
         Some(f) => {
             std::fs::write(&f, doc).map_err(|e| Failure::Run(format!("{}: {e}", f.display())))?

@@ -3,7 +3,6 @@
 
 pub mod assemble;
 pub mod constants;
-pub mod export;
 pub mod figures;
 pub mod page;
 pub mod plot;

@@ -1,0 +1,481 @@
+//! Packings from other tools' files: a LAMMPS data file (`atom_style sphere`, as
+//! `write_data` writes it) or an extended XYZ file (OVITO, ASE), read into the particles of
+//! an orthogonal periodic box.
+//!
+//! What is read: the box (LAMMPS: `xlo xhi` … lines, a tilted box refused; XYZ: a diagonal
+//! `Lattice`), and per particle its id, centre, radius and velocity (optional: zero where
+//! the file has none). Positions are shifted to a box at the origin and wrapped into it.
+//! LAMMPS's per-atom density is returned too (the caller holds it against its material);
+//! XYZ has none. Every refusal names the line and what is wrong with it.
+
+use std::collections::BTreeMap;
+
+/// An orthogonal periodic box of particles, as a file describes it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Particles {
+    /// Edge lengths (the box spans [0, l) on each axis).
+    pub l: [f64; 3],
+    /// The file's particle ids (LAMMPS counts from 1), in file order.
+    pub id: Vec<u64>,
+    /// Centre and radius.
+    pub pos: Vec<[f64; 4]>,
+    pub vel: Vec<[f64; 3]>,
+    /// LAMMPS's per-atom density (mass / volume); empty for XYZ.
+    pub density: Vec<f64>,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Format {
+    LammpsData,
+    Xyz,
+}
+
+impl std::str::FromStr for Format {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Format, String> {
+        match s {
+            "lammps-data" => Ok(Format::LammpsData),
+            "xyz" => Ok(Format::Xyz),
+            _ => Err(format!(
+                "unknown start file format '{s}': choose lammps-data or xyz"
+            )),
+        }
+    }
+}
+
+pub fn read(text: &str, format: Format) -> Result<Particles, String> {
+    let mut p = match format {
+        Format::LammpsData => lammps_data(text)?,
+        Format::Xyz => xyz(text)?,
+    };
+    finish(&mut p)?;
+    Ok(p)
+}
+
+fn num(tok: &str, line: usize, what: &str) -> Result<f64, String> {
+    tok.parse::<f64>()
+        .ok()
+        .filter(|v| v.is_finite())
+        .ok_or_else(|| format!("line {line}: {what} '{tok}' is not a finite number"))
+}
+
+fn int(tok: &str, line: usize, what: &str) -> Result<u64, String> {
+    tok.parse::<u64>()
+        .map_err(|_| format!("line {line}: {what} '{tok}' is not a non-negative integer"))
+}
+
+/// Shifted to the origin is done by the readers; here: ids unique, radii positive, every
+/// particle wrapped into the box.
+fn finish(p: &mut Particles) -> Result<(), String> {
+    if p.pos.is_empty() {
+        return Err("the file has no particles".into());
+    }
+    if let Some(a) = (0..3).find(|&a| !(p.l[a] > 0.0)) {
+        return Err(format!(
+            "the box edge along {} is {} (it must be positive)",
+            ["x", "y", "z"][a],
+            p.l[a]
+        ));
+    }
+    let mut seen = std::collections::BTreeSet::new();
+    for (k, &i) in p.id.iter().enumerate() {
+        if !seen.insert(i) {
+            return Err(format!("particle id {i} appears twice"));
+        }
+        let r = p.pos[k][3];
+        if !(r > 0.0) {
+            return Err(format!("particle {i} has radius {r} (it must be positive)"));
+        }
+        for a in 0..3 {
+            let x = p.pos[k][a].rem_euclid(p.l[a]);
+            // rem_euclid can round up to the edge itself.
+            p.pos[k][a] = if x >= p.l[a] { 0.0 } else { x };
+        }
+    }
+    Ok(())
+}
+
+/// The LAMMPS data file: header keywords, then `Atoms` (sphere: id type diameter density x
+/// y z [ix iy iz]) and optionally `Velocities` (id vx vy vz [wx wy wz]).
+fn lammps_data(text: &str) -> Result<Particles, String> {
+    let mut n: Option<usize> = None;
+    let mut lo = [f64::NAN; 3];
+    let mut hi = [f64::NAN; 3];
+    let mut section = String::new();
+    let mut atoms: BTreeMap<u64, ([f64; 4], f64)> = BTreeMap::new();
+    let mut order: Vec<u64> = Vec::new();
+    let mut vel: BTreeMap<u64, [f64; 3]> = BTreeMap::new();
+    for (k, raw) in text.lines().enumerate() {
+        let line = k + 1;
+        if k == 0 {
+            continue; // the title line
+        }
+        let body = raw.split('#').next().unwrap_or("").trim();
+        if body.is_empty() {
+            continue;
+        }
+        let toks: Vec<&str> = body.split_whitespace().collect();
+        let first = toks[0];
+        if first
+            .chars()
+            .next()
+            .is_some_and(|c| c.is_ascii_alphabetic())
+        {
+            // A section header (`Atoms # sphere`): the style comment, if any, must be sphere.
+            section = first.to_string();
+            if section == "Atoms" {
+                if let Some(style) = raw.split('#').nth(1).map(str::trim) {
+                    if !style.is_empty() && style != "sphere" {
+                        return Err(format!(
+                            "line {line}: Atoms section of atom_style '{style}'; memjam reads atom_style sphere"
+                        ));
+                    }
+                }
+            }
+            continue;
+        }
+        match section.as_str() {
+            "" => match toks.as_slice() {
+                [v, "atoms"] => n = Some(int(v, line, "the atom count")? as usize),
+                [a, b, lo_kw, hi_kw] if lo_kw.ends_with("lo") && hi_kw.ends_with("hi") => {
+                    let axis = match *lo_kw {
+                        "xlo" => 0,
+                        "ylo" => 1,
+                        "zlo" => 2,
+                        _ => return Err(format!("line {line}: unknown box line '{body}'")),
+                    };
+                    lo[axis] = num(a, line, "a box bound")?;
+                    hi[axis] = num(b, line, "a box bound")?;
+                }
+                [_, _, _, "xy", "xz", "yz"] => {
+                    return Err(format!(
+                        "line {line}: a triclinic (tilted) box; memjam's box is orthogonal"
+                    ))
+                }
+                _ => {} // atom types, bonds, … : nothing a sphere packing needs
+            },
+            "Atoms" => {
+                if toks.len() != 7 && toks.len() != 10 {
+                    return Err(format!(
+                        "line {line}: an atom_style sphere line has 7 fields (id type diameter density x y z) or 10 (with image flags); this one has {}",
+                        toks.len()
+                    ));
+                }
+                let id = int(toks[0], line, "the atom id")?;
+                let d = num(toks[2], line, "the diameter")?;
+                let rho = num(toks[3], line, "the density")?;
+                let x: Vec<f64> = toks[4..7]
+                    .iter()
+                    .map(|t| num(t, line, "a coordinate"))
+                    .collect::<Result<_, _>>()?;
+                if atoms
+                    .insert(id, ([x[0], x[1], x[2], d / 2.0], rho))
+                    .is_some()
+                {
+                    return Err(format!("line {line}: atom id {id} appears twice"));
+                }
+                order.push(id);
+            }
+            "Velocities" => {
+                if toks.len() != 4 && toks.len() != 7 {
+                    return Err(format!(
+                        "line {line}: a Velocities line of atom_style sphere has 7 fields (id vx vy vz wx wy wz); this one has {}",
+                        toks.len()
+                    ));
+                }
+                let id = int(toks[0], line, "the atom id")?;
+                let v: Vec<f64> = toks[1..4]
+                    .iter()
+                    .map(|t| num(t, line, "a velocity"))
+                    .collect::<Result<_, _>>()?;
+                vel.insert(id, [v[0], v[1], v[2]]);
+            }
+            _ => {} // Masses, Bonds, …
+        }
+    }
+    let n = n.ok_or("no 'N atoms' line in the header")?;
+    if atoms.len() != n {
+        return Err(format!(
+            "the header says {n} atoms, the Atoms section has {}",
+            atoms.len()
+        ));
+    }
+    if let Some(id) = vel.keys().find(|i| !atoms.contains_key(i)) {
+        return Err(format!("Velocities names atom {id}, which is not in Atoms"));
+    }
+    if let Some(a) = (0..3).find(|&a| !lo[a].is_finite()) {
+        return Err(format!(
+            "no '{0}lo {0}hi' line in the header",
+            ["x", "y", "z"][a]
+        ));
+    }
+    let mut p = Particles {
+        l: std::array::from_fn(|a| hi[a] - lo[a]),
+        id: Vec::new(),
+        pos: Vec::new(),
+        vel: Vec::new(),
+        density: Vec::new(),
+    };
+    for id in order {
+        let (x, rho) = atoms[&id];
+        p.id.push(id);
+        p.pos.push([x[0] - lo[0], x[1] - lo[1], x[2] - lo[2], x[3]]);
+        p.vel.push(vel.get(&id).copied().unwrap_or([0.0; 3]));
+        p.density.push(rho);
+    }
+    Ok(p)
+}
+
+/// `key=value` pairs of an extended XYZ comment line (values may be double-quoted).
+fn pairs(line: &str) -> Result<BTreeMap<String, String>, String> {
+    let mut out = BTreeMap::new();
+    let mut rest = line.trim();
+    while !rest.is_empty() {
+        let eq = rest
+            .find('=')
+            .ok_or_else(|| format!("line 2: '{rest}' is not key=value"))?;
+        let key = rest[..eq].trim().to_string();
+        let after = &rest[eq + 1..];
+        let (value, tail) = if let Some(q) = after.strip_prefix('"') {
+            let end = q
+                .find('"')
+                .ok_or_else(|| format!("line 2: the value of {key} has no closing quote"))?;
+            (&q[..end], &q[end + 1..])
+        } else {
+            let end = after.find(char::is_whitespace).unwrap_or(after.len());
+            (&after[..end], &after[end..])
+        };
+        out.insert(key.to_ascii_lowercase(), value.to_string());
+        rest = tail.trim_start();
+    }
+    Ok(out)
+}
+
+/// Extended XYZ: the count, a comment with `Lattice` and `Properties`, one line per
+/// particle. Needs `pos` and `radius`; reads `id` and `velo` where present.
+fn xyz(text: &str) -> Result<Particles, String> {
+    let mut lines = text.lines();
+    let n = lines.next().ok_or("the file is empty")?.trim();
+    let n = int(n, 1, "the particle count")? as usize;
+    let meta = pairs(lines.next().ok_or("line 2 (the comment) is missing")?)?;
+    let lattice = meta
+        .get("lattice")
+        .ok_or("line 2: no Lattice=\"…\" (the periodic box)")?;
+    let m: Vec<f64> = lattice
+        .split_whitespace()
+        .map(|t| num(t, 2, "a Lattice entry"))
+        .collect::<Result<_, _>>()?;
+    if m.len() != 9 {
+        return Err(format!("line 2: Lattice has {} numbers, not 9", m.len()));
+    }
+    if [1, 2, 3, 5, 6, 7].iter().any(|&i| m[i] != 0.0) {
+        return Err("line 2: a Lattice that is not diagonal; memjam's box is orthogonal".into());
+    }
+    let props = meta
+        .get("properties")
+        .ok_or("line 2: no Properties=… (which columns hold what)")?;
+    let spec: Vec<&str> = props.split(':').collect();
+    if spec.len() % 3 != 0 {
+        return Err(format!(
+            "line 2: Properties '{props}' is not name:type:count triples"
+        ));
+    }
+    // Column of each property and its width.
+    let mut cols: BTreeMap<String, (usize, usize)> = BTreeMap::new();
+    let mut at = 0;
+    for t in spec.chunks(3) {
+        let count = int(t[2], 2, "a Properties count")? as usize;
+        cols.insert(t[0].to_ascii_lowercase(), (at, count));
+        at += count;
+    }
+    let width = at;
+    let need = |name: &str, count: usize| -> Result<usize, String> {
+        match cols.get(name) {
+            Some(&(c, k)) if k == count => Ok(c),
+            Some(&(_, k)) => Err(format!(
+                "line 2: property {name} has {k} columns, expected {count}"
+            )),
+            None => Err(format!("line 2: Properties has no {name}")),
+        }
+    };
+    let pos = need("pos", 3)?;
+    let radius = need("radius", 1)?;
+    let id = cols.get("id").map(|c| c.0);
+    let velo = match cols.get("velo") {
+        Some(_) => Some(need("velo", 3)?),
+        None => None,
+    };
+    let mut p = Particles {
+        l: [m[0], m[4], m[8]],
+        id: Vec::new(),
+        pos: Vec::new(),
+        vel: Vec::new(),
+        density: Vec::new(),
+    };
+    for k in 0..n {
+        let line = k + 3;
+        let raw = lines
+            .next()
+            .ok_or_else(|| format!("the header says {n} particles, the file ends after {k}"))?;
+        let toks: Vec<&str> = raw.split_whitespace().collect();
+        if toks.len() != width {
+            return Err(format!(
+                "line {line}: {} columns, Properties describes {width}",
+                toks.len()
+            ));
+        }
+        let f = |c: usize, what: &str| num(toks[c], line, what);
+        p.id.push(match id {
+            Some(c) => int(toks[c], line, "the id")?,
+            None => k as u64,
+        });
+        p.pos.push([
+            f(pos, "a coordinate")?,
+            f(pos + 1, "a coordinate")?,
+            f(pos + 2, "a coordinate")?,
+            f(radius, "the radius")?,
+        ]);
+        p.vel.push(match velo {
+            Some(c) => [
+                f(c, "a velocity")?,
+                f(c + 1, "a velocity")?,
+                f(c + 2, "a velocity")?,
+            ],
+            None => [0.0; 3],
+        });
+    }
+    if lines.any(|l| !l.trim().is_empty()) {
+        return Err(format!(
+            "the header says {n} particles, the file has more lines"
+        ));
+    }
+    Ok(p)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::dem::pbox::PeriodicBox;
+    use crate::dem::state_from_particles;
+    use crate::formats::export::{export, Format as Out};
+    use crate::material::Material;
+
+    fn state() -> crate::dem::State {
+        let m = Material::default();
+        let r = m.r_mean;
+        let pos = vec![
+            [1.0 * r, 1.5 * r, 2.0 * r, 0.9 * r],
+            [3.5 * r, 1.0 * r, 0.5 * r, 1.1 * r],
+            [2.0 * r, 3.7 * r, 3.9 * r, 1.0 * r],
+        ];
+        let vel = vec![[0.1, -0.2, 0.3], [0.0, 0.0, 0.0], [-1e-3, 2e-3, 5e-4]];
+        state_from_particles(
+            m,
+            PeriodicBox {
+                l: [4.0 * r, 4.2 * r, 4.4 * r],
+            },
+            pos,
+            vel,
+            7,
+        )
+    }
+
+    #[test]
+    fn our_exports_read_back_exactly() {
+        let s = state();
+        for (out, fmt) in [
+            (Out::LammpsData, Format::LammpsData),
+            (Out::Xyz, Format::Xyz),
+        ] {
+            let p = read(&export(&s, &[], out, 2.2), fmt).unwrap();
+            assert_eq!(p.l, s.pbox.l, "{fmt:?}");
+            assert_eq!(p.pos, s.pos, "{fmt:?}");
+            assert_eq!(p.vel, s.vel, "{fmt:?}");
+            let first = if fmt == Format::LammpsData { 1 } else { 0 };
+            assert_eq!(p.id, [first, first + 1, first + 2]);
+        }
+        let p = read(&export(&s, &[], Out::LammpsData, 2.2), Format::LammpsData).unwrap();
+        for (k, rho) in p.density.iter().enumerate() {
+            let r = s.pos[k][3];
+            let expected = s.mass[k] / (4.0 / 3.0 * std::f64::consts::PI * r * r * r);
+            assert!((rho / expected - 1.0).abs() < 1e-15);
+        }
+    }
+
+    #[test]
+    fn a_box_off_the_origin_is_shifted_and_positions_wrapped() {
+        let text = "title\n\n2 atoms\n1 atom types\n-1 1 xlo xhi\n-1 1 ylo yhi\n0 2 zlo zhi\n\nAtoms # sphere\n\n1 1 0.2 1000 -0.5 0.5 1.0\n2 1 0.2 1000 1.5 -0.5 2.5 0 0 0\n";
+        let p = read(text, Format::LammpsData).unwrap();
+        assert_eq!(p.l, [2.0, 2.0, 2.0]);
+        assert_eq!(p.pos[0], [0.5, 1.5, 1.0, 0.1]);
+        // 1.5 − (−1) = 2.5 → 0.5; −0.5 + 1 = 0.5; 2.5 → 0.5.
+        assert_eq!(p.pos[1], [0.5, 0.5, 0.5, 0.1]);
+        assert_eq!(p.vel, [[0.0; 3]; 2], "no Velocities section: at rest");
+    }
+
+    #[test]
+    fn bad_files_are_refused_with_the_line_and_the_reason() {
+        let head = "t\n\n1 atoms\n0 1 xlo xhi\n0 1 ylo yhi\n0 1 zlo zhi\n\n";
+        let cases = [
+            (
+                format!("{head}Atoms # atomic\n\n1 1 0.5 0.5 0.5\n"),
+                "atom_style 'atomic'",
+            ),
+            (
+                format!("{head}Atoms # sphere\n\n1 1 0.1 1 0.5 0.5\n"),
+                "has 6",
+            ),
+            (
+                format!("{head}Atoms # sphere\n\n1 1 0.1 1 0.5 x 0.5\n"),
+                "line 10: a coordinate 'x'",
+            ),
+            (
+                format!("{head}Atoms # sphere\n\n1 1 0 1 0.5 0.5 0.5\n"),
+                "radius 0",
+            ),
+            (
+                format!("{head}Atoms # sphere\n\n"),
+                "the header says 1 atoms, the Atoms section has 0",
+            ),
+            (
+                head.replace("1 atoms", "0 atoms"),
+                "the file has no particles",
+            ),
+            (
+                "t\n\n1 atoms\n0 1 xlo xhi\n0 1 ylo yhi\n0 1 zlo zhi\n0.1 0 0 xy xz yz\n".into(),
+                "triclinic",
+            ),
+            (
+                "t\n\n1 atoms\n0 1 xlo xhi\n\nAtoms\n\n1 1 0.1 1 0.5 0.5 0.5\n".into(),
+                "no 'ylo yhi' line",
+            ),
+        ];
+        for (text, why) in cases {
+            let e = read(&text, Format::LammpsData).unwrap_err();
+            assert!(e.contains(why), "{why}: {e}");
+        }
+        let xyz = [
+            ("1\nProperties=pos:R:3:radius:R:1\n0 0 0 1\n", "no Lattice"),
+            (
+                "1\nLattice=\"1 0 0 0 1 0 0.5 0 1\" Properties=pos:R:3:radius:R:1\n0 0 0 1\n",
+                "not diagonal",
+            ),
+            (
+                "1\nLattice=\"1 0 0 0 1 0 0 0 1\" Properties=pos:R:3\n0 0 0\n",
+                "no radius",
+            ),
+            (
+                "2\nLattice=\"1 0 0 0 1 0 0 0 1\" Properties=pos:R:3:radius:R:1\n0 0 0 0.1\n",
+                "ends after 1",
+            ),
+            (
+                "1\nLattice=\"1 0 0 0 1 0 0 0 1\" Properties=pos:R:3:radius:R:1\n0 0 0.1\n",
+                "line 3: 3 columns",
+            ),
+        ];
+        for (text, why) in xyz {
+            let e = read(text, Format::Xyz).unwrap_err();
+            assert!(e.contains(why), "{why}: {e}");
+        }
+    }
+}
