@@ -233,14 +233,19 @@ pub fn fig5(d: &Data) -> Option<Figure> {
                 });
             }
         }
+        // The states of the shown seed and φ_max only (a scene may shear others far above).
+        let shown = || {
+            d.shear
+                .iter()
+                .filter(|r| r.seed == seed && r.phi_max == pm)
+                .map(|r| r.phi)
+        };
         p.x_range = Some((
             d.constant(names::PHI_C)
                 .unwrap_or(0.65)
-                .min(d.shear.iter().map(|r| r.phi).fold(1.0, f64::min))
+                .min(shown().fold(1.0, f64::min))
                 - 0.004,
-            pj.unwrap_or(0.67)
-                .max(d.shear.iter().map(|r| r.phi).fold(0.0, f64::max))
-                + 0.01,
+            pj.unwrap_or(0.67).max(shown().fold(0.0, f64::max)) + 0.01,
         ));
         panels.push(p);
     }
@@ -356,7 +361,7 @@ pub fn fig6a(d: &Data) -> Option<Figure> {
         id: "fig6a".into(),
         title: "Fig. 6a — phase diagram".into(),
         caption: d.caption(&format!(
-            "States from φ_max = {pm} (M = 1): the strain at which each first jams under shear (C* ≥ 6, crossing for good), states that did not within ±{amplitude}, and states jammed before shear. Line: eq:scalejamming with our ε⁰ and α; below it fragile/unjammed, above shear jammed."
+            "States from φ_max = {pm} (M = 1): the strain at which each first jams under shear (C* ≥ 6, its first crossing), states that did not within ±{amplitude}, and states jammed before shear. Line: eq:scalejamming with our ε⁰ and α; below it fragile/unjammed, above shear jammed."
         )),
         panels: vec![p],
         cols: 1,
@@ -381,9 +386,13 @@ pub fn fig6b(d: &Data) -> Option<Figure> {
     for (k, &pm) in pms.iter().enumerate() {
         let pts: Vec<(f64, f64)> = rows
             .iter()
-            .filter(|r| r.1 == pm && r.3.is_finite())
+            .filter(|r| r.1 == pm && r.3.is_finite() && r.3 > 0.0)
             .map(|r| (r.2, r.3))
             .collect();
+        if pts.is_empty() {
+            // States jammed before shear (ε_SJ = 0) are Fig. 6a's, not this panel's.
+            continue;
+        }
         a.push(Series::new(format!("φ_max = {pm}"), pts, Mark::Circle, k).size(4));
         if let (Some(c), Some(j), Some(e0), Some(al)) = (c, d.phi_j(None, pm, 1), e0, al) {
             if j > c {
