@@ -169,7 +169,7 @@ fn to_json(t: &Table) -> String {
 /// the nearest stage's value wins, and a key whose upstream branches disagree (a fit over
 /// many seeds) is left out.
 fn lineage(plan: &Plan, name: &str) -> Vec<(String, String)> {
-    let Some(inst) = plan.instances.iter().find(|i| i.name == name) else {
+    let Some(inst) = plan.get(name) else {
         return Vec::new();
     };
     let mut out: Vec<(String, String)> = Vec::new();

@@ -59,6 +59,10 @@ fn num(tok: &str, line: usize, what: &str) -> Result<f64, String> {
         .ok_or_else(|| format!("line {line}: {what} '{tok}' is not a finite number"))
 }
 
+fn nums(toks: &[&str], line: usize, what: &str) -> Result<Vec<f64>, String> {
+    toks.iter().map(|t| num(t, line, what)).collect()
+}
+
 fn int(tok: &str, line: usize, what: &str) -> Result<u64, String> {
     tok.parse::<u64>()
         .map_err(|_| format!("line {line}: {what} '{tok}' is not a non-negative integer"))
@@ -70,7 +74,7 @@ fn finish(p: &mut Particles) -> Result<(), String> {
     if p.pos.is_empty() {
         return Err("the file has no particles".into());
     }
-    if let Some(a) = (0..3).find(|&a| !(p.l[a] > 0.0)) {
+    if let Some(a) = (0..3).find(|&a| p.l[a] <= 0.0 || p.l[a].is_nan()) {
         return Err(format!(
             "the box edge along {} is {} (it must be positive)",
             ["x", "y", "z"][a],
@@ -83,7 +87,7 @@ fn finish(p: &mut Particles) -> Result<(), String> {
             return Err(format!("particle id {i} appears twice"));
         }
         let r = p.pos[k][3];
-        if !(r > 0.0) {
+        if r <= 0.0 || r.is_nan() {
             return Err(format!("particle {i} has radius {r} (it must be positive)"));
         }
         for a in 0..3 {
@@ -164,10 +168,7 @@ fn lammps_data(text: &str) -> Result<Particles, String> {
                 let id = int(toks[0], line, "the atom id")?;
                 let d = num(toks[2], line, "the diameter")?;
                 let rho = num(toks[3], line, "the density")?;
-                let x: Vec<f64> = toks[4..7]
-                    .iter()
-                    .map(|t| num(t, line, "a coordinate"))
-                    .collect::<Result<_, _>>()?;
+                let x = nums(&toks[4..7], line, "a coordinate")?;
                 if atoms
                     .insert(id, ([x[0], x[1], x[2], d / 2.0], rho))
                     .is_some()
@@ -184,10 +185,7 @@ fn lammps_data(text: &str) -> Result<Particles, String> {
                     ));
                 }
                 let id = int(toks[0], line, "the atom id")?;
-                let v: Vec<f64> = toks[1..4]
-                    .iter()
-                    .map(|t| num(t, line, "a velocity"))
-                    .collect::<Result<_, _>>()?;
+                let v = nums(&toks[1..4], line, "a velocity")?;
                 vel.insert(id, [v[0], v[1], v[2]]);
             }
             _ => {} // Masses, Bonds, …
@@ -261,10 +259,11 @@ fn xyz(text: &str) -> Result<Particles, String> {
     let lattice = meta
         .get("lattice")
         .ok_or("line 2: no Lattice=\"…\" (the periodic box)")?;
-    let m: Vec<f64> = lattice
-        .split_whitespace()
-        .map(|t| num(t, 2, "a Lattice entry"))
-        .collect::<Result<_, _>>()?;
+    let m = nums(
+        &lattice.split_whitespace().collect::<Vec<_>>(),
+        2,
+        "a Lattice entry",
+    )?;
     if m.len() != 9 {
         return Err(format!("line 2: Lattice has {} numbers, not 9", m.len()));
     }
