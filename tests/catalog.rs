@@ -6,7 +6,9 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
-const BIN: &str = env!("CARGO_BIN_EXE_memjam");
+mod common;
+
+use common::ok;
 
 struct Scratch(PathBuf);
 
@@ -17,20 +19,7 @@ impl Drop for Scratch {
 }
 
 fn memjam(args: &[&str], cwd: &Path) -> Output {
-    Command::new(BIN)
-        .args(args)
-        .current_dir(cwd)
-        .output()
-        .expect("memjam runs")
-}
-
-fn ok(o: Output) -> String {
-    assert!(
-        o.status.success(),
-        "memjam failed: {}",
-        String::from_utf8_lossy(&o.stderr)
-    );
-    String::from_utf8(o.stdout).unwrap()
+    common::memjam_in(cwd, args)
 }
 
 /// The README's ```python blocks of its "Tables in DuckDB" section.

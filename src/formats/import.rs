@@ -7,15 +7,27 @@
 //! the file has none). Positions are shifted to a box at the origin and wrapped into it.
 //! LAMMPS's per-atom density is returned too (the caller holds it against its material);
 //! XYZ has none. Every refusal names the line and what is wrong with it.
+//!
+//! [`Start`] is a stage's reference to such a file: [`resolve`] completes it when the plan is
+//! made (absolute path, content hash, φ), [`load`] turns it into the engine's first state.
 
 use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use crate::dem::pbox::PeriodicBox;
+use crate::dem::{state_from_particles, State};
+use crate::material::Material;
 
 /// An orthogonal periodic box of particles, as a file describes it.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Particles {
     /// Edge lengths (the box spans [0, l) on each axis).
     pub l: [f64; 3],
-    /// The file's particle ids (LAMMPS counts from 1), in file order.
+    /// The file's particle ids (LAMMPS counts from 1), ascending: the particles are in id
+    /// order, not file order (LAMMPS writes atoms in its processors' order, so two data files
+    /// of one state give one packing).
     pub id: Vec<u64>,
     /// Centre and radius.
     pub pos: Vec<[f64; 4]>,
@@ -69,7 +81,7 @@ fn int(tok: &str, line: usize, what: &str) -> Result<u64, String> {
 }
 
 /// Shifted to the origin is done by the readers; here: ids unique, radii positive, every
-/// particle wrapped into the box.
+/// particle wrapped into the box, the particles in id order.
 fn finish(p: &mut Particles) -> Result<(), String> {
     if p.pos.is_empty() {
         return Err("the file has no particles".into());
@@ -95,6 +107,14 @@ fn finish(p: &mut Particles) -> Result<(), String> {
             // rem_euclid can round up to the edge itself.
             p.pos[k][a] = if x >= p.l[a] { 0.0 } else { x };
         }
+    }
+    let mut order: Vec<usize> = (0..p.id.len()).collect();
+    order.sort_by_key(|&k| p.id[k]);
+    p.id = order.iter().map(|&k| p.id[k]).collect();
+    p.pos = order.iter().map(|&k| p.pos[k]).collect();
+    p.vel = order.iter().map(|&k| p.vel[k]).collect();
+    if !p.density.is_empty() {
+        p.density = order.iter().map(|&k| p.density[k]).collect();
     }
     Ok(())
 }
@@ -351,6 +371,117 @@ fn xyz(text: &str) -> Result<Particles, String> {
     Ok(p)
 }
 
+/// A study's first packing from another tool's file: a stage's `start = { file, format }`.
+/// The key holds the file's content hash (filled in when the plan is made, checked when the
+/// stage runs), so an edited file reruns the study from it and an unchanged one is cached.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Start {
+    /// The file; a pipeline names it relative to its own folder, the plan makes it absolute.
+    pub file: String,
+    /// `lammps-data` (atom_style sphere) or `xyz` (extended XYZ).
+    pub format: String,
+    /// blake3 of the file's bytes. Given in a pipeline, it pins the file: planning refuses
+    /// any other content.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub blake3: Option<String>,
+    /// The file's volume fraction (measured when planned: the cost estimate starts there).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub phi: Option<f64>,
+}
+
+/// Completes a planned `start`: the file made absolute (a relative name is relative to the
+/// pipeline's folder `dir`), its blake3 and its φ. A file that cannot start a stage of `n`
+/// particles of `material` (unreadable, malformed, another N, particles the material does
+/// not describe) is refused now, when the plan is made, not when the stage runs.
+pub fn resolve(st: &mut Start, dir: &Path, n: usize, material: &Material) -> Result<(), String> {
+    let path = dir.join(&st.file);
+    let path = path
+        .canonicalize()
+        .map_err(|e| format!("start file {}: {e}", path.display()))?;
+    st.file = path
+        .to_str()
+        .ok_or_else(|| format!("start file {}: the path is not UTF-8", path.display()))?
+        .to_string();
+    let (state, hash) = load(st, n, material, 0)?;
+    st.blake3 = Some(hash);
+    let phi = state.volume_fraction();
+    if let Some(given) = st.phi {
+        if given != phi {
+            return Err(format!(
+                "start.phi = {given}, but the file's volume fraction is {phi} (memjam measures \
+                 it: leave start.phi out)"
+            ));
+        }
+    }
+    st.phi = Some(phi);
+    Ok(())
+}
+
+/// The state a `start` file describes (its particles in id order, their velocities, the
+/// engine's RNG seeded with `seed`) and the file's blake3, which must be the planned or
+/// pinned one.
+pub fn load(
+    st: &Start,
+    n: usize,
+    material: &Material,
+    seed: u64,
+) -> Result<(State, String), String> {
+    let path = PathBuf::from(&st.file);
+    let name = path.display();
+    let bytes = std::fs::read(&path).map_err(|e| format!("start file {name}: {e}"))?;
+    let hash = blake3::hash(&bytes).to_hex().to_string();
+    if let Some(want) = &st.blake3 {
+        if *want != hash {
+            return Err(format!(
+                "start file {name} has blake3 {hash}, not the {want} it was planned (or \
+                 pinned) with: the file changed; plan again to start from its new content"
+            ));
+        }
+    }
+    let format: Format = st.format.parse()?;
+    let text =
+        std::str::from_utf8(&bytes).map_err(|e| format!("start file {name}: not text ({e})"))?;
+    let q = read(text, format).map_err(|e| format!("start file {name}: {e}"))?;
+    if q.pos.len() != n {
+        return Err(format!(
+            "start file {name} has {} particles, the stage's n is {n}: set n = {}",
+            q.pos.len(),
+            q.pos.len()
+        ));
+    }
+    let m = material;
+    // The time step is chosen for the material's smallest particle, and pressures are in
+    // units of its ⟨r⟩: the file's particles must be the material's.
+    let (lo, hi) = (m.r_min() * (1.0 - 1e-9), m.r_max() * (1.0 + 1e-9));
+    if let Some(k) = q.pos.iter().position(|x| x[3] < lo || x[3] > hi) {
+        return Err(format!(
+            "start file {name}: particle {} has radius {:e}, outside the material's [{:e}, \
+             {:e}] (r_mean = {:e}, w = {}); set material.r_mean and material.w to describe \
+             the file's particles",
+            q.id[k],
+            q.pos[k][3],
+            m.r_min(),
+            m.r_max(),
+            m.r_mean,
+            m.w
+        ));
+    }
+    if let Some(k) = q
+        .density
+        .iter()
+        .position(|d| (d / m.rho - 1.0).abs() > 1e-6)
+    {
+        return Err(format!(
+            "start file {name}: atom {} has density {}, the material's rho is {}: set \
+             material.rho to the file's",
+            q.id[k], q.density[k], m.rho
+        ));
+    }
+    let s = state_from_particles(m.clone(), PeriodicBox { l: q.l }, q.pos, q.vel, seed);
+    Ok((s, hash))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -410,6 +541,26 @@ mod tests {
         // 1.5 − (−1) = 2.5 → 0.5; −0.5 + 1 = 0.5; 2.5 → 0.5.
         assert_eq!(p.pos[1], [0.5, 0.5, 0.5, 0.1]);
         assert_eq!(p.vel, [[0.0; 3]; 2], "no Velocities section: at rest");
+    }
+
+    #[test]
+    fn particles_come_in_id_order_whatever_the_file_order() {
+        let text = "t\n\n3 atoms\n0 4 xlo xhi\n0 4 ylo yhi\n0 4 zlo zhi\n\nAtoms # sphere\n\n3 1 0.2 1000 3 3 3\n1 1 0.4 1000 1 1 1\n2 1 0.6 1000 2 2 2\n\nVelocities\n\n2 0 0.2 0\n3 0 0.3 0\n1 0 0.1 0\n";
+        let p = read(text, Format::LammpsData).unwrap();
+        assert_eq!(p.id, [1, 2, 3]);
+        assert_eq!(
+            p.pos.iter().map(|x| x[0]).collect::<Vec<_>>(),
+            [1.0, 2.0, 3.0]
+        );
+        assert_eq!(
+            p.pos.iter().map(|x| x[3]).collect::<Vec<_>>(),
+            [0.2, 0.3, 0.1]
+        );
+        assert_eq!(
+            p.vel.iter().map(|v| v[1]).collect::<Vec<_>>(),
+            [0.1, 0.2, 0.3]
+        );
+        assert_eq!(p.density, [1000.0; 3]);
     }
 
     #[test]

@@ -65,6 +65,12 @@ pub trait Catalog {
     fn kind(&self, name: &str) -> Option<&'static StageKind>;
     /// The stage instances and named target groups of a scene; errors name the scene key.
     fn expand(&self, scene: &toml::Table) -> Result<Expanded, (String, String)>;
+    /// Completes a stage's normalised parameters with what the key needs from outside the
+    /// pipeline file (a start file's content hash); `dir` is the pipeline file's folder,
+    /// which relative paths are relative to.
+    fn resolve(&self, _kind: &str, _params: &mut Value, _dir: &Path) -> Result<(), String> {
+        Ok(())
+    }
 }
 
 /// A scene's stage instances, and target groups (name → stage names).
@@ -310,8 +316,12 @@ impl Plan {
                     format!("unknown stage kind '{}'", d.kind),
                 )
             })?;
-            let params =
+            let mut params =
                 (kind.params)(&d.params).map_err(|m| err(d.params_line, key(".params"), m))?;
+            let dir = file.parent().unwrap_or(Path::new(""));
+            catalog
+                .resolve(kind.name, &mut params, dir)
+                .map_err(|m| err(d.params_line, key(".params"), m))?;
             for (input, (up, l)) in &d.inputs {
                 if !kind.accepts(input) {
                     return Err(err(

@@ -46,6 +46,26 @@ impl Catalog for Stages {
     fn expand(&self, scene: &toml::Table) -> Result<Expanded, (String, String)> {
         scene::expand(scene)
     }
+
+    fn resolve(
+        &self,
+        kind: &str,
+        params: &mut serde_json::Value,
+        dir: &std::path::Path,
+    ) -> Result<(), String> {
+        match kind {
+            "prepare" => {
+                let mut p: study::Prepare =
+                    serde_json::from_value(params.clone()).map_err(|e| e.to_string())?;
+                if let Some(st) = &mut p.start {
+                    crate::formats::import::resolve(st, dir, p.n, &p.material)?;
+                    params["start"] = serde_json::to_value(st).map_err(|e| e.to_string())?;
+                }
+                Ok(())
+            }
+            _ => Ok(()),
+        }
+    }
 }
 
 /// The code hash of a stage kind. Every registered kind has one (a test checks it).

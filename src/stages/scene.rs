@@ -25,6 +25,9 @@
 //! (ε_SJ without reversals). A `shear` set may name its own `seeds`, `cycles`, `amplitude`
 //! and `loading_only` (many states sheared once for the master curve, a few through the
 //! cycles for the reversal law); a state listed twice for one seed is refused.
+//! `start = { file = "s{seed}.data", format = "lammps-data" }` (or `"xyz"`) prepares each
+//! seed from a packing of another tool's (`{seed}` stands for the seed; the file is relative
+//! to the pipeline's folder) instead of a random gas.
 
 use serde::{Deserialize, Serialize};
 use serde_json::{json, Value};
@@ -50,6 +53,9 @@ struct Scene {
     phi0: f64,
     #[serde(default = "phi_t")]
     phi_t: f64,
+    /// Start every seed's preparation from a file instead of a random gas.
+    #[serde(default)]
+    start: Option<SceneStart>,
     rate_tc: f64,
     /// Peak ε̇·t_c of the preparation (default: rate_tc).
     #[serde(default)]
@@ -108,6 +114,15 @@ struct Scene {
     /// Parameters of the meso-scale landscape model (see `stages::meso::Meso`).
     #[serde(default)]
     meso: Option<toml::Table>,
+}
+
+/// `start = { file = "packings/s{seed}.data", format = "lammps-data" }`: `{seed}` in the
+/// name stands for the seed, so each seed starts from its own packing.
+#[derive(Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct SceneStart {
+    file: String,
+    format: String,
 }
 
 #[derive(Debug, Serialize, Deserialize)]
@@ -195,6 +210,20 @@ pub fn expand(table: &toml::Table) -> Result<Expanded, (String, String)> {
     }
     if sc.phi_max.is_empty() {
         return Err(("phi_max".into(), "at least one φ_max".into()));
+    }
+    if let Some(st) = &sc.start {
+        if sc.seeds.len() > 1 && !st.file.contains("{seed}") {
+            return Err((
+                "start.file".into(),
+                format!(
+                    "{} seeds would all start from the one file '{}' and repeat one \
+                     experiment: name a file per seed with {{seed}} (e.g. \"s{{seed}}.data\"), \
+                     or list one seed",
+                    sc.seeds.len(),
+                    st.file
+                ),
+            ));
+        }
     }
     let mut seen = std::collections::BTreeSet::new();
     for s in &sc.seeds {
@@ -299,15 +328,21 @@ pub fn expand(table: &toml::Table) -> Result<Expanded, (String, String)> {
     }
     for &seed in &sc.seeds {
         let prep = format!("prepare@s{seed}");
+        let mut params = json!({
+            "n": sc.n, "seed": seed, "material": material, "engine": engine,
+            "phi0": sc.phi0, "phi_t": sc.phi_t,
+            "rate_tc": sc.prepare_rate_tc.unwrap_or(sc.rate_tc),
+            "profile": sc.prepare_profile.unwrap_or(sc.profile), "relax": relax,
+        });
+        if let Some(st) = &sc.start {
+            params["start"] = json!({
+                "file": st.file.replace("{seed}", &seed.to_string()), "format": st.format,
+            });
+        }
         stages.push(GenStage {
             name: prep.clone(),
             kind: "prepare".into(),
-            params: json!({
-                "n": sc.n, "seed": seed, "material": material, "engine": engine,
-                "phi0": sc.phi0, "phi_t": sc.phi_t,
-                "rate_tc": sc.prepare_rate_tc.unwrap_or(sc.rate_tc),
-                "profile": sc.prepare_profile.unwrap_or(sc.profile), "relax": relax,
-            }),
+            params,
             inputs: BTreeMap::new(),
         });
         for &pm in &sc.phi_max {
@@ -612,5 +647,54 @@ mod tests {
             .err()
             .unwrap();
         assert!(e.contains("seed 7 is not in seeds"), "{e}");
+    }
+
+    #[test]
+    fn each_seed_starts_from_its_own_file() {
+        use crate::dem::init::{random_gas, GasSpec};
+        use crate::formats::export::{export, Format};
+        let dir = std::env::temp_dir().join(format!("memjam-scene-start-{}", std::process::id()));
+        std::fs::create_dir_all(dir.join("packings")).unwrap();
+        let m = crate::material::Material::default();
+        for seed in [1, 2] {
+            let spec = GasSpec {
+                n: 300,
+                phi: 0.4,
+                seed,
+                v0: 0.0,
+            };
+            let s = random_gas(&m, &spec).unwrap();
+            let text = export(&s, &[], Format::Xyz, 2.2);
+            std::fs::write(dir.join(format!("packings/s{seed}.xyz")), text).unwrap();
+        }
+        let scene = |file: &str, seeds: &str| {
+            let text = format!(
+                "[pipeline]\nname = \"t\"\ntargets = [\"isotropic\"]\n[scene]\nn = 300\n\
+                 seeds = {seeds}\nrate_tc = 1e-3\nphi_max = [0.8]\ncycles = 1\n\
+                 start = {{ file = \"{file}\", format = \"xyz\" }}\n"
+            );
+            Plan::parse(&dir.join("t.toml"), &text, &crate::stages::Stages)
+                .map_err(|e| e.to_string())
+        };
+        let p = scene("packings/s{seed}.xyz", "[1, 2]").unwrap();
+        let start = |name: &str| p.get(name).unwrap().params["start"].clone();
+        let (a, b) = (start("prepare@s1"), start("prepare@s2"));
+        assert!(
+            a["file"].as_str().unwrap().ends_with("packings/s1.xyz"),
+            "{a}"
+        );
+        assert!(
+            b["file"].as_str().unwrap().ends_with("packings/s2.xyz"),
+            "{b}"
+        );
+        assert_ne!(a["blake3"], b["blake3"]);
+        assert!((a["phi"].as_f64().unwrap() - 0.4).abs() < 1e-12);
+        let e = scene("packings/s1.xyz", "[1, 2]").err().unwrap();
+        assert!(
+            e.contains("scene.start.file") && e.contains("{seed}"),
+            "{e}"
+        );
+        assert!(scene("packings/s1.xyz", "[1]").is_ok());
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 }

@@ -97,6 +97,28 @@ pub fn scratch(suite: &str, name: &str) -> Scratch {
     Scratch(p)
 }
 
+/// `memjam ARGS…` in the folder `cwd` (its store: `$MEMJAM_STORE` or `cwd/.memjam` unless
+/// ARGS name one).
+pub fn memjam_in(cwd: &Path, args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_memjam"))
+        .args(args)
+        .current_dir(cwd)
+        .output()
+        .expect("memjam runs")
+}
+
+/// Standard output of a command that must succeed (else its output is the failure).
+pub fn ok(o: Output) -> String {
+    assert!(
+        o.status.success(),
+        "memjam failed ({:?}): {}\n{}",
+        o.status,
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+    String::from_utf8(o.stdout).expect("UTF-8 output")
+}
+
 /// `memjam run PIPELINE --store STORE EXTRA…`, which must succeed.
 pub fn run(bin: &str, pipeline: &Path, store: &Path, extra: &[&str]) -> Output {
     let o = Command::new(bin)

@@ -1,5 +1,7 @@
-//! prepare: a random gas at φ₀, isotropic compression to φ_t, relaxation.
+//! prepare: a random gas at φ₀ (or a packing from a file), isotropic compression to φ_t,
+//! relaxation.
 
+use crate::formats::import::{self, Start};
 use crate::pipeline::stage::CostInput;
 use serde::{Deserialize, Serialize};
 use serde_json::{json, Value};
@@ -31,6 +33,10 @@ pub struct Prepare {
     /// Sample every this many steps.
     #[serde(default = "every")]
     pub every: u64,
+    /// Start from this file's packing (its velocities too) instead of a random gas at φ₀
+    /// (`phi0` and `v0` then play no part).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub start: Option<Start>,
 }
 
 fn phi0() -> f64 {
@@ -55,7 +61,11 @@ impl Params for Prepare {
         self.material.validate().map_err(|e| e.to_string())?;
         check_phi("phi0", self.phi0)?;
         check_phi("phi_t", self.phi_t)?;
-        if self.phi_t < self.phi0 {
+        if let Some(st) = &self.start {
+            st.format
+                .parse::<import::Format>()
+                .map_err(|e| format!("start.format: {e}"))?;
+        } else if self.phi_t < self.phi0 {
             return Err(format!(
                 "phi_t = {} is below phi0 = {}",
                 self.phi_t, self.phi0
@@ -73,9 +83,10 @@ impl Params for Prepare {
 
 pub(super) fn prepare_cost(c: &CostInput) -> Option<f64> {
     let p: Prepare = serde_json::from_value(c.params.clone()).ok()?;
+    let from = p.start.as_ref().and_then(|s| s.phi).unwrap_or(p.phi0);
     let steps = leg_steps(
         &p.material,
-        (p.phi_t / p.phi0).ln() / 3.0,
+        (p.phi_t / from).ln().abs() / 3.0,
         p.rate_tc,
         p.profile,
     ) + p.relax.max_steps as f64 * 0.2;
@@ -85,6 +96,11 @@ pub(super) fn prepare_cost(c: &CostInput) -> Option<f64> {
 pub(super) fn prepare(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> {
     let p: Prepare = parse(v)?;
     let (mut run, mut e) = Runner::start(ctx, &p.engine, |_| {
+        if let Some(st) = &p.start {
+            let (state, _) =
+                import::load(st, p.n, &p.material, p.seed).map_err(StageError::Input)?;
+            return Ok((state, json!({})));
+        }
         let gas = random_gas(
             &p.material,
             &GasSpec {
