@@ -204,7 +204,17 @@ fn lammps_gives_memjams_pressure_and_contacts_on_the_same_state() {
     // LAMMPS's last force call evaluated with the velocities half a step before those the
     // file holds (measured 5.8e-8 relative; the elastic part agrees to rounding, as at step 0).
     let text = std::fs::read_to_string(dir.0.join("after.data")).unwrap();
+    // What a prepare stage's `start` makes of it: LAMMPS's radii and densities pass the
+    // checks against our material.
+    let st = import::Start {
+        file: dir.0.join("after.data").to_str().unwrap().into(),
+        format: "lammps-data".into(),
+        blake3: None,
+        phi: None,
+    };
+    let (started, _) = import::load(&st, 500, &m, 1).expect("LAMMPS's file starts a stage");
     let p = import::read(&text, import::Format::LammpsData).unwrap();
+    assert_eq!(started.pos, p.pos);
     assert_eq!(p.pos.len(), 500);
     for a in 0..3 {
         assert!(
