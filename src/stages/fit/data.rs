@@ -39,6 +39,7 @@ pub(super) struct ShearExp {
 #[derive(Clone)]
 pub(super) struct Sat {
     pub seed: u64,
+    pub phi_max: f64,
     pub phi: f64,
     pub p: f64,
     pub tau: f64,
@@ -158,6 +159,7 @@ pub(super) fn read(ctx: &Ctx) -> Result<Data, StageError> {
         for k in 0..h.rows() {
             d.sat.push(Sat {
                 seed: seed[0],
+                phi_max: pm[0],
                 phi: phi[k],
                 p: p[k],
                 tau: tau[k],

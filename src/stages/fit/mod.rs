@@ -83,6 +83,10 @@ pub struct FitParams {
     /// Table 2's φ_J: φ_c (the saturation states' own) or the state's initial φ_J^1.
     #[serde(default = "yes")]
     pub table2_phi_c: bool,
+    /// Table 1's φ_J on the saturation states: φ_c (the critical state they reach) or the
+    /// initial φ_J^1 of the packing each was sheared from (states at or below it left out).
+    #[serde(default = "yes")]
+    pub table1_shear_phi_c: bool,
     /// C₀ of `eq:cstareqn` (the scene's `c0`, which analyse.shear's C* criterion also uses).
     #[serde(default = "c0")]
     pub c0: f64,

@@ -26,11 +26,7 @@ pub(super) fn compute(d: &Data, p: &FitParams) -> Out {
     master_curves(&mut out, d, p, phi_c);
     reversal_law(&mut out, d, phi_c);
     table_one_isotropic(&mut out, d, p);
-    let sat_pts: Vec<_> = jammed
-        .iter()
-        .filter(|s| s.phi > phi_c)
-        .map(|s| (s.phi, phi_c, s.p, s.c, s.c_star, s.f_nr))
-        .collect();
+    let sat_pts = saturation_points(d, &jammed, p, phi_c);
     table_one(&mut out, Branches::Shear, &sat_pts, p.c0);
     table_two(&mut out, d, p, phi_c);
     consistency(&mut out, &phi_maxes, phi_c);
@@ -250,11 +246,34 @@ fn asymptotic_relation(
     }
 }
 
-/// The first-cycle φ_J of the packing a shear state was taken from.
-fn phi_j_first_of(d: &Data, s: &ShearExp) -> Option<f64> {
+/// Table 1's points (φ, φ_J, p, C, C*, f_NR) of the jammed saturation states: against φ_c,
+/// or (`table1_shear_phi_c = false`) against the first-cycle φ_J of the packing each was
+/// sheared from; states at or below their φ_J are left out.
+fn saturation_points(
+    d: &Data,
+    jammed: &[&Sat],
+    p: &FitParams,
+    phi_c: f64,
+) -> Vec<(f64, f64, f64, f64, f64, f64)> {
+    jammed
+        .iter()
+        .filter_map(|s| {
+            let j = if p.table1_shear_phi_c {
+                Some(phi_c)
+            } else {
+                phi_j_first(d, s.seed, s.phi_max)
+            };
+            j.filter(|&j| s.phi > j)
+                .map(|j| (s.phi, j, s.p, s.c, s.c_star, s.f_nr))
+        })
+        .collect()
+}
+
+/// The first-cycle φ_J of a seed's packing over-compressed to φ_max.
+fn phi_j_first(d: &Data, seed: u64, phi_max: f64) -> Option<f64> {
     d.iso
         .iter()
-        .find(|r| r.seed == s.seed && r.phi_max == s.phi_max && r.cycle == 1)
+        .find(|r| r.seed == seed && r.phi_max == phi_max && r.cycle == 1)
         .map(|r| r.phi_j)
 }
 
@@ -270,7 +289,7 @@ fn master_curves(out: &mut Out, d: &Data, p: &FitParams, phi_c: f64) {
         let mut x = Vec::new();
         let mut e = Vec::new();
         for s in &d.shear {
-            let Some(j) = phi_j_first_of(d, s) else {
+            let Some(j) = phi_j_first(d, s.seed, s.phi_max) else {
                 continue;
             };
             let xs = scaled(s.phi, phi_c, j);
@@ -436,7 +455,7 @@ fn table_two(out: &mut Out, d: &Data, p: &FitParams, phi_c: f64) {
             let reference = if p.table2_phi_c {
                 Some(phi_c)
             } else {
-                phi_j_first_of(d, s)
+                phi_j_first(d, s.seed, s.phi_max)
             };
             if let (true, Some(j)) = (v.is_finite() && e.is_finite() && e > 0.0, reference) {
                 phi.push(s.phi);
@@ -486,5 +505,52 @@ mod tests {
         fine.ok(names::RATIO_INF_FIRST, "r", 1.65, 0.07, 2);
         consistency(&mut fine, &[0.68, 0.82], 0.6567);
         assert!(fine.rows.iter().all(|c| c.flag.is_empty()));
+    }
+
+    #[test]
+    fn saturation_states_are_read_against_phi_c_or_their_branch() {
+        let iso = |seed, phi_max, phi_j| Iso {
+            seed,
+            phi_max,
+            cycle: 1,
+            phi_j,
+            se: 1e-4,
+        };
+        let sat = |seed, phi_max, phi| Sat {
+            seed,
+            phi_max,
+            phi,
+            p: 0.01,
+            tau: 0.0,
+            c: 6.5,
+            c_star: 6.6,
+            f_nr: 0.95,
+            relaxed: true,
+        };
+        let d = Data {
+            iso: vec![iso(1, 0.82, 0.664), iso(1, 0.9, 0.665), iso(2, 0.82, 0.663)],
+            sat: vec![
+                sat(1, 0.82, 0.66),
+                sat(1, 0.9, 0.7),
+                sat(2, 0.82, 0.67),
+                sat(3, 0.82, 0.7),
+            ],
+            ..Data::default()
+        };
+        let jammed: Vec<&Sat> = d.sat.iter().collect();
+        let mut p: FitParams = serde_json::from_value(serde_json::json!({})).unwrap();
+        let refs = |p: &FitParams| -> Vec<(f64, f64)> {
+            saturation_points(&d, &jammed, p, 0.6565)
+                .iter()
+                .map(|q| (q.0, q.1))
+                .collect()
+        };
+        assert_eq!(
+            refs(&p),
+            [(0.66, 0.6565), (0.7, 0.6565), (0.67, 0.6565), (0.7, 0.6565)]
+        );
+        p.table1_shear_phi_c = false;
+        // φ = 0.66 is below its branch's 0.664; seed 3 has no branch.
+        assert_eq!(refs(&p), [(0.7, 0.665), (0.67, 0.663)]);
     }
 }
