@@ -34,6 +34,9 @@ pub(super) struct ShearExp {
     pub resisted: u64,
     pub eps_sj_r: f64,
     pub growth: [(f64, f64); 4],
+    /// The initial values (τ/p)⁰ and F_d⁰ of the growth fits: a fit whose maximum lies below
+    /// its start describes a decay, not a growth.
+    pub start: [f64; 2],
 }
 
 #[derive(Clone)]
@@ -55,6 +58,18 @@ pub(super) struct Data {
     pub points: Vec<Point>,
     pub shear: Vec<ShearExp>,
     pub sat: Vec<Sat>,
+}
+
+impl ShearExp {
+    /// Whether growth quantity `g` (in `names::GROWTH` order) comes from a rising fit: a
+    /// growth rate needs its maximum above its start; the maxima themselves always count.
+    pub fn rises(&self, g: usize) -> bool {
+        match g {
+            1 => self.start[0] < self.growth[0].0,
+            3 => self.start[1] < self.growth[2].0,
+            _ => true,
+        }
+    }
 }
 
 impl Data {
@@ -150,6 +165,7 @@ pub(super) fn read(ctx: &Ctx) -> Result<Data, StageError> {
                 (g("fd_max")?, g("fd_max_se")?),
                 (g("beta_f")?, g("beta_f_se")?),
             ],
+            start: [g("ratio_0")?, g("fd_0")?],
         });
         let h = ctx.input_table(&input, "halves")?;
         let col = |n: &str| -> Result<Vec<f64>, StageError> { Ok(h.get_f64(n)?.to_vec()) };

@@ -83,6 +83,21 @@ pub struct FitParams {
     /// Table 2's φ_J: φ_c (the saturation states' own) or the state's initial φ_J^1.
     #[serde(default = "yes")]
     pub table2_phi_c: bool,
+    /// Table 2 on the states jammed before the shear only (φ above the first-cycle φ_J of
+    /// the packing each was sheared from): eq:stressratioeqn and eq:fabriceqn grow from the
+    /// initial (τ/p)⁰ and F_d⁰ of a jammed state, which an unjammed one (p ≈ 0) lacks.
+    #[serde(default)]
+    pub table2_jammed_only: bool,
+    /// Table 2's growth rates β_s, β_F only from states whose τ/p (F_d) rises to its maximum:
+    /// the paper's β is the "growth rate" of eq:stressratioeqn from (τ/p)⁰ to (τ/p)^max;
+    /// a state that starts unjammed (τ/p of p ≈ 0) or overshoots decays instead, and the
+    /// rate of that decay is another quantity.
+    #[serde(default = "yes")]
+    pub table2_rising_only: bool,
+    /// Table 2 on states with φ/φ_J − 1 ≤ this only (none: all; the paper extracted it "for
+    /// states with volume fraction close to the jamming volume fraction").
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub table2_x_max: Option<f64>,
     /// Table 1's φ_J on the saturation states: φ_c (the critical state they reach) or the
     /// initial φ_J^1 of the packing each was sheared from (states at or below it left out).
     #[serde(default = "yes")]

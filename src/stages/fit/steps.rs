@@ -457,7 +457,15 @@ fn table_two(out: &mut Out, d: &Data, p: &FitParams, phi_c: f64) {
             } else {
                 phi_j_first(d, s.seed, s.phi_max)
             };
-            if let (true, Some(j)) = (v.is_finite() && e.is_finite() && e > 0.0, reference) {
+            let jammed = phi_j_first(d, s.seed, s.phi_max).is_some_and(|j| s.phi > j);
+            let near =
+                reference.is_some_and(|j| p.table2_x_max.is_none_or(|m| s.phi / j - 1.0 <= m));
+            let wanted =
+                (jammed || !p.table2_jammed_only) && (!p.table2_rising_only || s.rises(g)) && near;
+            if let (true, Some(j)) = (
+                wanted && v.is_finite() && e.is_finite() && e > 0.0,
+                reference,
+            ) {
                 phi.push(s.phi);
                 pj.push(j);
                 q.push(v);
@@ -505,6 +513,33 @@ mod tests {
         fine.ok(names::RATIO_INF_FIRST, "r", 1.65, 0.07, 2);
         consistency(&mut fine, &[0.68, 0.82], 0.6567);
         assert!(fine.rows.iter().all(|c| c.flag.is_empty()));
+    }
+
+    #[test]
+    fn only_rising_fits_give_growth_rates() {
+        let exp = |ratio_0: f64, fd_0: f64| ShearExp {
+            seed: 1,
+            phi_max: 0.82,
+            phi: 0.67,
+            eps_sj: [0.0; 3],
+            rejammed: 0,
+            resisted: 0,
+            eps_sj_r: f64::NAN,
+            growth: [(0.2, 0.01), (50.0, 5.0), (0.15, 0.01), (40.0, 4.0)],
+            start: [ratio_0, fd_0],
+        };
+        // τ/p from 0 up to 0.2 and F_d from −0.05 up to 0.15: every quantity counts.
+        let up = exp(0.0, -0.05);
+        assert!((0..4).all(|g| up.rises(g)));
+        // A state that starts unjammed: τ/p of p ≈ 0 decays to its maximum; F_d overshoots.
+        let down = exp(0.9, 0.2);
+        assert_eq!(
+            (0..4).map(|g| down.rises(g)).collect::<Vec<_>>(),
+            [true, false, true, false],
+            "the maxima count, the rates of a decay do not"
+        );
+        // NaN starts (failed fits) give no rate.
+        assert!(!exp(f64::NAN, f64::NAN).rises(1));
     }
 
     #[test]
