@@ -25,7 +25,7 @@
 //!    fits (φ_J = φ_c by default).
 //!
 //! φ_c in 3–5 is the saturation value, or, when the scene has no jammed saturation states,
-//! the free strexp fit's (the table says which through `phi_c_used`).
+//! the `phi_c` parameter if given, else the free strexp fit's (`phi_c_used` says which value).
 
 mod data;
 mod out;
@@ -94,6 +94,11 @@ pub struct FitParams {
     /// rate of that decay is another quantity.
     #[serde(default = "yes")]
     pub table2_rising_only: bool,
+    /// φ_c for a scene without jammed saturation states (e.g. a rate scan of the isotropic
+    /// cycles alone, taking φ_c from the converged scene's fit): eq:strexp and what follows
+    /// use it where the scene measures none.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub phi_c: Option<f64>,
     /// Table 2 on states with φ/φ_J − 1 ≤ this only (none: all; the paper extracted it "for
     /// states with volume fraction close to the jamming volume fraction").
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -147,6 +152,12 @@ impl Params for FitParams {
         }
         if !(self.sat_p_min >= 0.0 && self.sat_p_min.is_finite()) {
             return Err(format!("sat_p_min = {} must be ≥ 0", self.sat_p_min));
+        }
+        if let Some(pc) = self.phi_c.filter(|v| !(*v > 0.0 && *v < 1.0)) {
+            return Err(format!("phi_c = {pc} must lie in (0, 1)"));
+        }
+        if let Some(m) = self.table2_x_max.filter(|v| !(*v > 0.0 && v.is_finite())) {
+            return Err(format!("table2_x_max = {m} must be positive"));
         }
         names::check_thresholds(self.c0, self.fnr_threshold)
     }

@@ -19,7 +19,7 @@ pub(super) fn compute(d: &Data, p: &FitParams) -> Out {
     let phi_maxes = d.phi_maxes();
     let first = first_cycle_phi_j(&mut out, d, &phi_maxes);
     let jammed = saturation_phi_c(&mut out, d, p);
-    let Some(phi_c) = memory_of_cycles(&mut out, d, &phi_maxes) else {
+    let Some(phi_c) = memory_of_cycles(&mut out, d, &phi_maxes, p.phi_c) else {
         return out;
     };
     asymptotic_relation(&mut out, &phi_maxes, &first, phi_c);
@@ -132,9 +132,14 @@ fn saturation_phi_c<'a>(out: &mut Out, d: &'a Data, p: &FitParams) -> Vec<&'a Sa
 }
 
 /// Step 3: `eq:strexp`, the stretched exponential in M: free (its φ_c as a check) and with φ_c
-/// fixed at the saturation value (μ_i, β_i, φ_J^∞ per φ_max). Returns the φ_c the later
-/// steps use: the saturation value, else the free fit's.
-fn memory_of_cycles(out: &mut Out, d: &Data, phi_maxes: &[f64]) -> Option<f64> {
+/// fixed at the saturation value, or `given_phi_c` without one (μ_i, β_i, φ_J^∞ per φ_max).
+/// Returns the φ_c the later steps use: that value, else the free fit's.
+fn memory_of_cycles(
+    out: &mut Out,
+    d: &Data,
+    phi_maxes: &[f64],
+    given_phi_c: Option<f64>,
+) -> Option<f64> {
     let group: Vec<usize> = d
         .iso
         .iter()
@@ -163,7 +168,7 @@ fn memory_of_cycles(out: &mut Out, d: &Data, phi_maxes: &[f64]) -> Option<f64> {
             f
         }),
     );
-    let sat_phi_c = out.value(names::PHI_C);
+    let sat_phi_c = out.value(names::PHI_C).or(given_phi_c);
     let inf_names: Vec<String> = phi_maxes.iter().map(|&m| names::phi_j_inf(m)).collect();
     let (fixed, off) = match sat_phi_c {
         Some(pc) => (fit_strexp(&sd, Some(pc)), 0),
