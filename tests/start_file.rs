@@ -71,6 +71,19 @@ fn a_packing_from_a_lammps_or_xyz_file_starts_the_study() {
     ok(memjam(&["run", "gas.toml"], &d));
     let gas = last_key(&d, "prepare");
     for (fmt, file) in [("lammps-data", "gas.data"), ("xyz", "gas.xyz")] {
+        // By stage name, as a user would; the same bytes as by key.
+        let by_name = ok(memjam(
+            &[
+                "export",
+                "prepare",
+                "--pipeline",
+                "gas.toml",
+                "--format",
+                fmt,
+            ],
+            &d,
+        ));
+        assert_eq!(by_name, ok(memjam(&["export", &gas, "--format", fmt], &d)));
         ok(memjam(
             &["export", &gas, "--format", fmt, "--out", file],
             &d,

@@ -12,7 +12,7 @@ use memjam::report::constants::{constants_json, constants_text, num};
 
 use super::common::{
     code_hash, load_plan, object_prefix, only_stage_of_kind, plan_or_quick, read_events,
-    stored_table, StoreArg,
+    stored_manifest, stored_table, StoreArg,
 };
 use super::{failed, Failure};
 
@@ -64,8 +64,12 @@ pub struct ReportArgs {
 
 #[derive(Args)]
 pub struct ExportArgs {
-    /// An object (key prefix or a path inside the store).
+    /// An object (key prefix or a path inside the store), or with --pipeline a stage name.
     object: String,
+    /// Read OBJECT as a stage of this pipeline file (as `memjam table` names them), e.g.
+    /// `memjam export prepare@s1 --pipeline pipelines/quick.toml`.
+    #[arg(long, value_name = "FILE")]
+    pipeline: Option<PathBuf>,
     /// vtu (ParaView), xyz (extended XYZ, OVITO), network (the strong-force network as VTK
     /// polylines), lammps-data (a `read_data` file, atom_style sphere, units si), lammps-dump
     /// (one frame of a text dump: OVITO, LAMMPS `rerun`).
@@ -154,8 +158,14 @@ pub fn report(a: ReportArgs) -> Result<(), Failure> {
 pub fn export(a: ExportArgs) -> Result<(), Failure> {
     let format: Format = a.format.parse().map_err(Failure::Input)?;
     let store = a.store.open()?;
-    let key = store.resolve(&object_prefix(&a.object))?;
-    let m = store.manifest(&key).map_err(failed)?;
+    let m = match &a.pipeline {
+        Some(p) => stored_manifest(&load_plan(p)?, &store, &a.object)?,
+        None => {
+            let key = store.resolve(&object_prefix(&a.object))?;
+            store.manifest(&key).map_err(failed)?
+        }
+    };
+    let key = m.key.clone();
     // --state names one of this object's files, nothing else: no path, no other object.
     let file = format!("{}.json", a.state);
     let states: Vec<&str> = m
