@@ -5,6 +5,7 @@
 
 use super::super::plot::{Figure, Mark, Panel, Series};
 use super::{thin, Data};
+use crate::fit::relations;
 use crate::pipeline::table::Table;
 
 /// The rows of `used` for one relation's quantity on one set of branches, sorted by x:
@@ -29,9 +30,22 @@ fn rows(u: &Table, quantity: &str, branches: &str) -> Vec<[f64; 5]> {
     v
 }
 
+/// A law of x alone on a fine grid over the points' range (a line through the points' own x
+/// would show kinks where they are sparse).
+type Law<'a> = &'a dyn Fn(f64) -> f64;
+
 /// One panel: the data, our law and the paper's. `smooth` when the law is a function of x
-/// alone (drawn as a line through the points' x); otherwise it is drawn at each point.
-fn panel(title: &str, y_label: &str, r: &[[f64; 5]], smooth: bool, max: usize) -> Option<Panel> {
+/// alone (drawn as a line: on a grid where `laws` gives it, else through the points' x);
+/// otherwise it is drawn at each point. Error bars are cut at a quarter of the data's span
+/// beyond it, so that one state whose growth fit failed does not flatten the rest.
+fn panel(
+    title: &str,
+    y_label: &str,
+    r: &[[f64; 5]],
+    smooth: bool,
+    max: usize,
+    laws: Option<(Law, Law)>,
+) -> Option<Panel> {
     if r.is_empty() {
         return None;
     }
@@ -43,10 +57,20 @@ fn panel(title: &str, y_label: &str, r: &[[f64; 5]], smooth: bool, max: usize) -
             .collect()
     };
     p.push(Series::new("DEM (points fitted)", thin(pick(1), max), Mark::Circle, 1).size(2));
+    let (lo, hi) = r
+        .iter()
+        .filter(|q| q[1].is_finite())
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), q| {
+            (a.min(q[1]), b.max(q[1]))
+        });
+    let margin = 0.25 * (hi - lo);
     let errors: Vec<(f64, f64)> = r
         .iter()
         .filter(|q| q[2].is_finite())
-        .flat_map(|q| [(q[0], q[1] - q[2]), (q[0], q[1] + q[2])])
+        .flat_map(|q| {
+            let cut = |y: f64| y.clamp(lo - margin, hi + margin);
+            [(q[0], cut(q[1] - q[2])), (q[0], cut(q[1] + q[2]))]
+        })
         .collect();
     if !errors.is_empty() {
         p.push(Series::new("± standard error", errors, Mark::Cross, 1).size(2));
@@ -57,7 +81,23 @@ fn panel(title: &str, y_label: &str, r: &[[f64; 5]], smooth: bool, max: usize) -
         v.dedup_by(|a, b| a.0 == b.0);
         thin(v, 200)
     };
-    if smooth {
+    if let (true, Some((our_law, paper_law))) = (smooth, laws) {
+        let (x0, x1) = (r[0][0], r[r.len() - 1][0]);
+        let grid = |f: Law| -> Vec<(f64, f64)> {
+            (0..=200)
+                .map(|k| x0 + (x1 - x0) * k as f64 / 200.0)
+                .map(|x| (x, f(x)))
+                .filter(|q| q.1.is_finite())
+                .collect()
+        };
+        p.push(Series::new("our fit", grid(our_law), Mark::Line, 0));
+        p.push(Series::new(
+            "paper's constants",
+            grid(paper_law),
+            Mark::Dashed,
+            7,
+        ));
+    } else if smooth {
         p.push(Series::new("our fit", line(ours), Mark::Line, 0));
         p.push(Series::new(
             "paper's constants",
@@ -87,7 +127,7 @@ pub fn fig_table1(d: &Data) -> Option<Figure> {
             ("p", "eq:pstareqn", "p", false),
         ] {
             let title = format!("{label} ({name}), {what}");
-            if let Some(p) = panel(&title, label, &rows(u, q, branches), smooth, 1500) {
+            if let Some(p) = panel(&title, label, &rows(u, q, branches), smooth, 1500, None) {
                 panels.push(p);
             }
         }
@@ -117,12 +157,29 @@ pub fn fig_table2(d: &Data) -> Option<Figure> {
     ]
     .iter()
     .filter_map(|(q, label)| {
+        let names = crate::fit::names::table_two(q);
+        let ours: Option<Vec<f64>> = names.iter().map(|n| d.constant(n)).collect();
+        let paper: Option<Vec<f64>> = names
+            .iter()
+            .map(|n| crate::fit::paper::reference(n).map(|r| r.0))
+            .collect();
+        let law = |t: &[f64], x: f64| relations::qaqc(t[0], t[1], t[2], 1.0 + x, 1.0);
+        let (our_law, paper_law);
+        let laws = match (&ours, &paper) {
+            (Some(o), Some(pp)) => {
+                our_law = move |x| law(o, x);
+                paper_law = move |x| law(pp, x);
+                Some((&our_law as Law, &paper_law as Law))
+            }
+            _ => None,
+        };
         panel(
             &format!("{label} (eq:QaQceqn)"),
             label,
             &rows(u, q, "shear"),
             true,
             500,
+            laws,
         )
     })
     .collect();
@@ -133,7 +190,7 @@ pub fn fig_table2(d: &Data) -> Option<Figure> {
         id: "fitT2".into(),
         title: "Table 2 — the growth fits over their data".into(),
         caption: d.caption(
-            "Each shear state's growth constants (from eq:stressratioeqn and eq:fabriceqn fitted along its first loading, ± their standard errors) against φ/φ_J − 1, with eq:QaQceqn at our fitted Q_a, Q_c, Ψ (red) and at the paper's Table 2 (black, dashed).",
+            "Each shear state's growth constants (from eq:stressratioeqn and eq:fabriceqn fitted along its first loading, ± their standard errors) against φ/φ_J − 1, with eq:QaQceqn at our fitted Q_a, Q_c, Ψ (red) and at the paper's Table 2 (black, dashed). β_s and β_F come only from states whose τ/p or F_d rises to its maximum (fit parameter table2_rising_only, default: a decay's rate is not a growth rate); error bars longer than a quarter of the data's span beyond it are cut there.",
         ),
         panels,
         cols: 2,
