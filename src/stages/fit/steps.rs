@@ -263,15 +263,20 @@ fn saturation_points(
     jammed
         .iter()
         .filter_map(|s| {
-            let j = if p.table1_shear_phi_c {
-                Some(phi_c)
-            } else {
-                phi_j_first(d, s.seed, s.phi_max)
-            };
-            j.filter(|&j| s.phi > j)
+            reference(p.table1_shear_phi_c, phi_c, d, s.seed, s.phi_max)
+                .filter(|&j| s.phi > j)
                 .map(|j| (s.phi, j, s.p, s.c, s.c_star, s.f_nr))
         })
         .collect()
+}
+
+/// The φ_J a shear state's x is measured from: φ_c, or the first-cycle φ_J of its packing.
+fn reference(use_phi_c: bool, phi_c: f64, d: &Data, seed: u64, phi_max: f64) -> Option<f64> {
+    if use_phi_c {
+        Some(phi_c)
+    } else {
+        phi_j_first(d, seed, phi_max)
+    }
 }
 
 /// The first-cycle φ_J of a seed's packing over-compressed to φ_max.
@@ -457,11 +462,7 @@ fn table_two(out: &mut Out, d: &Data, p: &FitParams, phi_c: f64) {
         let mut se = Vec::new();
         for s in &d.shear {
             let (v, e) = s.growth[g];
-            let reference = if p.table2_phi_c {
-                Some(phi_c)
-            } else {
-                phi_j_first(d, s.seed, s.phi_max)
-            };
+            let reference = reference(p.table2_phi_c, phi_c, d, s.seed, s.phi_max);
             let jammed = phi_j_first(d, s.seed, s.phi_max).is_some_and(|j| s.phi > j);
             let near =
                 reference.is_some_and(|j| p.table2_x_max.is_none_or(|m| s.phi / j - 1.0 <= m));
