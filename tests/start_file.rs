@@ -63,13 +63,18 @@ fn runs(dir: &Path) -> usize {
         .count()
 }
 
+/// A packing of our own at φ = 0.5 (`gas.toml`), to be exported as a user would hand it
+/// over; its object key.
+fn gas(dir: &Path) -> String {
+    pipeline(dir, "gas.toml", "phi_t = 0.5");
+    ok(memjam(&["run", "gas.toml"], dir));
+    last_key(dir, "prepare")
+}
+
 #[test]
 fn a_packing_from_a_lammps_or_xyz_file_starts_the_study() {
     let d = scratch("start", "formats");
-    // A packing of our own at φ = 0.5, exported as a user would hand it over.
-    pipeline(&d, "gas.toml", "phi_t = 0.5");
-    ok(memjam(&["run", "gas.toml"], &d));
-    let gas = last_key(&d, "prepare");
+    let gas = gas(&d);
     for (fmt, file) in [("lammps-data", "gas.data"), ("xyz", "gas.xyz")] {
         // By stage name, as a user would; the same bytes as by key.
         let by_name = ok(memjam(
@@ -142,9 +147,7 @@ fn a_packing_from_a_lammps_or_xyz_file_starts_the_study() {
 #[test]
 fn a_start_file_that_cannot_start_the_stage_is_refused_when_planned() {
     let d = scratch("start", "refused");
-    pipeline(&d, "gas.toml", "phi_t = 0.5");
-    ok(memjam(&["run", "gas.toml"], &d));
-    let gas = last_key(&d, "prepare");
+    let gas = gas(&d);
     ok(memjam(
         &[
             "export",
