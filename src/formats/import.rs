@@ -127,7 +127,6 @@ fn lammps_data(text: &str) -> Result<Particles, String> {
     let mut hi = [f64::NAN; 3];
     let mut section = String::new();
     let mut atoms: BTreeMap<u64, ([f64; 4], f64)> = BTreeMap::new();
-    let mut order: Vec<u64> = Vec::new();
     let mut vel: BTreeMap<u64, [f64; 3]> = BTreeMap::new();
     for (k, raw) in text.lines().enumerate() {
         let line = k + 1;
@@ -195,7 +194,6 @@ fn lammps_data(text: &str) -> Result<Particles, String> {
                 {
                     return Err(format!("line {line}: atom id {id} appears twice"));
                 }
-                order.push(id);
             }
             "Velocities" => {
                 if toks.len() != 4 && toks.len() != 7 {
@@ -234,8 +232,8 @@ fn lammps_data(text: &str) -> Result<Particles, String> {
         vel: Vec::new(),
         density: Vec::new(),
     };
-    for id in order {
-        let (x, rho) = atoms[&id];
+    // The map's order is the ids' (finish keeps it).
+    for (&id, &(x, rho)) in &atoms {
         p.id.push(id);
         p.pos.push([x[0] - lo[0], x[1] - lo[1], x[2] - lo[2], x[3]]);
         p.vel.push(vel.get(&id).copied().unwrap_or([0.0; 3]));
