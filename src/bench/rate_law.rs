@@ -16,7 +16,7 @@ use super::accuracy::{run_scene, stored_table};
 use crate::pipeline::events::{read_all, EventKind, EventLog};
 use crate::pipeline::store::Store;
 use crate::pipeline::table::Table;
-use crate::report::plot::{Figure, Mark, Panel, Series};
+use crate::report::plot::{Figure, Guide, Mark, Panel, Series};
 
 pub const CYCLES: u64 = 5;
 pub const N: usize = 1000;
@@ -90,6 +90,11 @@ pub fn settings() -> Vec<LawSetting> {
         rate_tc: CEILING,
         shear_uniform: false,
     };
+    let capped = |mut s: LawSetting, ceiling: f64| {
+        s.label.push_str(&format!(" ceiling={ceiling:e}"));
+        s.rate_tc = ceiling;
+        s
+    };
     // The same laws on the isotropic legs only: a faster shear after jamming makes the
     // "for good" of ε_SJ easier to satisfy, so the shears are also run at the reference's
     // rate to tell the packing's history from the shear's own rate.
@@ -107,6 +112,10 @@ pub fn settings() -> Vec<LawSetting> {
         agitation(1e-3, 1e-5),
         inertial(3e-3, 1e-5),
         inertial(1e-3, 3e-5),
+        // The scenes' choice (the law on the cycles, the shears uniform) at a tighter gate and
+        // at a lower ceiling: where the fast legs at high pressure lose φ_J.
+        iso_only(agitation(1e-3, 1e-5)),
+        iso_only(capped(agitation(1e-2, 1e-5), 1e-4)),
     ]);
     v
 }
@@ -213,17 +222,45 @@ fn measure(s: &LawSetting, seed: u64, store: &Store, log: &EventLog) -> Result<L
     })
 }
 
-/// Runs every setting for seeds 1..=seeds (all seeds of one setting before the next).
+/// The settings named by `labels`, in that order, and the reference after them when it is
+/// not named (every Δ is against it); all settings when `labels` is empty.
+pub fn select(labels: &[String]) -> Result<Vec<LawSetting>, String> {
+    let all = settings();
+    if labels.is_empty() {
+        return Ok(all);
+    }
+    let mut v = Vec::new();
+    for l in labels {
+        match all.iter().find(|s| s.label == *l) {
+            Some(s) if !v.contains(s) => v.push(s.clone()),
+            Some(_) => return Err(format!("--setting '{l}' is given twice")),
+            None => {
+                let known: Vec<String> = all.iter().map(|s| format!("'{}'", s.label)).collect();
+                return Err(format!(
+                    "--setting '{l}': no such rate-law setting; the settings are {}",
+                    known.join(", ")
+                ));
+            }
+        }
+    }
+    if !v.iter().any(LawSetting::is_reference) {
+        v.push(all[0].clone());
+    }
+    Ok(v)
+}
+
+/// Runs each setting for seeds 1..=seeds (all seeds of one setting before the next).
 pub fn sweep(
     store: &Store,
+    settings: &[LawSetting],
     seeds: u64,
     progress: &mut dyn FnMut(&LawRun),
 ) -> Result<Vec<LawRun>, String> {
     let log = EventLog::create(store).map_err(|e| e.to_string())?;
     let mut out = Vec::new();
-    for s in settings() {
+    for s in settings {
         for seed in 1..=seeds {
-            let r = measure(&s, seed, store, &log)?;
+            let r = measure(s, seed, store, &log)?;
             progress(&r);
             out.push(r);
         }
@@ -255,6 +292,10 @@ pub struct LawSummary {
     pub particle_steps: f64,
     /// Particle-steps over the reference's (seed means).
     pub cost_ratio: f64,
+    /// Of the particle-steps, the isotropic cycles' and the shears', each over the
+    /// reference's same part: where a law saves and where it cannot.
+    pub cost_ratio_iso: f64,
+    pub cost_ratio_shear: f64,
     pub phi_j: (f64, f64),
     pub phi_j_last: (f64, f64),
     pub p_max: (f64, f64),
@@ -265,6 +306,8 @@ pub struct LawSummary {
     pub d_phi_j: f64,
     pub d_phi_j_last: f64,
     pub d_eps_sj: Vec<f64>,
+    /// |Δε_SJ| over the reference's seed sd, per state.
+    pub d_eps_sj_sd: Vec<f64>,
     /// Within 5·10⁻⁴ in both φ_J's and within one reference seed spread in every ε_SJ.
     pub passes: bool,
     /// What failed, in words.
@@ -272,6 +315,46 @@ pub struct LawSummary {
 }
 
 pub const TOL_PHI_J: f64 = 5e-4;
+/// The target: at most this fraction of the reference's particle-steps.
+pub const TARGET_COST: f64 = 0.2;
+
+/// One setting's seed means and spreads.
+struct Stats {
+    steps: f64,
+    steps_iso: f64,
+    steps_shear: f64,
+    phi_j: (f64, f64),
+    phi_j_last: (f64, f64),
+    p_max: (f64, f64),
+    c_star_max: (f64, f64),
+    eps_sj: Vec<(f64, f64, usize)>,
+}
+
+impl Stats {
+    fn of(rs: &[&LawRun]) -> Stats {
+        let f = |g: fn(&LawRun) -> f64| {
+            let (m, s, _) = mean_sd(rs.iter().map(|r| g(r)));
+            (m, s)
+        };
+        Stats {
+            steps: f(|r| r.particle_steps).0,
+            steps_iso: f(|r| r.particle_steps_iso).0,
+            steps_shear: f(|r| r.particle_steps_shear).0,
+            phi_j: f(|r| r.phi_j),
+            phi_j_last: f(|r| r.phi_j_last),
+            p_max: f(|r| r.p_max),
+            c_star_max: f(|r| r.c_star_max),
+            eps_sj: (0..SHEAR_PHI.len())
+                .map(|q| {
+                    mean_sd(
+                        rs.iter()
+                            .map(|r| r.eps_sj.get(q).copied().unwrap_or(f64::NAN)),
+                    )
+                })
+                .collect(),
+        }
+    }
+}
 
 pub fn summarise(runs: &[LawRun]) -> Vec<LawSummary> {
     let mut by: BTreeMap<usize, (String, Vec<&LawRun>)> = BTreeMap::new();
@@ -286,46 +369,33 @@ pub fn summarise(runs: &[LawRun]) -> Vec<LawSummary> {
             .1
             .push(r);
     }
-    let stats = |rs: &[&LawRun]| {
-        let f = |g: fn(&LawRun) -> f64| {
-            let (m, s, _) = mean_sd(rs.iter().map(|r| g(r)));
-            (m, s)
-        };
-        let eps: Vec<(f64, f64, usize)> = (0..SHEAR_PHI.len())
-            .map(|q| {
-                mean_sd(
-                    rs.iter()
-                        .map(|r| r.eps_sj.get(q).copied().unwrap_or(f64::NAN)),
-                )
-            })
-            .collect();
-        (
-            f(|r| r.particle_steps).0,
-            f(|r| r.phi_j),
-            f(|r| r.phi_j_last),
-            f(|r| r.p_max),
-            f(|r| r.c_star_max),
-            eps,
-        )
-    };
     let reference = by
         .values()
         .find(|(l, _)| l.starts_with("uniform"))
-        .map(|(_, rs)| stats(rs));
+        .map(|(_, rs)| Stats::of(rs));
     by.into_values()
         .map(|(label, rs)| {
-            let (cost, pj, pjl, p, c, eps) = stats(&rs);
-            let (rcost, rpj, rpjl, reps) = match &reference {
-                Some((rc, a, b, _, _, e)) => (*rc, a.0, b.0, e.clone()),
-                None => (f64::NAN, f64::NAN, f64::NAN, Vec::new()),
+            let x = Stats::of(&rs);
+            let nan = f64::NAN;
+            let (r_steps, r_iso, r_shear, r_pj, r_pjl, r_eps) = match &reference {
+                Some(r) => (
+                    r.steps,
+                    r.steps_iso,
+                    r.steps_shear,
+                    r.phi_j.0,
+                    r.phi_j_last.0,
+                    r.eps_sj.clone(),
+                ),
+                None => (nan, nan, nan, nan, nan, Vec::new()),
             };
-            let d_eps: Vec<f64> = eps
+            let d_eps: Vec<f64> = x
+                .eps_sj
                 .iter()
-                .zip(&reps)
+                .zip(&r_eps)
                 .map(|(a, b)| (a.0 - b.0).abs())
                 .collect();
             let mut why = Vec::new();
-            let (d1, d2) = ((pj.0 - rpj).abs(), (pjl.0 - rpjl).abs());
+            let (d1, d2) = ((x.phi_j.0 - r_pj).abs(), (x.phi_j_last.0 - r_pjl).abs());
             // A NaN (a fit that failed, a state that never jammed) is never within.
             let within = |d: f64, tol: f64| d <= tol;
             if !within(d1, TOL_PHI_J) {
@@ -334,7 +404,7 @@ pub fn summarise(runs: &[LawRun]) -> Vec<LawSummary> {
             if !within(d2, TOL_PHI_J) {
                 why.push(format!("φ_J last off by {d2:.1e}"));
             }
-            for (q, (d, r)) in d_eps.iter().zip(&reps).enumerate() {
+            for (q, (d, r)) in d_eps.iter().zip(&r_eps).enumerate() {
                 if !within(*d, r.1) {
                     why.push(format!(
                         "ε_SJ(φ = {}) off by {d:.3} > seed sd {:.3}",
@@ -346,13 +416,16 @@ pub fn summarise(runs: &[LawRun]) -> Vec<LawSummary> {
             LawSummary {
                 setting: label,
                 seeds: rs.len(),
-                particle_steps: cost,
-                cost_ratio: cost / rcost,
-                phi_j: pj,
-                phi_j_last: pjl,
-                p_max: p,
-                c_star_max: c,
-                eps_sj: eps,
+                particle_steps: x.steps,
+                cost_ratio: x.steps / r_steps,
+                cost_ratio_iso: x.steps_iso / r_iso,
+                cost_ratio_shear: x.steps_shear / r_shear,
+                phi_j: x.phi_j,
+                phi_j_last: x.phi_j_last,
+                p_max: x.p_max,
+                c_star_max: x.c_star_max,
+                d_eps_sj_sd: d_eps.iter().zip(&r_eps).map(|(d, r)| d / r.1).collect(),
+                eps_sj: x.eps_sj,
                 d_phi_j: d1,
                 d_phi_j_last: d2,
                 d_eps_sj: d_eps,
@@ -376,10 +449,13 @@ pub fn cheapest(s: &[LawSummary]) -> Option<&LawSummary> {
         .min_by(|a, b| a.particle_steps.total_cmp(&b.particle_steps))
 }
 
-/// Per setting, seed means: |Δφ_J| (first, last) and |Δε_SJ| against particle-steps.
+/// Per setting, seed means: |Δφ_J| (first, last) and the worst |Δε_SJ| in units of the
+/// reference's seed spread, against particle-steps; the tolerances and the target cost as
+/// guides.
 pub fn figure(s: &[LawSummary]) -> Figure {
-    let panel = |name: &str, f: &dyn Fn(&LawSummary) -> f64| {
-        let mut p = Panel::new(name, "particle-steps (seed mean)", name)
+    let reference = s.iter().find(|x| x.setting.starts_with("uniform"));
+    let panel = |name: &str, y: &str, tol: (f64, &str), f: &dyn Fn(&LawSummary) -> f64| {
+        let mut p = Panel::new(name, "particle-steps per seed (seed mean)", y)
             .log_x()
             .log_y();
         for (k, x) in s
@@ -390,6 +466,7 @@ pub fn figure(s: &[LawSummary]) -> Figure {
             p.push(
                 Series::new(
                     &x.setting,
+                    // A difference of exactly 0 is drawn at the axis' floor.
                     vec![(x.particle_steps, f(x).max(1e-7))],
                     [Mark::Circle, Mark::Square, Mark::Triangle, Mark::Cross][k % 4],
                     k,
@@ -397,24 +474,36 @@ pub fn figure(s: &[LawSummary]) -> Figure {
                 .size(5),
             );
         }
-        if let Some(r) = s.iter().find(|x| x.setting.starts_with("uniform")) {
-            p.push(Series::new(
-                format!("{} (reference cost)", r.setting),
-                vec![(r.particle_steps, 1e-7), (r.particle_steps, 1.0)],
-                Mark::Dashed,
-                7,
-            ));
+        p.guide(Guide::H {
+            y: tol.0,
+            label: tol.1.into(),
+        });
+        if let Some(r) = reference {
+            p.guide(Guide::V {
+                x: r.particle_steps,
+                label: format!("{} (reference)", r.setting),
+            });
+            p.guide(Guide::V {
+                x: r.particle_steps * TARGET_COST,
+                label: format!("target {TARGET_COST} of its cost"),
+            });
         }
         p
     };
+    let tol = format!("tolerance {TOL_PHI_J:e}");
     Figure {
         id: "accuracy-rate-law".into(),
         title: "State-controlled rate laws against a uniform slow rate".into(),
-        caption: format!("N = {N}, {CYCLES} cycles to φ_max = 0.82, shear states at φ = {:?} sheared to ε_d = {SHEAR_AMPLITUDE}; seed means against the uniform ε̇·t_c = {REFERENCE_RATE:e} reference's; ceiling {CEILING:e}.", SHEAR_PHI),
+        caption: format!("N = {N}, {CYCLES} cycles to φ_max = 0.82, shear states at φ = {:?} on the first unloading sheared to ε_d = {SHEAR_AMPLITUDE}; seed means against the uniform ε̇·t_c = {REFERENCE_RATE:e} reference's; floors and ceilings in the labels (ceiling {CEILING:e} where none is named).", SHEAR_PHI),
         panels: vec![
-            panel("|Δφ_J| first cycle", &|x| x.d_phi_j),
-            panel(&format!("|Δφ_J| cycle {CYCLES}"), &|x| x.d_phi_j_last),
-            panel("|Δε_SJ| (worst state)", &|x| x.d_eps_sj.iter().copied().fold(0.0, f64::max)),
+            panel("|Δφ_J| first cycle", "|Δφ_J|", (TOL_PHI_J, &tol), &|x| x.d_phi_j),
+            panel(&format!("|Δφ_J| cycle {CYCLES}"), "|Δφ_J|", (TOL_PHI_J, &tol), &|x| x.d_phi_j_last),
+            panel(
+                "|Δε_SJ| (worst state)",
+                "|Δε_SJ| / reference seed sd",
+                (1.0, "tolerance: one seed sd"),
+                &|x| x.d_eps_sj_sd.iter().copied().fold(0.0, f64::max),
+            ),
         ],
         cols: 3,
     }
@@ -510,5 +599,22 @@ mod tests {
             s[2].verdict
         );
         assert_eq!(cheapest(&s).unwrap().setting, a);
+        // ε_SJ off by 0.015, in units of the reference's seed sd √0.005.
+        assert!((s[1].d_eps_sj_sd[0] - 0.015 / 0.005f64.sqrt()).abs() < 1e-9);
+        assert!((s[1].cost_ratio_iso - 0.2).abs() < 1e-12 && s[1].cost_ratio_shear.is_nan());
+    }
+
+    #[test]
+    fn a_selection_keeps_its_order_adds_the_reference_and_names_unknown_labels() {
+        let all = settings();
+        let pick = |i: usize| all[i].label.clone();
+        let v = select(&[pick(3), pick(1)]).unwrap();
+        let labels: Vec<&str> = v.iter().map(|s| s.label.as_str()).collect();
+        assert_eq!(labels, [&pick(3), &pick(1), &pick(0)]);
+        assert_eq!(select(&[pick(0), pick(2)]).unwrap().len(), 2);
+        assert_eq!(select(&[]).unwrap(), all);
+        let e = select(&["agitation R=5".into()]).unwrap_err();
+        assert!(e.contains("'agitation R=5'") && e.contains(&pick(2)), "{e}");
+        assert!(select(&[pick(1), pick(1)]).unwrap_err().contains("twice"));
     }
 }

@@ -59,6 +59,10 @@ pub enum BenchCmd {
         /// rate-law (state-controlled rates against a uniform slow reference over 5 cycles).
         #[arg(long, value_parser = ["dt", "rate", "n", "profile", "skin", "rate-law"])]
         knob: Option<String>,
+        /// With `--knob rate-law`: only this setting (repeatable, run in the order given; the
+        /// reference is added after them). Unknown labels are refused with the list.
+        #[arg(long, value_name = "LABEL")]
+        setting: Vec<String>,
         /// Where accuracy.parquet and the plot go.
         #[arg(long, default_value = "bench-accuracy")]
         out: PathBuf,
@@ -184,8 +188,9 @@ pub fn bench(which: BenchCmd) -> Result<(), Failure> {
             out,
             json,
             store,
+            setting,
             ..
-        } if k == "rate-law" => rate_law(seeds.unwrap_or(5), &out, json, &store),
+        } if k == "rate-law" => rate_law(seeds.unwrap_or(5), &setting, &out, json, &store),
         BenchCmd::Accuracy {
             budget,
             seeds,
@@ -197,7 +202,8 @@ pub fn bench(which: BenchCmd) -> Result<(), Failure> {
             tol_eps_sj,
             json,
             store,
-        } => accuracy(
+            setting,
+        } if setting.is_empty() => accuracy(
             budget,
             seeds.unwrap_or(3),
             knob.as_deref(),
@@ -206,6 +212,9 @@ pub fn bench(which: BenchCmd) -> Result<(), Failure> {
             json,
             &store,
         ),
+        BenchCmd::Accuracy { .. } => Err(Failure::Input(
+            "--setting names a rate-law setting: it needs --knob rate-law".into(),
+        )),
         BenchCmd::Stability {
             shear_steps,
             energy_steps,
@@ -346,17 +355,24 @@ pub fn material(a: MaterialCmd) -> Result<(), Failure> {
     Ok(())
 }
 
-fn rate_law(seeds: u64, out: &Path, json: bool, store: &StoreArg) -> Result<(), Failure> {
+fn rate_law(
+    seeds: u64,
+    labels: &[String],
+    out: &Path,
+    json: bool,
+    store: &StoreArg,
+) -> Result<(), Failure> {
     use memjam::bench::rate_law as law;
     if seeds < 2 {
         return Err(Failure::Input(format!(
             "--seeds {seeds}: a seed spread needs at least 2"
         )));
     }
+    let settings = law::select(labels).map_err(Failure::Input)?;
     let st = store.open()?;
-    let runs = law::sweep(&st, seeds, &mut |r| {
+    let runs = law::sweep(&st, &settings, seeds, &mut |r| {
         eprintln!(
-            "{:<36} seed {} φ_J {:.5} → {:.5} p {:.4e} C* {:.3} ε_SJ {:?} {:.2e} p-steps ({:.2e} shear) {:.0} s",
+            "{:<52} seed {} φ_J {:.5} → {:.5} p {:.4e} C* {:.3} ε_SJ {:?} {:.2e} p-steps ({:.2e} shear) {:.0} s",
             r.setting, r.seed, r.phi_j, r.phi_j_last, r.p_max, r.c_star_max, r.eps_sj,
             r.particle_steps, r.particle_steps_shear, r.seconds
         )
@@ -384,9 +400,18 @@ fn rate_law(seeds: u64, out: &Path, json: bool, store: &StoreArg) -> Result<(), 
         println!("{}", serde_json::to_string(&v).map_err(failed)?);
         return Ok(());
     }
+    // cost: particle-steps over the reference's, in all and of the cycles and the shears.
     println!(
-        "{:<36} {:>5} {:>9} {:>6} {:>17} {:>17} {:>22}  verdict",
-        "setting", "seeds", "p-steps", "cost", "φ_J first", "φ_J last", "ε_SJ per state"
+        "{:<52} {:>5} {:>9} {:>6} {:>6} {:>6} {:>17} {:>17} {:>22}  verdict",
+        "setting",
+        "seeds",
+        "p-steps",
+        "cost",
+        "cycles",
+        "shears",
+        "φ_J first",
+        "φ_J last",
+        "ε_SJ per state"
     );
     for s in &summary {
         let eps: Vec<String> = s
@@ -395,11 +420,13 @@ fn rate_law(seeds: u64, out: &Path, json: bool, store: &StoreArg) -> Result<(), 
             .map(|e| format!("{:.3}±{:.3}", e.0, e.1))
             .collect();
         println!(
-            "{:<36} {:>5} {:>9.2e} {:>6.3} {:>8.5}±{:.5} {:>8.5}±{:.5} {:>22}  {}",
+            "{:<52} {:>5} {:>9.2e} {:>6.3} {:>6.3} {:>6.3} {:>8.5}±{:.5} {:>8.5}±{:.5} {:>22}  {}",
             s.setting,
             s.seeds,
             s.particle_steps,
             s.cost_ratio,
+            s.cost_ratio_iso,
+            s.cost_ratio_shear,
             s.phi_j.0,
             s.phi_j.1,
             s.phi_j_last.0,
