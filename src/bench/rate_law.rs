@@ -449,15 +449,27 @@ pub fn cheapest(s: &[LawSummary]) -> Option<&LawSummary> {
         .min_by(|a, b| a.particle_steps.total_cmp(&b.particle_steps))
 }
 
+/// What every setting runs, in words (the figure's caption, the report's note).
+pub fn protocol() -> String {
+    format!("N = {N}, {CYCLES} cycles to φ_max = 0.82, shear states at φ = {SHEAR_PHI:?} on the first unloading sheared to ε_d = {SHEAR_AMPLITUDE}; seed means against the uniform ε̇·t_c = {REFERENCE_RATE:e} reference's; floors and ceilings in the labels (ceiling {CEILING:e} where none is named); a setting passes within {TOL_PHI_J:e} in both φ_J's and within one reference seed sd in every ε_SJ; cost: particle-steps over the reference's, in all, of the cycles and of the shears.")
+}
+
 /// Per setting, seed means: |Δφ_J| (first, last) and the worst |Δε_SJ| in units of the
 /// reference's seed spread, against particle-steps; the tolerances and the target cost as
 /// guides.
 pub fn figure(s: &[LawSummary]) -> Figure {
     let reference = s.iter().find(|x| x.setting.starts_with("uniform"));
-    let panel = |name: &str, y: &str, tol: (f64, &str), f: &dyn Fn(&LawSummary) -> f64| {
+    // Fixed decades (a log axis over less than one shows no labels); a difference outside
+    // is drawn at the nearest edge.
+    let panel = |name: &str,
+                 y: &str,
+                 (lo, hi): (f64, f64),
+                 tol: (f64, &str),
+                 f: &dyn Fn(&LawSummary) -> f64| {
         let mut p = Panel::new(name, "particle-steps per seed (seed mean)", y)
             .log_x()
             .log_y();
+        p.y_range = Some((lo, hi));
         for (k, x) in s
             .iter()
             .filter(|x| !x.setting.starts_with("uniform"))
@@ -466,8 +478,7 @@ pub fn figure(s: &[LawSummary]) -> Figure {
             p.push(
                 Series::new(
                     &x.setting,
-                    // A difference of exactly 0 is drawn at the axis' floor.
-                    vec![(x.particle_steps, f(x).max(1e-7))],
+                    vec![(x.particle_steps, f(x).clamp(lo, hi))],
                     [Mark::Circle, Mark::Square, Mark::Triangle, Mark::Cross][k % 4],
                     k,
                 )
@@ -494,13 +505,26 @@ pub fn figure(s: &[LawSummary]) -> Figure {
     Figure {
         id: "accuracy-rate-law".into(),
         title: "State-controlled rate laws against a uniform slow rate".into(),
-        caption: format!("N = {N}, {CYCLES} cycles to φ_max = 0.82, shear states at φ = {:?} on the first unloading sheared to ε_d = {SHEAR_AMPLITUDE}; seed means against the uniform ε̇·t_c = {REFERENCE_RATE:e} reference's; floors and ceilings in the labels (ceiling {CEILING:e} where none is named).", SHEAR_PHI),
+        caption: protocol(),
         panels: vec![
-            panel("|Δφ_J| first cycle", "|Δφ_J|", (TOL_PHI_J, &tol), &|x| x.d_phi_j),
-            panel(&format!("|Δφ_J| cycle {CYCLES}"), "|Δφ_J|", (TOL_PHI_J, &tol), &|x| x.d_phi_j_last),
+            panel(
+                "|Δφ_J| first cycle",
+                "|Δφ_J|",
+                (1e-5, 1e-2),
+                (TOL_PHI_J, &tol),
+                &|x| x.d_phi_j,
+            ),
+            panel(
+                &format!("|Δφ_J| cycle {CYCLES}"),
+                "|Δφ_J|",
+                (1e-5, 1e-2),
+                (TOL_PHI_J, &tol),
+                &|x| x.d_phi_j_last,
+            ),
             panel(
                 "|Δε_SJ| (worst state)",
                 "|Δε_SJ| / reference seed sd",
+                (1e-2, 10.0),
                 (1.0, "tolerance: one seed sd"),
                 &|x| x.d_eps_sj_sd.iter().copied().fold(0.0, f64::max),
             ),
@@ -533,6 +557,98 @@ pub fn table(runs: &[LawRun]) -> Table {
         );
     }
     t.str("note", runs.iter().map(|r| r.note.clone()).collect())
+}
+
+/// The runs back from [`table`]'s Parquet (the report reads a bench's output directory).
+pub fn runs_from_table(t: &Table) -> Result<Vec<LawRun>, String> {
+    let e = |x: crate::pipeline::table::TableError| format!("rate_law.parquet: {x}");
+    let f = |c: &str| t.get_f64(c).map_err(e);
+    let (setting, seed, note) = (
+        t.get_str("setting").map_err(e)?,
+        t.get_u64("seed").map_err(e)?,
+        t.get_str("note").map_err(e)?,
+    );
+    let (steps, iso, shear, secs) = (
+        f("particle_steps")?,
+        f("particle_steps_iso")?,
+        f("particle_steps_shear")?,
+        f("seconds")?,
+    );
+    let (pj, pjl, p, c) = (f("phi_j")?, f("phi_j_last")?, f("p_max")?, f("c_star_max")?);
+    let eps: Vec<&[f64]> = SHEAR_PHI
+        .iter()
+        .map(|phi| f(&format!("eps_sj_{phi}")))
+        .collect::<Result<_, _>>()?;
+    Ok((0..t.rows())
+        .map(|i| LawRun {
+            knob: "rate-law",
+            setting: setting[i].clone(),
+            seed: seed[i],
+            particle_steps: steps[i],
+            particle_steps_iso: iso[i],
+            particle_steps_shear: shear[i],
+            seconds: secs[i],
+            phi_j: pj[i],
+            phi_j_last: pjl[i],
+            p_max: p[i],
+            c_star_max: c[i],
+            eps_sj: eps.iter().map(|c| c[i]).collect(),
+            note: note[i].clone(),
+        })
+        .collect())
+}
+
+/// The summary as a table of text: its column heads and one row per setting (the report's
+/// section and the bench's own output print the same figures).
+pub fn summary_rows(s: &[LawSummary]) -> (Vec<String>, Vec<Vec<String>>) {
+    let mut head: Vec<String> = [
+        "setting",
+        "seeds",
+        "particle-steps",
+        "cost",
+        "of the cycles",
+        "of the shears",
+        "φ_J first cycle",
+        &format!("φ_J cycle {CYCLES}"),
+    ]
+    .iter()
+    .map(|h| h.to_string())
+    .collect();
+    head.extend(SHEAR_PHI.iter().map(|phi| format!("ε_SJ({phi})")));
+    head.push("verdict".into());
+    let pm = |(m, sd): (f64, f64), digits: usize| {
+        if sd.is_finite() {
+            format!("{m:.digits$}\u{a0}±\u{a0}{sd:.digits$}")
+        } else {
+            format!("{m:.digits$}")
+        }
+    };
+    let rows = s
+        .iter()
+        .map(|x| {
+            let mut r = vec![
+                x.setting.clone(),
+                x.seeds.to_string(),
+                format!("{:.2e}", x.particle_steps),
+                format!("{:.2}", x.cost_ratio),
+                format!("{:.2}", x.cost_ratio_iso),
+                format!("{:.2}", x.cost_ratio_shear),
+                pm(x.phi_j, 5),
+                pm(x.phi_j_last, 5),
+            ];
+            r.extend(x.eps_sj.iter().map(|e| {
+                let jammed = if e.2 < x.seeds {
+                    format!(" ({} of {} jammed)", e.2, x.seeds)
+                } else {
+                    String::new()
+                };
+                format!("{}{jammed}", pm((e.0, e.1), 3))
+            }));
+            r.push(x.verdict.clone());
+            r
+        })
+        .collect();
+    (head, rows)
 }
 
 #[cfg(test)]
@@ -602,6 +718,17 @@ mod tests {
         // ε_SJ off by 0.015, in units of the reference's seed sd √0.005.
         assert!((s[1].d_eps_sj_sd[0] - 0.015 / 0.005f64.sqrt()).abs() < 1e-9);
         assert!((s[1].cost_ratio_iso - 0.2).abs() < 1e-12 && s[1].cost_ratio_shear.is_nan());
+        // The Parquet table reads back to the same runs, and so to the same summary.
+        let bytes = table(&runs).to_parquet().unwrap();
+        let back = runs_from_table(&Table::from_parquet(&bytes).unwrap()).unwrap();
+        let again = summarise(&back);
+        assert_eq!(again.len(), 3);
+        assert_eq!(again[1].verdict, s[1].verdict);
+        assert_eq!(again[2].d_phi_j, s[2].d_phi_j);
+        let (head, rows) = summary_rows(&again);
+        assert!(rows.iter().all(|r| r.len() == head.len()));
+        assert_eq!(rows[1][3], "0.20");
+        assert!(rows[2].last().unwrap().contains("φ_J first off by"));
     }
 
     #[test]

@@ -372,7 +372,7 @@ fn rate_law(
     let st = store.open()?;
     let runs = law::sweep(&st, &settings, seeds, &mut |r| {
         eprintln!(
-            "{:<52} seed {} φ_J {:.5} → {:.5} p {:.4e} C* {:.3} ε_SJ {:?} {:.2e} p-steps ({:.2e} shear) {:.0} s",
+            "{:<56} seed {} φ_J {:.5} → {:.5} p {:.4e} C* {:.3} ε_SJ {:?} {:.2e} p-steps ({:.2e} shear) {:.0} s",
             r.setting, r.seed, r.phi_j, r.phi_j_last, r.p_max, r.c_star_max, r.eps_sj,
             r.particle_steps, r.particle_steps_shear, r.seconds
         )
@@ -402,7 +402,7 @@ fn rate_law(
     }
     // cost: particle-steps over the reference's, in all and of the cycles and the shears.
     println!(
-        "{:<52} {:>5} {:>9} {:>6} {:>6} {:>6} {:>17} {:>17} {:>22}  verdict",
+        "{:<56} {:>5} {:>9} {:>6} {:>6} {:>6} {:>17} {:>17} {:>22}  verdict",
         "setting",
         "seeds",
         "p-steps",
@@ -420,7 +420,7 @@ fn rate_law(
             .map(|e| format!("{:.3}±{:.3}", e.0, e.1))
             .collect();
         println!(
-            "{:<52} {:>5} {:>9.2e} {:>6.3} {:>6.3} {:>6.3} {:>8.5}±{:.5} {:>8.5}±{:.5} {:>22}  {}",
+            "{:<56} {:>5} {:>9.2e} {:>6.3} {:>6.3} {:>6.3} {:>8.5}±{:.5} {:>8.5}±{:.5} {:>22}  {}",
             s.setting,
             s.seeds,
             s.particle_steps,

@@ -52,7 +52,8 @@ pub struct ReportArgs {
     /// The report stage (default: the pipeline's only one).
     #[arg(long)]
     stage: Option<String>,
-    /// Include `memjam bench accuracy`'s results (its --out folder).
+    /// Include `memjam bench accuracy`'s results (its --out folder: the one-knob sweep's,
+    /// the rate laws' (`--knob rate-law`), or both).
     #[arg(long, value_name = "DIR")]
     accuracy: Option<PathBuf>,
     /// Stages run side by side (0: the number of cores).

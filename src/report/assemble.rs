@@ -6,7 +6,7 @@ use std::collections::HashMap;
 use std::fs;
 use std::path::Path;
 
-use super::page::{html, markdown, CostRow, Page};
+use super::page::{html, markdown, CostRow, Page, RateLaw};
 use crate::pipeline::events::{Event, EventKind};
 use crate::pipeline::plan::Plan;
 use crate::pipeline::queries;
@@ -138,6 +138,50 @@ fn settings(plan: &Plan) -> Vec<(String, String, String)> {
     ]
 }
 
+/// What `memjam bench accuracy --out DIR` left in `dir` (accuracy.parquet, rate_law.parquet:
+/// at least one), read, with their plots copied into `out`.
+fn bench_outputs(dir: &Path, out: &Path) -> Result<(Option<Table>, Option<RateLaw>), String> {
+    let read = |name: &str, plots: [&str; 2]| -> Result<Option<Table>, String> {
+        let path = dir.join(name);
+        if !path.exists() {
+            return Ok(None);
+        }
+        let bytes = fs::read(&path).map_err(|e| format!("{}: {e}", path.display()))?;
+        for f in plots {
+            fs::copy(dir.join(f), out.join(f))
+                .map_err(|e| format!("{}: {e}", dir.join(f).display()))?;
+        }
+        Table::from_parquet(&bytes)
+            .map(Some)
+            .map_err(|e| format!("{}: {e}", path.display()))
+    };
+    let knobs = read("accuracy.parquet", ["accuracy.png", "accuracy.svg"])?;
+    let laws = read(
+        "rate_law.parquet",
+        ["accuracy-rate-law.png", "accuracy-rate-law.svg"],
+    )?;
+    if knobs.is_none() && laws.is_none() {
+        return Err(format!(
+            "{}: neither accuracy.parquet nor rate_law.parquet (run memjam bench accuracy --out {0}, or with --knob rate-law)",
+            dir.display()
+        ));
+    }
+    let rate_law = match laws {
+        Some(t) => {
+            use crate::bench::rate_law as law;
+            let summary = law::summarise(&law::runs_from_table(&t)?);
+            let (head, rows) = law::summary_rows(&summary);
+            Some(RateLaw {
+                note: law::protocol(),
+                head,
+                rows,
+            })
+        }
+        None => None,
+    };
+    Ok((knobs, rate_law))
+}
+
 #[allow(clippy::too_many_arguments)]
 /// Writes `out/index.html`, `out/README.md` and the figures of report stage `stage`.
 pub fn write(
@@ -209,23 +253,11 @@ pub fn write(
             }
         })
         .collect();
-    // The accuracy bench's table and plot, when given.
-    let accuracy = match accuracy {
-        Some(dir) => {
-            let t = fs::read(dir.join("accuracy.parquet")).map_err(|e| {
-                format!(
-                    "{}: {e} (run memjam bench accuracy --out {})",
-                    dir.join("accuracy.parquet").display(),
-                    dir.display()
-                )
-            })?;
-            for f in ["accuracy.png", "accuracy.svg"] {
-                fs::copy(dir.join(f), out.join(f))
-                    .map_err(|e| format!("{}: {e}", dir.join(f).display()))?;
-            }
-            Some(Table::from_parquet(&t).map_err(|e| e.to_string())?)
-        }
-        None => None,
+    // The accuracy benches' tables and plots, when given: the one-knob sweep's, the rate
+    // laws', or both (the two benches write to the same default directory).
+    let (accuracy, rate_law) = match accuracy {
+        Some(dir) => bench_outputs(dir, out)?,
+        None => (None, None),
     };
     let scene = figures
         .get("scene")
@@ -242,6 +274,7 @@ pub fn write(
         costs,
         settings: settings(plan),
         accuracy: accuracy.as_ref(),
+        rate_law,
     };
     let index = out.join("index.html");
     fs::write(&index, html(&page).map_err(|e| e.to_string())?).map_err(io)?;

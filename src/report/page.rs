@@ -39,6 +39,16 @@ pub struct Page<'a> {
     pub settings: Vec<(String, String, String)>,
     /// `memjam bench accuracy`'s table, when given (its plot is accuracy.png beside).
     pub accuracy: Option<&'a Table>,
+    /// `memjam bench accuracy --knob rate-law`'s summary (heads, rows) and protocol, when
+    /// given (its plot is accuracy-rate-law.png beside).
+    pub rate_law: Option<RateLaw>,
+}
+
+/// The rate-law bench's summary as text (from `bench::rate_law::summary_rows`).
+pub struct RateLaw {
+    pub note: String,
+    pub head: Vec<String>,
+    pub rows: Vec<Vec<String>>,
 }
 
 /// The accuracy bench's rows that ran: (knob, value, N, seed, φ_J, |Δφ_J|, p, |Δp|/p, C*,
@@ -339,6 +349,25 @@ code{{font-size:0.9em}}\n</style></head><body>\n",
         }
         h.push_str("</table>\n<figure><img src=\"accuracy.png\" alt=\"run time against error\"></figure>\n");
     }
+    if let Some(r) = &p.rate_law {
+        let _ = write!(
+            h,
+            "<h2>Measured: rate laws against a uniform slow rate</h2>\n<p>{}</p>\n<table id=\"rate-law\"><tr>",
+            esc(&r.note)
+        );
+        for c in &r.head {
+            let _ = write!(h, "<th>{}</th>", esc(c));
+        }
+        h.push_str("</tr>\n");
+        for row in &r.rows {
+            h.push_str("<tr>");
+            for c in row {
+                let _ = write!(h, "<td>{}</td>", esc(c));
+            }
+            h.push_str("</tr>\n");
+        }
+        h.push_str("</table>\n<figure><img src=\"accuracy-rate-law.png\" alt=\"rate laws: error against particle-steps\"></figure>\n");
+    }
     h.push_str("<h2>Figures</h2>\n");
     for f in figures(p) {
         let _ = writeln!(
@@ -437,6 +466,19 @@ pub fn markdown(p: &Page) -> Result<String, TableError> {
         }
         m.push_str("\n![run time against error](accuracy.png)\n");
     }
+    if let Some(r) = &p.rate_law {
+        let _ = write!(
+            m,
+            "\n## Measured: rate laws against a uniform slow rate\n\n{}\n\n| {} |\n|{}\n",
+            r.note,
+            r.head.join(" | "),
+            "---|".repeat(r.head.len())
+        );
+        for row in &r.rows {
+            let _ = writeln!(m, "| {} |", row.join(" | "));
+        }
+        m.push_str("\n![rate laws: error against particle-steps](accuracy-rate-law.png)\n");
+    }
     m.push_str("\n## Figures\n\n");
     for f in figures(p) {
         let _ = write!(
@@ -507,6 +549,11 @@ mod tests {
             }],
             settings: vec![("N".into(), "300".into(), "9261".into())],
             accuracy: None,
+            rate_law: Some(RateLaw {
+                note: "N = 1000 & more".into(),
+                head: vec!["setting".into(), "verdict".into()],
+                rows: vec![vec!["uniform 1e-5".into(), "reference".into()]],
+            }),
         };
         let h = html(&page).unwrap();
         assert_eq!(h.matches("<tr class=\"constant\"").count(), 3);
@@ -516,10 +563,20 @@ mod tests {
                 && h.contains("title=\"fit: 1 point &lt;2\"")
         );
         assert!(h.contains("<code>cdcdcdcdcdcd</code>"));
+        assert!(
+            h.contains("<table id=\"rate-law\"><tr><th>setting</th><th>verdict</th></tr>")
+                && h.contains("<td>uniform 1e-5</td><td>reference</td>")
+                && h.contains("N = 1000 &amp; more")
+                && h.contains("src=\"accuracy-rate-law.png\"")
+        );
         let m = markdown(&page).unwrap();
         assert!(
             m.contains("| eps0 | not fitted: fit: 1 point <2 |")
                 && m.contains("![fig1a](fig1a.png)")
+        );
+        assert!(
+            m.contains("| setting | verdict |\n|---|---|\n| uniform 1e-5 | reference |")
+                && m.contains("(accuracy-rate-law.png)")
         );
     }
 
