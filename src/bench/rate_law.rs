@@ -305,6 +305,11 @@ pub struct LawSummary {
     /// |mean − reference mean| of φ_J first and last, and of ε_SJ per state.
     pub d_phi_j: f64,
     pub d_phi_j_last: f64,
+    /// Setting − reference of φ_J first and last, paired by seed (every setting starts
+    /// from the same prepared packing per seed): mean and standard error over the seeds
+    /// both ran. The verdict is on |Δ| of the seed means; this says whether a Δ is resolved.
+    pub paired_phi_j: (f64, f64),
+    pub paired_phi_j_last: (f64, f64),
     pub d_eps_sj: Vec<f64>,
     /// |Δε_SJ| over the reference's seed sd, per state.
     pub d_eps_sj_sd: Vec<f64>,
@@ -369,10 +374,20 @@ pub fn summarise(runs: &[LawRun]) -> Vec<LawSummary> {
             .1
             .push(r);
     }
-    let reference = by
+    let reference_runs: Vec<&LawRun> = by
         .values()
         .find(|(l, _)| l.starts_with("uniform"))
-        .map(|(_, rs)| Stats::of(rs));
+        .map(|(_, rs)| rs.clone())
+        .unwrap_or_default();
+    let reference = (!reference_runs.is_empty()).then(|| Stats::of(&reference_runs));
+    let paired = |rs: &[&LawRun], g: fn(&LawRun) -> f64| {
+        let d = rs.iter().filter_map(|r| {
+            let q = reference_runs.iter().find(|q| q.seed == r.seed)?;
+            Some(g(r) - g(q))
+        });
+        let (m, sd, n) = mean_sd(d);
+        (m, sd / (n as f64).sqrt())
+    };
     by.into_values()
         .map(|(label, rs)| {
             let x = Stats::of(&rs);
@@ -428,6 +443,8 @@ pub fn summarise(runs: &[LawRun]) -> Vec<LawSummary> {
                 eps_sj: x.eps_sj,
                 d_phi_j: d1,
                 d_phi_j_last: d2,
+                paired_phi_j: paired(&rs, |r| r.phi_j),
+                paired_phi_j_last: paired(&rs, |r| r.phi_j_last),
                 d_eps_sj: d_eps,
                 passes: !is_ref && why.is_empty(),
                 verdict: if is_ref {
@@ -479,7 +496,8 @@ pub fn figure(s: &[LawSummary]) -> Figure {
                 Series::new(
                     &x.setting,
                     vec![(x.particle_steps, f(x).clamp(lo, hi))],
-                    [Mark::Circle, Mark::Square, Mark::Triangle, Mark::Cross][k % 4],
+                    // A new marker every four settings: no two share colour and marker.
+                    [Mark::Circle, Mark::Square, Mark::Triangle, Mark::Cross][(k / 4) % 4],
                     k,
                 )
                 .size(5),
@@ -610,6 +628,8 @@ pub fn summary_rows(s: &[LawSummary]) -> (Vec<String>, Vec<Vec<String>>) {
         "of the shears",
         "φ_J first cycle",
         &format!("φ_J cycle {CYCLES}"),
+        "Δφ_J first, paired",
+        &format!("Δφ_J cycle {CYCLES}, paired"),
     ]
     .iter()
     .map(|h| h.to_string())
@@ -621,6 +641,14 @@ pub fn summary_rows(s: &[LawSummary]) -> (Vec<String>, Vec<Vec<String>>) {
             format!("{m:.digits$}\u{a0}±\u{a0}{sd:.digits$}")
         } else {
             format!("{m:.digits$}")
+        }
+    };
+    // ×10⁻⁴, the tolerance's unit; the reference against itself is empty.
+    let diff = |(m, se): (f64, f64)| {
+        if m.is_finite() && se.is_finite() && (m != 0.0 || se != 0.0) {
+            format!("{:+.1}\u{a0}±\u{a0}{:.1} ·10⁻⁴", m * 1e4, se * 1e4)
+        } else {
+            String::new()
         }
     };
     let rows = s
@@ -635,6 +663,8 @@ pub fn summary_rows(s: &[LawSummary]) -> (Vec<String>, Vec<Vec<String>>) {
                 format!("{:.2}", x.cost_ratio_shear),
                 pm(x.phi_j, 5),
                 pm(x.phi_j_last, 5),
+                diff(x.paired_phi_j),
+                diff(x.paired_phi_j_last),
             ];
             r.extend(x.eps_sj.iter().map(|e| {
                 let jammed = if e.2 < x.seeds {
@@ -715,6 +745,12 @@ mod tests {
             s[2].verdict
         );
         assert_eq!(cheapest(&s).unwrap().setting, a);
+        // Paired by seed: +2e-4 and +1e-4.
+        let (m, se) = s[1].paired_phi_j;
+        assert!(
+            (m - 1.5e-4).abs() < 1e-12 && (se - 5e-5).abs() < 1e-12,
+            "{m} {se}"
+        );
         // ε_SJ off by 0.015, in units of the reference's seed sd √0.005.
         assert!((s[1].d_eps_sj_sd[0] - 0.015 / 0.005f64.sqrt()).abs() < 1e-9);
         assert!((s[1].cost_ratio_iso - 0.2).abs() < 1e-12 && s[1].cost_ratio_shear.is_nan());

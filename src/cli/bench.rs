@@ -400,40 +400,35 @@ fn rate_law(
         println!("{}", serde_json::to_string(&v).map_err(failed)?);
         return Ok(());
     }
-    // cost: particle-steps over the reference's, in all and of the cycles and the shears.
-    println!(
-        "{:<56} {:>5} {:>9} {:>6} {:>6} {:>6} {:>17} {:>17} {:>22}  verdict",
-        "setting",
-        "seeds",
-        "p-steps",
-        "cost",
-        "cycles",
-        "shears",
-        "φ_J first",
-        "φ_J last",
-        "ε_SJ per state"
-    );
-    for s in &summary {
-        let eps: Vec<String> = s
-            .eps_sj
+    let (head, rows) = law::summary_rows(&summary);
+    let width = |k: usize| {
+        rows.iter()
+            .map(|r| r[k].chars().count())
+            .chain([head[k].chars().count()])
+            .max()
+            .unwrap_or(0)
+    };
+    let widths: Vec<usize> = (0..head.len()).map(width).collect();
+    let line = |cells: &[String]| {
+        let last = cells.len() - 1;
+        let out: Vec<String> = cells
             .iter()
-            .map(|e| format!("{:.3}±{:.3}", e.0, e.1))
+            .enumerate()
+            .map(|(k, c)| {
+                let pad = " ".repeat(widths[k].saturating_sub(c.chars().count()));
+                // The setting and the verdict are words, the rest figures.
+                if k == 0 || k == last {
+                    format!("{c}{pad}")
+                } else {
+                    format!("{pad}{c}")
+                }
+            })
             .collect();
-        println!(
-            "{:<56} {:>5} {:>9.2e} {:>6.3} {:>6.3} {:>6.3} {:>8.5}±{:.5} {:>8.5}±{:.5} {:>22}  {}",
-            s.setting,
-            s.seeds,
-            s.particle_steps,
-            s.cost_ratio,
-            s.cost_ratio_iso,
-            s.cost_ratio_shear,
-            s.phi_j.0,
-            s.phi_j.1,
-            s.phi_j_last.0,
-            s.phi_j_last.1,
-            eps.join(" "),
-            s.verdict
-        );
+        println!("{}", out.join("  ").trim_end());
+    };
+    line(&head);
+    for r in &rows {
+        line(r);
     }
     match best {
         Some(b) => println!(
