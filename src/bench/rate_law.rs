@@ -42,9 +42,14 @@ pub struct LawSetting {
     pub shear_uniform: bool,
 }
 
+/// Whether a setting's label is the reference's (the convention: "uniform…").
+pub fn is_reference(label: &str) -> bool {
+    label.starts_with("uniform")
+}
+
 impl LawSetting {
     pub fn is_reference(&self) -> bool {
-        self.label.starts_with("uniform")
+        is_reference(&self.label)
     }
 
     fn scene(&self, seed: u64) -> String {
@@ -376,7 +381,7 @@ pub fn summarise(runs: &[LawRun]) -> Vec<LawSummary> {
     }
     let reference_runs: Vec<&LawRun> = by
         .values()
-        .find(|(l, _)| l.starts_with("uniform"))
+        .find(|(l, _)| is_reference(l))
         .map(|(_, rs)| rs.clone())
         .unwrap_or_default();
     let reference = (!reference_runs.is_empty()).then(|| Stats::of(&reference_runs));
@@ -427,7 +432,7 @@ pub fn summarise(runs: &[LawRun]) -> Vec<LawSummary> {
                     ));
                 }
             }
-            let is_ref = label.starts_with("uniform");
+            let is_ref = is_reference(&label);
             LawSummary {
                 setting: label,
                 seeds: rs.len(),
@@ -475,7 +480,7 @@ pub fn protocol() -> String {
 /// reference's seed spread, against particle-steps; the tolerances and the target cost as
 /// guides.
 pub fn figure(s: &[LawSummary]) -> Figure {
-    let reference = s.iter().find(|x| x.setting.starts_with("uniform"));
+    let reference = s.iter().find(|x| is_reference(&x.setting));
     // Fixed decades (a log axis over less than one shows no labels); a difference outside
     // is drawn at the nearest edge.
     let panel = |name: &str,
@@ -487,11 +492,7 @@ pub fn figure(s: &[LawSummary]) -> Figure {
             .log_x()
             .log_y();
         p.y_range = Some((lo, hi));
-        for (k, x) in s
-            .iter()
-            .filter(|x| !x.setting.starts_with("uniform"))
-            .enumerate()
-        {
+        for (k, x) in s.iter().filter(|x| !is_reference(&x.setting)).enumerate() {
             p.push(
                 Series::new(
                     &x.setting,
