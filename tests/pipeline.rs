@@ -706,3 +706,31 @@ fn plan_shows_the_cost_with_and_without_the_rate_laws() {
     ));
     assert!(text.contains("without its rate laws"), "{text}");
 }
+
+#[test]
+fn a_rate_law_setting_that_does_not_exist_is_refused_before_anything_runs() {
+    let s = Scratch::new("rate-law-setting");
+    let store = s.path("store");
+    let o = memjam(
+        &[
+            "bench",
+            "accuracy",
+            "--knob",
+            "rate-law",
+            "--setting",
+            "agitation R=7",
+        ],
+        &store,
+    );
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("'agitation R=7'") && err.contains("'uniform 1e-5'"),
+        "the message names the label and the settings: {err}"
+    );
+    // Refused before the store is even opened.
+    assert!(!store.exists());
+    let o = memjam(&["bench", "accuracy", "--setting", "uniform 1e-5"], &store);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--knob rate-law"));
+}
