@@ -112,6 +112,45 @@ fn accuracy_rows(t: &Table) -> Result<Vec<[String; 13]>, TableError> {
         .collect())
 }
 
+/// A bench's measured table on the page: heading, note, table (its HTML id), plot.
+struct BenchSection {
+    title: &'static str,
+    note: String,
+    id: &'static str,
+    head: Vec<String>,
+    rows: Vec<Vec<String>>,
+    png: &'static str,
+    alt: &'static str,
+}
+
+/// The sections of the benches given to `memjam report --accuracy DIR`.
+fn bench_sections(p: &Page) -> Result<Vec<BenchSection>, TableError> {
+    let mut v = Vec::new();
+    if let Some(t) = p.accuracy {
+        v.push(BenchSection {
+            title: "Measured: what each setting changes",
+            note: ACCURACY_NOTE.into(),
+            id: "accuracy",
+            head: ACCURACY_HEAD.iter().map(|h| h.to_string()).collect(),
+            rows: accuracy_rows(t)?.into_iter().map(Vec::from).collect(),
+            png: "accuracy.png",
+            alt: "run time against error",
+        });
+    }
+    if let Some(r) = &p.rate_law {
+        v.push(BenchSection {
+            title: "Measured: rate laws against a uniform slow rate",
+            note: r.note.clone(),
+            id: "rate-law",
+            head: r.head.clone(),
+            rows: r.rows.clone(),
+            png: "accuracy-rate-law.png",
+            alt: "rate laws: error against particle-steps",
+        });
+    }
+    Ok(v)
+}
+
 const ACCURACY_HEAD: [&str; 13] = [
     "knob",
     "setting",
@@ -330,43 +369,30 @@ code{{font-size:0.9em}}\n</style></head><body>\n",
         let _ = writeln!(h, "<li>{}</li>", esc(&d));
     }
     h.push_str("</ul>\n");
-    if let Some(t) = p.accuracy {
+    for b in bench_sections(p)? {
         let _ = write!(
             h,
-            "<h2>Measured: what each setting changes</h2>\n<p>{}</p>\n<table id=\"accuracy\"><tr>",
-            esc(ACCURACY_NOTE)
+            "<h2>{}</h2>\n<p>{}</p>\n<table id=\"{}\"><tr>",
+            esc(b.title),
+            esc(&b.note),
+            b.id
         );
-        for c in ACCURACY_HEAD {
+        for c in &b.head {
             let _ = write!(h, "<th>{}</th>", esc(c));
         }
         h.push_str("</tr>\n");
-        for r in accuracy_rows(t)? {
-            h.push_str("<tr>");
-            for c in r {
-                let _ = write!(h, "<td>{}</td>", esc(&c));
-            }
-            h.push_str("</tr>\n");
-        }
-        h.push_str("</table>\n<figure><img src=\"accuracy.png\" alt=\"run time against error\"></figure>\n");
-    }
-    if let Some(r) = &p.rate_law {
-        let _ = write!(
-            h,
-            "<h2>Measured: rate laws against a uniform slow rate</h2>\n<p>{}</p>\n<table id=\"rate-law\"><tr>",
-            esc(&r.note)
-        );
-        for c in &r.head {
-            let _ = write!(h, "<th>{}</th>", esc(c));
-        }
-        h.push_str("</tr>\n");
-        for row in &r.rows {
+        for row in &b.rows {
             h.push_str("<tr>");
             for c in row {
                 let _ = write!(h, "<td>{}</td>", esc(c));
             }
             h.push_str("</tr>\n");
         }
-        h.push_str("</table>\n<figure><img src=\"accuracy-rate-law.png\" alt=\"rate laws: error against particle-steps\"></figure>\n");
+        let _ = writeln!(
+            h,
+            "</table>\n<figure><img src=\"{}\" alt=\"{}\"></figure>",
+            b.png, b.alt
+        );
     }
     h.push_str("<h2>Figures</h2>\n");
     for f in figures(p) {
@@ -454,30 +480,19 @@ pub fn markdown(p: &Page) -> Result<String, TableError> {
     for d in differences(&rows, 3.0) {
         let _ = writeln!(m, "- {d}");
     }
-    if let Some(t) = p.accuracy {
+    for b in bench_sections(p)? {
         let _ = write!(
             m,
-            "\n## Measured: what each setting changes\n\n{ACCURACY_NOTE}\n\n| {} |\n|{}\n",
-            ACCURACY_HEAD.join(" | "),
-            "---|".repeat(ACCURACY_HEAD.len())
+            "\n## {}\n\n{}\n\n| {} |\n|{}\n",
+            b.title,
+            b.note,
+            b.head.join(" | "),
+            "---|".repeat(b.head.len())
         );
-        for r in accuracy_rows(t)? {
-            let _ = writeln!(m, "| {} |", r.join(" | "));
-        }
-        m.push_str("\n![run time against error](accuracy.png)\n");
-    }
-    if let Some(r) = &p.rate_law {
-        let _ = write!(
-            m,
-            "\n## Measured: rate laws against a uniform slow rate\n\n{}\n\n| {} |\n|{}\n",
-            r.note,
-            r.head.join(" | "),
-            "---|".repeat(r.head.len())
-        );
-        for row in &r.rows {
+        for row in &b.rows {
             let _ = writeln!(m, "| {} |", row.join(" | "));
         }
-        m.push_str("\n![rate laws: error against particle-steps](accuracy-rate-law.png)\n");
+        let _ = writeln!(m, "\n![{}]({})", b.alt, b.png);
     }
     m.push_str("\n## Figures\n\n");
     for f in figures(p) {
