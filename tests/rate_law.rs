@@ -38,6 +38,7 @@ fn inertial(floor_tc: f64) -> Profile {
         i: I,
         floor_tc,
         every: 50,
+        growth: None,
     }
 }
 
@@ -112,6 +113,7 @@ fn the_agitation_law_speeds_up_when_calm_and_ends_on_target() {
         ratio: 1e-3,
         floor_tc: 1e-5,
         every: 50,
+        growth: None,
     };
     let mut e = Engine::new(jammed(4), EngineConfig::default()).unwrap();
     let rows = record(&mut e, 0.74, ceiling, law);
@@ -193,6 +195,7 @@ fn both_laws_give_the_same_bits_on_one_and_two_threads_and_after_a_resume() {
         i: 2.0 * I,
         floor_tc: 1e-5,
         every: 50,
+        growth: None,
     };
     assert_ne!(protocol(2, inertial(1e-5), None), protocol(2, other, None));
 }
@@ -206,6 +209,7 @@ fn bad_law_parameters_are_refused_with_the_reason() {
                 i: f64::NAN,
                 floor_tc: 1e-5,
                 every: 50,
+                growth: None,
             },
             "inertial.i",
         ),

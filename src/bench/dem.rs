@@ -143,3 +143,17 @@ pub fn run(b: &DemBench) -> Result<DemBenchResult, EngineError> {
         state_hash: e.state().hash(),
     })
 }
+
+/// The host's CPU model (`/proc/cpuinfo`'s first "model name"), written next to every timing:
+/// machines differ, and a figure without its CPU cannot be compared.
+pub fn cpu_model() -> String {
+    std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|t| {
+            t.lines()
+                .find(|l| l.starts_with("model name"))
+                .and_then(|l| l.split_once(':'))
+                .map(|(_, v)| v.trim().to_string())
+        })
+        .unwrap_or_else(|| "unknown".into())
+}

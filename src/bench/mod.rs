@@ -4,5 +4,6 @@ pub mod accuracy;
 pub mod criteria;
 pub mod dem;
 pub mod observables;
+pub mod protocol;
 pub mod rate_law;
 pub mod stability;

@@ -52,17 +52,24 @@ pub enum BenchCmd {
         /// Stop starting new runs once this much wall time is spent [minutes].
         #[arg(long, default_value_t = 20.0)]
         budget: f64,
-        /// Seeds at each N (default 3), or of each rate-law setting (default 5).
+        /// Seeds at each N (default 3), of each rate-law setting (default 5), or of each
+        /// protocol setting (default 8).
         #[arg(long)]
         seeds: Option<u64>,
-        /// Only this knob's sweep (with the reference): dt, rate, n, profile, skin, or
-        /// rate-law (state-controlled rates against a uniform slow reference over 5 cycles).
-        #[arg(long, value_parser = ["dt", "rate", "n", "profile", "skin", "rate-law"])]
+        /// Only this knob's sweep (with the reference): dt, rate, n, profile, skin,
+        /// rate-law (state-controlled rates against a uniform slow reference over 5 cycles),
+        /// or protocol (dt, the isotropic law and the shear law together, over 15 cycles and
+        /// a shear cycle).
+        #[arg(long, value_parser = ["dt", "rate", "n", "profile", "skin", "rate-law", "protocol"])]
         knob: Option<String>,
-        /// With `--knob rate-law`: only this setting (repeatable, run in the order given; the
-        /// reference is added after them). Unknown labels are refused with the list.
+        /// With `--knob rate-law` or `protocol`: only this setting (repeatable, run in the
+        /// order given; the reference is added). Unknown labels are refused with the list.
         #[arg(long, value_name = "LABEL")]
         setting: Vec<String>,
+        /// With `--knob protocol`: cycles of each setting but the reference, which always
+        /// runs 15 (a short sweep is compared with the same cycles of it).
+        #[arg(long, default_value_t = 15)]
+        cycles: u64,
         /// Where accuracy.parquet and the plot go.
         #[arg(long, default_value = "bench-accuracy")]
         out: PathBuf,
@@ -192,6 +199,16 @@ pub fn bench(which: BenchCmd) -> Result<(), Failure> {
             ..
         } if k == "rate-law" => rate_law(seeds.unwrap_or(5), &setting, &out, json, &store),
         BenchCmd::Accuracy {
+            knob: Some(k),
+            seeds,
+            out,
+            json,
+            store,
+            setting,
+            cycles,
+            ..
+        } if k == "protocol" => protocol(seeds.unwrap_or(8), cycles, &setting, &out, json, &store),
+        BenchCmd::Accuracy {
             budget,
             seeds,
             knob,
@@ -203,6 +220,7 @@ pub fn bench(which: BenchCmd) -> Result<(), Failure> {
             json,
             store,
             setting,
+            ..
         } if setting.is_empty() => accuracy(
             budget,
             seeds.unwrap_or(3),
@@ -213,7 +231,9 @@ pub fn bench(which: BenchCmd) -> Result<(), Failure> {
             &store,
         ),
         BenchCmd::Accuracy { .. } => Err(Failure::Input(
-            "--setting names a rate-law setting: it needs --knob rate-law".into(),
+            "--setting names a rate-law or protocol setting: it needs --knob rate-law or \
+             --knob protocol"
+                .into(),
         )),
         BenchCmd::Stability {
             shear_steps,
@@ -401,6 +421,23 @@ fn rate_law(
         return Ok(());
     }
     let (head, rows) = law::summary_rows(&summary);
+    print_rows(&head, &rows);
+    match best {
+        Some(b) => println!(
+            "cheapest within φ_J ± {:e} (first and last cycle) and one seed spread in ε_SJ: {} at {:.3} of the reference's particle-steps",
+            law::TOL_PHI_J, b.setting, b.cost_ratio
+        ),
+        None => println!("no law setting is within tolerance of the reference (see the verdicts)"),
+    }
+    println!(
+        "wrote {}/rate_law.parquet, accuracy-rate-law.svg, accuracy-rate-law.png",
+        out.display()
+    );
+    Ok(())
+}
+
+/// A summary as aligned columns: the first and the last (words) left-aligned, figures right.
+fn print_rows(head: &[String], rows: &[Vec<String>]) {
     let width = |k: usize| {
         rows.iter()
             .map(|r| r[k].chars().count())
@@ -416,7 +453,6 @@ fn rate_law(
             .enumerate()
             .map(|(k, c)| {
                 let pad = " ".repeat(widths[k].saturating_sub(c.chars().count()));
-                // The setting and the verdict are words, the rest figures.
                 if k == 0 || k == last {
                     format!("{c}{pad}")
                 } else {
@@ -426,19 +462,92 @@ fn rate_law(
             .collect();
         println!("{}", out.join("  ").trim_end());
     };
-    line(&head);
-    for r in &rows {
+    line(head);
+    for r in rows {
         line(r);
     }
+}
+
+fn protocol(
+    seeds: u64,
+    cycles: u64,
+    labels: &[String],
+    out: &Path,
+    json: bool,
+    store: &StoreArg,
+) -> Result<(), Failure> {
+    use memjam::bench::protocol as pr;
+    if seeds < 2 {
+        return Err(Failure::Input(format!(
+            "--seeds {seeds}: a seed spread needs at least 2"
+        )));
+    }
+    if !(1..=pr::FULL_CYCLES).contains(&cycles) {
+        return Err(Failure::Input(format!(
+            "--cycles {cycles} must lie in 1..={} (the reference runs {})",
+            pr::FULL_CYCLES,
+            pr::FULL_CYCLES
+        )));
+    }
+    let settings = pr::select(labels).map_err(Failure::Input)?;
+    let st = store.open()?;
+    let log = memjam::pipeline::events::EventLog::create(&st).map_err(failed)?;
+    std::fs::create_dir_all(out).map_err(|e| Failure::Run(format!("{}: {e}", out.display())))?;
+    let w = |name: &str, bytes: &[u8]| {
+        std::fs::write(out.join(name), bytes)
+            .map_err(|e| Failure::Run(format!("{}: {e}", out.join(name).display())))
+    };
+    let mut runs = Vec::new();
+    for s in &settings {
+        let rs = pr::measure(s, seeds, cycles, &st, &log).map_err(Failure::Run)?;
+        for r in &rs {
+            eprintln!(
+                "{:<72} seed {} φ_J c1 {:.5} c5 {:.5} c15 {:.5} ∞ {:.5} p {:.4e} ε_SJ {:?} ε_SJ,R {:.3} β_s {:.1} {:.3e} p-steps ({:.2e} shear) {:.0} s",
+                r.setting, r.seed, r.phi_j, r.phi_j_c5, r.phi_j_last, r.phi_j_inf, r.p_max,
+                r.eps_sj, r.eps_sj_r, r.beta_s, r.particle_steps, r.particle_steps_shear, r.seconds
+            );
+        }
+        runs.extend(rs);
+        // Written after every setting: a sweep cut short keeps what it measured.
+        w(
+            "protocol.parquet",
+            &pr::table(&runs).to_parquet().map_err(failed)?,
+        )?;
+    }
+    let summary = pr::summarise(&runs);
+    let fig = pr::figure(&summary);
+    w(
+        "accuracy-protocol.svg",
+        fig.svg().map_err(failed)?.as_bytes(),
+    )?;
+    w("accuracy-protocol.png", &fig.png().map_err(failed)?)?;
+    let best = pr::winner(&summary);
+    let text = {
+        let v = serde_json::json!({
+            "runs": runs,
+            "summary": summary,
+            "winner": best.map(|b| &b.setting),
+            "winner_cost": best.map(|b| b.cost_ratio),
+            "cpu": memjam::bench::dem::cpu_model(),
+        });
+        serde_json::to_string(&v).map_err(failed)?
+    };
+    w("protocol.json", text.as_bytes())?;
+    if json {
+        println!("{text}");
+        return Ok(());
+    }
+    let (head, rows) = pr::summary_rows(&summary);
+    print_rows(&head, &rows);
     match best {
         Some(b) => println!(
-            "cheapest within φ_J ± {:e} (first and last cycle) and one seed spread in ε_SJ: {} at {:.3} of the reference's particle-steps",
-            law::TOL_PHI_J, b.setting, b.cost_ratio
+            "winner (cheapest within tolerance): {} at {:.3} of the reference's particle-steps",
+            b.setting, b.cost_ratio
         ),
-        None => println!("no law setting is within tolerance of the reference (see the verdicts)"),
+        None => println!("no setting is within tolerance of the reference (see the verdicts)"),
     }
     println!(
-        "wrote {}/rate_law.parquet, accuracy-rate-law.svg, accuracy-rate-law.png",
+        "wrote {}/protocol.parquet, protocol.json, accuracy-protocol.svg, accuracy-protocol.png",
         out.display()
     );
     Ok(())

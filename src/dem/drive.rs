@@ -37,6 +37,13 @@ pub enum Profile {
         /// Steps between two evaluations of the law (the rate is held in between).
         #[serde(default = "law_every")]
         every: u64,
+        /// The most the rate may grow per evaluation (a factor > 1): the leg then starts at
+        /// its floor and speeds up only as fast as this allows, while it still drops at once
+        /// to what the pressure asks for. A shear reversal is a new leg, so it starts at the
+        /// floor again although the packing is still jammed when it turns. None: the law's
+        /// rate from the first evaluation on (the leg starts where I puts it).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        growth: Option<f64>,
     },
     /// Slow while agitated: the rate is multiplied by √(ratio / R), within [½, 2] per
     /// evaluation, where R = E_kin/E_el is the kinetic energy (relative to the affine flow)
@@ -91,13 +98,24 @@ impl Profile {
         };
         match self {
             Profile::Constant | Profile::Cosine => Ok(()),
-            Profile::Inertial { i, floor_tc, every } => {
+            Profile::Inertial {
+                i,
+                floor_tc,
+                every,
+                growth,
+            } => {
                 positive("profile.inertial.i", i)?;
                 positive("profile.inertial.floor_tc", floor_tc)?;
                 if every == 0 {
                     return Err("profile.inertial.every must be at least 1".into());
                 }
-                Ok(())
+                match growth {
+                    Some(g) if !(g.is_finite() && g > 1.0) => Err(format!(
+                        "profile.inertial.growth = {g} must be a finite factor above 1 (the \
+                         most the rate may grow per evaluation)"
+                    )),
+                    _ => Ok(()),
+                }
             }
             Profile::Agitation {
                 ratio,
@@ -399,13 +417,24 @@ impl Engine {
         let (floor, ceiling) = ((floor_tc / t_c).min(leg.rate), leg.rate);
         if leg.done % every == 0 || leg.rate_now == 0.0 {
             let wanted = match leg.profile {
-                Profile::Inertial { i, .. } => {
+                Profile::Inertial { i, growth, .. } => {
                     let (pressure, _) = self.pressure_and_elastic()?;
                     let m = &self.s.material;
-                    if pressure > 0.0 {
+                    let by_i = if pressure > 0.0 {
                         i * (pressure / m.rho).sqrt() / (2.0 * m.r_mean)
                     } else {
                         0.0
+                    };
+                    match growth {
+                        Some(g) => {
+                            let prev = if leg.rate_now > 0.0 {
+                                leg.rate_now
+                            } else {
+                                floor
+                            };
+                            by_i.min(prev * g)
+                        }
+                        None => by_i,
                     }
                 }
                 Profile::Agitation { ratio, .. } => {

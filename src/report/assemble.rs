@@ -49,8 +49,16 @@ fn profile(v: Option<Value>) -> String {
             "agitation law: faster while E_kin/E_el < {ratio}, slower above, ε̇·t_c between \
              {floor_tc} and the peak"
         ),
-        Some(Profile::Inertial { i, floor_tc, .. }) => {
-            format!("inertial law: I = {i}, ε̇·t_c between {floor_tc} and the peak")
+        Some(Profile::Inertial {
+            i,
+            floor_tc,
+            growth,
+            ..
+        }) => {
+            let ramp = growth.map_or(String::new(), |g| {
+                format!(", each leg from the floor, growing at most ×{g} per evaluation")
+            });
+            format!("inertial law: I = {i}, ε̇·t_c between {floor_tc} and the peak{ramp}")
         }
         _ => show(v),
     }
