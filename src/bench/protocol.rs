@@ -378,8 +378,8 @@ pub fn measure(
         .collect()
 }
 
-/// The settings named by `labels`, in that order, with the reference first when it is not
-/// named (a short sweep compares with its cycles); all settings when `labels` is empty.
+/// The settings named by `labels`, in that order, with the reference after them when it is
+/// not named (every difference is against it); all settings when `labels` is empty.
 pub fn select(labels: &[String]) -> Result<Vec<Protocol>, String> {
     let all = settings();
     if labels.is_empty() {
@@ -400,7 +400,7 @@ pub fn select(labels: &[String]) -> Result<Vec<Protocol>, String> {
         }
     }
     if !v.iter().any(Protocol::is_reference) {
-        v.insert(0, all[0].clone());
+        v.push(all[0].clone());
     }
     Ok(v)
 }
