@@ -157,3 +157,39 @@ fn tables_by_stage_name_and_a_catalog_the_readme_queries() {
         }
     }
 }
+
+/// `table --out` and `catalog --out` replace a symlink planted at their target instead of
+/// writing through it (issue 30).
+#[test]
+fn outputs_replace_a_planted_symlink_instead_of_writing_through_it() {
+    let d = common::scratch("catalog", "symlink");
+    let p = d.join("toy.toml");
+    std::fs::copy(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("pipelines/toy.toml"),
+        &p,
+    )
+    .unwrap();
+    let store = d.join("store");
+    let run = |args: &[&str]| {
+        let mut all = args.to_vec();
+        all.extend(["--store", store.to_str().unwrap()]);
+        common::memjam_in(&d, &all)
+    };
+    assert!(run(&["run", "toy.toml"]).status.success());
+    let victim = d.join("victim.txt");
+    std::fs::write(&victim, "keep me").unwrap();
+    std::os::unix::fs::symlink(&victim, d.join("out.csv")).unwrap();
+    let o = run(&[
+        "table", "toy.toml", "squares", "--format", "csv", "--out", "out.csv",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(std::fs::read_to_string(&victim).unwrap(), "keep me");
+    assert!(!std::fs::symlink_metadata(d.join("out.csv"))
+        .unwrap()
+        .is_symlink());
+    std::fs::create_dir_all(d.join("cat")).unwrap();
+    std::os::unix::fs::symlink(&victim, d.join("cat/catalog.csv")).unwrap();
+    let o = run(&["catalog", "toy.toml", "--out", "cat"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(std::fs::read_to_string(&victim).unwrap(), "keep me");
+}

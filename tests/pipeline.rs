@@ -570,6 +570,36 @@ fn provenance_and_gc() {
     assert!(ok(&memjam(&["run", p.to_str().unwrap()], &store)).contains("cached 3"));
 }
 
+/// gc after a quarantine keeps what the pipeline reaches once the missing object is
+/// recomputed (issue 30): a flipped byte in the first stage's output, `verify`, `gc`, and the
+/// next run recomputes that one stage and serves the rest from the store.
+#[test]
+fn gc_after_a_quarantine_keeps_the_study_downstream() {
+    let s = Scratch::new("gcq");
+    let p = s.write("toy.toml", &toy(20, "", ""));
+    let store = s.path("store");
+    ok(&memjam(&["run", p.to_str().unwrap()], &store));
+    let st = Store::open(&store).unwrap();
+    let first = st
+        .keys()
+        .unwrap()
+        .into_iter()
+        .find(|k| st.manifest(k).unwrap().kind == "toy.numbers")
+        .unwrap();
+    let m = st.manifest(&first).unwrap();
+    let f = st.object_dir(&first).join(&m.files[0].name);
+    let mut bytes = fs::read(&f).unwrap();
+    bytes[0] ^= 1;
+    fs::write(&f, bytes).unwrap();
+    assert!(!memjam(&["verify"], &store).status.success());
+    let dry = ok(&memjam(&["gc", p.to_str().unwrap(), "--dry-run"], &store));
+    assert!(dry.contains("0 unreachable objects (dry run)"), "{dry}");
+    ok(&memjam(&["gc", p.to_str().unwrap()], &store));
+    assert_eq!(st.keys().unwrap().len(), 2);
+    let again = ok(&memjam(&["run", p.to_str().unwrap()], &store));
+    assert!(again.contains("ran 1, cached 2"), "{again}");
+}
+
 /// Outside a terminal a run says what it is doing: a start line per stage with its place in
 /// the run, timestamps, and `log` in ISO 8601; `plan` speaks json, dot and mermaid.
 #[test]

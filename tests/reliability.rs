@@ -207,7 +207,7 @@ fn a_failed_stage_with_dependents_ends_the_run_at_every_jobs_count() {
         assert_eq!(e.code(), Some(1), "--jobs {jobs}: {}", e.stderr);
         assert!(e.took < Duration::from_secs(10), "{:?}", e.took);
         assert!(
-            e.stdout.contains("ran 1, cached 0, failed 3"),
+            e.stdout.contains("ran 1, cached 0, failed 1, not run 2"),
             "{}",
             e.stdout
         );
@@ -337,9 +337,10 @@ fn a_full_disk_fails_the_stage_and_ends_the_run() {
     assert!(e.stderr.contains("not run  squares"), "{}", e.stderr);
 }
 
-/// Item 1: A torn checkpoint: the stage fails naming the file to remove; the run ends.
+/// A torn checkpoint is only a lost cache of progress (issue 30): the run drops it, says so
+/// once, starts the stage over and ends with the bytes of an uninterrupted run.
 #[test]
-fn a_torn_checkpoint_fails_the_stage_and_ends_the_run() {
+fn a_torn_checkpoint_is_dropped_and_the_stage_starts_over() {
     let s = scratch("rel", "torn");
     let p = s.join("slow.toml");
     fs::write(&p, slow(400, true)).unwrap();
@@ -357,9 +358,25 @@ fn a_torn_checkpoint_fails_the_stage_and_ends_the_run() {
     let bytes = fs::read(&f).unwrap();
     fs::write(&f, &bytes[..bytes.len() / 2]).unwrap();
     let e = memjam(&["run", p.to_str().unwrap()], &store, 20);
-    assert_eq!(e.code(), Some(1));
-    assert!(e.stderr.contains("unreadable checkpoint"), "{}", e.stderr);
-    assert!(e.stderr.contains("not run  total"), "{}", e.stderr);
+    assert_eq!(e.code(), Some(0), "{}", e.stderr);
+    assert_eq!(
+        e.stderr.matches("checkpoint is unreadable").count(),
+        1,
+        "{}",
+        e.stderr
+    );
+    assert!(!dir.path().exists(), "the torn checkpoint is gone");
+    let clean = s.join("clean");
+    let again = memjam(&["run", p.to_str().unwrap()], &clean, 20);
+    assert_eq!(again.code(), Some(0), "{}", again.stderr);
+    let (a, b) = (Store::open(&store).unwrap(), Store::open(&clean).unwrap());
+    assert_eq!(a.keys().unwrap(), b.keys().unwrap());
+    for k in a.keys().unwrap() {
+        assert_eq!(
+            a.manifest(&k).unwrap().content,
+            b.manifest(&k).unwrap().content
+        );
+    }
 }
 
 /// Item 1: `run --only` on an empty store and `run-key` before its inputs exist end with the

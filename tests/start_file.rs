@@ -216,3 +216,56 @@ fn a_start_file_that_cannot_start_the_stage_is_refused_when_planned() {
         assert!(err.contains(want), "case {k}: '{want}' not in: {err}");
     }
 }
+
+/// A start file named relative to its pipeline resolves under Slurm as at plan time (issue
+/// 30): `plan --emit slurm`, then `run-key` from another folder, as a task would.
+#[test]
+fn a_relative_start_file_runs_in_a_slurm_task() {
+    let d = scratch("start", "slurm");
+    let gas = gas(&d);
+    ok(memjam(
+        &[
+            "export",
+            &gas,
+            "--format",
+            "lammps-data",
+            "--out",
+            "gas.data",
+        ],
+        &d,
+    ));
+    pipeline(
+        &d,
+        "valid.toml",
+        "phi_t = 0.55, start = { file = \"gas.data\", format = \"lammps-data\" }",
+    );
+    ok(memjam(
+        &["plan", "valid.toml", "--emit", "slurm", "--out", "jobs"],
+        &d,
+    ));
+    let plans = d.join("store").join("plans");
+    let id = fs::read_dir(&plans)
+        .unwrap()
+        .filter_map(|e| e.unwrap().file_name().into_string().ok())
+        .find_map(|n| n.strip_suffix(".json").map(str::to_string))
+        .expect("a planned stage");
+    let elsewhere = d.join("task-cwd");
+    fs::create_dir_all(&elsewhere).unwrap();
+    let store = d.join("store");
+    let o = common::memjam_in(
+        &elsewhere,
+        &["run-key", &id, "--store", store.to_str().unwrap()],
+    );
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    // The file edited after the plan: the worker names it.
+    let t = fs::read_to_string(d.join("gas.data")).unwrap();
+    let body = t.split_once('\n').unwrap().1;
+    fs::write(d.join("gas.data"), format!("an edited title line\n{body}")).unwrap();
+    fs::remove_dir_all(store.join("objects")).unwrap();
+    let o = common::memjam_in(
+        &elsewhere,
+        &["run-key", &id, "--store", store.to_str().unwrap()],
+    );
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && err.contains("start file"), "{err}");
+}

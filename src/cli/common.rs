@@ -164,3 +164,29 @@ pub fn stored_table(
 pub fn read_events(store: &Store) -> Vec<Event> {
     events::read_all(store, &mut |w| eprintln!("memjam: warning: {w}"))
 }
+
+/// Writes a user's output file by a fresh temporary file renamed over `path`: a symlink
+/// planted at `path` is replaced, never written through, and a reader never sees half a file.
+pub fn write_output(path: &Path, bytes: &[u8]) -> Result<(), Failure> {
+    use std::io::Write;
+    let err = |e: std::io::Error| Failure::Run(format!("{}: {e}", path.display()));
+    let name = path
+        .file_name()
+        .ok_or_else(|| Failure::Input(format!("{}: not a file name", path.display())))?;
+    let tmp = path.with_file_name(format!(
+        ".{}.{}.tmp",
+        name.to_string_lossy(),
+        std::process::id()
+    ));
+    let mut f = std::fs::OpenOptions::new()
+        .write(true)
+        .create_new(true)
+        .open(&tmp)
+        .map_err(err)?;
+    let written = f.write_all(bytes).and_then(|_| f.sync_all());
+    if let Err(e) = written.and_then(|_| std::fs::rename(&tmp, path)) {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(err(e));
+    }
+    Ok(())
+}

@@ -199,9 +199,7 @@ pub fn export(a: ExportArgs) -> Result<(), Failure> {
     let contacts = e.contacts().map_err(failed)?;
     let doc = memjam::formats::export::export(e.state(), &contacts, format, 2.2);
     match a.out {
-        Some(f) => {
-            std::fs::write(&f, doc).map_err(|e| Failure::Run(format!("{}: {e}", f.display())))?
-        }
+        Some(f) => super::common::write_output(&f, doc.as_bytes())?,
         None => print!("{doc}"),
     }
     Ok(())

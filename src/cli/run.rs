@@ -185,10 +185,13 @@ pub fn plan(a: PlanArgs) -> Result<(), Failure> {
         )));
     }
     let plan = load_plan(&a.pipeline)?;
-    let store = a.store.open()?;
     if a.emit.is_some() {
+        // Every value a script will hold is checked before anything is created.
+        slurm_options(&a)?;
+        let store = a.store.open()?;
         return emit_slurm(&a, &plan, &store);
     }
+    let store = a.store.open()?;
     let st = queries::status(&plan, &store, &read_events(&store), &code_hash);
     let total = st.iter().filter_map(|s| s.cost).fold(0.0, |a, b| a + b);
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
@@ -344,26 +347,13 @@ fn mermaid(plan: &Plan, st: &[queries::StageStatus]) -> String {
     out
 }
 
-fn emit_slurm(
-    a: &PlanArgs,
-    plan: &Plan,
-    store: &memjam::pipeline::store::Store,
-) -> Result<(), Failure> {
+/// Slurm's options from the flags, refused (exit 2) beyond what Slurm accepts
+/// (`slurm::check`).
+fn slurm_options(a: &PlanArgs) -> Result<pipeline::slurm::SlurmOptions, Failure> {
     let out = a
         .out
         .clone()
         .ok_or_else(|| Failure::Input("--emit slurm needs --out DIR".into()))?;
-    if !(a.safety.is_finite()
-        && a.safety >= 1.0
-        && a.min_minutes.is_finite()
-        && a.min_minutes > 0.0)
-    {
-        return Err(Failure::Input(
-            "--safety must be finite and ≥ 1, --min-minutes finite and > 0".into(),
-        ));
-    }
-    let text = std::fs::read_to_string(&a.pipeline)
-        .map_err(|e| Failure::Input(format!("{}: {e}", a.pipeline.display())))?;
     let binary = std::env::current_exe()
         .map_err(|e| Failure::Run(format!("cannot locate this binary: {e}")))?;
     let opts = pipeline::slurm::SlurmOptions {
@@ -377,6 +367,18 @@ fn emit_slurm(
         floor_minutes: a.min_minutes,
         binary,
     };
+    pipeline::slurm::check(&opts).map_err(Failure::Input)?;
+    Ok(opts)
+}
+
+fn emit_slurm(
+    a: &PlanArgs,
+    plan: &Plan,
+    store: &memjam::pipeline::store::Store,
+) -> Result<(), Failure> {
+    let opts = slurm_options(a)?;
+    let text = std::fs::read_to_string(&a.pipeline)
+        .map_err(|e| Failure::Input(format!("{}: {e}", a.pipeline.display())))?;
     let e = pipeline::slurm::emit(plan, &text, &a.targets, store, &code_hash, &opts)
         .map_err(Failure::Input)?;
     println!(

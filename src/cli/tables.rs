@@ -93,9 +93,7 @@ pub fn table(a: TableArgs) -> Result<(), Failure> {
         }
     };
     match a.out {
-        Some(f) => {
-            std::fs::write(&f, out).map_err(|e| Failure::Run(format!("{}: {e}", f.display())))
-        }
+        Some(f) => super::common::write_output(&f, &out),
         None => {
             use std::io::Write;
             std::io::stdout().write_all(&out).map_err(failed)
@@ -307,7 +305,7 @@ pub fn catalog(a: CatalogArgs) -> Result<(), Failure> {
         }
     }
     let cat = a.out.join("catalog.csv");
-    std::fs::write(&cat, rows).map_err(|e| io(&cat, e))?;
+    super::common::write_output(&cat, rows.as_bytes())?;
     eprintln!(
         "{count} tables of {} stored stages of '{}' in {} (catalog.csv lists them)",
         stored.len(),

@@ -64,11 +64,36 @@ pub fn read(text: &str, format: Format) -> Result<Particles, String> {
     Ok(p)
 }
 
+/// A token of a file as an error quotes it: at most 24 characters, control characters and
+/// everything outside printable ASCII escaped (a hostile file's bytes never reach a terminal).
+pub(crate) fn escaped(tok: &str) -> String {
+    let mut out: String = tok
+        .chars()
+        .take(24)
+        .flat_map(|c| {
+            if c.is_ascii_graphic() || c == ' ' {
+                vec![c]
+            } else {
+                c.escape_default().collect()
+            }
+        })
+        .collect();
+    if tok.chars().count() > 24 {
+        out.push('…');
+    }
+    out
+}
+
 fn num(tok: &str, line: usize, what: &str) -> Result<f64, String> {
     tok.parse::<f64>()
         .ok()
         .filter(|v| v.is_finite())
-        .ok_or_else(|| format!("line {line}: {what} '{tok}' is not a finite number"))
+        .ok_or_else(|| {
+            format!(
+                "line {line}: {what} '{}' is not a finite number",
+                escaped(tok)
+            )
+        })
 }
 
 fn nums(toks: &[&str], line: usize, what: &str) -> Result<Vec<f64>, String> {
@@ -76,8 +101,12 @@ fn nums(toks: &[&str], line: usize, what: &str) -> Result<Vec<f64>, String> {
 }
 
 fn int(tok: &str, line: usize, what: &str) -> Result<u64, String> {
-    tok.parse::<u64>()
-        .map_err(|_| format!("line {line}: {what} '{tok}' is not a non-negative integer"))
+    tok.parse::<u64>().map_err(|_| {
+        format!(
+            "line {line}: {what} '{}' is not a non-negative integer",
+            escaped(tok)
+        )
+    })
 }
 
 /// Shifted to the origin is done by the readers; here: ids unique, radii positive, every
@@ -301,9 +330,17 @@ fn xyz(text: &str) -> Result<Particles, String> {
     let mut cols: BTreeMap<String, (usize, usize)> = BTreeMap::new();
     let mut at = 0;
     for t in spec.chunks(3) {
-        let count = int(t[2], 2, "a Properties count")? as usize;
-        cols.insert(t[0].to_ascii_lowercase(), (at, count));
-        at += count;
+        let count = int(t[2], 2, "a Properties count")?;
+        // A property is at least one column; more than 64 is no particle property (and a
+        // huge count would wrap the column sum).
+        if !(1..=64).contains(&count) {
+            return Err(format!(
+                "line 2: property {} has {count} columns (a property has 1 to 64)",
+                escaped(t[0])
+            ));
+        }
+        cols.insert(t[0].to_ascii_lowercase(), (at, count as usize));
+        at += count as usize;
     }
     let width = at;
     let need = |name: &str, count: usize| -> Result<usize, String> {
@@ -317,7 +354,10 @@ fn xyz(text: &str) -> Result<Particles, String> {
     };
     let pos = need("pos", 3)?;
     let radius = need("radius", 1)?;
-    let id = cols.get("id").map(|c| c.0);
+    let id = match cols.get("id") {
+        Some(_) => Some(need("id", 1)?),
+        None => None,
+    };
     let velo = match cols.get("velo") {
         Some(_) => Some(need("velo", 3)?),
         None => None,
@@ -369,6 +409,34 @@ fn xyz(text: &str) -> Result<Particles, String> {
     Ok(p)
 }
 
+/// A start file's bytes: a regular file only (a FIFO or a device would block or never end),
+/// and no larger than `n` particles can take (a line per particle of at most 1 KiB, and 64 KiB
+/// of header), so a huge or sparse file is refused before it is read.
+fn read_bounded(path: &Path, n: usize) -> Result<Vec<u8>, String> {
+    use std::io::Read;
+    let meta = std::fs::metadata(path).map_err(|e| e.to_string())?;
+    if !meta.is_file() {
+        return Err("not a regular file (a FIFO, a device or a folder cannot be a packing)".into());
+    }
+    let bound = (n as u64).saturating_add(64).saturating_mul(1024);
+    if meta.len() > bound {
+        return Err(format!(
+            "{} bytes, more than {n} particles can take ({bound} bytes at most)",
+            meta.len()
+        ));
+    }
+    let mut bytes = Vec::new();
+    std::fs::File::open(path)
+        .map_err(|e| e.to_string())?
+        .take(bound + 1)
+        .read_to_end(&mut bytes)
+        .map_err(|e| e.to_string())?;
+    if bytes.len() as u64 > bound {
+        return Err(format!("grew beyond {bound} bytes while it was read"));
+    }
+    Ok(bytes)
+}
+
 /// A study's first packing from another tool's file: a stage's `start = { file, format }`.
 /// The key holds the file's content hash (filled in when the plan is made, checked when the
 /// stage runs), so an edited file reruns the study from it and an unchanged one is cached.
@@ -402,6 +470,35 @@ pub fn resolve(st: &mut Start, dir: &Path, n: usize, material: &Material) -> Res
         .ok_or_else(|| format!("start file {}: the path is not UTF-8", path.display()))?
         .to_string();
     let (state, hash) = load(st, n, material, 0)?;
+    // What the stage would refuse when it starts (a box too short for the interaction range,
+    // overlaps beyond the smaller radius, particles at one centre), refused now with the
+    // engine's own message.
+    let name = path.display();
+    let phi = state.volume_fraction();
+    // A box of ±1e308 (or any box so large that its cell grid would not fit in memory).
+    if !(phi.is_finite() && phi >= 1e-4) {
+        return Err(format!(
+            "start file {name}: the box {:?} m gives φ = {phi:e}: a packing for this study is \
+             denser than 10⁻⁴",
+            state.pbox.l
+        ));
+    }
+    let dt = material.dt();
+    if let Some(k) = (0..state.len()).find(|&k| {
+        let v = state.vel[k];
+        !((v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt() * dt <= material.r_min())
+    }) {
+        return Err(format!(
+            "start file {name}: particle {} has velocity {:?} m/s, which moves it more than \
+             the smallest radius ({:e} m) in one step of dt = {dt:e} s: the run would blow up \
+             at its first step",
+            state.id[k],
+            state.vel[k],
+            material.r_min()
+        ));
+    }
+    crate::dem::Engine::new(state.clone(), crate::dem::EngineConfig::default())
+        .map_err(|e| format!("start file {name} cannot start the stage: {e}"))?;
     st.blake3 = Some(hash);
     let phi = state.volume_fraction();
     if let Some(given) = st.phi {
@@ -427,7 +524,7 @@ pub fn load(
 ) -> Result<(State, String), String> {
     let path = PathBuf::from(&st.file);
     let name = path.display();
-    let bytes = std::fs::read(&path).map_err(|e| format!("start file {name}: {e}"))?;
+    let bytes = read_bounded(&path, n).map_err(|e| format!("start file {name}: {e}"))?;
     let hash = blake3::hash(&bytes).to_hex().to_string();
     if let Some(want) = &st.blake3 {
         if *want != hash {

@@ -328,7 +328,14 @@ pub fn verify(store: &Store) -> Result<(usize, Vec<(String, String)>), String> {
     Ok((keys.len(), bad))
 }
 
-/// Objects no plan reaches (its current keys and everything upstream of them).
+/// Objects no plan reaches: its current keys, and everything upstream of them, are live.
+///
+/// A stage whose key cannot be computed yet (an input is missing: quarantined, deleted, or
+/// failed) still reaches the objects it would be served once its inputs are recomputed: a
+/// recomputed input has the same bytes (the stages are deterministic), so the stage's key
+/// is that of a stored object of the same kind, code hash, parameters and input names.
+/// Those objects stay live too, with everything upstream of them: `gc` after a quarantine
+/// never deletes the study downstream of the missing object.
 pub fn unreachable(
     plans: &[Plan],
     store: &Store,
@@ -336,9 +343,34 @@ pub fn unreachable(
 ) -> Result<Vec<String>, String> {
     let mut live = BTreeSet::new();
     let mut stack: Vec<String> = Vec::new();
+    let all = store.keys().map_err(|e| e.to_string())?;
+    let mut manifests: Option<Vec<Manifest>> = None;
     for p in plans {
-        let (_, stored) = current_keys(p, store, code_hash);
+        let (keys, stored) = current_keys(p, store, code_hash);
         stack.extend(stored.values().map(|m| m.key.clone()));
+        let pending: Vec<&crate::pipeline::plan::Instance> = p
+            .instances
+            .iter()
+            .filter(|i| !keys.contains_key(&i.name))
+            .collect();
+        if pending.is_empty() {
+            continue;
+        }
+        let ms = manifests
+            .get_or_insert_with(|| all.iter().filter_map(|k| store.manifest(k).ok()).collect());
+        for inst in pending {
+            let hash = code_hash(inst.kind.name);
+            stack.extend(
+                ms.iter()
+                    .filter(|m| {
+                        m.kind == inst.kind.name
+                            && m.code_hash == hash
+                            && m.params == inst.params
+                            && m.inputs.keys().eq(inst.inputs.keys())
+                    })
+                    .map(|m| m.key.clone()),
+            );
+        }
     }
     while let Some(k) = stack.pop() {
         if live.insert(k.clone()) {
@@ -347,10 +379,5 @@ pub fn unreachable(
             }
         }
     }
-    Ok(store
-        .keys()
-        .map_err(|e| e.to_string())?
-        .into_iter()
-        .filter(|k| !live.contains(k))
-        .collect())
+    Ok(all.into_iter().filter(|k| !live.contains(k)).collect())
 }

@@ -59,8 +59,13 @@ impl RunSummary {
     pub fn line(&self) -> String {
         let ran = self.count(|o| matches!(o, Outcome::Ran { .. }));
         let cached = self.count(|o| matches!(o, Outcome::Cached));
-        let failed = self.count(|o| matches!(o, Outcome::Failed(_) | Outcome::Skipped(_)));
-        format!("ran {ran}, cached {cached}, failed {failed}")
+        let failed = self.count(|o| matches!(o, Outcome::Failed(_)));
+        let not_run = self.count(|o| matches!(o, Outcome::Skipped(_)));
+        let mut line = format!("ran {ran}, cached {cached}, failed {failed}");
+        if not_run > 0 {
+            line.push_str(&format!(", not run {not_run}"));
+        }
+        line
     }
 
     /// The stages that failed and those not run because of them (or of an interruption),
@@ -427,6 +432,18 @@ fn process(
     }
     let cache_hit = || -> Option<Processed> {
         let m = store.manifest(&key).ok()?;
+        // A cheap check on every hit (the full re-hash is `verify`'s, and every reader's):
+        // a file missing or of another size than its manifest says is not served; the
+        // object goes to quarantine and the stage is computed again.
+        if let Some(why) = store.sizes_differ(&key, &m) {
+            let _ = store.quarantine(&key);
+            eprintln!(
+                "{}: stored object {} {why}: quarantined, computing it again",
+                inst.name,
+                short(&key)
+            );
+            return None;
+        }
         let mut e = Event::new(EventKind::CacheHit, &inst.name, &key);
         e.content = Some(m.content.clone());
         let _ = log.append(e);
@@ -438,7 +455,8 @@ fn process(
         }
     }
     if !run_it {
-        let msg = "not in the store, and --only excludes it".to_string();
+        let msg =
+            "not in the store, and this run computes only the stages it was asked for".to_string();
         return Processed::Settled(Slot::Bad, result(Outcome::Skipped(msg)));
     }
     // One process per key: wait for another holder, then take its result.

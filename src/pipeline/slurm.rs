@@ -42,6 +42,11 @@ pub struct Planned {
     pub level: usize,
     /// Estimated particle-steps (DEM stages).
     pub cost: Option<f64>,
+    /// The pipeline file the plan was made from, absolute: the worker parses the stored text
+    /// as if it were there, so that files the pipeline names relative to its folder (a
+    /// prepare's `start`) resolve to the same path and hash as at emit time.
+    #[serde(default)]
+    pub pipeline_file: Option<PathBuf>,
 }
 
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -75,6 +80,13 @@ pub struct Emitted {
     pub missing: usize,
     pub submit: PathBuf,
 }
+
+/// The longest time limit written (a year; Slurm's own ceiling is a partition's MaxTime).
+pub const MAX_MINUTES: f64 = 525_600.0;
+/// The most CPUs a task may ask for, and the largest array throttle (above Slurm's
+/// default MaxArraySize of 1001 it can only mean a typo).
+pub const MAX_CPUS: usize = 1024;
+pub const MAX_PARALLEL: usize = 10_000;
 
 fn plans_dir(store: &Store) -> PathBuf {
     store.root.join("plans")
@@ -124,17 +136,30 @@ fn quote(p: &Path) -> String {
     format!("'{}'", p.display().to_string().replace('\'', "'\\''"))
 }
 
-/// Writes the plan into the store and the scripts into `opts.out`.
-pub fn emit(
-    plan: &Plan,
-    text: &str,
-    targets: &[String],
-    store: &Store,
-    code_hash: &dyn Fn(&str) -> String,
-    opts: &SlurmOptions,
-) -> Result<Emitted, String> {
-    if opts.max_parallel == 0 || opts.cpus == 0 {
-        return Err("--max-parallel and --cpus-per-task must be at least 1".into());
+/// Refuses options whose values Slurm would not accept or a script must not hold, before
+/// anything is written.
+pub fn check(opts: &SlurmOptions) -> Result<(), String> {
+    if !(1..=MAX_PARALLEL).contains(&opts.max_parallel) {
+        return Err(format!(
+            "--max-parallel {}: must lie in 1..={MAX_PARALLEL} (an array throttle above \
+             Slurm's largest array size means nothing)",
+            opts.max_parallel
+        ));
+    }
+    if !(1..=MAX_CPUS).contains(&opts.cpus) {
+        return Err(format!(
+            "--cpus-per-task {}: must lie in 1..={MAX_CPUS}",
+            opts.cpus
+        ));
+    }
+    if !(opts.safety.is_finite() && opts.safety >= 1.0) {
+        return Err(format!("--safety {}: must be finite and ≥ 1", opts.safety));
+    }
+    if !(opts.floor_minutes > 0.0 && opts.floor_minutes <= MAX_MINUTES) {
+        return Err(format!(
+            "--min-minutes {:e}: must lie in (0, {MAX_MINUTES}] (time limits end at a year here)",
+            opts.floor_minutes
+        ));
     }
     // Values that end up in the scripts: a fixed character set, never a line or a command.
     for (flag, v) in [
@@ -152,9 +177,22 @@ pub fn emit(
     let shown = opts.out.display().to_string();
     if shown.chars().any(|c| c.is_control() || c == '%') {
         return Err(format!(
-            "--out {shown:?}: the folder's path may not hold control characters or % (Slurm              reads % in --output as a pattern)"
+            "--out {shown:?}: the folder's path may not hold control characters or % (Slurm reads % in --output as a pattern)"
         ));
     }
+    Ok(())
+}
+
+/// Writes the plan into the store and the scripts into `opts.out`.
+pub fn emit(
+    plan: &Plan,
+    text: &str,
+    targets: &[String],
+    store: &Store,
+    code_hash: &dyn Fn(&str) -> String,
+    opts: &SlurmOptions,
+) -> Result<Emitted, String> {
+    check(opts)?;
     let needed: Vec<String> = plan
         .needed(targets)?
         .iter()
@@ -172,6 +210,7 @@ pub fn emit(
     }
     let text_path = dir.join(format!("{p}.toml"));
     write_synced(&text_path, text.as_bytes()).map_err(io(&text_path))?;
+    let origin = std::path::absolute(&plan.file).unwrap_or_else(|_| plan.file.clone());
     // Levels over the missing stages only (stored ones are done).
     let mut level: BTreeMap<String, usize> = BTreeMap::new();
     let mut planned: Vec<Planned> = Vec::new();
@@ -202,6 +241,7 @@ pub fn emit(
             inputs,
             level: lv,
             cost: cost.get(inst.name.as_str()).copied().flatten(),
+            pipeline_file: Some(origin.clone()),
         });
     }
     for e in &planned {
@@ -236,6 +276,13 @@ pub fn emit(
         let worst = tasks.iter().filter_map(|t| t.cost).fold(0.0, f64::max);
         let minutes =
             (opts.safety * worst / (opts.throughput * cpus as f64) / 60.0).max(opts.floor_minutes);
+        if !(minutes <= MAX_MINUTES) {
+            return Err(format!(
+                "level {lv}, {kind}: a task's time limit would be {minutes:.3e} minutes, beyond \
+                 a year ({MAX_MINUTES}): the scene is too large for one task (fewer particles \
+                 or cycles per stage), or --throughput is too small"
+            ));
+        }
         let name = format!("L{lv}-{}", kind.replace('.', "_"));
         let keys_path = out.join(format!("{name}.keys"));
         let list: String = tasks.iter().map(|t| format!("{}\n", t.id)).collect();
@@ -371,13 +418,24 @@ pub fn run_key(
     let text_path = plans_dir(store).join(format!("{}.toml", e.plan));
     let text =
         fs::read_to_string(&text_path).map_err(|err| format!("{}: {err}", text_path.display()))?;
-    let plan = Plan::parse(&text_path, &text, catalog).map_err(|err| err.to_string())?;
+    let as_file = e.pipeline_file.as_deref().unwrap_or(&text_path);
+    let plan = Plan::parse(as_file, &text, catalog).map_err(|err| err.to_string())?;
     let inst = plan
         .get(&e.stage)
         .ok_or_else(|| format!("plan {} has no stage '{}'", short(&e.plan), e.stage))?;
     if inst.params != e.params {
+        // A start file is resolved again (path and blake3): name it when that is what moved.
+        let start = |v: &Value| v.get("start").cloned();
+        let why = match (start(&inst.params), start(&e.params)) {
+            (Some(now), Some(then)) if now != then => format!(
+                ": its start file changed since the plan was emitted (then {}, now {}); \
+                 re-emit the plan",
+                then, now
+            ),
+            _ => " (re-emit the plan)".to_string(),
+        };
         return Err(format!(
-            "stage '{}': the plan's parameters differ from its pipeline text",
+            "stage '{}': the plan's parameters differ from its pipeline text{why}",
             e.stage
         ));
     }

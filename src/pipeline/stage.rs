@@ -257,6 +257,17 @@ impl Ctx<'_> {
         self.checkpoint.as_deref()
     }
 
+    /// Drops a checkpoint the stage cannot read (torn, or written by other code): it is only
+    /// a cache of progress, so the stage starts over, and says so once on stderr.
+    pub fn discard_checkpoint(&mut self, why: &str) {
+        eprintln!(
+            "{}: its checkpoint is unreadable ({why}); it was dropped and the stage starts over",
+            self.stage
+        );
+        self.store.drop_checkpoint(&self.key);
+        self.checkpoint = None;
+    }
+
     /// Where this key's checkpoint lives (for messages).
     pub fn checkpoint_path(&self) -> std::path::PathBuf {
         self.store.root.join("checkpoints").join(&self.key)

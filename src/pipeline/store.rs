@@ -370,6 +370,23 @@ impl Store {
     }
 
     /// Re-hashes every file of an object; returns what is wrong with it, if anything.
+    /// Whether a file of `m` is missing or of another size than the manifest says (a stat
+    /// per file: cheap enough for every cache hit).
+    pub fn sizes_differ(&self, key: &str, m: &Manifest) -> Option<String> {
+        m.files
+            .iter()
+            .find_map(|f| match fs::metadata(self.object_dir(key).join(&f.name)) {
+                Err(e) => Some(format!("{}: {e}", f.name)),
+                Ok(md) if md.len() != f.size => Some(format!(
+                    "{}: {} bytes, its manifest says {}",
+                    f.name,
+                    md.len(),
+                    f.size
+                )),
+                Ok(_) => None,
+            })
+    }
+
     pub fn check(&self, key: &str) -> Option<String> {
         let m = match self.manifest(key) {
             Ok(m) => m,

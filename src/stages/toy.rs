@@ -128,7 +128,11 @@ impl Params for Sum {}
 fn sum(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> {
     let p: Sum = parse(v)?;
     let t = ctx.input_table("values", &p.table)?;
-    let col = t.get_f64(&p.column)?;
+    // Integer columns (toy.slow's values) sum as well as float ones.
+    let col: Vec<f64> = match t.get_u64(&p.column) {
+        Ok(v) => v.iter().map(|&x| x as f64).collect(),
+        Err(_) => t.get_f64(&p.column)?.to_vec(),
+    };
     let total: f64 = col.iter().sum();
     ctx.write_json("total", &json!({ "sum": total, "rows": col.len() }))
 }
@@ -178,10 +182,15 @@ struct SlowState {
 
 fn slow(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> {
     let p: Slow = parse(v)?;
-    let mut st = match ctx.checkpoint() {
-        Some(b) => serde_json::from_slice::<SlowState>(b)
-            .map_err(|e| StageError::Failed(format!("unreadable checkpoint: {e}")))?,
-        None => SlowState {
+    let resumed = ctx
+        .checkpoint()
+        .map(|b| serde_json::from_slice::<SlowState>(b).map_err(|e| e.to_string()));
+    if let Some(Err(why)) = &resumed {
+        ctx.discard_checkpoint(why);
+    }
+    let mut st = match resumed {
+        Some(Ok(st)) => st,
+        _ => SlowState {
             step: 0,
             chain: blake3::hash(&p.seed.to_le_bytes()).to_hex().to_string(),
             values: Vec::new(),

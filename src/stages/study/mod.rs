@@ -404,17 +404,15 @@ impl<'c, 'a, X: Serialize + serde::de::DeserializeOwned> Runner<'c, 'a, X> {
         cfg: &EngineConfig,
         fresh: impl FnOnce(&Ctx) -> Result<(State, X), StageError>,
     ) -> Result<(Runner<'c, 'a, X>, Engine), StageError> {
-        let (phase, state, samples, extra) = match ctx.checkpoint() {
-            Some(b) => {
-                let p: Progress<X> = serde_json::from_slice(b).map_err(|e| {
-                    StageError::Failed(format!(
-                        "unreadable checkpoint ({e}); remove {} to start this stage over",
-                        ctx.checkpoint_path().display()
-                    ))
-                })?;
-                (p.phase, p.state, p.samples, p.extra)
-            }
-            None => {
+        let resumed = ctx
+            .checkpoint()
+            .map(|b| serde_json::from_slice::<Progress<X>>(b).map_err(|e| e.to_string()));
+        let (phase, state, samples, extra) = match resumed {
+            Some(Ok(p)) => (p.phase, p.state, p.samples, p.extra),
+            other => {
+                if let Some(Err(why)) = other {
+                    ctx.discard_checkpoint(&why);
+                }
                 let (s, x) = fresh(ctx)?;
                 (0, s, Vec::new(), x)
             }
