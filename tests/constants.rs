@@ -482,7 +482,7 @@ fn check_report(store: &std::path::Path, constants: usize) {
         .unwrap();
     let dom = String::from_utf8_lossy(&o.stdout);
     let check = dom
-        .split("<pre id=\"check\">")
+        .split("<pre id=\"check\" hidden=\"\">")
         .nth(1)
         .and_then(|r| r.split("</pre>").next())
         .unwrap_or_else(|| {

@@ -261,6 +261,15 @@ fn run_protocol(threads: usize, seed: u64) -> String {
 }
 
 fn run_protocol_with(threads: usize, seed: u64, cfg: EngineConfig) -> String {
+    run_protocol_on(threads, seed, cfg, None)
+}
+
+fn run_protocol_on(
+    threads: usize,
+    seed: u64,
+    cfg: EngineConfig,
+    isa: Option<memjam::dem::kernels::Isa>,
+) -> String {
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .build()
@@ -268,6 +277,9 @@ fn run_protocol_with(threads: usize, seed: u64, cfg: EngineConfig) -> String {
     pool.install(|| {
         // N = 1500: above the size below which the engine runs its passes on one thread.
         let mut e = Engine::new(gas(1500, 0.3, seed), cfg).unwrap();
+        if let Some(isa) = isa {
+            e.set_isa(isa);
+        }
         e.isotropic_to(0.62, rate(3e-3), Profile::Cosine, &mut Sampler::none())
             .unwrap();
         e.begin_shear();
@@ -286,6 +298,19 @@ fn same_bits_on_one_and_two_threads_and_across_runs() {
     assert_eq!(a, b, "1 vs 2 threads");
     assert_eq!(b, c, "two runs");
     assert_ne!(c, d, "different seeds");
+}
+
+/// Every instruction set this CPU runs (scalar, AVX, AVX2, AVX-512VL) gives the engine's
+/// bits through compression and shear, on 1 and 2 threads.
+#[test]
+fn every_instruction_set_gives_the_same_bits() {
+    let want = run_protocol_on(2, 23, EngineConfig::default(), None);
+    for isa in memjam::dem::kernels::Isa::available() {
+        for threads in [1, 2] {
+            let got = run_protocol_on(threads, 23, EngineConfig::default(), Some(isa));
+            assert_eq!(got, want, "{isa:?} on {threads} threads");
+        }
+    }
 }
 
 #[test]
@@ -623,6 +648,7 @@ fn bench_dem_reuses_its_prepared_packing_bit_for_bit() {
         config: EngineConfig::default(),
         prep_rate_tc: 1e-2,
         cache,
+        isa: None,
     };
     let fresh = run(&b(None)).unwrap();
     let first = run(&b(Some(dir.clone()))).unwrap();

@@ -15,6 +15,7 @@ use std::process::Command;
 use memjam::dem::pbox::PeriodicBox;
 use memjam::dem::{state_from_particles, Engine, EngineConfig, State};
 use memjam::formats::import;
+use memjam::material::Material;
 use memjam::measure::stress::stress;
 
 const BIN: &str = env!("CARGO_BIN_EXE_memjam");
@@ -44,20 +45,14 @@ fn memjam(args: &[&str], store: &Path) -> String {
 
 /// LAMMPS's thermo lines of `c_pv c_nc` (virial pressure, Σ contacts per atom) after each
 /// `run`.
-fn lammps(
-    dir: &Path,
-    dt: f64,
-    k: f64,
-    gamma: f64,
-    gamma_b: f64,
-    steps: u64,
-) -> Vec<(u64, f64, f64)> {
+fn lammps(dir: &Path, m: &Material, steps: u64) -> Vec<(u64, f64, f64)> {
+    // The lines `memjam material` prints for this material, then the data and the probes.
+    let lines = memjam::formats::export::lammps_input_lines(m);
+    let (head, tail) = lines.split_once("pair_style").unwrap();
     let input = format!(
-        "units si\natom_style sphere\nboundary p p p\ncomm_modify vel yes\nnewton off\n\
+        "{head}newton off\n\
          read_data state.data\nneighbor 2e-4 bin\nneigh_modify delay 0 every 1 check yes\n\
-         pair_style granular\n\
-         pair_coeff * * hooke {k:e} {gamma:e} tangential linear_nohistory 0 0 damping velocity\n\
-         fix 1 all nve/sphere\nfix 2 all viscous {gamma_b:e}\ntimestep {dt:e}\n\
+         pair_style{tail}\
          compute cc all contact/atom\ncompute nc all reduce sum c_cc\n\
          compute pv all pressure NULL virial\nthermo_style custom step c_pv c_nc\n\
          thermo_modify format float %.17g\nthermo {steps}\nrun 0\nrun {steps}\nwrite_data after.data\n"
@@ -164,7 +159,8 @@ fn lammps_gives_memjams_pressure_and_contacts_on_the_same_state() {
     );
 
     let steps = 2000;
-    let rows = lammps(&dir.0, e.dt(), m.k, m.gamma, m.gamma_b, steps);
+    assert_eq!(e.dt(), m.dt());
+    let rows = lammps(&dir.0, &m, steps);
     let at = |s: u64| rows.iter().rev().find(|r| r.0 == s).copied().unwrap();
     let (_, lp0, lc0) = at(0);
     assert_eq!(lc0 / 2.0, n0, "contacts at step 0");

@@ -313,8 +313,10 @@ fn parquet_outputs_read_back_and_open_in_pyarrow() {
             "import sys, pyarrow.parquet as pq\n\
              t = pq.read_table(sys.argv[1])\n\
              f = t.schema.field('x')\n\
+             s = pq.read_schema(sys.argv[1])\n\
+             assert t.schema.metadata[b'memjam.key'] == s.metadata[b'memjam.key']\n\
              print(','.join(t.column_names), t.num_rows, f.metadata[b'unit'].decode(), \
-             round(sum(t.column('x').to_pylist()), 9))",
+             round(sum(t.column('x').to_pylist()), 9), t.schema.metadata[b'memjam.key'].decode())",
         )
         .arg(&path)
         .output()
@@ -328,7 +330,7 @@ fn parquet_outputs_read_back_and_open_in_pyarrow() {
     let sum: f64 = t.get_f64("x").unwrap().iter().sum();
     assert_eq!(
         line.trim(),
-        format!("i,x 50 m {}", (sum * 1e9).round() / 1e9)
+        format!("i,x 50 m {} {key}", (sum * 1e9).round() / 1e9)
     );
 }
 

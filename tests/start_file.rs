@@ -269,3 +269,43 @@ fn a_relative_start_file_runs_in_a_slurm_task() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(!o.status.success() && err.contains("start file"), "{err}");
 }
+
+/// A scene's `start` takes the README's `blake3` pin (issue 33), and an unknown key of the
+/// scene is named as `scene`, not `scene.`.
+#[test]
+fn a_scene_start_can_pin_its_file_by_blake3() {
+    let d = scratch("start", "pin");
+    let gas = gas(&d);
+    ok(memjam(
+        &[
+            "export",
+            &gas,
+            "--format",
+            "lammps-data",
+            "--out",
+            "gas.data",
+        ],
+        &d,
+    ));
+    let hash = blake3::hash(&fs::read(d.join("gas.data")).unwrap())
+        .to_hex()
+        .to_string();
+    let scene = |pin: &str, extra: &str| {
+        format!(
+            "[pipeline]\nname = \"pin\"\ntargets = [\"isotropic\"]\n\n[scene]\nn = 200\n\
+             seeds = [1]\nrate_tc = 1e-3\nphi_t = 0.55\nphi_max = [0.7]\ncycles = 1\n\
+             start = {{ file = \"gas.data\", format = \"lammps-data\", blake3 = \"{pin}\" }}\n{extra}"
+        )
+    };
+    fs::write(d.join("pin.toml"), scene(&hash, "")).unwrap();
+    ok(memjam(&["plan", "pin.toml"], &d));
+    fs::write(d.join("pin.toml"), scene(&"0".repeat(64), "")).unwrap();
+    let o = memjam(&["plan", "pin.toml"], &d);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("the file changed"));
+    fs::write(d.join("pin.toml"), scene(&hash, "colour = 3\n")).unwrap();
+    let o = memjam(&["plan", "pin.toml"], &d);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("colour") && !err.contains("scene.:"), "{err}");
+}

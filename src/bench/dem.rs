@@ -23,10 +23,16 @@ pub struct DemBench {
     /// only). The file name hashes everything the preparation depends on, this build's
     /// engine code included.
     pub cache: Option<PathBuf>,
+    /// The timed steps' instruction set (default: the best this CPU runs); the preparation
+    /// always runs on the default, so every tier times the same packing.
+    pub isa: Option<crate::dem::kernels::Isa>,
 }
 
 #[derive(Clone, Debug, Serialize)]
 pub struct DemBenchResult {
+    /// The host's CPU and the tier the timed steps ran on.
+    pub cpu: String,
+    pub isa: &'static str,
     pub n: usize,
     pub phi: f64,
     pub steps: u64,
@@ -115,6 +121,21 @@ pub fn run(b: &DemBench) -> Result<DemBenchResult, EngineError> {
     let t0 = Instant::now();
     let mut e = prepared(b)?;
     let prepare_seconds = t0.elapsed().as_secs_f64();
+    if let Some(isa) = b.isa {
+        if !isa.detected() {
+            let runs: Vec<&str> = crate::dem::kernels::Isa::available()
+                .iter()
+                .map(|i| i.name())
+                .collect();
+            return Err(EngineError::Input(format!(
+                "--isa {}: this CPU ({}) runs {}",
+                isa.name(),
+                cpu_model(),
+                runs.join(", ")
+            )));
+        }
+        e.set_isa(isa);
+    }
 
     e.timers = Default::default();
     let builds0 = e.neighbor_builds();
@@ -126,6 +147,8 @@ pub fn run(b: &DemBench) -> Result<DemBenchResult, EngineError> {
     let seconds = t1.elapsed().as_secs_f64();
     let contacts = e.contacts()?.len();
     Ok(DemBenchResult {
+        cpu: cpu_model(),
+        isa: e.isa().name(),
         n: b.n,
         phi: e.state().volume_fraction(),
         steps: b.steps,

@@ -40,6 +40,10 @@ pub enum BenchCmd {
         /// same bits as a fresh preparation would give).
         #[arg(long, value_name = "DIR")]
         cache: Option<PathBuf>,
+        /// The timed steps' instruction set: scalar, avx, avx2 or avx512 (default: the best
+        /// this CPU runs; every tier gives the same bits).
+        #[arg(long, value_name = "ISA")]
+        isa: Option<memjam::dem::kernels::Isa>,
         #[command(flatten)]
         mat: MaterialArgs,
         /// One JSON document on standard output instead of tables.
@@ -184,6 +188,7 @@ fn dem_bench(
         config,
         prep_rate_tc,
         cache,
+        isa: None,
     })
 }
 
@@ -292,6 +297,7 @@ pub fn bench(which: BenchCmd) -> Result<(), Failure> {
             skin,
             prep_rate,
             cache,
+            isa,
             mat,
             json,
         } => {
@@ -299,7 +305,7 @@ pub fn bench(which: BenchCmd) -> Result<(), Failure> {
                 skin,
                 ..EngineConfig::default()
             };
-            let b = dem_bench(
+            let mut b = dem_bench(
                 n,
                 phi,
                 steps,
@@ -309,13 +315,19 @@ pub fn bench(which: BenchCmd) -> Result<(), Failure> {
                 prep_rate,
                 cache,
             )?;
+            b.isa = isa;
             let r = thread_pool(threads)?
                 .install(|| run_dem_bench(&b))
-                .map_err(failed)?;
+                .map_err(|e| match e {
+                    memjam::dem::EngineError::Input(m) => Failure::Input(m),
+                    e => failed(e),
+                })?;
             if json {
                 println!("{}", serde_json::to_string(&r).map_err(failed)?);
                 return Ok(());
             }
+            println!("cpu                   {}", r.cpu);
+            println!("isa                   {}", r.isa);
             println!("n                     {}", r.n);
             println!("phi                   {:.6}", r.phi);
             println!("steps                 {}", r.steps);
@@ -356,11 +368,25 @@ fn stability(shear_steps: u64, energy_steps: u64, json: bool) -> Result<(), Fail
 }
 
 pub fn material(a: MaterialCmd) -> Result<(), Failure> {
-    let d = Derived::of(&a.mat.material()?);
+    let m = a.mat.material()?;
+    let d = Derived::of(&m);
     if a.json {
-        println!("{}", serde_json::to_string(&d).map_err(failed)?);
+        let mut v = serde_json::to_value(&d).map_err(failed)?;
+        v["k"] = m.k.into();
+        v["gamma"] = m.gamma.into();
+        v["gamma_b"] = m.gamma_b.into();
+        v["rho"] = m.rho.into();
+        v["r_mean"] = m.r_mean.into();
+        v["w"] = m.w.into();
+        v["lammps"] = memjam::formats::export::lammps_input_lines(&m).into();
+        println!("{}", serde_json::to_string(&v).map_err(failed)?);
         return Ok(());
     }
+    println!("k                          {:.6e} kg/s²", m.k);
+    println!("γ (contact viscosity)      {:.6e} kg/s", m.gamma);
+    println!("γ_b (background damping)   {:.6e} kg/s", m.gamma_b);
+    println!("ρ                          {:.6e} kg/m³", m.rho);
+    println!("⟨r⟩, w (r_max/r_min)       {:.6e} m, {}", m.r_mean, m.w);
     println!("r_min                      {:.6e} m", d.r_min);
     println!("r_max                      {:.6e} m", d.r_max);
     println!("m_min                      {:.6e} kg", d.m_min);
@@ -372,6 +398,8 @@ pub fn material(a: MaterialCmd) -> Result<(), Failure> {
         "restitution (smallest)     {:.6}",
         d.restitution_smallest_pair
     );
+    println!("\nThe same material in a LAMMPS input (memjam export --format lammps-data writes the state):");
+    print!("{}", memjam::formats::export::lammps_input_lines(&m));
     Ok(())
 }
 

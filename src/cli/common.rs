@@ -22,8 +22,33 @@ pub struct StoreArg {
 }
 
 impl StoreArg {
+    /// The store, created if it is not there (the commands that compute: run, bench).
     pub fn open(&self) -> Result<Store, Failure> {
         Store::open(Store::default_root(self.store.as_deref())).map_err(failed)
+    }
+
+    /// The store of a command that only reads it: one that is not there is refused (exit
+    /// 2) and never created, so a mistyped `--store` cannot report an empty study.
+    pub fn open_existing(&self) -> Result<Store, Failure> {
+        let root = Store::default_root(self.store.as_deref());
+        if !root.join("objects").is_dir() {
+            return Err(Failure::Input(format!(
+                "no store at {} (is --store or MEMJAM_STORE mistyped? `memjam run` creates one)",
+                root.display()
+            )));
+        }
+        Store::open(root).map_err(failed)
+    }
+
+    /// The store as `plan` reads it: the existing one, or, before the first run, an empty
+    /// view that creates nothing.
+    pub fn view(&self) -> Store {
+        let root = Store::default_root(self.store.as_deref());
+        if root.join("objects").is_dir() {
+            Store::open(&root).unwrap_or_else(|_| Store::view(&root))
+        } else {
+            Store::view(root)
+        }
     }
 }
 

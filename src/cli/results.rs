@@ -88,7 +88,7 @@ pub struct ExportArgs {
 
 pub fn constants(a: ConstantsArgs) -> Result<(), Failure> {
     let plan = load_plan(&a.pipeline)?;
-    let store = a.store.open()?;
+    let store = a.store.open_existing()?;
     let fit = only_stage_of_kind(&plan, "fit", a.stage.as_deref())?;
     let t = stored_table(&plan, &store, fit, "constants")?;
     if a.json {
@@ -106,7 +106,7 @@ pub fn predict(a: PredictArgs) -> Result<(), Failure> {
         "predict"
     };
     let plan = load_plan(&a.pipeline)?;
-    let store = a.store.open()?;
+    let store = a.store.open_existing()?;
     let t = stored_table(&plan, &store, stage, "rms")?;
     let proto = t.get_str("protocol").map_err(failed)?;
     let qty = t.get_str("quantity").map_err(failed)?;
@@ -135,7 +135,7 @@ pub fn report(a: ReportArgs) -> Result<(), Failure> {
         ..RunOptions::default()
     };
     let summary = super::run::run_plan(&plan, &a.store, &opts)?;
-    let st = a.store.open()?;
+    let st = a.store.open_existing()?;
     let w = memjam::report::assemble::write(
         &plan,
         &st,
@@ -158,7 +158,7 @@ pub fn report(a: ReportArgs) -> Result<(), Failure> {
 
 pub fn export(a: ExportArgs) -> Result<(), Failure> {
     let format: Format = a.format.parse().map_err(Failure::Input)?;
-    let store = a.store.open()?;
+    let store = a.store.open_existing()?;
     let m = match &a.pipeline {
         Some(p) => stored_manifest(&load_plan(p)?, &store, &a.object)?,
         None => {

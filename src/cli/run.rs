@@ -191,7 +191,7 @@ pub fn plan(a: PlanArgs) -> Result<(), Failure> {
         let store = a.store.open()?;
         return emit_slurm(&a, &plan, &store);
     }
-    let store = a.store.open()?;
+    let store = a.store.view();
     let st = queries::status(&plan, &store, &read_events(&store), &code_hash);
     let total = st.iter().filter_map(|s| s.cost).fold(0.0, |a, b| a + b);
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());

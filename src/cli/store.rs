@@ -65,7 +65,7 @@ pub struct GcArgs {
 
 pub fn status(a: StatusArgs) -> Result<(), Failure> {
     let plan = load_plan(&a.pipeline)?;
-    let store = a.store.open()?;
+    let store = a.store.open_existing()?;
     let st = queries::status(&plan, &store, &read_events(&store), &code_hash);
     if a.json {
         let v = serde_json::json!({ "pipeline": plan.name, "stages": st });
@@ -86,7 +86,7 @@ pub fn status(a: StatusArgs) -> Result<(), Failure> {
 }
 
 pub fn log(a: LogArgs) -> Result<(), Failure> {
-    let store = a.store.open()?;
+    let store = a.store.open_existing()?;
     for e in read_events(&store) {
         if a.stage.as_ref().is_some_and(|s| *s != e.stage) {
             continue;
@@ -121,7 +121,7 @@ pub fn log(a: LogArgs) -> Result<(), Failure> {
 
 pub fn why(a: WhyArgs) -> Result<(), Failure> {
     let plan = load_plan(&a.pipeline)?;
-    let store = a.store.open()?;
+    let store = a.store.open_existing()?;
     for line in queries::why(&plan, &store, &read_events(&store), &code_hash, &a.stage)? {
         println!("{line}");
     }
@@ -129,7 +129,7 @@ pub fn why(a: WhyArgs) -> Result<(), Failure> {
 }
 
 pub fn provenance(a: ProvenanceArgs) -> Result<(), Failure> {
-    let store = a.store.open()?;
+    let store = a.store.open_existing()?;
     let key = store.resolve(&object_prefix(&a.object))?;
     for line in queries::provenance(&store, &key).map_err(Failure::Run)? {
         println!("{line}");
@@ -138,7 +138,7 @@ pub fn provenance(a: ProvenanceArgs) -> Result<(), Failure> {
 }
 
 pub fn verify(a: VerifyArgs) -> Result<(), Failure> {
-    let store = a.store.open()?;
+    let store = a.store.open_existing()?;
     let (n, bad) = queries::verify(&store).map_err(Failure::Run)?;
     for (k, why) in &bad {
         println!("corrupt {} ({why}): moved to quarantine", short(k));
@@ -170,7 +170,7 @@ pub fn gc(a: GcArgs) -> Result<(), Failure> {
         .iter()
         .map(|f| load_plan(f))
         .collect::<Result<Vec<_>, _>>()?;
-    let store = a.store.open()?;
+    let store = a.store.open_existing()?;
     let dead = queries::unreachable(&plans, &store, &code_hash).map_err(Failure::Run)?;
     let verb = if a.dry_run { "would remove" } else { "removed" };
     for k in &dead {

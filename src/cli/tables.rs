@@ -58,7 +58,7 @@ fn tables_of(m: &Manifest) -> Vec<String> {
 
 pub fn table(a: TableArgs) -> Result<(), Failure> {
     let plan = load_plan(&a.pipeline)?;
-    let store = a.store.open()?;
+    let store = a.store.open_existing()?;
     let m = stored_manifest(&plan, &store, &a.stage)?;
     let names = tables_of(&m);
     let name = match (&a.table, names.as_slice()) {
@@ -244,7 +244,7 @@ fn folder_value(v: &str) -> String {
 
 pub fn catalog(a: CatalogArgs) -> Result<(), Failure> {
     let plan = load_plan(&a.pipeline)?;
-    let store = a.store.open()?;
+    let store = a.store.open_existing()?;
     let (_, stored) = queries::current_keys(&plan, &store, &code_hash);
     let io = |p: &Path, e: std::io::Error| Failure::Run(format!("{}: {e}", p.display()));
     std::fs::create_dir_all(&a.out).map_err(|e| io(&a.out, e))?;

@@ -184,6 +184,16 @@ impl Engine {
         &self.s
     }
 
+    /// The instruction set of the passes (every tier gives the same bits; a bench times them).
+    pub fn isa(&self) -> Isa {
+        self.isa
+    }
+
+    /// Runs the passes on `isa`, or on the best this CPU runs if that is less.
+    pub fn set_isa(&mut self, isa: Isa) {
+        self.isa = isa.supported();
+    }
+
     pub fn into_state(self) -> State {
         self.s
     }

@@ -96,9 +96,26 @@ pub(crate) fn minimise<M: Model>(model: &M, start: &[f64]) -> Result<Vec<f64>, F
     };
     let (done, report) = LevenbergMarquardt::new().minimize(problem);
     if !report.termination.was_successful() {
-        return Err(FitError::NoConvergence(format!("{:?}", report.termination)));
+        return Err(FitError::NoConvergence(words(&report.termination)));
     }
     Ok(done.theta.iter().copied().collect())
+}
+
+/// Why the optimiser stopped, in a reader's words (not the crate's type names).
+fn words(t: &levenberg_marquardt::TerminationReason) -> String {
+    use levenberg_marquardt::TerminationReason as T;
+    match t {
+        T::User(what) => format!("the model's {what} could not be evaluated at a trial point"),
+        T::Numerical(what) => format!("a non-finite {what} at a trial point"),
+        T::LostPatience => "no optimum within the evaluation limit".into(),
+        T::NoImprovementPossible(what) => {
+            format!("no further improvement possible ({what} at machine precision)")
+        }
+        T::NoParameters => "no parameters to fit".into(),
+        T::NoResiduals => "no data points".into(),
+        T::WrongDimensions(what) => format!("the {what} has the wrong shape"),
+        T::ResidualsZero | T::Orthogonal | T::Converged { .. } => "converged".into(),
+    }
 }
 
 /// Standard errors s²·(JᵀJ)⁻¹ at `theta`, or `Singular` when the data leave a direction of

@@ -355,3 +355,19 @@ mod tests {
             .contains("lammps-data"));
     }
 }
+
+/// The LAMMPS input lines that give `m`'s contact law, background damping and time step
+/// (`pair_style granular` with `hooke k γ`, no tangential force, `damping velocity`: LAMMPS's
+/// F = k·δ + γ·v_n; `fix viscous γ_b`), for a state exported as a data file in SI units.
+pub fn lammps_input_lines(m: &crate::material::Material) -> String {
+    format!(
+        "units si\natom_style sphere\nboundary p p p\ncomm_modify vel yes\n\
+         pair_style granular\n\
+         pair_coeff * * hooke {:e} {:e} tangential linear_nohistory 0 0 damping velocity\n\
+         fix 1 all nve/sphere\nfix 2 all viscous {:e}\ntimestep {:e}\n",
+        m.k,
+        m.gamma,
+        m.gamma_b,
+        m.dt()
+    )
+}

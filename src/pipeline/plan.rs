@@ -214,9 +214,14 @@ impl Plan {
         let mut groups = BTreeMap::new();
         if let Some(scene) = &raw.scene {
             let at = Some(line_of(text, scene.span().start));
-            let ex = catalog
-                .expand(scene.get_ref())
-                .map_err(|(k, m)| err(at, Some(format!("scene.{k}")), m))?;
+            let ex = catalog.expand(scene.get_ref()).map_err(|(k, m)| {
+                let key = if k.is_empty() {
+                    "scene".to_string()
+                } else {
+                    format!("scene.{k}")
+                };
+                err(at, Some(key), m)
+            })?;
             for g in ex.stages {
                 decls.insert(
                     g.name.clone(),

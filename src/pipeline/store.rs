@@ -204,6 +204,12 @@ impl Store {
         Ok(s)
     }
 
+    /// A store only read, which may not exist yet (then every read finds nothing): `plan`
+    /// before the first run. Nothing is created.
+    pub fn view(root: impl Into<PathBuf>) -> Store {
+        Store { root: root.into() }
+    }
+
     /// `--store DIR`, else `MEMJAM_STORE`, else `.memjam` in the working directory.
     pub fn default_root(flag: Option<&Path>) -> PathBuf {
         match flag {

@@ -308,7 +308,17 @@ impl Table {
                 Field::new(&c.name, ty, nullable(&c.values)).with_metadata(meta)
             })
             .collect();
-        let schema = Arc::new(Schema::new(fields));
+        // The file's key-value metadata goes into the Arrow schema too: pyarrow's
+        // read_table / read_schema, pandas' attrs and datasets read it from there (arrow
+        // writes schema metadata in sorted key order, so the bytes stay deterministic).
+        let schema = Arc::new(
+            Schema::new(fields).with_metadata(
+                self.meta
+                    .clone()
+                    .into_iter()
+                    .collect::<HashMap<String, String>>(),
+            ),
+        );
         let arrays: Vec<ArrayRef> = self
             .columns
             .iter()

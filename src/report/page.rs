@@ -429,12 +429,13 @@ code{{font-size:0.9em}}\n</style></head><body>\n",
     }
     let _ = write!(
         h,
-        "<tr><td>total</td><td></td><td></td><td>{secs:.1}</td><td>{work:.3e}</td><td></td><td></td></tr>\n</table>\n\
-<p>Wall times are those of the run that computed each object (cache hits cost nothing now).</p>\n"
+        "<tr><td>sum over the stages</td><td></td><td></td><td>{secs:.1}</td><td>{work:.3e}</td><td></td><td></td></tr>\n</table>\n\
+<p>Wall times are those of the run that computed each object (cache hits cost nothing now). \
+Stages run side by side, so their sum is more than the run's own wall time.</p>\n"
     );
     // The page checks itself: headless browsers (and the test) read the verdict from #check.
     h.push_str(
-        "<pre id=\"check\"></pre>\n<script>\n\
+        "<pre id=\"check\" hidden></pre>\n<script>\n\
 window.addEventListener('load', function () {\n\
   var imgs = Array.prototype.slice.call(document.images);\n\
   var broken = imgs.filter(function (i) { return !(i.complete && i.naturalWidth > 0); }).map(function (i) { return i.getAttribute('src'); });\n\

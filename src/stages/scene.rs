@@ -123,6 +123,9 @@ struct Scene {
 struct SceneStart {
     file: String,
     format: String,
+    /// Pins the file's content (one seed, or the same file for all: `{seed}` files differ).
+    #[serde(default)]
+    blake3: Option<String>,
 }
 
 #[derive(Debug, Serialize, Deserialize)]
@@ -221,6 +224,17 @@ pub fn expand(table: &toml::Table) -> Result<Expanded, (String, String)> {
                      or list one seed",
                     sc.seeds.len(),
                     st.file
+                ),
+            ));
+        }
+    }
+    if let Some(st) = &sc.start {
+        if st.blake3.is_some() && sc.seeds.len() > 1 {
+            return Err((
+                "start.blake3".into(),
+                format!(
+                    "one blake3 pins one file, but {} seeds start from their own files: pin                      a file in a scene of one seed",
+                    sc.seeds.len()
                 ),
             ));
         }
@@ -338,6 +352,9 @@ pub fn expand(table: &toml::Table) -> Result<Expanded, (String, String)> {
             params["start"] = json!({
                 "file": st.file.replace("{seed}", &seed.to_string()), "format": st.format,
             });
+            if let Some(h) = &st.blake3 {
+                params["start"]["blake3"] = json!(h);
+            }
         }
         stages.push(GenStage {
             name: prep.clone(),

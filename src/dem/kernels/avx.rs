@@ -144,6 +144,31 @@ pub(super) unsafe fn drift_pass(
     reference: Option<&[[f64; 3]]>,
     d: &Drift,
 ) -> DriftReport {
+    drift_body(pos, vel, acc, vest, reference, d)
+}
+
+#[target_feature(enable = "avx,avx2")]
+pub(super) unsafe fn drift_pass_avx2(
+    pos: &mut [[f64; 4]],
+    vel: &mut [[f64; 3]],
+    acc: &[[f64; 3]],
+    vest: &mut [[f64; 4]],
+    reference: Option<&[[f64; 3]]>,
+    d: &Drift,
+) -> DriftReport {
+    drift_body(pos, vel, acc, vest, reference, d)
+}
+
+/// Compiled once per instruction set, inlined into its `target_feature` wrapper.
+#[inline(always)]
+unsafe fn drift_body(
+    pos: &mut [[f64; 4]],
+    vel: &mut [[f64; 3]],
+    acc: &[[f64; 3]],
+    vest: &mut [[f64; 4]],
+    reference: Option<&[[f64; 3]]>,
+    d: &Drift,
+) -> DriftReport {
     let n = pos.len().min(vel.len()).min(acc.len()).min(vest.len());
     if let Some(r) = reference {
         assert!(r.len() >= n);
@@ -195,6 +220,27 @@ pub(super) unsafe fn drift_pass(
 
 #[target_feature(enable = "avx")]
 pub(super) unsafe fn gather_pass(
+    g: &Gather,
+    first: usize,
+    acc: &mut [[f64; 3]],
+    vel: &mut [[f64; 3]],
+) -> bool {
+    gather_body(g, first, acc, vel)
+}
+
+#[target_feature(enable = "avx,avx2")]
+pub(super) unsafe fn gather_pass_avx2(
+    g: &Gather,
+    first: usize,
+    acc: &mut [[f64; 3]],
+    vel: &mut [[f64; 3]],
+) -> bool {
+    gather_body(g, first, acc, vel)
+}
+
+/// Compiled once per instruction set, inlined into its `target_feature` wrapper.
+#[inline(always)]
+unsafe fn gather_body(
     g: &Gather,
     first: usize,
     acc: &mut [[f64; 3]],
@@ -314,6 +360,17 @@ unsafe fn store4(out: &mut [[f64; 3]], f: [__m256d; 3]) {
 
 #[target_feature(enable = "avx")]
 pub(super) unsafe fn pair_pass(
+    pairs: &[[u32; 2]],
+    pos: &[[f64; 4]],
+    vel: &[[f64; 4]],
+    out: &mut [[f64; 3]],
+    p: &PairParams,
+) -> bool {
+    pair_pass_body(pairs, pos, vel, out, p)
+}
+
+#[target_feature(enable = "avx,avx2")]
+pub(super) unsafe fn pair_pass_avx2(
     pairs: &[[u32; 2]],
     pos: &[[f64; 4]],
     vel: &[[f64; 4]],

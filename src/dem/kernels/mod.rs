@@ -33,39 +33,80 @@ pub enum Isa {
     Scalar,
     /// 256-bit AVX.
     Avx,
+    /// The same 256-bit code compiled with AVX2 (integer lanes, 256-bit permutes, broadcasts
+    /// from registers): the tier of AMD Zen 2/3 and Intel Haswell–Skylake client cores. FMA
+    /// stays off: Rust never fuses a multiply and an add on its own, and no kernel asks for
+    /// one, so every lane rounds as the scalar path does.
+    Avx2,
     /// The same 256-bit code with AVX-512VL's 32 vector registers: the pair pass no longer
     /// spills to the stack.
     Avx512,
 }
 
 impl Isa {
-    /// The best this machine runs.
-    pub fn best() -> Isa {
+    /// Whether this CPU runs `self`.
+    pub fn detected(self) -> bool {
         #[cfg(target_arch = "x86_64")]
         {
             use std::arch::is_x86_feature_detected as has;
-            if has!("avx") && has!("avx2") && has!("avx512f") && has!("avx512vl") {
-                return Isa::Avx512;
-            }
-            if has!("avx") {
-                return Isa::Avx;
+            match self {
+                Isa::Scalar => true,
+                Isa::Avx => has!("avx"),
+                Isa::Avx2 => has!("avx") && has!("avx2"),
+                Isa::Avx512 => has!("avx") && has!("avx2") && has!("avx512f") && has!("avx512vl"),
             }
         }
-        Isa::Scalar
+        #[cfg(not(target_arch = "x86_64"))]
+        {
+            self == Isa::Scalar
+        }
+    }
+
+    /// The engine's default on this machine: AVX-512VL where there is one, else AVX. The
+    /// AVX2 tier is timed by `bench dem --isa avx2` but not the default: on an AMD EPYC
+    /// (Zen, AVX2 only) it measured the same speed as AVX (README, Performance).
+    pub fn best() -> Isa {
+        [Isa::Avx512, Isa::Avx]
+            .into_iter()
+            .find(|i| i.detected())
+            .unwrap_or(Isa::Scalar)
     }
 
     /// Every instruction set this machine runs, scalar first (for tests).
     pub fn available() -> Vec<Isa> {
-        [Isa::Scalar, Isa::Avx, Isa::Avx512]
+        [Isa::Scalar, Isa::Avx, Isa::Avx2, Isa::Avx512]
             .into_iter()
-            .filter(|&i| i <= Isa::best())
+            .filter(|i| i.detected())
             .collect()
     }
 
-    /// `self`, or the best this machine runs if that is less (so no caller can ask for an
+    /// `self` when this CPU runs it, else the default (so no caller can ask for an
     /// instruction the CPU lacks).
-    fn supported(self) -> Isa {
-        self.min(Isa::best())
+    pub fn supported(self) -> Isa {
+        if self.detected() {
+            self
+        } else {
+            Isa::best().min(self)
+        }
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Isa::Scalar => "scalar",
+            Isa::Avx => "avx",
+            Isa::Avx2 => "avx2",
+            Isa::Avx512 => "avx512",
+        }
+    }
+}
+
+impl std::str::FromStr for Isa {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Isa, String> {
+        [Isa::Scalar, Isa::Avx, Isa::Avx2, Isa::Avx512]
+            .into_iter()
+            .find(|i| i.name() == s)
+            .ok_or_else(|| format!("unknown instruction set '{s}': scalar, avx, avx2 or avx512"))
     }
 }
 
@@ -84,6 +125,7 @@ pub fn pair_pass(
     #[cfg(target_arch = "x86_64")]
     match isa.supported() {
         Isa::Avx512 => return unsafe { avx::pair_pass_512(pairs, pos, vel, out, p) },
+        Isa::Avx2 => return unsafe { avx::pair_pass_avx2(pairs, pos, vel, out, p) },
         Isa::Avx => return unsafe { avx::pair_pass(pairs, pos, vel, out, p) },
         Isa::Scalar => {}
     }
@@ -147,10 +189,15 @@ pub fn drift_pass(
     isa: Isa,
 ) -> DriftReport {
     #[cfg(target_arch = "x86_64")]
-    if isa.supported() >= Isa::Avx {
+    match isa.supported() {
         // SAFETY: `supported` only returns what was detected at run time; every slice
         // access is bounds-checked.
-        return unsafe { avx::drift_pass(pos, vel, acc, vest, reference, d) };
+        Isa::Avx2 => return unsafe { avx::drift_pass_avx2(pos, vel, acc, vest, reference, d) },
+        // The AVX-512 tier keeps the AVX drift and gather it was measured with.
+        Isa::Avx | Isa::Avx512 => {
+            return unsafe { avx::drift_pass(pos, vel, acc, vest, reference, d) }
+        }
+        Isa::Scalar => {}
     }
     let _ = isa;
     scalar_drift(pos, vel, acc, vest, reference, d)
@@ -188,10 +235,12 @@ pub fn gather_pass(
     isa: Isa,
 ) -> bool {
     #[cfg(target_arch = "x86_64")]
-    if isa.supported() >= Isa::Avx {
+    match isa.supported() {
         // SAFETY: `supported` only returns what was detected at run time; every slice
         // access is bounds-checked.
-        return unsafe { avx::gather_pass(g, first, acc, vel) };
+        Isa::Avx2 => return unsafe { avx::gather_pass_avx2(g, first, acc, vel) },
+        Isa::Avx | Isa::Avx512 => return unsafe { avx::gather_pass(g, first, acc, vel) },
+        Isa::Scalar => {}
     }
     let _ = isa;
     scalar_gather(g, first, acc, vel)
