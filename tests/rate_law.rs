@@ -106,6 +106,55 @@ fn the_inertial_law_holds_i_at_its_target_between_floor_and_ceiling() {
     assert!((e.state().volume_fraction() - 0.60).abs() < 1e-12);
 }
 
+/// The shear law's growth cap: a leg starts at its floor however jammed the packing is, the
+/// rate grows at most ×2 per evaluation, and it still reaches the rate that holds I (issue 29:
+/// fast only while jammed, back to the floor on a reversal).
+#[test]
+fn a_growth_capped_inertial_law_starts_each_leg_at_its_floor() {
+    let (floor, ceiling) = (1e-5 / tc(), 3e-4 / tc());
+    let law = Profile::Inertial {
+        i: I,
+        floor_tc: 1e-5,
+        every: 50,
+        growth: Some(2.0),
+    };
+    let mut e = Engine::new(jammed(3), EngineConfig::default()).unwrap();
+    let free = record(
+        &mut Engine::new(jammed(3), EngineConfig::default()).unwrap(),
+        0.76,
+        ceiling,
+        inertial(1e-5),
+    );
+    let rows = record(&mut e, 0.76, ceiling, law);
+    assert!(rows[0].1 <= 2.0 * floor * (1.0 + 1e-12), "{:e}", rows[0].1);
+    assert!(
+        free[0].1 > 2.0 * floor,
+        "the free law starts fast: {:e}",
+        free[0].1
+    );
+    for w in rows.windows(2) {
+        assert!(
+            w[1].1 <= 2.0 * w[0].1 * (1.0 + 1e-12),
+            "{:e} → {:e}",
+            w[0].1,
+            w[1].1
+        );
+    }
+    let top = rows.iter().map(|r| r.1).fold(0.0, f64::max);
+    assert!(top > 4.0 * floor, "it speeds up while jammed: {top:e}");
+    assert!((e.state().volume_fraction() - 0.76).abs() < 1e-12);
+    // A reversal is a new leg: back at the floor although the packing is still jammed.
+    let back = record(&mut e, 0.75, ceiling, law);
+    assert!(back[0].1 <= 2.0 * floor * (1.0 + 1e-12), "{:e}", back[0].1);
+    let bad = Profile::Inertial {
+        i: I,
+        floor_tc: 1e-5,
+        every: 50,
+        growth: Some(1.0),
+    };
+    assert!(bad.check().unwrap_err().contains("growth"));
+}
+
 #[test]
 fn the_agitation_law_speeds_up_when_calm_and_ends_on_target() {
     let (floor, ceiling) = (1e-5 / tc(), 1e-3 / tc());
@@ -113,7 +162,6 @@ fn the_agitation_law_speeds_up_when_calm_and_ends_on_target() {
         ratio: 1e-3,
         floor_tc: 1e-5,
         every: 50,
-        growth: None,
     };
     let mut e = Engine::new(jammed(4), EngineConfig::default()).unwrap();
     let rows = record(&mut e, 0.74, ceiling, law);
