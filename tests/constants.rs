@@ -426,6 +426,25 @@ fn check_report(store: &std::path::Path, constants: usize) {
             .map(|p| p["points"].as_u64().unwrap())
             .sum();
         assert!(drawn > 0, "{id} draws no data");
+        // Every legend entry is a series with a drawn point or a reference line, read from
+        // the figure's own data table (issue 33: no entry without its series).
+        let data =
+            Table::from_parquet(&fs::read(out.join(format!("{id}.parquet"))).unwrap()).unwrap();
+        let (series, kind) = (
+            data.get_str("series").unwrap(),
+            data.get_str("kind").unwrap(),
+        );
+        let (x, y) = (data.get_f64("x").unwrap(), data.get_f64("y").unwrap());
+        for entry in f["legend"].as_array().unwrap() {
+            let entry = entry.as_str().unwrap();
+            let there = (0..data.rows()).any(|i| {
+                series[i] == entry && (kind[i] != "data" || (x[i].is_finite() && y[i].is_finite()))
+            });
+            assert!(
+                there,
+                "{id}: the legend lists '{entry}', which is not drawn"
+            );
+        }
         let png = fs::read(out.join(format!("{id}.png"))).unwrap();
         assert_eq!(&png[1..4], b"PNG", "{id}.png");
         let w = u32::from_be_bytes(png[16..20].try_into().unwrap());

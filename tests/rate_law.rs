@@ -106,7 +106,8 @@ fn the_inertial_law_holds_i_at_its_target_between_floor_and_ceiling() {
     assert!((e.state().volume_fraction() - 0.60).abs() < 1e-12);
 }
 
-/// The shear law's growth cap: a leg starts at its floor however jammed the packing is, the
+/// The shear law's growth cap: a leg starts from its floor (within ×2 of it at the first
+/// evaluation) however jammed the packing is, the
 /// rate grows at most ×2 per evaluation, and it still reaches the rate that holds I (issue 29:
 /// fast only while jammed, back to the floor on a reversal).
 #[test]

@@ -267,7 +267,10 @@ fn a_relative_start_file_runs_in_a_slurm_task() {
         &["run-key", &id, "--store", store.to_str().unwrap()],
     );
     let err = String::from_utf8_lossy(&o.stderr);
-    assert!(!o.status.success() && err.contains("start file"), "{err}");
+    assert!(
+        !o.status.success() && err.contains("start file changed since the plan was emitted"),
+        "{err}"
+    );
 }
 
 /// A scene's `start` takes the README's `blake3` pin (issue 33), and an unknown key of the

@@ -188,8 +188,11 @@ pub struct ProtocolRun {
     pub phi_j_c5: f64,
     pub phi_j_c10: f64,
     pub phi_j_last: f64,
-    /// eq:strexp on this seed's φ_J(M), φ_c free (NaN when it does not converge).
+    /// eq:strexp on this seed's φ_J(M), φ_c free (NaN when it does not converge: fifteen
+    /// points rarely fix four parameters; the summary fits all seeds at once).
     pub phi_j_inf: f64,
+    /// φ_J of every cycle 1..=cycles (NaN where the branch's fit failed).
+    pub phi_j_cycles: Vec<f64>,
     pub p_max: f64,
     pub c_star_max: f64,
     /// ε_SJ at LOADING_PHI and CYCLE_PHI (0: jammed before the shear; NaN: never jammed).
@@ -344,6 +347,7 @@ fn measure_seed(
         phi_j_c10: at(10),
         phi_j_last: at(15),
         phi_j_inf,
+        phi_j_cycles: (1..=cycles).map(at).collect(),
         p_max: series.get_f64("p").map_err(e)?[top],
         c_star_max: series.get_f64("c_star").map_err(e)?[top],
         eps_sj,
@@ -445,6 +449,10 @@ pub struct ProtocolSummary {
     pub phi_j: Vec<(f64, f64)>,
     pub d_phi_j: Vec<Diff>,
     pub phi_j_inf: (f64, f64),
+    /// eq:strexp fitted to every seed's φ_J(M) at once (one φ_J^∞, μ, β, φ_c): φ_J^∞ and its
+    /// standard error, μ and β; NaN where it does not converge (or fewer than 6 cycles).
+    pub phi_j_inf_joint: (f64, f64),
+    pub mu_beta_joint: (f64, f64),
     /// φ_J(cycle 5) − φ_J(cycle 1), seed mean and sd: the memory over the first cycles.
     pub growth_1_5: (f64, f64),
     pub p_max: (f64, f64),
@@ -593,6 +601,7 @@ pub fn summarise(runs: &[ProtocolRun]) -> Vec<ProtocolSummary> {
                 }
             }
             let g = x.f(|r| r.phi_j_c5 - r.phi_j);
+            let joint = joint_strexp(&x.runs);
             ProtocolSummary {
                 setting: label.clone(),
                 seeds: x.runs.len(),
@@ -607,6 +616,8 @@ pub fn summarise(runs: &[ProtocolRun]) -> Vec<ProtocolSummary> {
                     let p = x.f(|r| r.phi_j_inf);
                     (p.0, p.1)
                 },
+                phi_j_inf_joint: (joint[0], joint[1]),
+                mu_beta_joint: (joint[2], joint[3]),
                 growth_1_5: (g.0, g.1),
                 p_max: (p_max.0, p_max.1),
                 d_p_rel,
@@ -625,6 +636,56 @@ pub fn summarise(runs: &[ProtocolRun]) -> Vec<ProtocolSummary> {
             }
         })
         .collect()
+}
+
+/// eq:strexp through every seed's φ_J(M): [φ_J^∞, its standard error, μ, β] (NaN when it
+/// does not converge or a seed has fewer than 6 cycles). The error is the jackknife over
+/// seeds (each seed left out once): the 8 × 15 points are not independent, a seed's offset
+/// runs through all its cycles, so the fit's own error would be too small.
+fn joint_strexp(runs: &[&ProtocolRun]) -> [f64; 4] {
+    if runs.iter().any(|r| r.phi_j_cycles.len() < 6) || runs.is_empty() {
+        return [f64::NAN; 4];
+    }
+    let fit = |rs: &[&ProtocolRun]| -> Option<[f64; 3]> {
+        let (mut m, mut y) = (Vec::new(), Vec::new());
+        for r in rs {
+            for (k, v) in r.phi_j_cycles.iter().enumerate() {
+                if v.is_finite() {
+                    m.push((k + 1) as f64);
+                    y.push(*v);
+                }
+            }
+        }
+        let group = vec![0; m.len()];
+        let d = StrexpData {
+            group: &group,
+            m: &m,
+            phi_j: &y,
+            sigma: None,
+        };
+        // Parameters [φ_c, μ, β, φ_J^∞].
+        fit_strexp(&d, None)
+            .ok()
+            .map(|f| [f.theta[3], f.theta[1], f.theta[2]])
+    };
+    let Some(all) = fit(runs) else {
+        return [f64::NAN; 4];
+    };
+    let n = runs.len();
+    let left_out: Vec<f64> = (0..n)
+        .filter_map(|k| {
+            let rest: Vec<&ProtocolRun> = (0..n).filter(|&j| j != k).map(|j| runs[j]).collect();
+            fit(&rest).map(|f| f[0])
+        })
+        .collect();
+    let se = if n >= 3 && left_out.len() == n {
+        let mean = left_out.iter().sum::<f64>() / n as f64;
+        ((n - 1) as f64 / n as f64 * left_out.iter().map(|x| (x - mean).powi(2)).sum::<f64>())
+            .sqrt()
+    } else {
+        f64::NAN
+    };
+    [all[0], se, all[1], all[2]]
 }
 
 /// The cheapest passing setting, if any.
@@ -729,7 +790,7 @@ pub fn table(runs: &[ProtocolRun]) -> Table {
             .map(|r| r.eps_sj.get(q).copied().unwrap_or(f64::NAN))
             .collect::<Vec<f64>>()
     };
-    Table::new()
+    let mut t = Table::new()
         .str("knob", runs.iter().map(|r| r.knob.to_string()).collect())
         .str("setting", runs.iter().map(|r| r.setting.clone()).collect())
         .u64("seed", "1", runs.iter().map(|r| r.seed).collect())
@@ -749,8 +810,17 @@ pub fn table(runs: &[ProtocolRun]) -> Table {
         .f64(&format!("eps_sj_{LOADING_PHI}"), "1", eps(0))
         .f64(&format!("eps_sj_{CYCLE_PHI}"), "1", eps(1))
         .f64("eps_sj_r", "1", col(|r| r.eps_sj_r))
-        .f64("beta_s", "1", col(|r| r.beta_s))
-        .str("note", runs.iter().map(|r| r.note.clone()).collect())
+        .f64("beta_s", "1", col(|r| r.beta_s));
+    for c in 1..=FULL_CYCLES as usize {
+        t = t.f64(
+            &format!("phi_j_cycle_{c}"),
+            "1",
+            runs.iter()
+                .map(|r| r.phi_j_cycles.get(c - 1).copied().unwrap_or(f64::NAN))
+                .collect(),
+        );
+    }
+    t.str("note", runs.iter().map(|r| r.note.clone()).collect())
 }
 
 /// The summary as text: column heads and one row per setting.
@@ -771,7 +841,8 @@ pub fn summary_rows(s: &[ProtocolSummary]) -> (Vec<String>, Vec<Vec<String>>) {
         head.push(format!("Δ c{c} ·10⁻⁴"));
     }
     head.extend([
-        "φ_J^∞".to_string(),
+        "φ_J^∞ (seed mean)".to_string(),
+        "φ_J^∞, μ, β (all seeds)".into(),
         "growth c1→c5 ·10⁻³".into(),
         "Δp/p".into(),
         format!("ε_SJ({LOADING_PHI})"),
@@ -819,6 +890,16 @@ pub fn summary_rows(s: &[ProtocolSummary]) -> (Vec<String>, Vec<Vec<String>>) {
             let e3 = |e: (f64, f64, usize)| pm((e.0, e.1), 3);
             r.extend([
                 pm(x.phi_j_inf, 5),
+                if x.phi_j_inf_joint.0.is_finite() {
+                    format!(
+                        "{}, {:.2}, {:.2}",
+                        pm(x.phi_j_inf_joint, 5),
+                        x.mu_beta_joint.0,
+                        x.mu_beta_joint.1
+                    )
+                } else {
+                    "—".into()
+                },
                 pm((x.growth_1_5.0 * 1e3, x.growth_1_5.1 * 1e3), 2),
                 format!("{:+.2} %", 100.0 * x.d_p_rel),
                 e3(x.eps_sj[0]),
@@ -856,6 +937,9 @@ mod tests {
             phi_j_c10: phi_j + 2.5e-3,
             phi_j_last: phi_j + 2.7e-3,
             phi_j_inf: phi_j + 3e-3,
+            phi_j_cycles: (1..=15)
+                .map(|m| phi_j + 3e-3 * (1.0 - (-(m as f64 - 1.0) / 4.0).exp()))
+                .collect(),
             p_max: 0.1,
             c_star_max: 9.0,
             eps_sj: vec![0.12, 0.08],
@@ -919,6 +1003,37 @@ mod tests {
         assert_eq!(winner(&s).unwrap().setting, dt20);
         let (head, rows) = summary_rows(&s);
         assert!(rows.iter().all(|r| r.len() == head.len()));
+    }
+
+    #[test]
+    fn the_joint_fit_recovers_the_asymptote_of_every_seeds_cycles() {
+        use crate::fit::relations::strexp;
+        let label = settings()[0].label.clone();
+        let runs: Vec<ProtocolRun> = (0..8)
+            .map(|k| {
+                let mut r = run(&label, k + 1, 0.02, 0.664, 1.0);
+                // Seed offsets ±2e-4 around eq:strexp at φ_J^∞ = 0.667, μ = 2, β = 0.6.
+                let off = 2e-4 * (k as f64 - 3.5) / 3.5;
+                r.phi_j_cycles = (1..=15)
+                    .map(|m| strexp(0.667, 0.6565, 2.0, 0.6, m as f64) + off)
+                    .collect();
+                r
+            })
+            .collect();
+        let refs: Vec<&ProtocolRun> = runs.iter().collect();
+        let [inf, se, mu, beta] = joint_strexp(&refs);
+        assert!(
+            (inf - 0.667).abs() < 2e-4 && se > 1e-6 && se < 1e-3,
+            "{inf} ± {se}"
+        );
+        assert!(
+            (mu - 2.0).abs() < 0.5 && (beta - 0.6).abs() < 0.2,
+            "{mu} {beta}"
+        );
+        // Fewer than six cycles: no fit.
+        let mut short = runs[0].clone();
+        short.phi_j_cycles.truncate(5);
+        assert!(joint_strexp(&[&short]).iter().all(|x| x.is_nan()));
     }
 
     #[test]

@@ -385,7 +385,7 @@ pub fn energy_budget(m: &Material, steps: u64) -> Result<(u64, f64, f64, f64), S
                     let visc = c.fnorm - m.k * c.overlap;
                     pd += visc * visc / m.gamma;
                 }
-                el += 0.5 * m.k * c.overlap * c.overlap;
+                el += crate::dem::contact::elastic_energy(m.k, c.overlap);
             }
             let st = e.state();
             pd += st

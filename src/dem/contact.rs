@@ -186,3 +186,8 @@ pub fn pair(
         fnorm: c.fnorm,
     })
 }
+
+/// The elastic energy ½kδ² of a contact of overlap δ (the linear spring's potential).
+pub fn elastic_energy(k: f64, overlap: f64) -> f64 {
+    0.5 * k * overlap * overlap
+}

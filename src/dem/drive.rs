@@ -37,11 +37,12 @@ pub enum Profile {
         /// Steps between two evaluations of the law (the rate is held in between).
         #[serde(default = "law_every")]
         every: u64,
-        /// The most the rate may grow per evaluation (a factor > 1): the leg then starts at
-        /// its floor and speeds up only as fast as this allows, while it still drops at once
-        /// to what the pressure asks for. A shear reversal is a new leg, so it starts at the
-        /// floor again although the packing is still jammed when it turns. None: the law's
-        /// rate from the first evaluation on (the leg starts where I puts it).
+        /// The most the rate may grow per evaluation (a factor > 1): the leg then starts
+        /// from its floor (its first evaluation gives at most growth × floor) and speeds up
+        /// only as fast as this allows, while it still drops at once to what the pressure
+        /// asks for. A shear reversal is a new leg, so it starts from the floor again
+        /// although the packing is still jammed when it turns. None: the law's rate from the
+        /// first evaluation on (the leg starts where I puts it).
         #[serde(default, skip_serializing_if = "Option::is_none")]
         growth: Option<f64>,
     },
@@ -476,7 +477,7 @@ impl Engine {
         let (mut w, mut el) = (0.0, 0.0);
         for c in &contacts {
             w += c.fnorm * super::pbox::norm2(c.branch).sqrt();
-            el += 0.5 * k * c.overlap * c.overlap;
+            el += super::contact::elastic_energy(k, c.overlap);
         }
         Ok((w / (3.0 * self.s.pbox.volume()), el))
     }

@@ -597,7 +597,7 @@ impl Engine {
         Ok(self
             .contacts()?
             .iter()
-            .map(|c| 0.5 * k * c.overlap * c.overlap)
+            .map(|c| contact::elastic_energy(k, c.overlap))
             .sum())
     }
 

@@ -179,7 +179,8 @@ fn lammps_data(text: &str) -> Result<Particles, String> {
                 if let Some(style) = raw.split('#').nth(1).map(str::trim) {
                     if !style.is_empty() && style != "sphere" {
                         return Err(format!(
-                            "line {line}: Atoms section of atom_style '{style}'; memjam reads atom_style sphere"
+                            "line {line}: Atoms section of atom_style '{}'; memjam reads atom_style sphere",
+                            escaped(style)
                         ));
                     }
                 }
@@ -194,7 +195,12 @@ fn lammps_data(text: &str) -> Result<Particles, String> {
                         "xlo" => 0,
                         "ylo" => 1,
                         "zlo" => 2,
-                        _ => return Err(format!("line {line}: unknown box line '{body}'")),
+                        _ => {
+                            return Err(format!(
+                                "line {line}: unknown box line '{}'",
+                                escaped(body)
+                            ))
+                        }
                     };
                     lo[axis] = num(a, line, "a box bound")?;
                     hi[axis] = num(b, line, "a box bound")?;
@@ -278,7 +284,7 @@ fn pairs(line: &str) -> Result<BTreeMap<String, String>, String> {
     while !rest.is_empty() {
         let eq = rest
             .find('=')
-            .ok_or_else(|| format!("line 2: '{rest}' is not key=value"))?;
+            .ok_or_else(|| format!("line 2: '{}' is not key=value", escaped(rest)))?;
         let key = rest[..eq].trim().to_string();
         let after = &rest[eq + 1..];
         let (value, tail) = if let Some(q) = after.strip_prefix('"') {
@@ -323,7 +329,8 @@ fn xyz(text: &str) -> Result<Particles, String> {
     let spec: Vec<&str> = props.split(':').collect();
     if spec.len() % 3 != 0 {
         return Err(format!(
-            "line 2: Properties '{props}' is not name:type:count triples"
+            "line 2: Properties '{}' is not name:type:count triples",
+            escaped(props)
         ));
     }
     // Column of each property and its width.
@@ -414,7 +421,15 @@ fn xyz(text: &str) -> Result<Particles, String> {
 /// of header), so a huge or sparse file is refused before it is read.
 fn read_bounded(path: &Path, n: usize) -> Result<Vec<u8>, String> {
     use std::io::Read;
-    let meta = std::fs::metadata(path).map_err(|e| e.to_string())?;
+    use std::os::unix::fs::OpenOptionsExt;
+    // Opened without blocking (a FIFO would wait for a writer) and judged by the handle's
+    // own metadata, so a file swapped for a FIFO after a check is still refused.
+    let f = std::fs::OpenOptions::new()
+        .read(true)
+        .custom_flags(libc::O_NONBLOCK)
+        .open(path)
+        .map_err(|e| e.to_string())?;
+    let meta = f.metadata().map_err(|e| e.to_string())?;
     if !meta.is_file() {
         return Err("not a regular file (a FIFO, a device or a folder cannot be a packing)".into());
     }
@@ -426,9 +441,7 @@ fn read_bounded(path: &Path, n: usize) -> Result<Vec<u8>, String> {
         ));
     }
     let mut bytes = Vec::new();
-    std::fs::File::open(path)
-        .map_err(|e| e.to_string())?
-        .take(bound + 1)
+    f.take(bound + 1)
         .read_to_end(&mut bytes)
         .map_err(|e| e.to_string())?;
     if bytes.len() as u64 > bound {
@@ -476,10 +489,10 @@ pub fn resolve(st: &mut Start, dir: &Path, n: usize, material: &Material) -> Res
     let name = path.display();
     let phi = state.volume_fraction();
     // A box of ±1e308 (or any box so large that its cell grid would not fit in memory).
-    if !(phi.is_finite() && phi >= 1e-4) {
+    if !(phi.is_finite() && phi >= 1e-3) {
         return Err(format!(
             "start file {name}: the box {:?} m gives φ = {phi:e}: a packing for this study is \
-             denser than 10⁻⁴",
+             denser than 10⁻³ (its cell grid would not fit in memory)",
             state.pbox.l
         ));
     }

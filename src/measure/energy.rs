@@ -23,7 +23,7 @@ pub fn energy(s: &State, contacts: &[Contact]) -> Energy {
     let k = s.material.k;
     let elastic = contacts
         .iter()
-        .map(|c| 0.5 * k * c.overlap * c.overlap)
+        .map(|c| crate::dem::contact::elastic_energy(k, c.overlap))
         .sum();
     let r = s.material.r_mean;
     let n = contacts.len().max(1) as f64;

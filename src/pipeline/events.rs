@@ -3,7 +3,6 @@
 //! from it. A torn record (a crash mid-write) is skipped with a warning, never fatal.
 
 use serde::{Deserialize, Serialize};
-use std::collections::BTreeMap;
 use std::fs;
 use std::io::Write;
 use std::path::PathBuf;
@@ -24,15 +23,7 @@ pub enum EventKind {
     CacheHit,
 }
 
-/// The parts a key is made of, recorded so that `why` can say what changed.
-#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
-pub struct KeyParts {
-    pub kind: String,
-    pub code_hash: String,
-    pub params: serde_json::Value,
-    /// Input name → content hash of the upstream object.
-    pub inputs: BTreeMap<String, String>,
-}
+pub use super::key::KeyParts;
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Event {

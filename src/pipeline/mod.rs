@@ -9,6 +9,7 @@
 
 pub mod codehash;
 pub mod events;
+pub mod key;
 pub mod plan;
 pub mod queries;
 pub mod run;

@@ -23,7 +23,6 @@ use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
 use toml::Spanned;
 
-use super::events::KeyParts;
 use super::stage::StageKind;
 
 #[derive(Debug, Clone, PartialEq)]
@@ -502,26 +501,4 @@ impl Plan {
     }
 }
 
-/// The key of a stage from its parts.
-pub fn key_of(parts: &KeyParts) -> String {
-    let mut h = blake3::Hasher::new();
-    h.update(b"memjam-key-v1\0");
-    h.update(parts.kind.as_bytes());
-    h.update(b"\0");
-    h.update(parts.code_hash.as_bytes());
-    h.update(b"\0");
-    // serde_json's map is ordered: this is the canonical form.
-    h.update(
-        serde_json::to_string(&parts.params)
-            .expect("params serialise")
-            .as_bytes(),
-    );
-    h.update(b"\0");
-    for (name, content) in &parts.inputs {
-        h.update(name.as_bytes());
-        h.update(b"=");
-        h.update(content.as_bytes());
-        h.update(b"\0");
-    }
-    h.finalize().to_hex().to_string()
-}
+pub use super::key::key_of;

@@ -436,7 +436,14 @@ fn process(
         // a file missing or of another size than its manifest says is not served; the
         // object goes to quarantine and the stage is computed again.
         if let Some(why) = store.sizes_differ(&key, &m) {
-            let _ = store.quarantine(&key);
+            // Never served: if it cannot be moved aside, the stage fails instead (a commit
+            // over it would find it and return its manifest).
+            if let Err(e) = store.quarantine(&key) {
+                return Some(fail(format!(
+                    "stored object {} {why}, and it could not be quarantined: {e}",
+                    short(&key)
+                )));
+            }
             eprintln!(
                 "{}: stored object {} {why}: quarantined, computing it again",
                 inst.name,
@@ -573,6 +580,8 @@ fn process(
                 content: String::new(),
             };
             let work = ctx.work;
+            // A checkpoint the stage could not read was dropped: it started over.
+            let resumed = resumed && ctx.checkpoint().is_some();
             match store.commit(&staged, manifest, force) {
                 Ok(m) => {
                     store.drop_checkpoint(&key);

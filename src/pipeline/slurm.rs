@@ -92,11 +92,16 @@ fn plans_dir(store: &Store) -> PathBuf {
     store.root.join("plans")
 }
 
-/// blake3 over the pipeline text and the code hash of every kind it uses.
+/// blake3 over the pipeline text, the file it was read from (relative names in it, such as
+/// a start file, resolve against that folder: two copies elsewhere are two plans) and the
+/// code hash of every kind it uses.
 pub fn plan_hash(plan: &Plan, text: &str, code_hash: &dyn Fn(&str) -> String) -> String {
     let mut h = blake3::Hasher::new();
-    h.update(b"memjam-slurm-plan-v1\0");
+    h.update(b"memjam-slurm-plan-v2\0");
     h.update(text.as_bytes());
+    h.update(b"\0");
+    let origin = std::path::absolute(&plan.file).unwrap_or_else(|_| plan.file.clone());
+    h.update(origin.to_string_lossy().as_bytes());
     let mut kinds: Vec<&str> = plan.instances.iter().map(|i| i.kind.name).collect();
     kinds.sort_unstable();
     kinds.dedup();
@@ -204,12 +209,9 @@ pub fn emit(
         status.iter().map(|s| (s.name.as_str(), s.cost)).collect();
     let p = plan_hash(plan, text, code_hash);
     let dir = plans_dir(store);
-    fs::create_dir_all(&dir).map_err(|e| format!("{}: {e}", dir.display()))?;
     fn io(path: &Path) -> impl Fn(super::store::StoreError) -> String + '_ {
         move |e| format!("{}: {e}", path.display())
     }
-    let text_path = dir.join(format!("{p}.toml"));
-    write_synced(&text_path, text.as_bytes()).map_err(io(&text_path))?;
     let origin = std::path::absolute(&plan.file).unwrap_or_else(|_| plan.file.clone());
     // Levels over the missing stages only (stored ones are done).
     let mut level: BTreeMap<String, usize> = BTreeMap::new();
@@ -244,16 +246,36 @@ pub fn emit(
             pipeline_file: Some(origin.clone()),
         });
     }
+    // One array per (level, kind): the kind decides the resources. Every time limit is
+    // checked before anything is written.
+    let mut groups: BTreeMap<(usize, String), Vec<&Planned>> = BTreeMap::new();
+    for e in &planned {
+        groups.entry((e.level, e.kind.clone())).or_default().push(e);
+    }
+    let mut limits: BTreeMap<(usize, String), (usize, f64)> = BTreeMap::new();
+    for ((lv, kind), tasks) in &groups {
+        let dem = tasks.iter().any(|t| t.cost.is_some());
+        let cpus = if dem { opts.cpus } else { 1 };
+        let worst = tasks.iter().filter_map(|t| t.cost).fold(0.0, f64::max);
+        let minutes =
+            (opts.safety * worst / (opts.throughput * cpus as f64) / 60.0).max(opts.floor_minutes);
+        if !(minutes <= MAX_MINUTES) {
+            return Err(format!(
+                "level {lv}, {kind}: a task's time limit would be {minutes:.3e} minutes, beyond \
+                 a year ({MAX_MINUTES}): the scene is too large for one task (fewer particles \
+                 or cycles per stage), or --throughput is too small"
+            ));
+        }
+        limits.insert((*lv, kind.clone()), (cpus, minutes));
+    }
+    fs::create_dir_all(&dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+    let text_path = dir.join(format!("{p}.toml"));
+    write_synced(&text_path, text.as_bytes()).map_err(io(&text_path))?;
     for e in &planned {
         let path = dir.join(format!("{}.json", e.id));
         let mut j = serde_json::to_string_pretty(e).expect("serialises");
         j.push('\n');
         write_synced(&path, j.as_bytes()).map_err(io(&path))?;
-    }
-    // One array per (level, kind): the kind decides the resources.
-    let mut groups: BTreeMap<(usize, String), Vec<&Planned>> = BTreeMap::new();
-    for e in &planned {
-        groups.entry((e.level, e.kind.clone())).or_default().push(e);
     }
     let out = &opts.out;
     fs::create_dir_all(out.join("logs")).map_err(|e| format!("{}: {e}", out.display()))?;
@@ -271,18 +293,7 @@ pub fn emit(
     let root =
         std::path::absolute(&store.root).map_err(|e| format!("{}: {e}", store.root.display()))?;
     for ((lv, kind), tasks) in &groups {
-        let dem = tasks.iter().any(|t| t.cost.is_some());
-        let cpus = if dem { opts.cpus } else { 1 };
-        let worst = tasks.iter().filter_map(|t| t.cost).fold(0.0, f64::max);
-        let minutes =
-            (opts.safety * worst / (opts.throughput * cpus as f64) / 60.0).max(opts.floor_minutes);
-        if !(minutes <= MAX_MINUTES) {
-            return Err(format!(
-                "level {lv}, {kind}: a task's time limit would be {minutes:.3e} minutes, beyond \
-                 a year ({MAX_MINUTES}): the scene is too large for one task (fewer particles \
-                 or cycles per stage), or --throughput is too small"
-            ));
-        }
+        let (cpus, minutes) = limits[&(*lv, kind.clone())];
         let name = format!("L{lv}-{}", kind.replace('.', "_"));
         let keys_path = out.join(format!("{name}.keys"));
         let list: String = tasks.iter().map(|t| format!("{}\n", t.id)).collect();
@@ -302,7 +313,15 @@ pub fn emit(
         let _ = writeln!(s, "#SBATCH --job-name=memjam-{name}");
         let _ = writeln!(s, "#SBATCH --array=1-{}%{}", tasks.len(), opts.max_parallel);
         let _ = writeln!(s, "#SBATCH --cpus-per-task={cpus}");
-        let _ = writeln!(s, "#SBATCH --mem={}M", if dem { 2048 } else { 1024 });
+        let _ = writeln!(
+            s,
+            "#SBATCH --mem={}M",
+            if tasks.iter().any(|t| t.cost.is_some()) {
+                2048
+            } else {
+                1024
+            }
+        );
         let _ = writeln!(s, "#SBATCH --time={}", hms(minutes));
         let _ = writeln!(s, "#SBATCH --requeue");
         let _ = writeln!(s, "#SBATCH --open-mode=append");

@@ -110,7 +110,7 @@ impl Manifest {
         }
         // The key is the hash of what made the object: a manifest whose kind, code hash,
         // parameters or inputs were changed no longer hashes to its own key.
-        let parts = super::events::KeyParts {
+        let parts = super::key::KeyParts {
             kind: self.kind.clone(),
             code_hash: self.code_hash.clone(),
             params: self.params.clone(),
@@ -120,7 +120,7 @@ impl Manifest {
                 .map(|(n, i)| (n.clone(), i.content.clone()))
                 .collect(),
         };
-        if super::plan::key_of(&parts) != self.key {
+        if super::key::key_of(&parts) != self.key {
             return Err("its kind, code hash, parameters and inputs do not hash to its key".into());
         }
         Ok(())
@@ -375,7 +375,6 @@ impl Store {
         Ok(manifest)
     }
 
-    /// Re-hashes every file of an object; returns what is wrong with it, if anything.
     /// Whether a file of `m` is missing or of another size than the manifest says (a stat
     /// per file: cheap enough for every cache hit).
     pub fn sizes_differ(&self, key: &str, m: &Manifest) -> Option<String> {
@@ -393,6 +392,7 @@ impl Store {
             })
     }
 
+    /// Re-hashes every file of an object; returns what is wrong with it, if anything.
     pub fn check(&self, key: &str) -> Option<String> {
         let m = match self.manifest(key) {
             Ok(m) => m,

@@ -56,7 +56,7 @@ fn profile(v: Option<Value>) -> String {
             ..
         }) => {
             let ramp = growth.map_or(String::new(), |g| {
-                format!(", each leg from the floor, growing at most ×{g} per evaluation")
+                format!(", each leg from the floor (at most ×{g} it at the first evaluation), growing at most ×{g} per evaluation")
             });
             format!("inertial law: I = {i}, ε̇·t_c between {floor_tc} and the peak{ramp}")
         }

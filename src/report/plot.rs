@@ -143,6 +143,30 @@ impl Panel {
             && inside(x, self.x_range)
             && inside(y, self.y_range)
     }
+    /// Whether the panel draws a guide: its values finite (positive on a log axis) and, with
+    /// a fixed range, inside it (a band: overlapping it).
+    fn guide_drawn(&self, g: &Guide) -> bool {
+        let on = |v: f64, log: bool| v.is_finite() && (!log || v > 0.0);
+        let inside = |v: f64, r: Option<(f64, f64)>| r.is_none_or(|(a, b)| v >= a && v <= b);
+        let overlaps = |v0: f64, v1: f64, r: Option<(f64, f64)>| {
+            r.is_none_or(|(a, b)| v0.max(v1) >= a && v0.min(v1) <= b)
+        };
+        match g {
+            Guide::V { x, .. } | Guide::PaperV { x, .. } => {
+                on(*x, self.x_log) && inside(*x, self.x_range)
+            }
+            Guide::H { y, .. } | Guide::PaperH { y, .. } => {
+                on(*y, self.y_log) && inside(*y, self.y_range)
+            }
+            Guide::Band { x0, x1, .. } => {
+                on(*x0, self.x_log) && on(*x1, self.x_log) && overlaps(*x0, *x1, self.x_range)
+            }
+            Guide::HBand { y0, y1, .. } => {
+                on(*y0, self.y_log) && on(*y1, self.y_log) && overlaps(*y0, *y1, self.y_range)
+            }
+        }
+    }
+
     pub fn points(&self) -> usize {
         self.series
             .iter()
@@ -303,7 +327,7 @@ impl Figure {
         let mut entries: Vec<(String, Swatch)> = Vec::new();
         let mut guide_labels: Vec<String> = Vec::new();
         for p in &self.panels {
-            for g in &p.guides {
+            for g in p.guides.iter().filter(|g| p.guide_drawn(g)) {
                 let label = g.label().to_string();
                 let sw = match g {
                     Guide::PaperV { .. } | Guide::PaperH { .. } => Swatch::Paper,
@@ -325,7 +349,13 @@ impl Figure {
                     entries.push((label, sw));
                 }
             }
-            for se in &p.series {
+            // A series the panel draws nothing of (no points, or none on its axes) has no
+            // entry: a legend names what is there.
+            for se in p
+                .series
+                .iter()
+                .filter(|se| se.points.iter().any(|q| p.drawable(*q)))
+            {
                 let sw = Swatch::Data {
                     mark: se.mark,
                     color: se.color,
@@ -337,6 +367,12 @@ impl Figure {
             }
         }
         (entries, guide_labels)
+    }
+
+    /// The legend's labels, in order (figures.json lists them; a test holds them against
+    /// the figure's data).
+    pub fn legend_labels(&self) -> Vec<String> {
+        self.legend().0.into_iter().map(|(l, _)| l).collect()
     }
 
     /// The legend's rows: entries laid out left to right in the figure's width.

@@ -159,7 +159,7 @@ fn phi0() -> f64 {
     0.3
 }
 fn phi_t() -> f64 {
-    0.64
+    super::study::prepare::PHI_T
 }
 fn cosine() -> Profile {
     Profile::Cosine

@@ -20,7 +20,7 @@ use crate::pipeline::stage::{normalise, parse, Ctx, Params, StageError, StageKin
 use crate::pipeline::table::Table;
 
 mod overcompress;
-mod prepare;
+pub(crate) mod prepare;
 mod relax;
 mod shear;
 
@@ -523,7 +523,10 @@ pub(super) fn inherited(c: &CostInput) -> Option<Inherited> {
         Some(m) => serde_json::from_value(m.clone()).ok()?,
         None => Material::default(),
     };
-    let phi_t = c.inherited("phi_t").and_then(Value::as_f64).unwrap_or(0.64);
+    let phi_t = c
+        .inherited("phi_t")
+        .and_then(Value::as_f64)
+        .unwrap_or(prepare::PHI_T);
     Some(Inherited { n, material, phi_t })
 }
 

@@ -42,8 +42,12 @@ pub struct Prepare {
 fn phi0() -> f64 {
     0.3
 }
+/// The prepared packing's φ when a pipeline names none: below jamming (φ_c ≈ 0.656 for this
+/// material), where every over-compression cycle starts and ends.
+pub const PHI_T: f64 = 0.64;
+
 fn phi_t() -> f64 {
-    0.64
+    PHI_T
 }
 fn v0() -> f64 {
     0.01
