@@ -766,3 +766,50 @@ fn a_rate_law_setting_that_does_not_exist_is_refused_before_anything_runs() {
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("--knob rate-law"));
 }
+
+/// An object whose manifest does not validate is called corrupt by `status`, `why`, `table`
+/// and `catalog` (issue 30), each pointing to `verify`, not "stale", "a cache hit" or "run the
+/// pipeline first".
+#[test]
+fn an_invalid_manifest_is_named_corrupt_everywhere() {
+    let s = Scratch::new("corrupt");
+    let p = s.write("toy.toml", &toy(20, "", ""));
+    let store = s.path("store");
+    ok(&memjam(&["run", p.to_str().unwrap()], &store));
+    let st = Store::open(&store).unwrap();
+    let key = st
+        .keys()
+        .unwrap()
+        .into_iter()
+        .find(|k| st.manifest(k).unwrap().kind == "toy.square")
+        .unwrap();
+    let mf = st.object_dir(&key).join("manifest.json");
+    let text = fs::read_to_string(&mf).unwrap();
+    fs::write(&mf, text.replacen("toy.square", "toy.squarx", 1)).unwrap();
+    let status = ok(&memjam(&["status", p.to_str().unwrap()], &store));
+    let line = status.lines().find(|l| l.contains("squares")).unwrap();
+    assert!(line.contains("corrupt"), "{status}");
+    let why = ok(&memjam(&["why", p.to_str().unwrap(), "squares"], &store));
+    assert!(
+        why.contains("invalid manifest") && why.contains("verify"),
+        "{why}"
+    );
+    let cat = s.path("cat");
+    for args in [
+        vec!["table", p.to_str().unwrap(), "squares"],
+        vec![
+            "catalog",
+            p.to_str().unwrap(),
+            "--out",
+            cat.to_str().unwrap(),
+        ],
+    ] {
+        let o = memjam(&args, &store);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(1), "{args:?}: {err}");
+        assert!(
+            err.contains("corrupt") && err.contains("verify"),
+            "{args:?}: {err}"
+        );
+    }
+}

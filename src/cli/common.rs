@@ -164,7 +164,13 @@ pub fn stored_manifest(plan: &Plan, store: &Store, stage: &str) -> Result<Manife
             plan.name
         )));
     }
-    let (_, stored) = queries::current_keys(plan, store, &code_hash);
+    let (keys, stored) = queries::current_keys(plan, store, &code_hash);
+    if let Some(why) = keys.get(stage).and_then(|k| store.corrupt(k)) {
+        return Err(Failure::Run(format!(
+            "stage '{stage}': its stored object is corrupt ({why}): run `memjam verify` to \
+             quarantine it, then the pipeline to recompute it"
+        )));
+    }
     stored.get(stage).cloned().ok_or_else(|| {
         Failure::Run(format!(
             "stage '{stage}' is not in the store with its current key: run the pipeline first \

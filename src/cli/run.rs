@@ -293,7 +293,7 @@ fn colour(state: &str) -> &'static str {
     match state {
         "cached" => "#b7e1b0",
         "running" => "#9ecae1",
-        "failed" => "#f4a6a6",
+        "failed" | "corrupt" => "#f4a6a6",
         "stale" => "#fdd49e",
         _ => "#eeeeee",
     }
@@ -341,7 +341,7 @@ fn mermaid(plan: &Plan, st: &[queries::StageStatus]) -> String {
             out.push_str(&format!("  n{} --> n{k}\n", id[up.as_str()]));
         }
     }
-    for state in ["cached", "running", "failed", "stale", "missing"] {
+    for state in ["cached", "running", "failed", "corrupt", "stale", "missing"] {
         out.push_str(&format!("  classDef {state} fill:{}\n", colour(state)));
     }
     out

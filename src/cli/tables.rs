@@ -245,7 +245,24 @@ fn folder_value(v: &str) -> String {
 pub fn catalog(a: CatalogArgs) -> Result<(), Failure> {
     let plan = load_plan(&a.pipeline)?;
     let store = a.store.open_existing()?;
-    let (_, stored) = queries::current_keys(&plan, &store, &code_hash);
+    let (keys, stored) = queries::current_keys(&plan, &store, &code_hash);
+    // A corrupt object is not catalogued as if it were merely missing: the catalog would
+    // look complete with a hole in it.
+    let corrupt: Vec<String> = plan
+        .instances
+        .iter()
+        .filter_map(|i| {
+            let why = store.corrupt(keys.get(&i.name)?)?;
+            Some(format!("{} ({why})", i.name))
+        })
+        .collect();
+    if !corrupt.is_empty() {
+        return Err(Failure::Run(format!(
+            "stored objects are corrupt: {}; run `memjam verify` to quarantine them, then the \
+             pipeline to recompute them",
+            corrupt.join(", ")
+        )));
+    }
     let io = |p: &Path, e: std::io::Error| Failure::Run(format!("{}: {e}", p.display()));
     std::fs::create_dir_all(&a.out).map_err(|e| io(&a.out, e))?;
     let partitions = partition_keys(&plan);

@@ -96,6 +96,7 @@ pub fn status(
             let state = match &key {
                 Some(k) if stored.contains_key(&inst.name) => "cached",
                 Some(k) if store.locked(k) => "running",
+                Some(k) if store.corrupt(k).is_some() => "corrupt",
                 Some(k)
                     if last_by_key
                         .get(k.as_str())
@@ -201,10 +202,12 @@ pub fn why(
         out.push(format!(
             "nothing changed since its last run: key {} is {}",
             short(key),
-            if store.has(key) {
-                "stored (a cache hit)"
-            } else {
-                "not stored (it was removed or never finished)"
+            match (store.has(key), store.corrupt(key)) {
+                (_, Some(_)) =>
+                    "stored with an invalid manifest: `memjam verify` quarantines it and \
+                    the next run recomputes it",
+                (true, None) => "stored (a cache hit)",
+                (false, None) => "not stored (it was removed or never finished)",
             }
         ));
     }

@@ -229,6 +229,16 @@ impl Store {
         self.object_dir(key).join("manifest.json").is_file()
     }
 
+    /// Why the folder at `key` is not an object that can be served, if there is a folder
+    /// there at all (a manifest missing, unreadable or not hashing to its key): `status`,
+    /// `why`, `table` and `catalog` say so and point to `verify` instead of "not stored".
+    pub fn corrupt(&self, key: &str) -> Option<String> {
+        if !self.object_dir(key).is_dir() {
+            return None;
+        }
+        self.manifest(key).err().map(|e| e.to_string())
+    }
+
     pub fn manifest(&self, key: &str) -> Result<Manifest, StoreError> {
         let p = self.object_dir(key).join("manifest.json");
         if !p.is_file() {
