@@ -338,7 +338,21 @@ fn smoke_scene_constants() {
 #[test]
 fn constants_explains_what_is_missing() {
     let store = scratch("constants", "empty");
-    // Nothing computed yet: exit 1, and the message says what to run.
+    // No store there yet: refused (exit 2) without creating one, and the message says what
+    // creates it.
+    let o = Command::new(BIN)
+        .arg("constants")
+        .arg(smoke())
+        .arg("--store")
+        .arg(&*store)
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("no store at") && err.contains("memjam run"), "{err}");
+    assert!(!store.join("objects").exists(), "a read-only command created a store");
+    // A store without the fit: exit 1, and the message says what to run.
+    std::fs::create_dir_all(store.join("objects")).unwrap();
     let o = Command::new(BIN)
         .arg("constants")
         .arg(smoke())
