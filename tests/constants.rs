@@ -349,8 +349,14 @@ fn constants_explains_what_is_missing() {
         .unwrap();
     assert_eq!(o.status.code(), Some(2));
     let err = String::from_utf8_lossy(&o.stderr);
-    assert!(err.contains("no store at") && err.contains("memjam run"), "{err}");
-    assert!(!store.join("objects").exists(), "a read-only command created a store");
+    assert!(
+        err.contains("no store at") && err.contains("memjam run"),
+        "{err}"
+    );
+    assert!(
+        !store.join("objects").exists(),
+        "a read-only command created a store"
+    );
     // A store without the fit: exit 1, and the message says what to run.
     std::fs::create_dir_all(store.join("objects")).unwrap();
     let o = Command::new(BIN)

@@ -19,6 +19,7 @@ use serde::Serialize;
 use std::collections::BTreeMap;
 
 use super::accuracy::{run_scene, stored_table};
+use super::rate_law::mean_sd;
 use crate::fit::relations::{fit_strexp, StrexpData};
 use crate::pipeline::events::{read_all, EventKind, EventLog};
 use crate::pipeline::store::Store;
@@ -68,9 +69,8 @@ pub struct Protocol {
     pub shear: Law,
 }
 
-pub fn is_reference(label: &str) -> bool {
-    label.starts_with("uniform")
-}
+/// The reference's naming convention, the rate-law bench's ("uniform…").
+pub use super::rate_law::is_reference;
 
 impl Protocol {
     pub fn is_reference(&self) -> bool {
@@ -385,44 +385,7 @@ pub fn measure(
 /// The settings named by `labels`, in that order, with the reference after them when it is
 /// not named (every difference is against it); all settings when `labels` is empty.
 pub fn select(labels: &[String]) -> Result<Vec<Protocol>, String> {
-    let all = settings();
-    if labels.is_empty() {
-        return Ok(all);
-    }
-    let mut v = Vec::new();
-    for l in labels {
-        match all.iter().find(|s| s.label == *l) {
-            Some(s) if !v.contains(s) => v.push(s.clone()),
-            Some(_) => return Err(format!("--setting '{l}' is given twice")),
-            None => {
-                let known: Vec<String> = all.iter().map(|s| format!("'{}'", s.label)).collect();
-                return Err(format!(
-                    "--setting '{l}': no such protocol setting; the settings are {}",
-                    known.join(", ")
-                ));
-            }
-        }
-    }
-    if !v.iter().any(Protocol::is_reference) {
-        v.push(all[0].clone());
-    }
-    Ok(v)
-}
-
-/// Mean, sample sd and count of the finite values.
-fn mean_sd(x: impl Iterator<Item = f64>) -> (f64, f64, usize) {
-    let v: Vec<f64> = x.filter(|x| x.is_finite()).collect();
-    let n = v.len();
-    if n == 0 {
-        return (f64::NAN, f64::NAN, 0);
-    }
-    let m = v.iter().sum::<f64>() / n as f64;
-    let sd = if n > 1 {
-        (v.iter().map(|y| (y - m).powi(2)).sum::<f64>() / (n - 1) as f64).sqrt()
-    } else {
-        f64::NAN
-    };
-    (m, sd, n)
+    super::rate_law::select_labelled(settings(), labels, "protocol", |s| &s.label)
 }
 
 /// A difference of seed means with its standard error: paired by seed where both share

@@ -230,25 +230,36 @@ fn measure(s: &LawSetting, seed: u64, store: &Store, log: &EventLog) -> Result<L
 /// The settings named by `labels`, in that order, and the reference after them when it is
 /// not named (every Δ is against it); all settings when `labels` is empty.
 pub fn select(labels: &[String]) -> Result<Vec<LawSetting>, String> {
-    let all = settings();
+    select_labelled(settings(), labels, "rate-law", |s| &s.label)
+}
+
+/// `labels` picked out of `all` (the reference, `all[0]`, added at the end when not named),
+/// refusing an unknown or repeated label with the list of known ones: the one `--setting`
+/// rule of the rate-law and protocol benches.
+pub(super) fn select_labelled<T: Clone>(
+    all: Vec<T>,
+    labels: &[String],
+    what: &str,
+    label: fn(&T) -> &String,
+) -> Result<Vec<T>, String> {
     if labels.is_empty() {
         return Ok(all);
     }
-    let mut v = Vec::new();
+    let mut v: Vec<T> = Vec::new();
     for l in labels {
-        match all.iter().find(|s| s.label == *l) {
-            Some(s) if !v.contains(s) => v.push(s.clone()),
+        match all.iter().find(|s| label(s) == l) {
+            Some(s) if !v.iter().any(|x| label(x) == l) => v.push(s.clone()),
             Some(_) => return Err(format!("--setting '{l}' is given twice")),
             None => {
-                let known: Vec<String> = all.iter().map(|s| format!("'{}'", s.label)).collect();
+                let known: Vec<String> = all.iter().map(|s| format!("'{}'", label(s))).collect();
                 return Err(format!(
-                    "--setting '{l}': no such rate-law setting; the settings are {}",
+                    "--setting '{l}': no such {what} setting; the settings are {}",
                     known.join(", ")
                 ));
             }
         }
     }
-    if !v.iter().any(LawSetting::is_reference) {
+    if !v.iter().any(|x| is_reference(label(x))) {
         v.push(all[0].clone());
     }
     Ok(v)
@@ -274,7 +285,7 @@ pub fn sweep(
 }
 
 /// Mean and sample standard deviation of the finite values.
-fn mean_sd(x: impl Iterator<Item = f64>) -> (f64, f64, usize) {
+pub(super) fn mean_sd(x: impl Iterator<Item = f64>) -> (f64, f64, usize) {
     let v: Vec<f64> = x.filter(|x| x.is_finite()).collect();
     let n = v.len();
     if n == 0 {
