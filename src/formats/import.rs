@@ -421,17 +421,19 @@ fn xyz(text: &str) -> Result<Particles, String> {
 /// of header), so a huge or sparse file is refused before it is read.
 fn read_bounded(path: &Path, n: usize) -> Result<Vec<u8>, String> {
     use std::io::Read;
-    use std::os::unix::fs::OpenOptionsExt;
-    // Opened without blocking (a FIFO would wait for a writer) and judged by the handle's
-    // own metadata, so a file swapped for a FIFO after a check is still refused.
-    let f = std::fs::OpenOptions::new()
-        .read(true)
-        .custom_flags(libc::O_NONBLOCK)
-        .open(path)
-        .map_err(|e| e.to_string())?;
+    let not_regular = "not a regular file (a FIFO, a device or a folder cannot be a packing)";
+    // Judged before it is opened (opening a FIFO waits for a writer) and again by the open
+    // handle, so a file swapped for a device after the first look is still refused.
+    if !std::fs::metadata(path)
+        .map_err(|e| e.to_string())?
+        .is_file()
+    {
+        return Err(not_regular.into());
+    }
+    let f = std::fs::File::open(path).map_err(|e| e.to_string())?;
     let meta = f.metadata().map_err(|e| e.to_string())?;
     if !meta.is_file() {
-        return Err("not a regular file (a FIFO, a device or a folder cannot be a packing)".into());
+        return Err(not_regular.into());
     }
     let bound = (n as u64).saturating_add(64).saturating_mul(1024);
     if meta.len() > bound {
