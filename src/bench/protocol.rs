@@ -24,7 +24,7 @@ use crate::fit::relations::{fit_strexp, StrexpData};
 use crate::pipeline::events::{read_all, EventKind, EventLog};
 use crate::pipeline::store::Store;
 use crate::pipeline::table::Table;
-use crate::report::plot::{Figure, Guide, Mark, Panel, Series};
+use crate::report::plot::{Figure, Panel};
 
 pub const N: usize = 1000;
 pub const FULL_CYCLES: u64 = 15;
@@ -673,45 +673,20 @@ pub fn protocol() -> String {
 /// |Δφ_J| at cycles 1, 5, 15 and the worst |Δε_SJ| / sd against particle-steps.
 pub fn figure(s: &[ProtocolSummary]) -> Figure {
     let reference = s.iter().find(|x| is_reference(&x.setting));
+    // A setting whose error is undefined (NaN) draws no marker and has no legend entry.
+    let points = |f: &dyn Fn(&ProtocolSummary) -> f64| -> Vec<(String, f64, f64)> {
+        s.iter()
+            .filter(|x| !is_reference(&x.setting))
+            .map(|x| (x.setting.clone(), x.particle_steps, f(x)))
+            .collect()
+    };
+    let reference = reference.map(|r| (r.setting.as_str(), r.particle_steps));
     let panel = |name: &str,
                  y: &str,
-                 (lo, hi): (f64, f64),
+                 range: (f64, f64),
                  tol: (f64, &str),
                  f: &dyn Fn(&ProtocolSummary) -> f64| {
-        let mut p = Panel::new(name, "particle-steps per seed (seed mean)", y)
-            .log_x()
-            .log_y();
-        p.y_range = Some((lo, hi));
-        for (k, x) in s.iter().filter(|x| !is_reference(&x.setting)).enumerate() {
-            let v = f(x);
-            if !v.is_finite() {
-                continue;
-            }
-            p.push(
-                Series::new(
-                    &x.setting,
-                    vec![(x.particle_steps, v.clamp(lo, hi))],
-                    [Mark::Circle, Mark::Square, Mark::Triangle, Mark::Cross][(k / 4) % 4],
-                    k,
-                )
-                .size(5),
-            );
-        }
-        p.guide(Guide::H {
-            y: tol.0,
-            label: tol.1.into(),
-        });
-        if let Some(r) = reference {
-            p.guide(Guide::V {
-                x: r.particle_steps,
-                label: format!("{} (reference)", r.setting),
-            });
-            p.guide(Guide::V {
-                x: r.particle_steps * TARGET_COST,
-                label: format!("target {TARGET_COST} of its cost"),
-            });
-        }
-        p
+        super::rate_law::cost_panel(name, y, range, tol, points(f), reference)
     };
     let tol = format!("tolerance {TOL_PHI_J:e}");
     let mut panels: Vec<Panel> = [1u64, 5, 15]

@@ -487,6 +487,51 @@ pub fn protocol() -> String {
     format!("N = {N}, {CYCLES} cycles to φ_max = 0.82, shear states at φ = {SHEAR_PHI:?} on the first unloading sheared to ε_d = {SHEAR_AMPLITUDE}; seed means against the uniform ε̇·t_c = {REFERENCE_RATE:e} reference's; floors and ceilings in the labels (ceiling {CEILING:e} where none is named); a setting passes within {TOL_PHI_J:e} in both φ_J's and within one reference seed sd in every ε_SJ; cost: particle-steps over the reference's, in all, of the cycles and of the shears.")
 }
 
+/// One panel of a bench's error against cost: each (setting, particle-steps, error) a
+/// marker, the error on fixed decades (a log axis over less than one shows no labels; a
+/// value outside is drawn at the nearest edge), the tolerance, the reference's cost and the
+/// target fraction of it as guides. The rate-law and protocol figures share it.
+pub(super) fn cost_panel(
+    name: &str,
+    y: &str,
+    (lo, hi): (f64, f64),
+    tol: (f64, &str),
+    points: Vec<(String, f64, f64)>,
+    reference: Option<(&str, f64)>,
+) -> Panel {
+    let mut p = Panel::new(name, "particle-steps per seed (seed mean)", y)
+        .log_x()
+        .log_y();
+    p.y_range = Some((lo, hi));
+    for (k, (label, steps, v)) in points.into_iter().enumerate() {
+        p.push(
+            Series::new(
+                &label,
+                vec![(steps, v.clamp(lo, hi))],
+                // A new marker every four settings: no two share colour and marker.
+                [Mark::Circle, Mark::Square, Mark::Triangle, Mark::Cross][(k / 4) % 4],
+                k,
+            )
+            .size(5),
+        );
+    }
+    p.guide(Guide::H {
+        y: tol.0,
+        label: tol.1.into(),
+    });
+    if let Some((label, steps)) = reference {
+        p.guide(Guide::V {
+            x: steps,
+            label: format!("{label} (reference)"),
+        });
+        p.guide(Guide::V {
+            x: steps * TARGET_COST,
+            label: format!("target {TARGET_COST} of its cost"),
+        });
+    }
+    p
+}
+
 /// Per setting, seed means: |Δφ_J| (first, last) and the worst |Δε_SJ| in units of the
 /// reference's seed spread, against particle-steps; the tolerances and the target cost as
 /// guides.
@@ -494,42 +539,19 @@ pub fn figure(s: &[LawSummary]) -> Figure {
     let reference = s.iter().find(|x| is_reference(&x.setting));
     // Fixed decades (a log axis over less than one shows no labels); a difference outside
     // is drawn at the nearest edge.
+    let points = |f: &dyn Fn(&LawSummary) -> f64| -> Vec<(String, f64, f64)> {
+        s.iter()
+            .filter(|x| !is_reference(&x.setting))
+            .map(|x| (x.setting.clone(), x.particle_steps, f(x)))
+            .collect()
+    };
+    let reference = reference.map(|r| (r.setting.as_str(), r.particle_steps));
     let panel = |name: &str,
                  y: &str,
-                 (lo, hi): (f64, f64),
+                 range: (f64, f64),
                  tol: (f64, &str),
                  f: &dyn Fn(&LawSummary) -> f64| {
-        let mut p = Panel::new(name, "particle-steps per seed (seed mean)", y)
-            .log_x()
-            .log_y();
-        p.y_range = Some((lo, hi));
-        for (k, x) in s.iter().filter(|x| !is_reference(&x.setting)).enumerate() {
-            p.push(
-                Series::new(
-                    &x.setting,
-                    vec![(x.particle_steps, f(x).clamp(lo, hi))],
-                    // A new marker every four settings: no two share colour and marker.
-                    [Mark::Circle, Mark::Square, Mark::Triangle, Mark::Cross][(k / 4) % 4],
-                    k,
-                )
-                .size(5),
-            );
-        }
-        p.guide(Guide::H {
-            y: tol.0,
-            label: tol.1.into(),
-        });
-        if let Some(r) = reference {
-            p.guide(Guide::V {
-                x: r.particle_steps,
-                label: format!("{} (reference)", r.setting),
-            });
-            p.guide(Guide::V {
-                x: r.particle_steps * TARGET_COST,
-                label: format!("target {TARGET_COST} of its cost"),
-            });
-        }
-        p
+        cost_panel(name, y, range, tol, points(f), reference)
     };
     let tol = format!("tolerance {TOL_PHI_J:e}");
     Figure {

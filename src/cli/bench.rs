@@ -403,6 +403,16 @@ pub fn material(a: MaterialCmd) -> Result<(), Failure> {
     Ok(())
 }
 
+/// The rate-law and protocol benches compare seed spreads: at least two seeds.
+fn seed_spread(seeds: u64) -> Result<(), Failure> {
+    if seeds < 2 {
+        return Err(Failure::Input(format!(
+            "--seeds {seeds}: a seed spread needs at least 2"
+        )));
+    }
+    Ok(())
+}
+
 fn rate_law(
     seeds: u64,
     labels: &[String],
@@ -411,11 +421,7 @@ fn rate_law(
     store: &StoreArg,
 ) -> Result<(), Failure> {
     use memjam::bench::rate_law as law;
-    if seeds < 2 {
-        return Err(Failure::Input(format!(
-            "--seeds {seeds}: a seed spread needs at least 2"
-        )));
-    }
+    seed_spread(seeds)?;
     let settings = law::select(labels).map_err(Failure::Input)?;
     let st = store.open()?;
     let runs = law::sweep(&st, &settings, seeds, &mut |r| {
@@ -505,11 +511,7 @@ fn protocol(
     store: &StoreArg,
 ) -> Result<(), Failure> {
     use memjam::bench::protocol as pr;
-    if seeds < 2 {
-        return Err(Failure::Input(format!(
-            "--seeds {seeds}: a seed spread needs at least 2"
-        )));
-    }
+    seed_spread(seeds)?;
     if !(1..=pr::FULL_CYCLES).contains(&cycles) {
         return Err(Failure::Input(format!(
             "--cycles {cycles} must lie in 1..={} (the reference runs {})",
