@@ -131,6 +131,29 @@ fn second_run_is_all_cache_hits_and_fast() {
     }
 }
 
+/// Two pipeline files that share a `[pipeline] name` keep apart histories: the second has
+/// never run, in `status` and in `why` alike, while the first still reads its own.
+#[test]
+fn two_files_of_one_pipeline_name_do_not_share_records() {
+    let s = Scratch::new("twins");
+    let store = s.path("store");
+    fs::create_dir_all(s.path("a")).unwrap();
+    fs::create_dir_all(s.path("b")).unwrap();
+    let a = s.write("a/toy.toml", &toy(500, "", ""));
+    let b = s.write("b/toy.toml", &toy(600, "", ""));
+    ok(&memjam(&["run", a.to_str().unwrap()], &store));
+    let st = ok(&memjam(&["status", b.to_str().unwrap()], &store));
+    assert!(!st.contains("stale") && st.contains("missing"), "{st}");
+    let why = ok(&memjam(&["why", b.to_str().unwrap(), "numbers"], &store));
+    assert!(why.contains("never run"), "{why}");
+    // The first file's own history is intact: an edit of it is stale, with the reason.
+    let a = s.write("a/toy.toml", &toy(700, "", ""));
+    let st = ok(&memjam(&["status", a.to_str().unwrap()], &store));
+    assert!(st.contains("stale"), "{st}");
+    let why = ok(&memjam(&["why", a.to_str().unwrap(), "numbers"], &store));
+    assert!(why.contains("parameter count changed: 500 → 700"), "{why}");
+}
+
 #[test]
 fn a_parameter_change_reruns_the_stage_and_its_dependents_and_early_cutoff_stops_the_wave() {
     let s = Scratch::new("invalidate");

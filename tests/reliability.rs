@@ -439,9 +439,17 @@ fn flip_one_byte(path: &Path) {
     fs::write(path, b).unwrap();
 }
 
-/// Item 2: A stage refuses an input whose bytes are not its manifest's: with --only it stores
-/// nothing and says why; otherwise the input is quarantined, recomputed, and the stage's
-/// output is the reference's.
+/// Changes one byte of a file in place and puts its time back: only a re-hash finds it.
+fn flip_keeping_time(path: &Path) {
+    let t = fs::metadata(path).unwrap().modified().unwrap();
+    flip_one_byte(path);
+    let f = fs::File::options().write(true).open(path).unwrap();
+    f.set_modified(t).unwrap();
+}
+
+/// Item 2: A stage refuses an input whose bytes are not its manifest's (a flip the cache
+/// hit's stat cannot see): with --only it stores nothing and says why; otherwise the input
+/// is quarantined, recomputed, and the stage's output is the reference's.
 #[test]
 fn a_corrupt_input_is_never_computed_on() {
     let s = scratch("rel", "poison");
@@ -453,7 +461,7 @@ fn a_corrupt_input_is_never_computed_on() {
     let numbers = key_of_kind(&store, "toy.numbers");
     let file = store.join("objects").join(&numbers).join("numbers.parquet");
 
-    flip_one_byte(&file);
+    flip_keeping_time(&file);
     let e = memjam(
         &[
             "run",
@@ -483,7 +491,7 @@ fn a_corrupt_input_is_never_computed_on() {
 
     // Without --only: the input is recomputed, then the stage runs on good bytes.
     ok(&memjam(&["run", p.to_str().unwrap()], &store, 30));
-    flip_one_byte(&file);
+    flip_keeping_time(&file);
     let e = memjam(
         &["run", p.to_str().unwrap(), "--force", "squares"],
         &store,
@@ -495,6 +503,55 @@ fn a_corrupt_input_is_never_computed_on() {
         "{}",
         e.stderr
     );
+    assert_eq!(objects(&store), reference);
+    ok(&memjam(&["verify"], &store, 30));
+}
+
+/// Item 9: a cache hit is checked by size and time against its manifest. A file edited in
+/// place (same size, new time) is re-hashed, quarantined and recomputed; one only touched is
+/// re-hashed and served; `run --verify` re-hashes every hit, so a flip whose time was put back
+/// is found too.
+#[test]
+fn a_cache_hit_edited_in_place_is_rehashed_before_it_is_served() {
+    let s = scratch("rel", "mtime");
+    let p = s.join("toy.toml");
+    fs::write(&p, toy(40)).unwrap();
+    let store = s.join("store");
+    ok(&memjam(&["run", p.to_str().unwrap()], &store, 30));
+    let reference = objects(&store);
+    let numbers = key_of_kind(&store, "toy.numbers");
+    let file = store.join("objects").join(&numbers).join("numbers.parquet");
+    let committed = fs::metadata(&file).unwrap().modified().unwrap();
+
+    flip_one_byte(&file);
+    let e = memjam(&["run", p.to_str().unwrap()], &store, 30);
+    ok(&e);
+    assert!(
+        e.stderr.contains("modified since it was committed") && e.stderr.contains("quarantined"),
+        "{}",
+        e.stderr
+    );
+    assert_eq!(objects(&store), reference, "recomputed to the same bytes");
+
+    // Touched, bytes unchanged: re-hashed and served.
+    let file = store.join("objects").join(&numbers).join("numbers.parquet");
+    let f = fs::File::options().write(true).open(&file).unwrap();
+    f.set_modified(committed + std::time::Duration::from_secs(7))
+        .unwrap();
+    drop(f);
+    let e = memjam(&["run", p.to_str().unwrap()], &store, 30);
+    assert!(ok(&e).contains("ran 0"), "{}", e.stdout);
+    assert!(!e.stderr.contains("quarantined"), "{}", e.stderr);
+
+    // A flip with its time put back passes the stat; --verify re-hashes it.
+    let committed = fs::metadata(&file).unwrap().modified().unwrap();
+    flip_keeping_time(&file);
+    let f = fs::File::options().write(true).open(&file).unwrap();
+    f.set_modified(committed).unwrap();
+    drop(f);
+    let e = memjam(&["run", p.to_str().unwrap(), "--verify"], &store, 30);
+    ok(&e);
+    assert!(e.stderr.contains("quarantined"), "{}", e.stderr);
     assert_eq!(objects(&store), reference);
     ok(&memjam(&["verify"], &store, 30));
 }

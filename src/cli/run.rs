@@ -30,6 +30,10 @@ pub struct RunArgs {
     /// Recompute these stages even if they are cached.
     #[arg(long, value_name = "STAGE")]
     force: Vec<String>,
+    /// Re-hash every cached result in full before using it (default: its files' sizes and
+    /// times against its manifest; a mismatch is re-hashed, a corrupt result recomputed).
+    #[arg(long)]
+    verify: bool,
     /// Stages run side by side (0: the number of cores; each gets cores/jobs threads).
     #[arg(long, default_value_t = 0)]
     jobs: usize,
@@ -135,6 +139,7 @@ pub fn run(a: RunArgs) -> Result<(), Failure> {
         force: a.force,
         jobs: a.jobs,
         verbose: true,
+        verify: a.verify,
     };
     run_plan(&load_plan(&a.pipeline)?, &a.store, &opts).map(|_| ())
 }

@@ -5,7 +5,7 @@
 use serde::{Deserialize, Serialize};
 use std::fs;
 use std::io::Write;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 use std::time::SystemTime;
 
@@ -36,6 +36,10 @@ pub struct Event {
     /// scoped by it, since several pipelines may share a store (absent in old records).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub pipeline: Option<String>,
+    /// The pipeline file that run read ([`pipeline_identity`]): two files of one name keep
+    /// apart histories (absent in old records, which go by the name alone).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pipeline_file: Option<String>,
     /// The stage instance's name in its pipeline.
     pub stage: String,
     pub key: String,
@@ -65,6 +69,7 @@ impl Event {
             seq: 0,
             event,
             pipeline: None,
+            pipeline_file: None,
             stage: stage.to_string(),
             key: key.to_string(),
             parts: None,
@@ -82,8 +87,17 @@ impl Event {
 pub struct EventLog {
     path: PathBuf,
     run: String,
-    pipeline: std::sync::OnceLock<String>,
+    pipeline: std::sync::OnceLock<(String, String)>,
     state: Mutex<(fs::File, u64)>,
+}
+
+/// How records name a pipeline file: its canonical path (the file as given when it cannot
+/// be resolved, e.g. an embedded pipeline's name).
+pub fn pipeline_identity(file: &Path) -> String {
+    fs::canonicalize(file)
+        .unwrap_or_else(|_| file.to_path_buf())
+        .to_string_lossy()
+        .into_owned()
 }
 
 impl EventLog {
@@ -111,9 +125,12 @@ impl EventLog {
         })
     }
 
-    /// Names the pipeline this process runs; its records carry the name from then on.
-    pub fn set_pipeline(&self, name: &str) {
-        let _ = self.pipeline.set(name.to_string());
+    /// Names the pipeline this process runs; its records carry the name and the file from
+    /// then on.
+    pub fn set_pipeline(&self, name: &str, file: &Path) {
+        let _ = self
+            .pipeline
+            .set((name.to_string(), pipeline_identity(file)));
     }
 
     pub fn run_id(&self) -> &str {
@@ -126,7 +143,10 @@ impl EventLog {
         e.run = self.run.clone();
         e.seq = g.1;
         if e.pipeline.is_none() {
-            e.pipeline = self.pipeline.get().cloned();
+            if let Some((name, file)) = self.pipeline.get() {
+                e.pipeline = Some(name.clone());
+                e.pipeline_file = Some(file.clone());
+            }
         }
         e.t = SystemTime::now()
             .duration_since(SystemTime::UNIX_EPOCH)

@@ -56,9 +56,25 @@ pub fn current_keys(
     (keys, stored)
 }
 
-/// Whether a record was written by a run of `plan` (records name their pipeline).
-fn ours(e: &Event, plan: &Plan) -> bool {
-    e.pipeline.as_deref() == Some(plan.name.as_str())
+/// Which records a run of `plan` wrote: its name, and its file where the record names one
+/// (two files of one `[pipeline] name` do not share a history).
+struct Ours<'a> {
+    name: &'a str,
+    file: String,
+}
+
+impl Ours<'_> {
+    fn of(plan: &Plan) -> Ours<'_> {
+        Ours {
+            name: &plan.name,
+            file: super::events::pipeline_identity(&plan.file),
+        }
+    }
+
+    fn wrote(&self, e: &Event) -> bool {
+        e.pipeline.as_deref() == Some(self.name)
+            && e.pipeline_file.as_deref().is_none_or(|f| f == self.file)
+    }
 }
 
 pub fn status(
@@ -68,6 +84,7 @@ pub fn status(
     code_hash: &dyn Fn(&str) -> String,
 ) -> Vec<StageStatus> {
     let (keys, stored) = current_keys(plan, store, code_hash);
+    let ours = Ours::of(plan);
     let mut last_by_key: HashMap<&str, &Event> = HashMap::new();
     let mut finished_names: BTreeSet<&str> = BTreeSet::new();
     let mut seconds: HashMap<&str, f64> = HashMap::new();
@@ -80,7 +97,7 @@ pub fn status(
         }
         // A stage name means something only in its own pipeline.
         if e.event == EventKind::Finished {
-            if ours(e, plan) {
+            if ours.wrote(e) {
                 finished_names.insert(&e.stage);
             }
             if let Some(s) = e.seconds {
@@ -170,8 +187,9 @@ pub fn why(
         .get(stage)
         .ok_or_else(|| format!("'{stage}' is not a stage of pipeline '{}'", plan.name))?;
     let (keys, stored) = current_keys(plan, store, code_hash);
+    let ours = Ours::of(plan);
     let last = events.iter().rev().find(|e| {
-        e.stage == stage && e.event == EventKind::Started && e.parts.is_some() && ours(e, plan)
+        e.stage == stage && e.event == EventKind::Started && e.parts.is_some() && ours.wrote(e)
     });
     let Some(last) = last else {
         return Ok(vec![format!("'{stage}' has never run in this store")]);

@@ -11,7 +11,7 @@ use super::events::{Event, EventKind, EventLog, KeyParts};
 use super::plan::{key_of, Instance, Plan};
 use super::short;
 use super::stage::{Ctx, StageError};
-use super::store::{InputRef, Manifest, Store};
+use super::store::{HitCheck, InputRef, Manifest, Store};
 
 #[derive(Clone, Debug, Default)]
 pub struct RunOptions {
@@ -24,6 +24,8 @@ pub struct RunOptions {
     pub jobs: usize,
     /// Print a line per stage to stderr.
     pub verbose: bool,
+    /// Re-hash every cache hit in full before serving it (default: a stat of size and time).
+    pub verify: bool,
 }
 
 #[derive(Clone, Debug, PartialEq)]
@@ -238,7 +240,7 @@ pub fn run(
             ));
         }
     }
-    log.set_pipeline(&plan.name);
+    log.set_pipeline(&plan.name, &plan.file);
     // What a killed run left half-written; never an object, so never needed.
     let _ = store.clean_tmp(false);
     let cores = cores();
@@ -308,6 +310,7 @@ pub fn run(
             code_hash,
             run_it,
             force,
+            opts.verify,
             threads,
             bar.clone(),
             lines,
@@ -407,6 +410,7 @@ fn process(
     code_hash: &(dyn Fn(&str) -> String + Sync),
     run_it: bool,
     force: bool,
+    verify: bool,
     threads: usize,
     bar: Option<indicatif::ProgressBar>,
     lines: Option<super::stage::Lines>,
@@ -432,10 +436,19 @@ fn process(
     }
     let cache_hit = || -> Option<Processed> {
         let m = store.manifest(&key).ok()?;
-        // A cheap check on every hit (the full re-hash is `verify`'s, and every reader's):
-        // a file missing or of another size than its manifest says is not served; the
-        // object goes to quarantine and the stage is computed again.
-        if let Some(why) = store.sizes_differ(&key, &m) {
+        // A cheap check on every hit (the full re-hash is `verify`'s, `run --verify`'s and
+        // every reader's): a file missing or of another size than its manifest says is not
+        // served; one with another time than committed is re-hashed first. What fails goes
+        // to quarantine and the stage is computed again.
+        let bad = match store.hit_check(&key, &m) {
+            HitCheck::Same if !verify => None,
+            HitCheck::Same => store.check(&key),
+            HitCheck::Touched(why) => store
+                .check(&key)
+                .map(|wrong| format!("{why}, and re-hashed: {wrong}")),
+            HitCheck::Bad(why) => Some(why),
+        };
+        if let Some(why) = bad {
             // Never served: if it cannot be moved aside, the stage fails instead (a commit
             // over it would find it and return its manifest).
             if let Err(e) = store.quarantine(&key) {
@@ -445,7 +458,7 @@ fn process(
                 )));
             }
             eprintln!(
-                "{}: stored object {} {why}: quarantined, computing it again",
+                "{}: stored object {} is corrupt ({why}): quarantined, computing it again",
                 inst.name,
                 short(&key)
             );
@@ -578,6 +591,7 @@ fn process(
                     .collect(),
                 files: ctx.files.clone(),
                 content: String::new(),
+                mtimes: BTreeMap::new(),
             };
             let work = ctx.work;
             // A checkpoint the stage could not read was dropped: it started over.

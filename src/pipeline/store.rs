@@ -57,6 +57,29 @@ pub struct Manifest {
     pub files: Vec<FileEntry>,
     /// blake3 over the files' names, sizes and hashes: what consumers key on.
     pub content: String,
+    /// Each file's modification time when committed [ns since the epoch]: with its size, the
+    /// cheap check of a cache hit ([`Store::hit_check`]). Not in any hash (a copy that does
+    /// not keep times is re-hashed, not refused); absent in manifests of older versions.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub mtimes: BTreeMap<String, u64>,
+}
+
+/// What the cheap check of a cache hit found.
+#[derive(Debug, PartialEq)]
+pub enum HitCheck {
+    /// Every file has its committed size and time.
+    Same,
+    /// Sizes as committed, but a time differs (touched, edited in place, or copied without
+    /// times): re-hash before serving.
+    Touched(String),
+    /// A file missing or of another size: never served.
+    Bad(String),
+}
+
+fn mtime_ns(md: &fs::Metadata) -> Option<u64> {
+    let t = md.modified().ok()?;
+    let d = t.duration_since(std::time::UNIX_EPOCH).ok()?;
+    u64::try_from(d.as_nanos()).ok()
 }
 
 impl Manifest {
@@ -356,6 +379,15 @@ impl Store {
         replace: bool,
     ) -> Result<Manifest, StoreError> {
         manifest.content = content_hash(&manifest.files);
+        // The times the files will keep: a rename moves them with the folder.
+        manifest.mtimes = manifest
+            .files
+            .iter()
+            .filter_map(|f| {
+                let md = fs::metadata(staged.join(&f.name)).ok()?;
+                Some((f.name.clone(), mtime_ns(&md)?))
+            })
+            .collect();
         let text = serde_json::to_string_pretty(&manifest).expect("manifest serialises");
         write_synced(&staged.join("manifest.json"), text.as_bytes())?;
         sync_dir(staged)?;
@@ -385,21 +417,33 @@ impl Store {
         Ok(manifest)
     }
 
-    /// Whether a file of `m` is missing or of another size than the manifest says (a stat
-    /// per file: cheap enough for every cache hit).
-    pub fn sizes_differ(&self, key: &str, m: &Manifest) -> Option<String> {
-        m.files
-            .iter()
-            .find_map(|f| match fs::metadata(self.object_dir(key).join(&f.name)) {
-                Err(e) => Some(format!("{}: {e}", f.name)),
-                Ok(md) if md.len() != f.size => Some(format!(
-                    "{}: {} bytes, its manifest says {}",
-                    f.name,
-                    md.len(),
-                    f.size
-                )),
-                Ok(_) => None,
-            })
+    /// A stat per file, cheap enough for every cache hit: a file missing or of another size
+    /// than the manifest says is [`HitCheck::Bad`]; one whose time is not the committed one
+    /// is [`HitCheck::Touched`] (the caller re-hashes it with [`Store::check`]).
+    pub fn hit_check(&self, key: &str, m: &Manifest) -> HitCheck {
+        let mut touched = None;
+        for f in &m.files {
+            match fs::metadata(self.object_dir(key).join(&f.name)) {
+                Err(e) => return HitCheck::Bad(format!("{}: {e}", f.name)),
+                Ok(md) if md.len() != f.size => {
+                    return HitCheck::Bad(format!(
+                        "{}: {} bytes, its manifest says {}",
+                        f.name,
+                        md.len(),
+                        f.size
+                    ))
+                }
+                Ok(md) => {
+                    let now = mtime_ns(&md);
+                    if touched.is_none()
+                        && m.mtimes.get(&f.name).is_some_and(|&t| now != Some(t))
+                    {
+                        touched = Some(format!("{}: modified since it was committed", f.name));
+                    }
+                }
+            }
+        }
+        touched.map_or(HitCheck::Same, HitCheck::Touched)
     }
 
     /// Re-hashes every file of an object; returns what is wrong with it, if anything.
