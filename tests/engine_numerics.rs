@@ -590,7 +590,7 @@ fn the_energy_budget_of_a_sheared_damped_packing_closes() {
     // ΔE(kinetic + elastic) = work of the box on the contacts − dashpot and background
     // dissipation, over 2·10⁴ steps of isochoric shear (bench stability runs 10⁵ and 2·10⁵).
     let (n, de, w, d) =
-        memjam::bench::stability::energy_budget(&Material::default(), 20_000).unwrap();
+        memjam::bench::stability::energy_budget(&Material::default(), 20_000, 1e-3).unwrap();
     assert_eq!(n, 20_000);
     assert!(w > 0.0 && d > 0.0, "work {w:e}, dissipation {d:e}");
     let residual = (de - (w - d)).abs() / w;

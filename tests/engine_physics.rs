@@ -1,56 +1,10 @@
 //! The engine against formulas: binary collisions, energy and momentum conservation.
 
 use memjam::dem::drive::{Profile, Sampler};
+use memjam::bench::collision::worst_errors;
 use memjam::dem::init::{random_gas, GasSpec};
-use memjam::dem::pbox::PeriodicBox;
-use memjam::dem::{state_from_particles, Engine, EngineConfig};
+use memjam::dem::{Engine, EngineConfig};
 use memjam::material::Material;
-
-/// Head-on collision of radii r1, r2 approaching at relative speed `v`; returns the measured
-/// contact duration (overlap zero crossings, linearly interpolated) and restitution.
-fn collide(m: &Material, r1: f64, r2: f64, v: f64, shift: f64) -> (f64, f64) {
-    let l = 20e-3;
-    let gap = 0.002 * m.r_min() + shift;
-    let x1 = 0.5 * l - 0.5 * (r1 + r2 + gap);
-    let x2 = x1 + r1 + r2 + gap;
-    let st = state_from_particles(
-        m.clone(),
-        PeriodicBox::cube(l),
-        vec![[x1, 0.5 * l, 0.5 * l, r1], [x2, 0.5 * l, 0.5 * l, r2]],
-        vec![[0.5 * v, 0.0, 0.0], [-0.5 * v, 0.0, 0.0]],
-        0,
-    );
-    let mut e = Engine::new(st, EngineConfig::default()).unwrap();
-    let dt = e.dt();
-    let overlap = |e: &Engine| {
-        let p = &e.state().pos;
-        p[0][3] + p[1][3] - (p[1][0] - p[0][0])
-    };
-    let rel_v = |e: &Engine| e.state().vel[0][0] - e.state().vel[1][0];
-    let v_before = rel_v(&e);
-    let (mut t_on, mut t_off) = (None, None);
-    let mut prev = overlap(&e);
-    let l0 = e.state().pbox.l;
-    for _ in 0..100_000 {
-        e.step_to(l0).unwrap();
-        let now = overlap(&e);
-        let t = e.state().time;
-        if prev <= 0.0 && now > 0.0 && t_on.is_none() {
-            t_on = Some(t - dt * now / (now - prev));
-        }
-        if prev > 0.0 && now <= 0.0 && t_on.is_some() {
-            t_off = Some(t - dt * now / (now - prev));
-            break;
-        }
-        prev = now;
-    }
-    // The last kick window may reach past the end of the contact: let it close.
-    for _ in 0..3 {
-        e.step_to(l0).unwrap();
-    }
-    let v_after = rel_v(&e);
-    (t_off.unwrap() - t_on.unwrap(), -v_after / v_before)
-}
 
 fn collision_material() -> Material {
     Material {
@@ -62,16 +16,13 @@ fn collision_material() -> Material {
 /// Worst relative errors of contact time and restitution over several phases of the
 /// contact start within a step.
 fn worst_collision_error(m: &Material, r1: f64, r2: f64, v: f64) -> (f64, f64) {
-    let (m1, m2) = (m.mass(r1), m.mass(r2));
-    let m_red = m1 * m2 / (m1 + m2);
-    let (tc0, e0) = (m.contact_time_for(m_red), m.restitution_for(m_red));
-    let (mut wt, mut we) = (0.0f64, 0.0f64);
-    for phase in [0.0, 0.25, 0.5, 0.75] {
-        let (tc, e) = collide(m, r1, r2, v, phase * v * m.dt());
-        wt = wt.max((tc / tc0 - 1.0).abs());
-        we = we.max((e / e0 - 1.0).abs());
-    }
-    (wt, we)
+    let w = worst_errors(m, r1, r2, v).unwrap();
+    assert!(
+        w.overlap_over_bound < 1.0,
+        "a damped overlap beyond the undamped amplitude: {}",
+        w.overlap_over_bound
+    );
+    (w.contact_time, w.restitution)
 }
 
 #[test]

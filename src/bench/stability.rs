@@ -362,9 +362,15 @@ fn energy_balance(out: &mut Vec<Case>, steps: u64) {
     }
 }
 
-/// (steps, ΔE, box work, dissipated) over `steps` steps of isochoric shear ±0.05 of a
-/// 300-particle packing at φ = 0.68 (see `energy_balance`).
-pub fn energy_budget(m: &Material, steps: u64) -> Result<(u64, f64, f64, f64), String> {
+/// (steps, ΔE, box work, dissipated) over `steps` steps of isochoric shear ±0.05 at
+/// ε̇·t_c = `shear_rate_tc` of a 300-particle packing compressed to φ = 0.68 (see
+/// `energy_balance`); at a rate of 0 the box stays put and the steps are the packing's
+/// relaxation after the compression.
+pub fn energy_budget(
+    m: &Material,
+    steps: u64,
+    shear_rate_tc: f64,
+) -> Result<(u64, f64, f64, f64), String> {
     let m = m.clone();
     let tc = m.contact_time();
     gas(&m, 300, 0.3, 2, 0.01).and_then(|mut e| {
@@ -397,7 +403,7 @@ pub fn energy_budget(m: &Material, steps: u64) -> Result<(u64, f64, f64, f64), S
         };
         let dt = e.dt();
         let target = 0.05;
-        let rate = 1e-3 / tc;
+        let rate = shear_rate_tc / tc;
         let (mut w, mut dis) = (0.0, 0.0);
         let (mut pb0, mut pd0, e0) = power(&mut e)?;
         let mut n = 0u64;
@@ -426,7 +432,7 @@ pub fn energy_budget(m: &Material, steps: u64) -> Result<(u64, f64, f64, f64), S
 
 fn energy_balance_at(out: &mut Vec<Case>, m: Material, steps: u64) {
     let t0 = Instant::now();
-    let r = energy_budget(&m, steps);
+    let r = energy_budget(&m, steps, 1e-3);
     let seconds = t0.elapsed().as_secs_f64();
     out.push(match r {
         Ok((n, de, w, d)) => {
@@ -447,16 +453,135 @@ fn energy_balance_at(out: &mut Vec<Case>, m: Material, steps: u64) {
     });
 }
 
-pub fn run(shear_steps: u64, energy_steps: u64, progress: &mut dyn FnMut(&Case)) -> Vec<Case> {
+/// The checks a time step dt = t_c/d must pass before a protocol may use it, for each d:
+/// binary collisions (contact time, restitution, largest overlap against the undamped
+/// amplitude), a compression to φ = 0.82 (largest overlap, pressure against the first
+/// divisor's) and the energy balance of a relaxation at fixed box.
+fn time_steps(out: &mut Vec<Case>, divisors: &[f64], energy_steps: u64) {
+    let mut p_first: Option<f64> = None;
+    for &d in divisors {
+        let m = Material {
+            dt_over_tc: 1.0 / d,
+            ..Material::default()
+        };
+        let group = "time step";
+        for (what, r2, v) in [("smallest pair", m.r_min(), 0.5), ("r_min–r_max pair", m.r_max(), 0.3)] {
+            let t0 = Instant::now();
+            let collision = Material {
+                gamma_b: 0.0,
+                ..m.clone()
+            };
+            let r = super::collision::worst_errors(&collision, collision.r_min(), r2, v);
+            out.push(Case {
+                group,
+                name: format!("dt = t_c/{d}: collision, {what}"),
+                outcome: match &r {
+                    Ok(w) => format!(
+                        "t_c error {:.2e}, restitution error {:.2e}, largest overlap {:.4} of the undamped amplitude",
+                        w.contact_time, w.restitution, w.overlap_over_bound
+                    ),
+                    Err(err) => format!("stopped: {err}"),
+                },
+                steps: 0,
+                value: r.map_or(f64::NAN, |w| w.contact_time.max(w.restitution)),
+                seconds: t0.elapsed().as_secs_f64(),
+            });
+        }
+        let t1 = Instant::now();
+        let tc = m.contact_time();
+        // dt changes the realization: three seeds give the spread a difference is read against.
+        let compressed = |seed: u64| {
+            gas(&m, 500, 0.3, seed, 0.01).and_then(|mut e| {
+                let s0 = e.state().step;
+                e.isotropic_to(0.82, 1e-4 / tc, Profile::Cosine, &mut Sampler::none())
+                    .map_err(|x| x.to_string())?;
+                let c = e.contacts().map_err(|x| x.to_string())?;
+                let worst = c.iter().map(|c| c.overlap).fold(0.0, f64::max) / m.r_min();
+                let v = e.state().pbox.volume();
+                let p: f64 = c
+                    .iter()
+                    .map(|c| c.fnorm * crate::dem::pbox::norm2(c.branch).sqrt())
+                    .sum::<f64>()
+                    / (3.0 * v);
+                Ok((e.state().step - s0, worst, p))
+            })
+        };
+        let r: Result<Vec<(u64, f64, f64)>, String> = (1..=3).map(compressed).collect();
+        out.push(match r {
+            Ok(runs) => {
+                let worst = runs.iter().map(|r| r.1).fold(0.0, f64::max);
+                let ps: Vec<f64> = runs.iter().map(|r| r.2).collect();
+                let mean = ps.iter().sum::<f64>() / 3.0;
+                let sd = (ps.iter().map(|p| (p - mean).powi(2)).sum::<f64>() / 2.0).sqrt();
+                let p0 = *p_first.get_or_insert(mean);
+                Case {
+                    group,
+                    name: format!("dt = t_c/{d}: φ 0.3 → 0.82 at ε̇·t_c = 1e-4, N = 500, 3 seeds"),
+                    outcome: format!(
+                        "largest overlap {worst:.4} r_min; p = {mean:.5e} Pa (seed sd {:.1} %), {:+.2} % against dt = t_c/{}",
+                        100.0 * sd / mean,
+                        100.0 * (mean / p0 - 1.0),
+                        divisors[0]
+                    ),
+                    steps: runs.iter().map(|r| r.0).sum(),
+                    value: worst,
+                    seconds: t1.elapsed().as_secs_f64(),
+                }
+            }
+            Err(err) => Case {
+                group,
+                name: format!("dt = t_c/{d}: compression"),
+                outcome: format!("stopped: {err}"),
+                steps: 0,
+                value: f64::NAN,
+                seconds: t1.elapsed().as_secs_f64(),
+            },
+        });
+        let t2 = Instant::now();
+        // The same physical time of relaxation at every dt.
+        let steps = (energy_steps as f64 * d / 50.0).round() as u64;
+        let r = energy_budget(&m, steps, 0.0);
+        out.push(match r {
+            Ok((n, de, _, dis)) => Case {
+                group,
+                name: format!("dt = t_c/{d}: relaxation at φ = 0.68, N = 300"),
+                outcome: format!(
+                    "ΔE = {de:.4e} J, dissipated {dis:.4e} J: residual {:.2e} of the dissipated",
+                    ((de + dis) / dis).abs()
+                ),
+                steps: n,
+                value: ((de + dis) / dis).abs(),
+                seconds: t2.elapsed().as_secs_f64(),
+            },
+            Err(err) => Case {
+                group,
+                name: format!("dt = t_c/{d}: relaxation"),
+                outcome: format!("stopped: {err}"),
+                steps: 0,
+                value: f64::NAN,
+                seconds: t2.elapsed().as_secs_f64(),
+            },
+        });
+    }
+}
+
+/// Every group; `divisors` are the time steps t_c/d of the time-step group (none: skipped).
+pub fn run(
+    shear_steps: u64,
+    energy_steps: u64,
+    divisors: &[f64],
+    progress: &mut dyn FnMut(&Case),
+) -> Vec<Case> {
     let mut out = Vec::new();
     type Group<'a> = &'a dyn Fn(&mut Vec<Case>);
-    let stages: [Group; 6] = [
+    let stages: [Group; 7] = [
         &energy_vs_dt,
         &compression,
         &small_systems,
         &long_box,
         &|o| long_shear(o, shear_steps),
         &|o| energy_balance(o, energy_steps),
+        &|o| time_steps(o, divisors, energy_steps),
     ];
     for f in stages {
         let before = out.len();

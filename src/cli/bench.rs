@@ -105,6 +105,11 @@ pub enum BenchCmd {
         /// same physical time); powers are sampled every step, ≈ 2 engine steps each.
         #[arg(long, default_value_t = 100_000)]
         energy_steps: u64,
+        /// The time steps t_c/d the time-step group checks (collisions, a compression to
+        /// φ = 0.82, a relaxation's energy balance), comma-separated divisors d; the first is
+        /// the one the others' pressure is compared with. `none` skips the group.
+        #[arg(long, default_value = "50,35,25,20")]
+        dt_divisors: String,
         /// One JSON document on standard output instead of tables.
         #[arg(long)]
         json: bool,
@@ -243,8 +248,9 @@ pub fn bench(which: BenchCmd) -> Result<(), Failure> {
         BenchCmd::Stability {
             shear_steps,
             energy_steps,
+            dt_divisors,
             json,
-        } => stability(shear_steps, energy_steps, json),
+        } => stability(shear_steps, energy_steps, &dt_divisors, json),
         BenchCmd::Criteria {
             pipeline,
             json,
@@ -347,13 +353,19 @@ pub fn bench(which: BenchCmd) -> Result<(), Failure> {
     }
 }
 
-fn stability(shear_steps: u64, energy_steps: u64, json: bool) -> Result<(), Failure> {
+fn stability(
+    shear_steps: u64,
+    energy_steps: u64,
+    dt_divisors: &str,
+    json: bool,
+) -> Result<(), Failure> {
     if shear_steps == 0 || energy_steps == 0 {
         return Err(Failure::Input(format!(
             "--shear-steps {shear_steps} --energy-steps {energy_steps}: both need at least one step"
         )));
     }
-    let cases = memjam::bench::stability::run(shear_steps, energy_steps, &mut |c| {
+    let divisors = divisors(dt_divisors)?;
+    let cases = memjam::bench::stability::run(shear_steps, energy_steps, &divisors, &mut |c| {
         if !json {
             println!(
                 "{:<12} {:<55} {:>9} steps {:>7.1} s  {}",
@@ -365,6 +377,27 @@ fn stability(shear_steps: u64, energy_steps: u64, json: bool) -> Result<(), Fail
         println!("{}", serde_json::to_string(&cases).map_err(failed)?);
     }
     Ok(())
+}
+
+/// `--dt-divisors 50,35,25,20` (or `none`): each a finite d > 1 (dt = t_c/d).
+fn divisors(list: &str) -> Result<Vec<f64>, Failure> {
+    if list.trim() == "none" {
+        return Ok(Vec::new());
+    }
+    list.split(',')
+        .map(|x| {
+            let d: f64 = x.trim().parse().map_err(|_| {
+                Failure::Input(format!("--dt-divisors: '{x}' is not a number (dt = t_c/d)"))
+            })?;
+            if d.is_finite() && d > 1.0 {
+                Ok(d)
+            } else {
+                Err(Failure::Input(format!(
+                    "--dt-divisors: {d} must be a finite divisor above 1 (dt = t_c/d)"
+                )))
+            }
+        })
+        .collect()
 }
 
 pub fn material(a: MaterialCmd) -> Result<(), Failure> {
