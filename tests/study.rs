@@ -403,9 +403,61 @@ fn a_run_killed_between_two_saved_states_resumes_to_the_same_bytes() {
     assert!(caught, "no attempt was killed between the two saved states");
 }
 
+/// A stage whose sibling on another seed is stored is priced by what the sibling took (its
+/// estimate scaled by measured over estimated); stored stages count nothing, and the wall
+/// time is at least the longest chain.
+#[test]
+fn the_plan_prices_a_seed_by_its_stored_sibling() {
+    let s = scratch("sibling");
+    let p = s.join("sib.toml");
+    fs::write(
+        &p,
+        "[pipeline]\nname = \"sib\"\n[scene]\nn = 200\nseeds = [1, 2]\n\
+         rate_tc = 1e-3\nprofile = { agitation = { ratio = 1e-2, floor_tc = 1e-4 } }\n\
+         phi_max = [0.7]\ncycles = 1\n",
+    )
+    .unwrap();
+    let store = s.join("store");
+    run(&p, &store, &["--target", "comp@s1@0.7"]);
+    let o = Command::new(BIN)
+        .args(["plan", p.to_str().unwrap(), "--format", "json", "--throughput", "1e7", "--store"])
+        .arg(&store)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let stage = |name: &str| {
+        v["stages"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|x| x["name"] == name)
+            .unwrap_or_else(|| panic!("no {name}"))
+            .clone()
+    };
+    let done = events(&store)
+        .iter()
+        .find(|e| e.event == EventKind::Finished && e.stage == "comp@s1@0.7")
+        .and_then(|e| e.work)
+        .unwrap();
+    let (s1, s2) = (stage("comp@s1@0.7"), stage("comp@s2@0.7"));
+    assert_eq!(s1["state"], "cached");
+    assert_eq!(s1["particle_steps_to_run"], 0.0);
+    assert_eq!(s1["particle_steps"], s2["particle_steps"], "same N, same estimate");
+    let priced = s2["particle_steps_to_run"].as_f64().unwrap();
+    assert!((priced / done - 1.0).abs() < 1e-12, "{priced} against {done}");
+    assert!(v["priced_by_sibling"].as_u64().unwrap() >= 1, "{v}");
+    // The wall time covers the work over the cores, and at least the longest chain.
+    let hours = v["hours"].as_f64().unwrap();
+    let to_run = v["particle_steps_to_run"].as_f64().unwrap();
+    let cores = v["cores"].as_f64().unwrap();
+    assert!(hours * 3600.0 * 1e7 >= to_run / cores * (1.0 - 1e-12), "{v}");
+    assert!(hours * 3600.0 * 1e7 >= priced * (1.0 - 1e-12), "{v}");
+}
+
 /// `plan`'s cost model against what the stages did: a scene that halves dt and changes N
-/// (both set upstream of the stages that pay for them) and uses a state-controlled law on
-/// one leg family. Cosine legs are estimated to the step; the law to within its model.
+/// (both set upstream of the stages that pay for them). Cosine legs are estimated to the
+/// step (the shear's saturation relaxation is held to one step, which its work counts).
 #[test]
 fn the_plan_estimates_the_particle_steps_the_stages_take() {
     let s = scratch("cost");
@@ -415,7 +467,7 @@ fn the_plan_estimates_the_particle_steps_the_stages_take() {
         "[pipeline]\nname = \"cost\"\ntargets = [\"shear\"]\n[scene]\nn = 250\nseeds = [1]\n\
          material = { dt_over_tc = 0.01 }\nrate_tc = 1e-3\nphi_max = [0.7]\ncycles = 1\n\
          shear = [{ phi_max = 0.7, phi = [0.68] }]\nshear_rate_tc = 2e-3\nshear_amplitude = 0.1\n\
-         shear_loading_only = true\n",
+         shear_loading_only = true\nshear_relax = { ke_tol = 1e-9, max_steps = 1, check_every = 1 }\n",
     )
     .unwrap();
     let store = s.join("store");

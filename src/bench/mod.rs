@@ -1,6 +1,7 @@
 //! Benchmarks as commands: they print measured figures, they assert nothing.
 
 pub mod accuracy;
+pub mod calibrate;
 pub mod collision;
 pub mod criteria;
 pub mod dem;

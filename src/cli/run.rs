@@ -56,10 +56,12 @@ pub struct ReproduceArgs {
 pub struct PlanArgs {
     /// The pipeline file (TOML: explicit stages or a [scene]).
     pipeline: PathBuf,
-    /// Engine throughput per core used for the time estimate [particle-steps/s]
-    /// (measured: README, Performance).
-    #[arg(long, default_value_t = 1.7e7)]
-    throughput: f64,
+    /// Engine throughput per core used for the time estimate [particle-steps/s]. Default:
+    /// measured on this host once (a few seconds: N = 1000, one thread) and cached per CPU
+    /// model, instruction set and engine code in $MEMJAM_CACHE_DIR, $XDG_CACHE_HOME/memjam
+    /// or ~/.cache/memjam.
+    #[arg(long)]
+    throughput: Option<f64>,
     /// text (one line per stage, long input lists summarised), json, dot (Graphviz) or
     /// mermaid.
     #[arg(long, default_value = "text", value_parser = ["text", "json", "dot", "mermaid"])]
@@ -182,46 +184,80 @@ pub fn run_key(a: RunKeyArgs) -> Result<(), Failure> {
     }
 }
 
-pub fn plan(a: PlanArgs) -> Result<(), Failure> {
-    if !(a.throughput.is_finite() && a.throughput > 0.0) {
-        return Err(Failure::Input(format!(
-            "--throughput {}: must be a finite number of particle-steps/s above 0",
-            a.throughput
-        )));
+/// The per-core throughput of the estimate and where it came from: `--throughput`, or this
+/// host's calibration (`bench::calibrate`).
+fn throughput(a: &PlanArgs) -> Result<(f64, String), Failure> {
+    if let Some(t) = a.throughput {
+        if !(t.is_finite() && t > 0.0) {
+            return Err(Failure::Input(format!(
+                "--throughput {t}: must be a finite number of particle-steps/s above 0"
+            )));
+        }
+        return Ok((t, "--throughput".into()));
     }
+    use memjam::bench::calibrate;
+    let (c, source) = calibrate::throughput(calibrate::cache_dir().as_deref())
+        .map_err(|e| Failure::Run(format!("measuring this host's throughput: {e}")))?;
+    let whence = match source {
+        calibrate::Source::Cached(f) => format!("cached in {}", f.display()),
+        calibrate::Source::Measured(Some(f)) => format!("measured now, cached in {}", f.display()),
+        calibrate::Source::Measured(None) => "measured now, not cached".into(),
+    };
+    Ok((
+        c.per_core,
+        format!("calibrated on this CPU ({}, {}); {whence}", c.cpu, c.isa),
+    ))
+}
+
+pub fn plan(a: PlanArgs) -> Result<(), Failure> {
     let plan = load_plan(&a.pipeline)?;
+    let (throughput, whence) = throughput(&a)?;
     if a.emit.is_some() {
         // Every value a script will hold is checked before anything is created.
-        slurm_options(&a)?;
+        slurm_options(&a, throughput)?;
         let store = a.store.open()?;
-        return emit_slurm(&a, &plan, &store);
+        return emit_slurm(&a, &plan, &store, throughput);
     }
     let store = a.store.view();
-    let st = queries::status(&plan, &store, &read_events(&store), &code_hash);
+    let events = read_events(&store);
+    let st = queries::status(&plan, &store, &events, &code_hash);
     let total = st.iter().filter_map(|s| s.cost).fold(0.0, |a, b| a + b);
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
-    let hours = total / (a.throughput * cores as f64) / 3600.0;
+    // What is left to run, and its wall time: the work over the cores, or the longest chain.
+    let (to_run, by_sibling) = queries::work_to_run(&plan, &st, &events);
+    let remaining: f64 = to_run.iter().sum();
+    let (shared, chain) = queries::wall_bound(&plan, &to_run, cores);
+    let hours = shared.max(chain) / throughput / 3600.0;
+    let bound = if chain > shared {
+        "its longest chain of stages"
+    } else {
+        "its work over the cores"
+    };
     // The same scene without its rate laws (each leg uniform at its law's floor).
     let uniform = queries::total_cost_with(&plan, &memjam::stages::rate_floor::at_floor);
     let has_laws = uniform > total * (1.0 + 1e-9);
-    let uniform_hours = uniform / (a.throughput * cores as f64) / 3600.0;
+    let uniform_hours = uniform / (throughput * cores as f64) / 3600.0;
     match a.format.as_str() {
         "json" => {
             let stages: Vec<serde_json::Value> = st
                 .iter()
                 .zip(&plan.instances)
-                .map(|(s, inst)| {
+                .zip(&to_run)
+                .map(|((s, inst), run)| {
                     serde_json::json!({
                         "name": s.name, "kind": s.kind, "state": s.state, "key": s.key,
-                        "particle_steps": s.cost, "inputs": inst.inputs,
+                        "particle_steps": s.cost, "particle_steps_to_run": run,
+                        "inputs": inst.inputs,
                     })
                 })
                 .collect();
             let v = serde_json::json!({
                 "pipeline": plan.name, "file": a.pipeline, "stages": stages,
-                "particle_steps": total, "hours": hours, "cores": cores,
+                "particle_steps": total, "particle_steps_to_run": remaining,
+                "priced_by_sibling": by_sibling,
+                "hours": hours, "cores": cores,
                 "particle_steps_without_laws": if has_laws { Some(uniform) } else { None },
-                "throughput_per_core": a.throughput,
+                "throughput_per_core": throughput, "throughput_source": whence,
             });
             println!("{}", serde_json::to_string_pretty(&v).map_err(failed)?);
         }
@@ -248,21 +284,46 @@ pub fn plan(a: PlanArgs) -> Result<(), Failure> {
                 );
             }
             if total > 0.0 {
+                let mut cached = if st.iter().any(|s| s.state == "cached") {
+                    format!(" (of {total:.3e} in all; the rest is stored)")
+                } else {
+                    String::new()
+                };
+                if by_sibling > 0 {
+                    cached.push_str(&format!(
+                        "; {by_sibling} stages priced by what a stored run of the same \
+                         protocol on another seed took"
+                    ));
+                }
                 println!(
-                    "estimated work: {total:.3e} particle-steps = {hours:.2} hours on this \
-                     machine ({cores} cores at {:.2e} particle-steps/s each)",
-                    a.throughput
+                    "estimated work: {remaining:.3e} particle-steps to run{cached} = {} here \
+                     ({bound}; {cores} cores at {throughput:.2e} particle-steps/s each, {whence})",
+                    duration(hours)
                 );
             }
             if has_laws {
                 println!(
                     "without its rate laws (each such leg uniform at its law's floor): \
-                     {uniform:.3e} particle-steps = {uniform_hours:.2} hours"
+                     {uniform:.3e} particle-steps = {}",
+                    duration(uniform_hours)
                 );
             }
         }
     }
     Ok(())
+}
+
+/// An estimated time in the unit that keeps it readable ("40 s", "12.5 minutes",
+/// "3.40 hours"): a small scene is not "0.00 hours".
+fn duration(hours: f64) -> String {
+    let s = hours * 3600.0;
+    if s < 90.0 {
+        format!("{s:.0} s")
+    } else if s < 5400.0 {
+        format!("{:.1} minutes", s / 60.0)
+    } else {
+        format!("{hours:.2} hours")
+    }
 }
 
 /// A stage's inputs in one short phrase: each `name←upstream` when there are few, else the
@@ -354,7 +415,10 @@ fn mermaid(plan: &Plan, st: &[queries::StageStatus]) -> String {
 
 /// Slurm's options from the flags, refused (exit 2) beyond what Slurm accepts
 /// (`slurm::check`).
-fn slurm_options(a: &PlanArgs) -> Result<pipeline::slurm::SlurmOptions, Failure> {
+fn slurm_options(
+    a: &PlanArgs,
+    throughput: f64,
+) -> Result<pipeline::slurm::SlurmOptions, Failure> {
     let out = a
         .out
         .clone()
@@ -367,7 +431,7 @@ fn slurm_options(a: &PlanArgs) -> Result<pipeline::slurm::SlurmOptions, Failure>
         account: a.account.clone(),
         max_parallel: a.max_parallel,
         cpus: a.cpus_per_task,
-        throughput: a.throughput,
+        throughput,
         safety: a.safety,
         floor_minutes: a.min_minutes,
         binary,
@@ -380,8 +444,9 @@ fn emit_slurm(
     a: &PlanArgs,
     plan: &Plan,
     store: &memjam::pipeline::store::Store,
+    throughput: f64,
 ) -> Result<(), Failure> {
-    let opts = slurm_options(a)?;
+    let opts = slurm_options(a, throughput)?;
     let text = std::fs::read_to_string(&a.pipeline)
         .map_err(|e| Failure::Input(format!("{}: {e}", a.pipeline.display())))?;
     let e = pipeline::slurm::emit(plan, &text, &a.targets, store, &code_hash, &opts)

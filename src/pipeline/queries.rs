@@ -174,6 +174,77 @@ pub fn total_cost_with(plan: &Plan, transform: &dyn Fn(&Value) -> Value) -> f64 
         .sum()
 }
 
+/// Each stage's work still to do, in particle-steps: 0 when cached; otherwise its kind's
+/// estimate, scaled by what a stored *sibling* took against its own estimate. A sibling is a
+/// stage of the plan with the same kind and parameters whose upstream parameters differ only
+/// in `seed` (the same protocol on another realization), run in this store with its work
+/// recorded. Returns the costs and how many of them a sibling priced.
+pub fn work_to_run(plan: &Plan, status: &[StageStatus], events: &[Event]) -> (Vec<f64>, usize) {
+    let work: HashMap<&str, f64> = events
+        .iter()
+        .filter(|e| e.event == EventKind::Finished)
+        .filter_map(|e| Some((e.key.as_str(), e.work?)))
+        .collect();
+    let sibling = |inst: &super::plan::Instance| {
+        let without_seed = |v: &Value| {
+            let mut v = v.clone();
+            if let Some(m) = v.as_object_mut() {
+                m.remove("seed");
+            }
+            v
+        };
+        let up: Vec<Value> = upstream_params(plan, inst).into_iter().map(without_seed).collect();
+        serde_json::to_string(&(inst.kind.name, &inst.params, up)).unwrap_or_default()
+    };
+    // Measured over estimated, per sibling group.
+    let mut ratios: HashMap<String, (f64, f64)> = HashMap::new();
+    for (inst, s) in plan.instances.iter().zip(status) {
+        if let (Some(model), Some(w)) = (s.cost, s.key.as_deref().and_then(|k| work.get(k))) {
+            if s.state == "cached" && model > 0.0 {
+                let r = ratios.entry(sibling(inst)).or_default();
+                r.0 += w;
+                r.1 += model;
+            }
+        }
+    }
+    let mut by_sibling = 0;
+    let costs = plan
+        .instances
+        .iter()
+        .zip(status)
+        .map(|(inst, s)| match (s.state, s.cost) {
+            ("cached", _) | (_, None) => 0.0,
+            (_, Some(model)) => match ratios.get(&sibling(inst)) {
+                Some(&(w, m)) if !ratios.is_empty() => {
+                    by_sibling += 1;
+                    model * w / m
+                }
+                _ => model,
+            },
+        })
+        .collect();
+    (costs, by_sibling)
+}
+
+/// The estimated wall time's two lower bounds, in particle-steps of one core: the work of the stages
+/// still to run shared over `cores`, and the longest chain of them (a stage runs on one core
+/// below the engine's serial size, and no stage starts before its inputs). `costs[i]` is the
+/// work of `plan.instances[i]` still to do (0 when cached or not priced).
+pub fn wall_bound(plan: &Plan, costs: &[f64], cores: usize) -> (f64, f64) {
+    let mut chain: HashMap<&str, f64> = HashMap::new();
+    let mut longest: f64 = 0.0;
+    for (inst, &c) in plan.instances.iter().zip(costs) {
+        let before = inst
+            .inputs
+            .values()
+            .filter_map(|u| chain.get(u.as_str()))
+            .fold(0.0f64, |a, &b| a.max(b));
+        chain.insert(&inst.name, before + c);
+        longest = longest.max(before + c);
+    }
+    (costs.iter().sum::<f64>() / cores.max(1) as f64, longest)
+}
+
 /// Why a stage would run again: what differs between its current key parts and those of its
 /// last finished run.
 pub fn why(

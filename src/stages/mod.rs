@@ -2,6 +2,7 @@
 //! `closures.txt`).
 
 pub mod analyse;
+pub mod cost;
 pub mod extract;
 pub mod fit;
 pub mod meso;

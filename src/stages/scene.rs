@@ -602,12 +602,14 @@ mod tests {
 
     #[test]
     fn a_loading_only_shear_costs_a_third_of_one_cycle() {
-        let (full, pf) = shear_cost("");
-        let (first, p1) = shear_cost("shear_loading_only = true\n");
+        // The saturation relaxation of each half held to one step: what is left is the drive.
+        let one = "shear_relax = { ke_tol = 1e-9, max_steps = 1, check_every = 1 }\n";
+        let (full, pf) = shear_cost(one);
+        let (first, p1) = shear_cost(&format!("{one}shear_loading_only = true\n"));
         assert_eq!(pf["loading_only"], false);
         assert_eq!(p1["loading_only"], true);
         // One cycle is two half cycles, 0 → +a and +a → −a: 1 + 2 leg lengths.
-        assert!((full / first - 3.0).abs() < 1e-12, "{full} / {first}");
+        assert!((full / first - 3.0).abs() < 1e-4, "{full} / {first}");
     }
 
     fn plan(scene: &str) -> Result<Plan, String> {

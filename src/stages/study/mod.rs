@@ -6,7 +6,6 @@
 //! seconds (default 60) and on SIGTERM; a resumed run continues bit for bit, so its outputs
 //! equal an uninterrupted run's.
 
-use crate::pipeline::stage::CostInput;
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
 use std::time::{Duration, Instant};
@@ -25,13 +24,13 @@ mod relax;
 mod shear;
 
 pub use overcompress::Overcompress;
-use overcompress::{overcompress, overcompress_cost};
+use overcompress::overcompress;
 pub use prepare::Prepare;
-use prepare::{prepare, prepare_cost};
+use prepare::prepare;
 pub use relax::Relax;
-use relax::{relax, relax_cost};
+use relax::relax;
 pub use shear::Shear;
-use shear::{shear, shear_cost};
+use shear::shear;
 
 pub static KINDS: [StageKind; 4] = [
     StageKind {
@@ -39,28 +38,28 @@ pub static KINDS: [StageKind; 4] = [
         inputs: &[],
         params: normalise::<Prepare>,
         run: prepare,
-        cost: Some(prepare_cost),
+        cost: Some(crate::stages::cost::prepare),
     },
     StageKind {
         name: "overcompress",
         inputs: &["prepared"],
         params: normalise::<Overcompress>,
         run: overcompress,
-        cost: Some(overcompress_cost),
+        cost: Some(crate::stages::cost::overcompress),
     },
     StageKind {
         name: "relax",
         inputs: &["source"],
         params: normalise::<Relax>,
         run: relax,
-        cost: Some(relax_cost),
+        cost: Some(crate::stages::cost::relax),
     },
     StageKind {
         name: "shear",
         inputs: &["relaxed"],
         params: normalise::<Shear>,
         run: shear,
-        cost: Some(shear_cost),
+        cost: Some(crate::stages::cost::shear),
     },
 ];
 
@@ -506,43 +505,6 @@ pub(super) fn leg<X: Serialize + serde::de::DeserializeOwned>(
         return Err(StageError::Interrupted);
     }
     Ok(report)
-}
-
-/// Steps of a leg of true strain `de` (per axis) at peak rate `rate_tc`.
-/// What a DEM stage's cost depends on that is set upstream: the particle count, the
-/// material (dt), and the prepared φ (where over-compression cycles return to).
-pub(super) struct Inherited {
-    pub n: f64,
-    pub material: Material,
-    pub phi_t: f64,
-}
-
-pub(super) fn inherited(c: &CostInput) -> Option<Inherited> {
-    let n = c.inherited("n")?.as_f64()?;
-    let material = match c.inherited("material") {
-        Some(m) => serde_json::from_value(m.clone()).ok()?,
-        None => Material::default(),
-    };
-    let phi_t = c
-        .inherited("phi_t")
-        .and_then(Value::as_f64)
-        .unwrap_or(prepare::PHI_T);
-    Some(Inherited { n, material, phi_t })
-}
-
-/// Estimated steps of a leg of strain `de` (the plan's cost model). A state-controlled law
-/// is estimated as a fifth of the strain at its floor and the rest at its ceiling, the
-/// split the accuracy bench measured on the quick scene's cycles (README, Accuracy).
-pub(super) fn leg_steps(m: &Material, de: f64, rate_tc: f64, profile: Profile) -> f64 {
-    let at = |rate: f64| de.abs() / rate / m.dt_over_tc;
-    match profile {
-        Profile::Cosine => std::f64::consts::FRAC_PI_2 * at(rate_tc),
-        Profile::Constant => at(rate_tc),
-        Profile::Inertial { floor_tc, .. } | Profile::Agitation { floor_tc, .. } => {
-            let floor = floor_tc.min(rate_tc);
-            0.2 * at(floor) + 0.8 * at(rate_tc)
-        }
-    }
 }
 
 pub(super) fn cosine() -> Profile {

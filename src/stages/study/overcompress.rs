@@ -1,7 +1,6 @@
 //! overcompress: M cycles φ_t → φ_max → φ_t, dense sampling where p → 0 on unloading,
 //! saved states on one unloading branch (the shear experiments' starting points).
 
-use crate::pipeline::stage::CostInput;
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
 
@@ -92,15 +91,6 @@ impl Params for Overcompress {
         }
         Ok(())
     }
-}
-
-pub(super) fn overcompress_cost(c: &CostInput) -> Option<f64> {
-    let p: Overcompress = serde_json::from_value(c.params.clone()).ok()?;
-    let up = super::inherited(c)?;
-    // Cycles return to the prepared φ unless the stage sets its own.
-    let phi_t = p.phi_t.unwrap_or(up.phi_t);
-    let de = (p.phi_max / phi_t).ln() / 3.0;
-    Some(up.n * 2.0 * p.cycles as f64 * leg_steps(&up.material, de, p.rate_tc, p.profile))
 }
 
 #[derive(Clone, Default, Serialize, Deserialize)]

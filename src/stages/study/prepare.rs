@@ -2,7 +2,6 @@
 //! relaxation.
 
 use crate::formats::import::{self, Start};
-use crate::pipeline::stage::CostInput;
 use serde::{Deserialize, Serialize};
 use serde_json::{json, Value};
 
@@ -83,18 +82,6 @@ impl Params for Prepare {
         }
         Ok(())
     }
-}
-
-pub(super) fn prepare_cost(c: &CostInput) -> Option<f64> {
-    let p: Prepare = serde_json::from_value(c.params.clone()).ok()?;
-    let from = p.start.as_ref().and_then(|s| s.phi).unwrap_or(p.phi0);
-    let steps = leg_steps(
-        &p.material,
-        (p.phi_t / from).ln().abs() / 3.0,
-        p.rate_tc,
-        p.profile,
-    ) + p.relax.max_steps as f64 * 0.2;
-    Some(p.n as f64 * steps)
 }
 
 pub(super) fn prepare(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> {

@@ -1,6 +1,5 @@
 //! relax: a state at fixed box until the kinetic-energy criterion holds (or says it did not).
 
-use crate::pipeline::stage::CostInput;
 use serde::{Deserialize, Serialize};
 use serde_json::{json, Value};
 
@@ -25,14 +24,6 @@ impl Params for Relax {
         }
         self.relax.check()
     }
-}
-
-/// A relaxation stops when calm, which the plan cannot know: its estimate is a fifth of
-/// its step limit (as for the preparation's).
-pub(super) fn relax_cost(c: &CostInput) -> Option<f64> {
-    let p: Relax = serde_json::from_value(c.params.clone()).ok()?;
-    let up = super::inherited(c)?;
-    Some(up.n * p.relax.max_steps as f64 * 0.2)
 }
 
 fn pick_state(ctx: &Ctx, input: &str, phi: Option<f64>) -> Result<State, StageError> {

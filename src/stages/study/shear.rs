@@ -2,7 +2,6 @@
 //! the state at the end of each half cycle, relaxed at fixed box; `relaxed` says whether it
 //! met the criterion within the step limit).
 
-use crate::pipeline::stage::CostInput;
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
 
@@ -37,7 +36,7 @@ pub struct Shear {
 }
 
 impl Shear {
-    fn halves(&self) -> u64 {
+    pub(crate) fn halves(&self) -> u64 {
         if self.loading_only {
             1
         } else {
@@ -70,20 +69,12 @@ impl Params for Shear {
     }
 }
 
-pub(super) fn shear_cost(c: &CostInput) -> Option<f64> {
-    let p: Shear = serde_json::from_value(c.params.clone()).ok()?;
-    let up = super::inherited(c)?;
-    let de = p.amplitude / 3f64.sqrt();
-    // The first loading goes 0 → amplitude, every later half cycle twice as far.
-    let legs = 1.0 + 2.0 * (p.halves() - 1) as f64;
-    Some(up.n * legs * leg_steps(&up.material, de, p.rate_tc, p.profile))
-}
-
 pub(super) fn shear(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> {
     let p: Shear = parse(v)?;
     let (mut run, mut e) = Runner::start(ctx, &p.engine, |ctx| {
         let s = read_state(ctx, "relaxed", "state")?;
-        Ok((s, Vec::<(Sample, bool)>::new()))
+        // Each half's saturation state, whether its relaxation converged, and its steps.
+        Ok((s, Vec::<(Sample, bool, u64)>::new()))
     })?;
     run.phases = p.halves();
     if run.phase == 0 && run.samples.is_empty() {
@@ -113,6 +104,7 @@ pub(super) fn shear(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> {
         // The saturation state: a copy relaxed at fixed box; the shear goes on from the
         // unrelaxed state.
         let mut copy = Engine::new(e.state().clone(), p.engine.clone()).map_err(engine_err)?;
+        let from = copy.state().step;
         let r = copy
             .relax(
                 p.saturation.threshold(&m),
@@ -122,7 +114,8 @@ pub(super) fn shear(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> {
             )
             .map_err(engine_err)?;
         let sat = sample(&mut copy, perc, cycle, branch).map_err(engine_err)?;
-        run.extra.push((sat, r.converged == Some(true)));
+        let relax_steps = copy.state().step - from;
+        run.extra.push((sat, r.converged == Some(true), relax_steps));
         run.next_phase(&e)?;
     }
     let n = e.state().len() as f64;
@@ -130,10 +123,17 @@ pub(super) fn shear(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> {
     let rows = std::mem::take(&mut run.samples);
     let sat = std::mem::take(&mut run.extra);
     let ctx = run.ctx;
-    ctx.add_work(steps as f64 * n);
+    // The saturation relaxations are work too (on copies: not in the state's step count).
+    let relax_steps: Vec<u64> = sat.iter().map(|s| s.2).collect();
+    ctx.add_work((steps + relax_steps.iter().sum::<u64>()) as f64 * n);
     ctx.write_table("series", &series_table(&rows))?;
     let relaxed = sat.iter().map(|s| s.1).collect();
     let sat: Vec<Sample> = sat.into_iter().map(|s| s.0).collect();
-    ctx.write_table("saturation", &series_table(&sat).bool("relaxed", relaxed))?;
+    ctx.write_table(
+        "saturation",
+        &series_table(&sat)
+            .bool("relaxed", relaxed)
+            .u64("relax_steps", "1", relax_steps),
+    )?;
     write_state(ctx, "state", e.state())
 }

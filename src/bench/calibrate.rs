@@ -1,0 +1,183 @@
+//! The throughput `plan` divides work by: measured once per CPU model, instruction-set tier
+//! and engine code, then read from a small cache file.
+//!
+//! The measurement is `bench dem`'s at N = 1000, φ = 0.66, one thread (a jammed packing at
+//! fixed volume, three timed bursts of 1000 steps, their median), on a packing compressed ten
+//! times faster than the bench's but relaxed as long (an agitated packing rebuilds its list
+//! more often: after 2000 steps of relaxation it ran at 0.4 of the bench's figure).
+
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use super::dem::{cpu_model, DemBench};
+use crate::dem::drive::{Profile, Sampler};
+use crate::dem::init::{random_gas, GasSpec};
+use crate::dem::{Engine, EngineConfig};
+use crate::material::Material;
+
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+pub struct Calibration {
+    /// Particle-steps per second on one core.
+    pub per_core: f64,
+    pub cpu: String,
+    pub isa: String,
+    /// Seconds since the epoch when it was measured.
+    pub measured_at: u64,
+}
+
+/// Where the cache lives: `$MEMJAM_CACHE_DIR`, else `$XDG_CACHE_HOME/memjam`, else
+/// `~/.cache/memjam`; none when no variable names a place (then every plan measures).
+pub fn cache_dir() -> Option<PathBuf> {
+    let var = |k: &str| std::env::var_os(k).filter(|v| !v.is_empty()).map(PathBuf::from);
+    var("MEMJAM_CACHE_DIR")
+        .or_else(|| var("XDG_CACHE_HOME").map(|d| d.join("memjam")))
+        .or_else(|| var("HOME").map(|d| d.join(".cache").join("memjam")))
+}
+
+/// What a calibration is valid for: the CPU, the tier the engine picks, this engine's code.
+pub fn cache_key() -> String {
+    format!(
+        "{} | {} | engine {}",
+        cpu_model(),
+        crate::dem::kernels::Isa::best().name(),
+        &crate::stages::code_hash("prepare")[..16]
+    )
+}
+
+/// Measures the per-core throughput (about 2 s: a preparation and 3000 steps).
+pub fn measure() -> Result<Calibration, String> {
+    let b = DemBench {
+        n: 1000,
+        phi: 0.66,
+        steps: 1000,
+        seed: 1,
+        material: Material::default(),
+        config: EngineConfig::default(),
+        prep_rate_tc: 1e-3,
+        cache: None,
+        isa: None,
+    };
+    // Fast to φ, then as calm as the bench's packing (20 000 steps of relaxation).
+    let gas = random_gas(
+        &b.material,
+        &GasSpec {
+            n: b.n,
+            phi: 0.3,
+            seed: b.seed,
+            v0: 0.01,
+        },
+    )
+    .map_err(|x| x.to_string())?;
+    let mut e = Engine::new(gas, b.config.clone()).map_err(|x| x.to_string())?;
+    let rate = 1e-2 / b.material.contact_time();
+    e.isotropic_to(b.phi, rate, Profile::Cosine, &mut Sampler::none())
+        .and_then(|_| e.relax(f64::MIN_POSITIVE, 20_000, 10_000, &mut Sampler::none()))
+        .map_err(|x| x.to_string())?;
+    let l = e.state().pbox.l;
+    let mut times = Vec::new();
+    for _ in 0..3 {
+        let t = std::time::Instant::now();
+        for _ in 0..b.steps {
+            e.step_to(l).map_err(|x| x.to_string())?;
+        }
+        times.push(t.elapsed().as_secs_f64());
+    }
+    times.sort_by(f64::total_cmp);
+    Ok(Calibration {
+        per_core: (b.n as f64 * b.steps as f64) / times[1],
+        cpu: cpu_model(),
+        isa: e.isa().name().to_string(),
+        measured_at: std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| d.as_secs()),
+    })
+}
+
+/// Where a throughput came from, for the plan's line.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Source {
+    Cached(PathBuf),
+    Measured(Option<PathBuf>),
+}
+
+/// The cached calibration for this host, or a new measurement (stored when there is a cache
+/// folder; a damaged or foreign cache file is measured over, never trusted).
+pub fn throughput(dir: Option<&Path>) -> Result<(Calibration, Source), String> {
+    throughput_with(dir, &measure)
+}
+
+fn throughput_with(
+    dir: Option<&Path>,
+    measure: &dyn Fn() -> Result<Calibration, String>,
+) -> Result<(Calibration, Source), String> {
+    let key = cache_key();
+    let file = dir.map(|d| d.join("throughput.json"));
+    let mut known: BTreeMap<String, Calibration> = file
+        .as_ref()
+        .and_then(|f| std::fs::read_to_string(f).ok())
+        .and_then(|t| serde_json::from_str(&t).ok())
+        .unwrap_or_default();
+    if let (Some(c), Some(f)) = (known.get(&key), &file) {
+        if c.per_core.is_finite() && c.per_core > 0.0 {
+            return Ok((c.clone(), Source::Cached(f.clone())));
+        }
+    }
+    let c = measure()?;
+    let Some(f) = file else {
+        return Ok((c, Source::Measured(None)));
+    };
+    known.insert(key, c.clone());
+    // Written aside and renamed: a concurrent plan never reads half a file. A cache that
+    // cannot be written only costs the next plan another measurement.
+    let stored = (|| -> std::io::Result<()> {
+        std::fs::create_dir_all(f.parent().unwrap_or(Path::new(".")))?;
+        let tmp = f.with_extension(format!("tmp{}", std::process::id()));
+        std::fs::write(&tmp, serde_json::to_string_pretty(&known)?)?;
+        std::fs::rename(&tmp, &f)
+    })();
+    Ok((c, Source::Measured(stored.ok().map(|_| f))))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::cell::Cell;
+
+    #[test]
+    fn a_calibration_is_measured_once_then_read_and_a_damaged_cache_is_measured_over() {
+        let dir = std::env::temp_dir().join(format!("memjam-calib-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let calls = Cell::new(0);
+        let fake = || {
+            calls.set(calls.get() + 1);
+            Ok(Calibration {
+                per_core: 1.5e7 + calls.get() as f64,
+                cpu: "test".into(),
+                isa: "scalar".into(),
+                measured_at: 0,
+            })
+        };
+        let file = dir.join("throughput.json");
+        let (first, how) = throughput_with(Some(&dir), &fake).unwrap();
+        assert_eq!(how, Source::Measured(Some(file.clone())));
+        let (again, how) = throughput_with(Some(&dir), &fake).unwrap();
+        assert_eq!((again, how, calls.get()), (first, Source::Cached(file.clone()), 1));
+        std::fs::write(&file, "{ not json").unwrap();
+        let (_, how) = throughput_with(Some(&dir), &fake).unwrap();
+        assert_eq!((how, calls.get()), (Source::Measured(Some(file.clone())), 2));
+        let text = std::fs::read_to_string(&file).unwrap();
+        assert!(text.contains(&cache_key()), "{text}");
+        // No cache folder: measured every time.
+        let (_, how) = throughput_with(None, &fake).unwrap();
+        assert_eq!((how, calls.get()), (Source::Measured(None), 3));
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn the_measurement_is_a_positive_throughput_of_this_host() {
+        let c = measure().unwrap();
+        assert!(c.per_core.is_finite() && c.per_core > 1e5, "{c:?}");
+        assert_eq!(c.cpu, cpu_model());
+    }
+}
