@@ -584,6 +584,20 @@ fn provenance_and_gc() {
     ] {
         assert!(prov.contains(needle), "{needle} in {prov}");
     }
+    // A copy outside the store (a report's figure, a file sent on) is found by its bytes.
+    let copy = s.path("sent-on.json");
+    fs::copy(&file, &copy).unwrap();
+    let by_content = ok(&memjam(&["provenance", copy.to_str().unwrap()], &store));
+    assert!(
+        by_content.contains(&format!("is total.json of object {}", &total[..12]))
+            && by_content.contains("numbers ← toy.numbers"),
+        "{by_content}"
+    );
+    fs::write(&copy, "{}").unwrap();
+    let o = memjam(&["provenance", copy.to_str().unwrap()], &store);
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("no object of this store holds these bytes"), "{err}");
     // After a change the old objects are unreachable from the pipeline file.
     let p = s.write("toy.toml", &toy(21, "", ""));
     ok(&memjam(&["run", p.to_str().unwrap()], &store));

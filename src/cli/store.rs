@@ -1,7 +1,7 @@
 //! Questions to the store: `status`, `log`, `why`, `provenance`, `verify`, `gc`.
 
 use clap::Args;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use memjam::pipeline::queries;
 use memjam::pipeline::short;
@@ -40,7 +40,8 @@ pub struct WhyArgs {
 
 #[derive(Args)]
 pub struct ProvenanceArgs {
-    /// A key prefix (6 characters at least) or a path inside the store.
+    /// A key prefix (6 characters at least), a path inside the store, or any file memjam
+    /// wrote (a report's figure, an exported table): found by its content.
     object: String,
     #[command(flatten)]
     store: StoreArg,
@@ -130,7 +131,25 @@ pub fn why(a: WhyArgs) -> Result<(), Failure> {
 
 pub fn provenance(a: ProvenanceArgs) -> Result<(), Failure> {
     let store = a.store.open_existing()?;
-    let key = store.resolve(&object_prefix(&a.object))?;
+    let prefix = object_prefix(&a.object);
+    let file = Path::new(&a.object);
+    let key = if !memjam::pipeline::is_hash(&prefix) && file.is_file() {
+        // A file outside the store: the object that holds these very bytes.
+        let bytes = std::fs::read(file).map_err(|e| Failure::Input(format!("{}: {e}", file.display())))?;
+        let hash = blake3::hash(&bytes).to_hex().to_string();
+        let holders = queries::holders_of(&store, &hash);
+        let Some((key, name)) = holders.first() else {
+            return Err(Failure::Input(format!(
+                "{}: no object of this store holds these bytes (written by another store, or \
+                 edited since)",
+                file.display()
+            )));
+        };
+        println!("{} is {name} of object {}", file.display(), short(key));
+        key.clone()
+    } else {
+        store.resolve(&prefix)?
+    };
     for line in queries::provenance(&store, &key).map_err(Failure::Run)? {
         println!("{line}");
     }

@@ -245,6 +245,22 @@ pub fn wall_bound(plan: &Plan, costs: &[f64], cores: usize) -> (f64, f64) {
     (costs.iter().sum::<f64>() / cores.max(1) as f64, longest)
 }
 
+/// The objects (key, file name) holding a file whose blake3 is `hash`, in key order.
+pub fn holders_of(store: &Store, hash: &str) -> Vec<(String, String)> {
+    let mut out = Vec::new();
+    for k in store.keys().unwrap_or_default() {
+        if let Ok(m) = store.manifest(&k) {
+            out.extend(
+                m.files
+                    .iter()
+                    .filter(|f| f.blake3 == hash)
+                    .map(|f| (k.clone(), f.name.clone())),
+            );
+        }
+    }
+    out
+}
+
 /// Why a stage would run again: what differs between its current key parts and those of its
 /// last finished run.
 pub fn why(

@@ -318,7 +318,7 @@ code{{font-size:0.9em}}\n</style></head><body>\n",
     let _ = write!(
         h,
         "<h1>Memory of jamming — our reproduction</h1>\n<p>Pipeline <code>{}</code>. Scene: {}.</p>\n\
-<p>Report object <code>{}</code>{}: trace any figure or number with <code>memjam provenance KEY</code>.</p>\n",
+<p>Report object <code>{}</code>{}: trace any figure or number with <code>memjam provenance KEY</code>, or a figure file itself (<code>memjam provenance fig1a.png</code>).</p>\n",
         esc(&p.pipeline),
         esc(&p.scene),
         esc(&p.report_key[..p.report_key.len().min(16)]),
@@ -451,7 +451,7 @@ pub fn markdown(p: &Page) -> Result<String, TableError> {
     let mut m = String::new();
     let _ = write!(
         m,
-        "# Memory of jamming — our reproduction\n\nPipeline `{}`. Scene: {}.\n\nReport object `{}`{}; trace any number with `memjam provenance KEY`.\n\n## Protocol: ours and the paper's\n\n| setting | ours | paper |\n|---|---|---|\n",
+        "# Memory of jamming — our reproduction\n\nPipeline `{}`. Scene: {}.\n\nReport object `{}`{}; trace any number with `memjam provenance KEY`, or a figure file itself (`memjam provenance fig1a.png`).\n\n## Protocol: ours and the paper's\n\n| setting | ours | paper |\n|---|---|---|\n",
         p.pipeline,
         p.scene,
         &p.report_key[..p.report_key.len().min(16)],
