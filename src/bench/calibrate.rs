@@ -103,12 +103,15 @@ pub enum Source {
 
 /// The cached calibration for this host, or a new measurement (stored when there is a cache
 /// folder; a damaged or foreign cache file is measured over, never trusted).
-pub fn throughput(dir: Option<&Path>) -> Result<(Calibration, Source), String> {
-    throughput_with(dir, &measure)
+/// `again`: measure even when a calibration is cached, and replace it (one taken while the
+/// machine was busy is as slow as the machine was).
+pub fn throughput(dir: Option<&Path>, again: bool) -> Result<(Calibration, Source), String> {
+    throughput_with(dir, again, &measure)
 }
 
 fn throughput_with(
     dir: Option<&Path>,
+    again: bool,
     measure: &dyn Fn() -> Result<Calibration, String>,
 ) -> Result<(Calibration, Source), String> {
     let key = cache_key();
@@ -118,7 +121,7 @@ fn throughput_with(
         .and_then(|f| std::fs::read_to_string(f).ok())
         .and_then(|t| serde_json::from_str(&t).ok())
         .unwrap_or_default();
-    if let (Some(c), Some(f)) = (known.get(&key), &file) {
+    if let (Some(c), Some(f), false) = (known.get(&key), &file, again) {
         if c.per_core.is_finite() && c.per_core > 0.0 {
             return Ok((c.clone(), Source::Cached(f.clone())));
         }
@@ -159,18 +162,22 @@ mod tests {
             })
         };
         let file = dir.join("throughput.json");
-        let (first, how) = throughput_with(Some(&dir), &fake).unwrap();
+        let (first, how) = throughput_with(Some(&dir), false, &fake).unwrap();
         assert_eq!(how, Source::Measured(Some(file.clone())));
-        let (again, how) = throughput_with(Some(&dir), &fake).unwrap();
+        let (again, how) = throughput_with(Some(&dir), false, &fake).unwrap();
         assert_eq!((again, how, calls.get()), (first, Source::Cached(file.clone()), 1));
         std::fs::write(&file, "{ not json").unwrap();
-        let (_, how) = throughput_with(Some(&dir), &fake).unwrap();
+        let (_, how) = throughput_with(Some(&dir), false, &fake).unwrap();
         assert_eq!((how, calls.get()), (Source::Measured(Some(file.clone())), 2));
         let text = std::fs::read_to_string(&file).unwrap();
         assert!(text.contains(&cache_key()), "{text}");
+        // Asked to measure again: measured, and the cache holds the new figure.
+        let (newer, how) = throughput_with(Some(&dir), true, &fake).unwrap();
+        assert_eq!((how, calls.get()), (Source::Measured(Some(file.clone())), 3));
+        assert_eq!(throughput_with(Some(&dir), false, &fake).unwrap().0, newer);
         // No cache folder: measured every time.
-        let (_, how) = throughput_with(None, &fake).unwrap();
-        assert_eq!((how, calls.get()), (Source::Measured(None), 3));
+        let (_, how) = throughput_with(None, false, &fake).unwrap();
+        assert_eq!((how, calls.get()), (Source::Measured(None), 4));
         std::fs::remove_dir_all(&dir).unwrap();
     }
 

@@ -62,6 +62,10 @@ pub struct PlanArgs {
     /// or ~/.cache/memjam.
     #[arg(long)]
     throughput: Option<f64>,
+    /// Measure this host's throughput again and replace the cached figure (one measured while
+    /// the machine was busy is as slow as the machine was).
+    #[arg(long, conflicts_with = "throughput")]
+    recalibrate: bool,
     /// text (one line per stage, long input lists summarised), json, dot (Graphviz) or
     /// mermaid.
     #[arg(long, default_value = "text", value_parser = ["text", "json", "dot", "mermaid"])]
@@ -196,7 +200,7 @@ fn throughput(a: &PlanArgs) -> Result<(f64, String), Failure> {
         return Ok((t, "--throughput".into()));
     }
     use memjam::bench::calibrate;
-    let (c, source) = calibrate::throughput(calibrate::cache_dir().as_deref())
+    let (c, source) = calibrate::throughput(calibrate::cache_dir().as_deref(), a.recalibrate)
         .map_err(|e| Failure::Run(format!("measuring this host's throughput: {e}")))?;
     let whence = match source {
         calibrate::Source::Cached(f) => format!("cached in {}", f.display()),
