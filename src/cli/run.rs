@@ -215,8 +215,8 @@ fn throughput(a: &PlanArgs) -> Result<(f64, String), Failure> {
 
 pub fn plan(a: PlanArgs) -> Result<(), Failure> {
     let plan = load_plan(&a.pipeline)?;
-    let (throughput, whence) = throughput(&a)?;
     if a.emit.is_some() {
+        let (throughput, _) = throughput(&a)?;
         // Every value a script will hold is checked before anything is created.
         slurm_options(&a, throughput)?;
         let store = a.store.open()?;
@@ -226,12 +226,19 @@ pub fn plan(a: PlanArgs) -> Result<(), Failure> {
     let events = read_events(&store);
     let st = queries::status(&plan, &store, &events, &code_hash);
     let total = st.iter().filter_map(|s| s.cost).fold(0.0, |a, b| a + b);
+    // Only a pipeline with priced work needs this host's throughput (a calibration is ~2 s).
+    let (throughput, whence) = if total > 0.0 || a.throughput.is_some() {
+        throughput(&a)?
+    } else {
+        (f64::NAN, "no priced stages".to_string())
+    };
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
     // What is left to run, and its wall time: the work over the cores, or the longest chain.
     let (to_run, by_sibling) = queries::work_to_run(&plan, &st, &events);
     let remaining: f64 = to_run.iter().sum();
     let (shared, chain) = queries::wall_bound(&plan, &to_run, cores);
-    let hours = shared.max(chain) / throughput / 3600.0;
+    let per_hour = |work: f64| if work > 0.0 { work / throughput / 3600.0 } else { 0.0 };
+    let hours = per_hour(shared.max(chain));
     let bound = if chain > shared {
         "its longest chain of stages"
     } else {
@@ -240,7 +247,7 @@ pub fn plan(a: PlanArgs) -> Result<(), Failure> {
     // The same scene without its rate laws (each leg uniform at its law's floor).
     let uniform = queries::total_cost_with(&plan, &memjam::stages::rate_floor::at_floor);
     let has_laws = uniform > total * (1.0 + 1e-9);
-    let uniform_hours = uniform / (throughput * cores as f64) / 3600.0;
+    let uniform_hours = per_hour(uniform / cores as f64);
     match a.format.as_str() {
         "json" => {
             let stages: Vec<serde_json::Value> = st
@@ -261,7 +268,8 @@ pub fn plan(a: PlanArgs) -> Result<(), Failure> {
                 "priced_by_sibling": by_sibling,
                 "hours": hours, "cores": cores,
                 "particle_steps_without_laws": if has_laws { Some(uniform) } else { None },
-                "throughput_per_core": throughput, "throughput_source": whence,
+                "throughput_per_core": throughput.is_finite().then_some(throughput),
+                "throughput_source": whence,
             });
             println!("{}", serde_json::to_string_pretty(&v).map_err(failed)?);
         }
