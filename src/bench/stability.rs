@@ -29,6 +29,20 @@ pub struct Case {
     pub seconds: f64,
 }
 
+impl Case {
+    /// A case whose run stopped with `err`, timed from `t0`.
+    fn stopped(group: &'static str, name: String, err: String, t0: Instant) -> Case {
+        Case {
+            group,
+            name,
+            outcome: format!("stopped: {err}"),
+            steps: 0,
+            value: f64::NAN,
+            seconds: t0.elapsed().as_secs_f64(),
+        }
+    }
+}
+
 fn gas(m: &Material, n: usize, phi: f64, seed: u64, v0: f64) -> Result<Engine, String> {
     let s = random_gas(m, &GasSpec { n, phi, seed, v0 }).map_err(|e| e.to_string())?;
     Engine::new(s, EngineConfig::default()).map_err(|e| e.to_string())
@@ -528,14 +542,7 @@ fn time_steps(out: &mut Vec<Case>, divisors: &[f64], energy_steps: u64) {
                     seconds: t1.elapsed().as_secs_f64(),
                 }
             }
-            Err(err) => Case {
-                group,
-                name: format!("dt = t_c/{d}: compression"),
-                outcome: format!("stopped: {err}"),
-                steps: 0,
-                value: f64::NAN,
-                seconds: t1.elapsed().as_secs_f64(),
-            },
+            Err(err) => Case::stopped(group, format!("dt = t_c/{d}: compression"), err, t1),
         });
         let t2 = Instant::now();
         // The same physical time of relaxation at every dt.
@@ -553,14 +560,7 @@ fn time_steps(out: &mut Vec<Case>, divisors: &[f64], energy_steps: u64) {
                 value: ((de + dis) / dis).abs(),
                 seconds: t2.elapsed().as_secs_f64(),
             },
-            Err(err) => Case {
-                group,
-                name: format!("dt = t_c/{d}: relaxation"),
-                outcome: format!("stopped: {err}"),
-                steps: 0,
-                value: f64::NAN,
-                seconds: t2.elapsed().as_secs_f64(),
-            },
+            Err(err) => Case::stopped(group, format!("dt = t_c/{d}: relaxation"), err, t2),
         });
     }
 }
