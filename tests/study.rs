@@ -133,6 +133,15 @@ fn smoke_scene_end_to_end_physics() {
                     assert!(t.get_f64("p0").unwrap()[k] > 0.0);
                 }
             }
+            "relax" => {
+                // The table says what the summary says: whether the state is calm, and how
+                // many steps the relaxation took.
+                let t = table(files, "series");
+                let (_, summary) = files.iter().find(|(n, _)| n == "summary.json").unwrap();
+                let v: serde_json::Value = serde_json::from_slice(summary).unwrap();
+                assert_eq!(t.get_bool("converged").unwrap(), [v["converged"].as_bool().unwrap()]);
+                assert_eq!(t.get_u64("relax_steps").unwrap(), [v["steps"].as_u64().unwrap()]);
+            }
             _ => {}
         }
     }

@@ -74,7 +74,14 @@ pub(super) fn relax(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> {
     let steps = e.state().step - start_step;
     let ctx = run.ctx;
     ctx.add_work(steps as f64 * n);
-    ctx.write_table("series", &series_table(&[last]))?;
+    // Whether the criterion held travels with the state's row, not only in the summary: a
+    // table read on its own must say that its state is not calm.
+    ctx.write_table(
+        "series",
+        &series_table(&[last])
+            .bool("converged", vec![r.converged == Some(true)])
+            .u64("relax_steps", "1", vec![steps]),
+    )?;
     write_state(ctx, "state", e.state())?;
     ctx.write_json(
         "summary",
