@@ -215,7 +215,7 @@ pub fn work_to_run(plan: &Plan, status: &[StageStatus], events: &[Event]) -> (Ve
         .map(|(inst, s)| match (s.state, s.cost) {
             ("cached", _) | (_, None) => 0.0,
             (_, Some(model)) => match ratios.get(&sibling(inst)) {
-                Some(&(w, m)) if !ratios.is_empty() => {
+                Some(&(w, m)) => {
                     by_sibling += 1;
                     model * w / m
                 }
