@@ -1,7 +1,7 @@
 //! The engine against formulas: binary collisions, energy and momentum conservation.
 
-use memjam::dem::drive::{Profile, Sampler};
 use memjam::bench::collision::worst_errors;
+use memjam::dem::drive::{Profile, Sampler};
 use memjam::dem::init::{random_gas, GasSpec};
 use memjam::dem::{Engine, EngineConfig};
 use memjam::material::Material;

@@ -597,7 +597,10 @@ fn provenance_and_gc() {
     let o = memjam(&["provenance", copy.to_str().unwrap()], &store);
     assert_eq!(o.status.code(), Some(2));
     let err = String::from_utf8_lossy(&o.stderr);
-    assert!(err.contains("no object of this store holds these bytes"), "{err}");
+    assert!(
+        err.contains("no object of this store holds these bytes"),
+        "{err}"
+    );
     // After a change the old objects are unreachable from the pipeline file.
     let p = s.write("toy.toml", &toy(21, "", ""));
     ok(&memjam(&["run", p.to_str().unwrap()], &store));

@@ -139,8 +139,14 @@ fn smoke_scene_end_to_end_physics() {
                 let t = table(files, "series");
                 let (_, summary) = files.iter().find(|(n, _)| n == "summary.json").unwrap();
                 let v: serde_json::Value = serde_json::from_slice(summary).unwrap();
-                assert_eq!(t.get_bool("converged").unwrap(), [v["converged"].as_bool().unwrap()]);
-                assert_eq!(t.get_u64("relax_steps").unwrap(), [v["steps"].as_u64().unwrap()]);
+                assert_eq!(
+                    t.get_bool("converged").unwrap(),
+                    [v["converged"].as_bool().unwrap()]
+                );
+                assert_eq!(
+                    t.get_u64("relax_steps").unwrap(),
+                    [v["steps"].as_u64().unwrap()]
+                );
             }
             _ => {}
         }
@@ -429,7 +435,15 @@ fn the_plan_prices_a_seed_by_its_stored_sibling() {
     let store = s.join("store");
     run(&p, &store, &["--target", "comp@s1@0.7"]);
     let o = Command::new(BIN)
-        .args(["plan", p.to_str().unwrap(), "--format", "json", "--throughput", "1e7", "--store"])
+        .args([
+            "plan",
+            p.to_str().unwrap(),
+            "--format",
+            "json",
+            "--throughput",
+            "1e7",
+            "--store",
+        ])
         .arg(&store)
         .output()
         .unwrap();
@@ -452,15 +466,24 @@ fn the_plan_prices_a_seed_by_its_stored_sibling() {
     let (s1, s2) = (stage("comp@s1@0.7"), stage("comp@s2@0.7"));
     assert_eq!(s1["state"], "cached");
     assert_eq!(s1["particle_steps_to_run"], 0.0);
-    assert_eq!(s1["particle_steps"], s2["particle_steps"], "same N, same estimate");
+    assert_eq!(
+        s1["particle_steps"], s2["particle_steps"],
+        "same N, same estimate"
+    );
     let priced = s2["particle_steps_to_run"].as_f64().unwrap();
-    assert!((priced / done - 1.0).abs() < 1e-12, "{priced} against {done}");
+    assert!(
+        (priced / done - 1.0).abs() < 1e-12,
+        "{priced} against {done}"
+    );
     assert!(v["priced_by_sibling"].as_u64().unwrap() >= 1, "{v}");
     // The wall time covers the work over the cores, and at least the longest chain.
     let hours = v["hours"].as_f64().unwrap();
     let to_run = v["particle_steps_to_run"].as_f64().unwrap();
     let cores = v["cores"].as_f64().unwrap();
-    assert!(hours * 3600.0 * 1e7 >= to_run / cores * (1.0 - 1e-12), "{v}");
+    assert!(
+        hours * 3600.0 * 1e7 >= to_run / cores * (1.0 - 1e-12),
+        "{v}"
+    );
     assert!(hours * 3600.0 * 1e7 >= priced * (1.0 - 1e-12), "{v}");
 }
 

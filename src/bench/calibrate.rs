@@ -29,7 +29,11 @@ pub struct Calibration {
 /// Where the cache lives: `$MEMJAM_CACHE_DIR`, else `$XDG_CACHE_HOME/memjam`, else
 /// `~/.cache/memjam`; none when no variable names a place (then every plan measures).
 pub fn cache_dir() -> Option<PathBuf> {
-    let var = |k: &str| std::env::var_os(k).filter(|v| !v.is_empty()).map(PathBuf::from);
+    let var = |k: &str| {
+        std::env::var_os(k)
+            .filter(|v| !v.is_empty())
+            .map(PathBuf::from)
+    };
     var("MEMJAM_CACHE_DIR")
         .or_else(|| var("XDG_CACHE_HOME").map(|d| d.join("memjam")))
         .or_else(|| var("HOME").map(|d| d.join(".cache").join("memjam")))
@@ -165,15 +169,24 @@ mod tests {
         let (first, how) = throughput_with(Some(&dir), false, &fake).unwrap();
         assert_eq!(how, Source::Measured(Some(file.clone())));
         let (again, how) = throughput_with(Some(&dir), false, &fake).unwrap();
-        assert_eq!((again, how, calls.get()), (first, Source::Cached(file.clone()), 1));
+        assert_eq!(
+            (again, how, calls.get()),
+            (first, Source::Cached(file.clone()), 1)
+        );
         std::fs::write(&file, "{ not json").unwrap();
         let (_, how) = throughput_with(Some(&dir), false, &fake).unwrap();
-        assert_eq!((how, calls.get()), (Source::Measured(Some(file.clone())), 2));
+        assert_eq!(
+            (how, calls.get()),
+            (Source::Measured(Some(file.clone())), 2)
+        );
         let text = std::fs::read_to_string(&file).unwrap();
         assert!(text.contains(&cache_key()), "{text}");
         // Asked to measure again: measured, and the cache holds the new figure.
         let (newer, how) = throughput_with(Some(&dir), true, &fake).unwrap();
-        assert_eq!((how, calls.get()), (Source::Measured(Some(file.clone())), 3));
+        assert_eq!(
+            (how, calls.get()),
+            (Source::Measured(Some(file.clone())), 3)
+        );
         assert_eq!(throughput_with(Some(&dir), false, &fake).unwrap().0, newer);
         // No cache folder: measured every time.
         let (_, how) = throughput_with(None, false, &fake).unwrap();

@@ -479,7 +479,10 @@ fn time_steps(out: &mut Vec<Case>, divisors: &[f64], energy_steps: u64) {
             ..Material::default()
         };
         let group = "time step";
-        for (what, r2, v) in [("smallest pair", m.r_min(), 0.5), ("r_min–r_max pair", m.r_max(), 0.3)] {
+        for (what, r2, v) in [
+            ("smallest pair", m.r_min(), 0.5),
+            ("r_min–r_max pair", m.r_max(), 0.3),
+        ] {
             let t0 = Instant::now();
             let collision = Material {
                 gamma_b: 0.0,

@@ -237,7 +237,13 @@ pub fn plan(a: PlanArgs) -> Result<(), Failure> {
     let (to_run, by_sibling) = queries::work_to_run(&plan, &st, &events);
     let remaining: f64 = to_run.iter().sum();
     let (shared, chain) = queries::wall_bound(&plan, &to_run, cores);
-    let per_hour = |work: f64| if work > 0.0 { work / throughput / 3600.0 } else { 0.0 };
+    let per_hour = |work: f64| {
+        if work > 0.0 {
+            work / throughput / 3600.0
+        } else {
+            0.0
+        }
+    };
     let hours = per_hour(shared.max(chain));
     let bound = if chain > shared {
         "its longest chain of stages"
@@ -427,10 +433,7 @@ fn mermaid(plan: &Plan, st: &[queries::StageStatus]) -> String {
 
 /// Slurm's options from the flags, refused (exit 2) beyond what Slurm accepts
 /// (`slurm::check`).
-fn slurm_options(
-    a: &PlanArgs,
-    throughput: f64,
-) -> Result<pipeline::slurm::SlurmOptions, Failure> {
+fn slurm_options(a: &PlanArgs, throughput: f64) -> Result<pipeline::slurm::SlurmOptions, Failure> {
     let out = a
         .out
         .clone()

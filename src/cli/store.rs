@@ -135,7 +135,8 @@ pub fn provenance(a: ProvenanceArgs) -> Result<(), Failure> {
     let file = Path::new(&a.object);
     let key = if !memjam::pipeline::is_hash(&prefix) && file.is_file() {
         // A file outside the store: the object that holds these very bytes.
-        let bytes = std::fs::read(file).map_err(|e| Failure::Input(format!("{}: {e}", file.display())))?;
+        let bytes =
+            std::fs::read(file).map_err(|e| Failure::Input(format!("{}: {e}", file.display())))?;
         let hash = blake3::hash(&bytes).to_hex().to_string();
         let holders = queries::holders_of(&store, &hash);
         let Some((key, name)) = holders.first() else {

@@ -193,7 +193,10 @@ pub fn work_to_run(plan: &Plan, status: &[StageStatus], events: &[Event]) -> (Ve
             }
             v
         };
-        let up: Vec<Value> = upstream_params(plan, inst).into_iter().map(without_seed).collect();
+        let up: Vec<Value> = upstream_params(plan, inst)
+            .into_iter()
+            .map(without_seed)
+            .collect();
         serde_json::to_string(&(inst.kind.name, &inst.params, up)).unwrap_or_default()
     };
     // Measured over estimated, per sibling group.

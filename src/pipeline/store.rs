@@ -435,9 +435,7 @@ impl Store {
                 }
                 Ok(md) => {
                     let now = mtime_ns(&md);
-                    if touched.is_none()
-                        && m.mtimes.get(&f.name).is_some_and(|&t| now != Some(t))
-                    {
+                    if touched.is_none() && m.mtimes.get(&f.name).is_some_and(|&t| now != Some(t)) {
                         touched = Some(format!("{}: modified since it was committed", f.name));
                     }
                 }

@@ -23,14 +23,14 @@ pub(crate) mod prepare;
 mod relax;
 mod shear;
 
-pub use overcompress::Overcompress;
 use overcompress::overcompress;
-pub use prepare::Prepare;
+pub use overcompress::Overcompress;
 use prepare::prepare;
-pub use relax::Relax;
+pub use prepare::Prepare;
 use relax::relax;
-pub use shear::Shear;
+pub use relax::Relax;
 use shear::shear;
+pub use shear::Shear;
 
 pub static KINDS: [StageKind; 4] = [
     StageKind {

@@ -115,7 +115,8 @@ pub(super) fn shear(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> {
             .map_err(engine_err)?;
         let sat = sample(&mut copy, perc, cycle, branch).map_err(engine_err)?;
         let relax_steps = copy.state().step - from;
-        run.extra.push((sat, r.converged == Some(true), relax_steps));
+        run.extra
+            .push((sat, r.converged == Some(true), relax_steps));
         run.next_phase(&e)?;
     }
     let n = e.state().len() as f64;
