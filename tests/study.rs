@@ -418,6 +418,24 @@ fn a_run_killed_between_two_saved_states_resumes_to_the_same_bytes() {
     assert!(caught, "no attempt was killed between the two saved states");
 }
 
+/// The row of `name` in the `stages` list of a `status --json` or `plan --format json`.
+fn stage_row<'a>(v: &'a serde_json::Value, name: &str) -> &'a serde_json::Value {
+    v["stages"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|x| x["name"] == name)
+        .unwrap_or_else(|| panic!("no {name}"))
+}
+
+/// The particle-steps the finished run of `stage` recorded.
+fn work_of(ev: &[Event], stage: &str) -> f64 {
+    ev.iter()
+        .find(|e| e.event == EventKind::Finished && e.stage == stage)
+        .and_then(|e| e.work)
+        .unwrap_or_else(|| panic!("no finished run of {stage} with its work"))
+}
+
 /// A stage whose sibling on another seed is stored is priced by what the sibling took (its
 /// estimate scaled by measured over estimated); stored stages count nothing, and the wall
 /// time is at least the longest chain.
@@ -449,21 +467,8 @@ fn the_plan_prices_a_seed_by_its_stored_sibling() {
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
-    let stage = |name: &str| {
-        v["stages"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .find(|x| x["name"] == name)
-            .unwrap_or_else(|| panic!("no {name}"))
-            .clone()
-    };
-    let done = events(&store)
-        .iter()
-        .find(|e| e.event == EventKind::Finished && e.stage == "comp@s1@0.7")
-        .and_then(|e| e.work)
-        .unwrap();
-    let (s1, s2) = (stage("comp@s1@0.7"), stage("comp@s2@0.7"));
+    let done = work_of(&events(&store), "comp@s1@0.7");
+    let (s1, s2) = (stage_row(&v, "comp@s1@0.7"), stage_row(&v, "comp@s2@0.7"));
     assert_eq!(s1["state"], "cached");
     assert_eq!(s1["particle_steps_to_run"], 0.0);
     assert_eq!(
@@ -512,18 +517,8 @@ fn the_plan_estimates_the_particle_steps_the_stages_take() {
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     let ev = events(&store);
     for stage in ["comp@s1@0.7", "shear@s1@0.7@0.68"] {
-        let st = v["stages"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .find(|x| x["name"] == stage)
-            .unwrap();
-        let planned = st["cost"].as_f64().unwrap();
-        let done = ev
-            .iter()
-            .find(|e| e.event == EventKind::Finished && e.stage == stage)
-            .and_then(|e| e.work)
-            .unwrap();
+        let planned = stage_row(&v, stage)["cost"].as_f64().unwrap();
+        let done = work_of(&ev, stage);
         let rel = (planned / done - 1.0).abs();
         assert!(
             rel < 0.02,
