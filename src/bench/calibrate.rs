@@ -10,7 +10,7 @@ use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use super::dem::{cpu_model, DemBench};
+use super::dem::cpu_model;
 use crate::dem::drive::{Profile, Sampler};
 use crate::dem::init::{random_gas, GasSpec};
 use crate::dem::{Engine, EngineConfig};
@@ -51,45 +51,38 @@ pub fn cache_key() -> String {
 
 /// Measures the per-core throughput (about 2 s: a preparation and 3000 steps).
 pub fn measure() -> Result<Calibration, String> {
-    let b = DemBench {
-        n: 1000,
-        phi: 0.66,
-        steps: 1000,
-        seed: 1,
-        material: Material::default(),
-        config: EngineConfig::default(),
-        prep_rate_tc: 1e-3,
-        cache: None,
-        isa: None,
-    };
+    const N: usize = 1000;
+    const PHI: f64 = 0.66;
+    const STEPS: u64 = 1000;
+    let material = Material::default();
     // Fast to φ, then as calm as the bench's packing (20 000 steps of relaxation).
     let gas = random_gas(
-        &b.material,
+        &material,
         &GasSpec {
-            n: b.n,
+            n: N,
             phi: 0.3,
-            seed: b.seed,
+            seed: 1,
             v0: 0.01,
         },
     )
     .map_err(|x| x.to_string())?;
-    let mut e = Engine::new(gas, b.config.clone()).map_err(|x| x.to_string())?;
-    let rate = 1e-2 / b.material.contact_time();
-    e.isotropic_to(b.phi, rate, Profile::Cosine, &mut Sampler::none())
+    let mut e = Engine::new(gas, EngineConfig::default()).map_err(|x| x.to_string())?;
+    let rate = 1e-2 / material.contact_time();
+    e.isotropic_to(PHI, rate, Profile::Cosine, &mut Sampler::none())
         .and_then(|_| e.relax(f64::MIN_POSITIVE, 20_000, 10_000, &mut Sampler::none()))
         .map_err(|x| x.to_string())?;
     let l = e.state().pbox.l;
     let mut times = Vec::new();
     for _ in 0..3 {
         let t = std::time::Instant::now();
-        for _ in 0..b.steps {
+        for _ in 0..STEPS {
             e.step_to(l).map_err(|x| x.to_string())?;
         }
         times.push(t.elapsed().as_secs_f64());
     }
     times.sort_by(f64::total_cmp);
     Ok(Calibration {
-        per_core: (b.n as f64 * b.steps as f64) / times[1],
+        per_core: (N as f64 * STEPS as f64) / times[1],
         cpu: cpu_model(),
         isa: e.isa().name().to_string(),
         measured_at: std::time::SystemTime::now()
