@@ -765,7 +765,7 @@ fn plan_shows_the_cost_with_and_without_the_rate_laws() {
         )))
         .unwrap()
     };
-    let with = json("converged.toml");
+    let with = json("quick.toml");
     let (total, without) = (
         with["particle_steps"].as_f64().unwrap(),
         with["particle_steps_without_laws"].as_f64().unwrap(),
@@ -773,7 +773,7 @@ fn plan_shows_the_cost_with_and_without_the_rate_laws() {
     assert!(without > 1.2 * total, "{total} vs {without}");
     assert!(json("smoke.toml")["particle_steps_without_laws"].is_null());
     let text = ok(&memjam(
-        &["plan", root.join("converged.toml").to_str().unwrap()],
+        &["plan", root.join("quick.toml").to_str().unwrap()],
         &store,
     ));
     assert!(text.contains("without its rate laws"), "{text}");
