@@ -1,33 +1,28 @@
-//! Bakes each stage kind's code hash (blake3 of its declared source closure) into the binary.
+//! Bakes each stage kind's code hash (blake3 of the closure derived from its code) into the
+//! binary.
 
-#[path = "src/pipeline/codehash.rs"]
+#[path = "src/pipeline/codehash/mod.rs"]
 mod codehash;
 
 use std::path::Path;
 
 fn main() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let decl = root.join("src/stages/closures.txt");
-    println!("cargo:rerun-if-changed={}", decl.display());
-    // The runtime part of Cargo.lock is read through Cargo.toml's [dependencies].
-    println!(
-        "cargo:rerun-if-changed={}",
-        root.join("Cargo.toml").display()
-    );
-    let text = std::fs::read_to_string(&decl).expect("src/stages/closures.txt");
-    let closures = codehash::parse_closures(&text).unwrap_or_else(|e| panic!("{e}"));
+    // Any source file may join a closure, so any change under src/ reruns the derivation.
+    for watched in ["src", "Cargo.toml", "Cargo.lock"] {
+        println!("cargo:rerun-if-changed={}", root.join(watched).display());
+    }
+    let closures = codehash::closures(root).unwrap_or_else(|e| panic!("code closures: {e}"));
     let mut out = String::from("pub const CODE_HASHES: &[(&str, &str)] = &[\n");
-    for (kind, entries) in &closures {
-        for f in codehash::closure_files(root, entries).unwrap_or_else(|e| panic!("{e}")) {
-            println!("cargo:rerun-if-changed={}", f.display());
-        }
-        for e in entries {
-            println!("cargo:rerun-if-changed={}", root.join(e).display());
-        }
-        let h = codehash::hash_closure(root, entries).unwrap_or_else(|e| panic!("{e}"));
+    let mut files = String::from("pub const CODE_CLOSURES: &[(&str, &[&str])] = &[\n");
+    for (kind, closure) in &closures {
+        let h = codehash::hash_files(root, closure).unwrap_or_else(|e| panic!("{kind}: {e}"));
         out.push_str(&format!("    ({kind:?}, {h:?}),\n"));
+        files.push_str(&format!("    ({kind:?}, &{closure:?}),\n"));
     }
     out.push_str("];\n");
+    files.push_str("];\n");
+    out.push_str(&files);
     let dest = Path::new(&std::env::var("OUT_DIR").unwrap()).join("code_hashes.rs");
     std::fs::write(dest, out).unwrap();
 }

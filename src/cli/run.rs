@@ -264,7 +264,7 @@ pub fn plan(a: PlanArgs) -> Result<(), Failure> {
                     serde_json::json!({
                         "name": s.name, "kind": s.kind, "state": s.state, "key": s.key,
                         "particle_steps": s.cost, "particle_steps_to_run": run,
-                        "inputs": inst.inputs,
+                        "inputs": inst.inputs, "params": inst.params,
                     })
                 })
                 .collect();

@@ -107,7 +107,7 @@ pub fn log(a: LogArgs) -> Result<(), Failure> {
         }
         println!(
             "{} {} {:<10} {:<28} {}{extra}",
-            memjam::pipeline::stage::iso8601(e.t, true),
+            memjam::pipeline::progress::iso8601(e.t, true),
             e.run,
             serde_json::to_value(e.event)
                 .ok()

@@ -9,8 +9,10 @@
 
 pub mod codehash;
 pub mod events;
+pub mod host;
 pub mod key;
 pub mod plan;
+pub mod progress;
 pub mod queries;
 pub mod run;
 pub mod slurm;

@@ -70,6 +70,32 @@ pub trait Catalog {
     fn resolve(&self, _kind: &str, _params: &mut Value, _dir: &Path) -> Result<(), String> {
         Ok(())
     }
+    /// A kind's cost model, when it has one. It prices a stage and never runs it, so it is
+    /// no part of the kind's code (nor of any key).
+    fn cost(&self, _kind: &str) -> Option<CostFn> {
+        None
+    }
+}
+
+/// Estimated work in particle-steps of one stage, when its kind can tell.
+pub type CostFn = fn(&CostInput) -> Option<f64>;
+
+/// What a cost model sees: the stage's normalised parameters and its upstream stages',
+/// nearest first (the particle count, the material and the prepared φ are set upstream of
+/// most DEM stages). The pipeline knows no physics: which parameter matters is the kind's
+/// business.
+pub struct CostInput<'a> {
+    pub params: &'a Value,
+    pub upstream: Vec<&'a Value>,
+}
+
+impl CostInput<'_> {
+    /// `key` from the stage's own parameters, else from the nearest upstream stage's.
+    pub fn inherited(&self, key: &str) -> Option<&Value> {
+        self.params
+            .get(key)
+            .or_else(|| self.upstream.iter().find_map(|u| u.get(key)))
+    }
 }
 
 /// A scene's stage instances, and target groups (name → stage names).
@@ -126,6 +152,8 @@ pub struct Instance {
     pub params: Value,
     /// Input name → upstream instance name.
     pub inputs: BTreeMap<String, String>,
+    /// Its kind's cost model (from the catalog).
+    pub cost: Option<CostFn>,
 }
 
 pub struct Plan {
@@ -371,6 +399,7 @@ impl Plan {
                 Instance {
                     name: name.clone(),
                     kind,
+                    cost: catalog.cost(kind.name),
                     params,
                     inputs: d
                         .inputs

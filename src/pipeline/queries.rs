@@ -130,8 +130,8 @@ pub fn status(
                 seconds: key.as_deref().and_then(|k| seconds.get(k).copied()),
                 key,
                 state,
-                cost: inst.kind.cost.and_then(|cost| {
-                    cost(&super::stage::CostInput {
+                cost: inst.cost.and_then(|cost| {
+                    cost(&super::plan::CostInput {
                         params: &inst.params,
                         upstream: upstream(inst),
                     })
@@ -166,7 +166,7 @@ pub fn total_cost_with(plan: &Plan, transform: &dyn Fn(&Value) -> Value) -> f64 
         .iter()
         .filter_map(|inst| {
             let params = transform(&inst.params);
-            (inst.kind.cost?)(&super::stage::CostInput {
+            (inst.cost?)(&super::plan::CostInput {
                 params: &params,
                 upstream: upstream_params(plan, inst),
             })

@@ -8,7 +8,9 @@ use std::sync::{Condvar, Mutex};
 use std::time::{Duration, Instant};
 
 use super::events::{Event, EventKind, EventLog, KeyParts};
+use super::host::{file_entries, inputs_of, StoreHost};
 use super::plan::{key_of, Instance, Plan};
+use super::progress::Lines;
 use super::short;
 use super::stage::{Ctx, StageError};
 use super::store::{HitCheck, InputRef, Manifest, Store};
@@ -300,8 +302,7 @@ pub fn run(
         // Outside a terminal (a Slurm log, `2>log`, a pipe): a start line with the stage's
         // place in the run, and a progress line every 30 s.
         let k_of_n = taken.fetch_add(1, Ordering::Relaxed) + 1;
-        let lines = (opts.verbose && bars.is_none())
-            .then(|| super::stage::Lines::new(k_of_n, needed.len()));
+        let lines = (opts.verbose && bars.is_none()).then(|| Lines::new(k_of_n, needed.len()));
         let processed = process(
             inst,
             inputs,
@@ -324,7 +325,7 @@ pub fn run(
                     Some(m) => {
                         let _ = m.println(describe(r));
                     }
-                    None => eprintln!("{} {}", super::stage::now_iso(), describe(r)),
+                    None => eprintln!("{} {}", super::progress::now_iso(), describe(r)),
                 }
             }
         };
@@ -413,7 +414,7 @@ fn process(
     verify: bool,
     threads: usize,
     bar: Option<indicatif::ProgressBar>,
-    lines: Option<super::stage::Lines>,
+    lines: Option<Lines>,
 ) -> Processed {
     let parts = parts_of(inst, &code_hash(inst.kind.name), &inputs);
     let key = key_of(&parts);
@@ -520,22 +521,24 @@ fn process(
         l.start(&inst.name, inst.kind.name, resumed);
     }
     let t0 = Instant::now();
-    let mut ctx = Ctx {
+    let mut host = StoreHost {
         store,
         log,
         stage: inst.name.clone(),
         key: key.clone(),
         staged: staged.clone(),
-        inputs: inputs.clone(),
-        files: Vec::new(),
-        checkpoint,
-        work: 0.0,
-        threads,
+        inputs: &inputs,
         bar,
         lines,
         last_progress_event: None,
-        provenance: provenance(&parts, &key, &inputs),
     };
+    let mut ctx = Ctx::new(
+        &mut host,
+        inputs_of(&inputs),
+        checkpoint,
+        threads,
+        provenance(&parts, &key, &inputs),
+    );
     let beating = AtomicBool::new(true);
     let outcome = std::thread::scope(|s| {
         let beat = s.spawn(|| {
@@ -569,6 +572,7 @@ fn process(
                 .unwrap_or_default()
         ))),
     };
+    let done = ctx.finish();
     match outcome {
         Ok(()) => {
             let manifest = Manifest {
@@ -589,13 +593,13 @@ fn process(
                         )
                     })
                     .collect(),
-                files: ctx.files.clone(),
+                files: file_entries(done.outputs),
                 content: String::new(),
                 mtimes: BTreeMap::new(),
             };
-            let work = ctx.work;
+            let work = done.work;
             // A checkpoint the stage could not read was dropped: it started over.
-            let resumed = resumed && ctx.checkpoint().is_some();
+            let resumed = resumed && done.had_checkpoint;
             match store.commit(&staged, manifest, force) {
                 Ok(m) => {
                     store.drop_checkpoint(&key);

@@ -1,6 +1,7 @@
 //! The plan's cost model: the particle-steps each DEM stage kind is expected to take, from
 //! its parameters and those set upstream. It prices stages, it never runs them, so it is in
-//! no stage's code closure (stages/closures.txt): a better estimate re-keys nothing.
+//! no stage's code closure (`Catalog::cost` hands it to the plan; no kind names it): a
+//! better estimate re-keys nothing.
 //!
 //! Where a stage stops on the state (a relaxation, a rate law), the estimate is a measured
 //! rule, and `plan` prices a stage from a stored run of the same parameters when the store
@@ -10,8 +11,12 @@ use serde_json::Value;
 
 use crate::dem::drive::Profile;
 use crate::material::Material;
-use crate::pipeline::stage::CostInput;
-use crate::stages::study::{prepare::PHI_T, Overcompress, Prepare, Relax, RelaxSpec, Shear};
+use crate::pipeline::plan::{CostFn, CostInput};
+use crate::stages::study::overcompress::Overcompress;
+use crate::stages::study::prepare::{Prepare, PHI_T};
+use crate::stages::study::relax::Relax;
+use crate::stages::study::shear::Shear;
+use crate::stages::study::RelaxSpec;
 
 /// The share of its step limit a relaxation is priced at. Measured on smoke.toml and
 /// quick.toml (2026-12-18): every relax stage and every preparation's relaxation ran to its
@@ -81,6 +86,17 @@ fn iso_floor_share(phi_a: f64, phi_b: f64) -> f64 {
 /// A shear leg under a law: at its floor where the state is not jammed. Without a measured
 /// rule, half of the strain.
 const SHEAR_FLOOR_SHARE: f64 = 0.5;
+
+/// The cost model of a stage kind (the DEM stages have one).
+pub fn model(kind: &str) -> Option<CostFn> {
+    match kind {
+        "prepare" => Some(prepare),
+        "overcompress" => Some(overcompress),
+        "relax" => Some(relax),
+        "shear" => Some(shear),
+        _ => None,
+    }
+}
 
 pub fn prepare(c: &CostInput) -> Option<f64> {
     let p: Prepare = serde_json::from_value(c.params.clone()).ok()?;

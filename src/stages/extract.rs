@@ -25,7 +25,6 @@ pub static KINDS: [StageKind; 1] = [StageKind {
     inputs: &["constants", "iso", "iso_fit", "shear", "start"],
     params: normalise::<Extract>,
     run: extract,
-    cost: None,
 }];
 
 #[derive(Clone, Debug, Serialize, Deserialize)]

@@ -25,7 +25,6 @@ pub static KINDS: [StageKind; 1] = [StageKind {
     inputs: &[],
     params: normalise::<Meso>,
     run: meso,
-    cost: None,
 }];
 
 #[derive(Clone, Debug, Serialize, Deserialize)]

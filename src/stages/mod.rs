@@ -1,5 +1,5 @@
-//! The stage kinds memjam knows, and their code hashes (baked in by build.rs from
-//! `closures.txt`).
+//! The stage kinds memjam knows, and their code hashes (baked in by build.rs from the
+//! closures it derives from the code: see `pipeline/codehash`).
 
 pub mod analyse;
 pub mod cost;
@@ -20,16 +20,22 @@ include!(concat!(env!("OUT_DIR"), "/code_hashes.rs"));
 
 /// Every registered stage kind.
 pub fn registry() -> Vec<&'static StageKind> {
-    study::KINDS
-        .iter()
-        .chain(analyse::KINDS.iter())
-        .chain(fit::KINDS.iter())
-        .chain(predict::KINDS.iter())
-        .chain(extract::KINDS.iter())
-        .chain(meso::KINDS.iter())
-        .chain(report::KINDS.iter())
-        .chain(toy::KINDS.iter())
-        .collect()
+    [
+        &study::prepare::KIND,
+        &study::overcompress::KIND,
+        &study::relax::KIND,
+        &study::shear::KIND,
+        &analyse::iso::KIND,
+        &analyse::shear::KIND,
+    ]
+    .into_iter()
+    .chain(fit::KINDS.iter())
+    .chain(predict::KINDS.iter())
+    .chain(extract::KINDS.iter())
+    .chain(meso::KINDS.iter())
+    .chain(report::KINDS.iter())
+    .chain(toy::KINDS.iter())
+    .collect()
 }
 
 pub fn lookup(name: &str) -> Option<&'static StageKind> {
@@ -48,6 +54,10 @@ impl Catalog for Stages {
         scene::expand(scene)
     }
 
+    fn cost(&self, kind: &str) -> Option<crate::pipeline::plan::CostFn> {
+        cost::model(kind)
+    }
+
     fn resolve(
         &self,
         kind: &str,
@@ -56,7 +66,7 @@ impl Catalog for Stages {
     ) -> Result<(), String> {
         match kind {
             "prepare" => {
-                let mut p: study::Prepare =
+                let mut p: study::prepare::Prepare =
                     serde_json::from_value(params.clone()).map_err(|e| e.to_string())?;
                 if let Some(st) = &mut p.start {
                     crate::formats::import::resolve(st, dir, p.n, &p.material)?;
@@ -75,5 +85,5 @@ pub fn code_hash(kind: &str) -> String {
         .iter()
         .find(|(k, _)| *k == kind)
         .map(|(_, h)| h.to_string())
-        .unwrap_or_else(|| panic!("stage kind '{kind}' has no code closure in closures.txt"))
+        .unwrap_or_else(|| panic!("stage kind '{kind}' has no code hash: build.rs found no `StageKind {{ name: \"{kind}\", … }}`"))
 }

@@ -27,7 +27,6 @@ pub static KINDS: [StageKind; 1] = [StageKind {
     inputs: &["constants", "iso", "shear", "start"],
     params: normalise::<Predict>,
     run: predict,
-    cost: None,
 }];
 
 #[derive(Clone, Debug, Serialize, Deserialize)]

@@ -27,7 +27,6 @@ pub static KINDS: [StageKind; 1] = [StageKind {
     ],
     params: normalise::<Report>,
     run: report,
-    cost: None,
 }];
 
 #[derive(Clone, Debug, Serialize, Deserialize)]

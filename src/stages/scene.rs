@@ -593,11 +593,11 @@ mod tests {
         );
         let p = Plan::parse(Path::new("t.toml"), &text, &crate::stages::Stages).unwrap();
         let sh = p.instances.iter().find(|i| i.kind.name == "shear").unwrap();
-        let input = crate::pipeline::stage::CostInput {
+        let input = crate::pipeline::plan::CostInput {
             params: &sh.params,
             upstream: vec![&p.get("prepare@s1").unwrap().params],
         };
-        ((sh.kind.cost.unwrap())(&input).unwrap(), sh.params.clone())
+        ((sh.cost.unwrap())(&input).unwrap(), sh.params.clone())
     }
 
     #[test]

@@ -15,35 +15,30 @@ pub static KINDS: [StageKind; 5] = [
         inputs: &[],
         params: normalise::<Numbers>,
         run: numbers,
-        cost: None,
     },
     StageKind {
         name: "toy.square",
         inputs: &["numbers"],
         params: normalise::<NoParams>,
         run: square,
-        cost: None,
     },
     StageKind {
         name: "toy.sum",
         inputs: &["values"],
         params: normalise::<Sum>,
         run: sum,
-        cost: None,
     },
     StageKind {
         name: "toy.slow",
         inputs: &[],
         params: normalise::<Slow>,
         run: slow,
-        cost: None,
     },
     StageKind {
         name: "toy.fail",
         inputs: &[],
         params: normalise::<Fail>,
         run: fail,
-        cost: None,
     },
 ];
 

@@ -9,8 +9,15 @@ use serde_json::Value;
 use super::Labels;
 use crate::fit::phi_j::{fit_branch, Branch};
 use crate::fit::FitResult;
-use crate::pipeline::stage::{parse, Ctx, Params, StageError};
+use crate::pipeline::stage::{normalise, parse, Ctx, Params, StageError, StageKind};
 use crate::pipeline::table::Table;
+
+pub static KIND: StageKind = StageKind {
+    name: "analyse.iso",
+    inputs: &["series"],
+    params: normalise::<AnalyseIso>,
+    run: analyse_iso,
+};
 
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]

@@ -11,30 +11,9 @@
 
 use serde::{Deserialize, Serialize};
 
-mod iso;
-mod shear;
-
-pub use iso::AnalyseIso;
-pub use shear::AnalyseShear;
-
-use crate::pipeline::stage::{normalise, StageKind};
-
-pub static KINDS: [StageKind; 2] = [
-    StageKind {
-        name: "analyse.iso",
-        inputs: &["series"],
-        params: normalise::<AnalyseIso>,
-        run: iso::analyse_iso,
-        cost: None,
-    },
-    StageKind {
-        name: "analyse.shear",
-        inputs: &["series"],
-        params: normalise::<AnalyseShear>,
-        run: shear::analyse_shear,
-        cost: None,
-    },
-];
+// Each kind's own file holds its `KIND` (the registry lists them).
+pub mod iso;
+pub mod shear;
 
 /// Which experiment a table belongs to.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]

@@ -20,8 +20,15 @@ use super::Labels;
 use crate::fit::crossing::{running_mean, Reading};
 use crate::fit::relations::fit_approach;
 use crate::fit::{mean_sd, names, FitResult};
-use crate::pipeline::stage::{parse, Ctx, Params, StageError};
+use crate::pipeline::stage::{normalise, parse, Ctx, Params, StageError, StageKind};
 use crate::pipeline::table::Table;
+
+pub static KIND: StageKind = StageKind {
+    name: "analyse.shear",
+    inputs: &["series"],
+    params: normalise::<AnalyseShear>,
+    run: analyse_shear,
+};
 
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]

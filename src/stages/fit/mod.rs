@@ -47,7 +47,6 @@ pub static KINDS: [StageKind; 1] = [StageKind {
     inputs: &["iso/*", "shear/*"],
     params: normalise::<FitParams>,
     run: fit_stage,
-    cost: None,
 }];
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]

@@ -18,50 +18,12 @@ use crate::measure::{measure, MeasureParams, Measurement, Observables};
 use crate::pipeline::stage::{normalise, parse, Ctx, Params, StageError, StageKind};
 use crate::pipeline::table::Table;
 
-mod overcompress;
-pub(crate) mod prepare;
-mod relax;
-mod shear;
-
-use overcompress::overcompress;
-pub use overcompress::Overcompress;
-use prepare::prepare;
-pub use prepare::Prepare;
-use relax::relax;
-pub use relax::Relax;
-use shear::shear;
-pub use shear::Shear;
-
-pub static KINDS: [StageKind; 4] = [
-    StageKind {
-        name: "prepare",
-        inputs: &[],
-        params: normalise::<Prepare>,
-        run: prepare,
-        cost: Some(crate::stages::cost::prepare),
-    },
-    StageKind {
-        name: "overcompress",
-        inputs: &["prepared"],
-        params: normalise::<Overcompress>,
-        run: overcompress,
-        cost: Some(crate::stages::cost::overcompress),
-    },
-    StageKind {
-        name: "relax",
-        inputs: &["source"],
-        params: normalise::<Relax>,
-        run: relax,
-        cost: Some(crate::stages::cost::relax),
-    },
-    StageKind {
-        name: "shear",
-        inputs: &["relaxed"],
-        params: normalise::<Shear>,
-        run: shear,
-        cost: Some(crate::stages::cost::shear),
-    },
-];
+// Each kind's own file holds its `KIND` (the registry lists them): this module, which they
+// all use, names none of them, so an edit to one stage's code re-keys that stage only.
+pub mod overcompress;
+pub mod prepare;
+pub mod relax;
+pub mod shear;
 
 // ---------------------------------------------------------------- shared pieces
 

@@ -6,6 +6,13 @@ use serde_json::Value;
 
 use super::*;
 
+pub static KIND: StageKind = StageKind {
+    name: "overcompress",
+    inputs: &["prepared"],
+    params: normalise::<Overcompress>,
+    run: overcompress,
+};
+
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Overcompress {

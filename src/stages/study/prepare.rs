@@ -7,6 +7,13 @@ use serde_json::{json, Value};
 
 use super::*;
 
+pub static KIND: StageKind = StageKind {
+    name: "prepare",
+    inputs: &[],
+    params: normalise::<Prepare>,
+    run: prepare,
+};
+
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Prepare {

@@ -5,6 +5,13 @@ use serde_json::{json, Value};
 
 use super::*;
 
+pub static KIND: StageKind = StageKind {
+    name: "relax",
+    inputs: &["source"],
+    params: normalise::<Relax>,
+    run: relax,
+};
+
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Relax {

@@ -7,6 +7,13 @@ use serde_json::Value;
 
 use super::*;
 
+pub static KIND: StageKind = StageKind {
+    name: "shear",
+    inputs: &["relaxed"],
+    params: normalise::<Shear>,
+    run: shear,
+};
+
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Shear {

@@ -1,79 +1,67 @@
-//! Code hashes: blake3 over the source files a stage depends on (its declared closure).
+//! Code hashes: blake3 over the source files a stage kind depends on (its closure, derived
+//! from the code by [`graph`]), each Rust file in its normal form ([`tokens`]).
 //!
 //! Used by build.rs (through `#[path]`) to bake the hashes into the binary, and by tests to
-//! show that an edit inside a closure changes the hash and an edit elsewhere does not. Only
-//! std is used here, since build.rs compiles this file on its own.
+//! show that an edit inside a closure changes the hash and an edit elsewhere, or a change of
+//! layout or comments, does not. Only std (and blake3) is used here, since build.rs compiles
+//! this module on its own.
+
+pub mod graph;
+pub mod tokens;
 
 use std::collections::BTreeMap;
 use std::fs;
 use std::io;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
-/// Every file under `root/entry` for each entry (a file or a folder, walked recursively),
-/// sorted by relative path.
-pub fn closure_files(root: &Path, entries: &[String]) -> io::Result<Vec<PathBuf>> {
-    let mut out = Vec::new();
-    for e in entries {
-        let p = root.join(e);
-        let meta = fs::metadata(&p).map_err(|err| {
-            io::Error::new(
-                err.kind(),
-                format!("code closure entry {}: {err}", p.display()),
-            )
-        })?;
-        if meta.is_dir() {
-            walk(&p, &mut out)?;
-        } else {
-            out.push(p);
-        }
-    }
-    out.sort();
-    out.dedup();
-    Ok(out)
+/// Stage kind → the files its results depend on (relative to `root`, sorted), derived from
+/// the code (see [`graph`]).
+pub fn closures(root: &Path) -> io::Result<BTreeMap<String, Vec<String>>> {
+    Ok(graph::Sources::read(root)?.closures())
 }
 
-fn walk(dir: &Path, out: &mut Vec<PathBuf>) -> io::Result<()> {
-    for entry in fs::read_dir(dir)? {
-        let p = entry?.path();
-        if p.is_dir() {
-            walk(&p, out)?;
-        } else {
-            out.push(p);
-        }
-    }
-    Ok(())
-}
-
-/// The hash of a closure: blake3 over (relative path, length, content) of each file, where
-/// Cargo.lock stands for the locked versions of the crates the closure's own sources name
-/// (see [`crates_named`]) and everything those crates depend on.
-pub fn hash_closure(root: &Path, entries: &[String]) -> io::Result<String> {
-    let files = closure_files(root, entries)?;
+/// The hash of a closure: blake3 over (relative path, length, content) of each file — a Rust
+/// file by its normal form (see [`tokens`]: layout, comments and unit tests do not count),
+/// any other by its bytes — and of Cargo.lock's locked versions of the crates the closure's
+/// own sources name (see [`crates_named`]) and everything those crates depend on.
+pub fn hash_files(root: &Path, files: &[String]) -> io::Result<String> {
     let mut sources = String::new();
-    for f in files
-        .iter()
-        .filter(|f| f.extension().is_some_and(|x| x == "rs"))
-    {
-        sources.push_str(&fs::read_to_string(f)?);
-        sources.push('\n');
-    }
     let mut h = blake3::Hasher::new();
-    h.update(b"memjam-code-v2\0");
-    for f in files {
-        let rel = f.strip_prefix(root).unwrap_or(&f);
-        let bytes = if rel == Path::new("Cargo.lock") {
-            let direct = direct_dependencies(root)?;
-            let used: Vec<String> = crates_named(&sources, &direct);
-            locked_closure(root, &used)?.into_bytes()
-        } else {
-            fs::read(&f)?
-        };
-        h.update(rel.to_string_lossy().replace('\\', "/").as_bytes());
+    h.update(b"memjam-code-v3\0");
+    let mut entry = |rel: &str, bytes: &[u8]| {
+        h.update(rel.as_bytes());
         h.update(b"\0");
         h.update(&(bytes.len() as u64).to_le_bytes());
-        h.update(&bytes);
+        h.update(bytes);
+    };
+    for rel in files {
+        let path = root.join(rel);
+        if rel.ends_with(".rs") {
+            let text = fs::read_to_string(&path)?;
+            let normal = tokens::normal_form(&text)
+                .map_err(|e| io::Error::new(io::ErrorKind::InvalidData, format!("{rel}: {e}")))?;
+            entry(rel, normal.as_bytes());
+            sources.push_str(&text);
+            sources.push('\n');
+        } else {
+            let bytes = fs::read(&path)
+                .map_err(|e| io::Error::new(e.kind(), format!("{rel} (named by the code): {e}")))?;
+            entry(rel, &bytes);
+        }
     }
+    let direct = direct_dependencies(root)?;
+    let used: Vec<String> = crates_named(&sources, &direct);
+    entry("Cargo.lock", locked_closure(root, &used)?.as_bytes());
     Ok(h.finalize().to_hex().to_string())
+}
+
+/// Every stage kind's code hash.
+#[allow(dead_code)] // build.rs hashes the closures itself
+pub fn hash_all(root: &Path) -> io::Result<BTreeMap<String, String>> {
+    closures(root)?
+        .into_iter()
+        .map(|(k, files)| Ok((k, hash_files(root, &files)?)))
+        .collect()
 }
 
 /// The crates of Cargo.toml's `[dependencies]` (not dev- or build-dependencies).
@@ -175,44 +163,4 @@ pub fn locked_closure(root: &Path, direct: &[String]) -> io::Result<String> {
         .collect();
     lines.sort();
     Ok(lines.concat())
-}
-
-/// Parses the closure declarations: lines `kind = path path …`, `#` comments. A line
-/// `common = …` lists entries every closure includes.
-pub fn parse_closures(text: &str) -> Result<BTreeMap<String, Vec<String>>, String> {
-    let mut common = Vec::new();
-    let mut out = BTreeMap::new();
-    for (no, line) in text.lines().enumerate() {
-        let line = line.split('#').next().unwrap_or("").trim();
-        if line.is_empty() {
-            continue;
-        }
-        let (name, rest) = line
-            .split_once('=')
-            .ok_or_else(|| format!("closures line {}: expected `kind = paths…`", no + 1))?;
-        let name = name.trim().to_string();
-        let paths: Vec<String> = rest.split_whitespace().map(str::to_string).collect();
-        if name == "common" {
-            common.extend(paths);
-        } else if out.insert(name.clone(), paths).is_some() {
-            return Err(format!("closures line {}: `{name}` declared twice", no + 1));
-        }
-    }
-    for v in out.values_mut() {
-        v.extend(common.iter().cloned());
-    }
-    Ok(out)
-}
-
-/// Hashes of every declared closure.
-#[allow(dead_code)] // build.rs compiles this file without using it
-pub fn hash_all(root: &Path, text: &str) -> Result<BTreeMap<String, String>, String> {
-    parse_closures(text)?
-        .into_iter()
-        .map(|(k, v)| {
-            hash_closure(root, &v)
-                .map(|h| (k, h))
-                .map_err(|e| e.to_string())
-        })
-        .collect()
 }

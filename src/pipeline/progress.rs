@@ -1,0 +1,137 @@
+//! Progress as the runner shows it: timestamped lines for a log file (a start line, then
+//! the fraction done and an estimate of the time left every 30 s), and times as ISO 8601.
+//! No stage's code: how a run reports itself never changes what it computes.
+
+/// Progress for a log file: a start line, then a line every 30 s with the fraction done and
+/// an estimate of the time left (from this run's own pace).
+pub struct Lines {
+    position: (usize, usize),
+    started: std::time::Instant,
+    last: Option<std::time::Instant>,
+    first: Option<(std::time::Instant, f64)>,
+}
+
+impl Lines {
+    pub fn new(k: usize, of: usize) -> Lines {
+        Lines {
+            position: (k, of),
+            started: std::time::Instant::now(),
+            last: None,
+            first: None,
+        }
+    }
+
+    pub fn start(&self, stage: &str, kind: &str, resumed: bool) {
+        let (k, n) = self.position;
+        let from = if resumed {
+            ", resuming its checkpoint"
+        } else {
+            ""
+        };
+        eprintln!(
+            "{} start   {stage:<28} {kind:<14} stage {k} of {n}{from}",
+            now_iso()
+        );
+    }
+
+    pub fn progress(&mut self, stage: &str, done: u64, total: u64) {
+        let now = std::time::Instant::now();
+        let f = if total > 0 {
+            done as f64 / total as f64
+        } else {
+            0.0
+        };
+        // The pace counts from the first report (a resumed stage starts part way).
+        let (t0, f0) = *self.first.get_or_insert((now, f));
+        let every = progress_every();
+        let due = self
+            .last
+            .map_or(now.duration_since(self.started) >= every, |t| {
+                now.duration_since(t) >= every
+            });
+        if !due {
+            return;
+        }
+        self.last = Some(now);
+        let pace = (f - f0) / now.duration_since(t0).as_secs_f64().max(1e-9);
+        let eta = if pace > 0.0 {
+            format!("eta {}", human_seconds((1.0 - f) / pace))
+        } else {
+            "eta unknown".into()
+        };
+        eprintln!(
+            "{} running {stage:<28} {:>5.1} % after {}, {eta}",
+            now_iso(),
+            100.0 * f,
+            human_seconds(now.duration_since(self.started).as_secs_f64())
+        );
+    }
+}
+
+/// Seconds between two progress lines: `MEMJAM_PROGRESS_SECS`, default 30.
+fn progress_every() -> std::time::Duration {
+    let secs = std::env::var("MEMJAM_PROGRESS_SECS")
+        .ok()
+        .and_then(|s| s.parse::<f64>().ok())
+        .filter(|s| s.is_finite() && *s >= 0.0)
+        .unwrap_or(30.0);
+    std::time::Duration::from_secs_f64(secs)
+}
+
+fn human_seconds(s: f64) -> String {
+    let s = s.max(0.0).round() as u64;
+    match s {
+        0..=99 => format!("{s} s"),
+        100..=5999 => format!("{}m{:02}s", s / 60, s % 60),
+        _ => format!("{}h{:02}m", s / 3600, (s % 3600) / 60),
+    }
+}
+
+/// Now as ISO 8601 in UTC, to the second (`2026-12-15T03:04:05Z`).
+pub fn now_iso() -> String {
+    let t = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .unwrap_or_default()
+        .as_secs_f64();
+    iso8601(t, false)
+}
+
+/// Seconds since the Unix epoch as ISO 8601 in UTC, with milliseconds if asked.
+pub fn iso8601(t: f64, millis: bool) -> String {
+    if !t.is_finite() {
+        return "-".into();
+    }
+    let whole = t.floor();
+    let ms = ((t - whole) * 1000.0).floor() as u64;
+    let secs = whole as i64;
+    let (days, rem) = (secs.div_euclid(86_400), secs.rem_euclid(86_400));
+    // Days since 1970-01-01 to a civil date (H. Hinnant's algorithm).
+    let z = days + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z - era * 146_097;
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = doy - (153 * mp + 2) / 5 + 1;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 };
+    let y = yoe + era * 400 + i64::from(m <= 2);
+    let (h, mi, s) = (rem / 3600, (rem % 3600) / 60, rem % 60);
+    if millis {
+        format!("{y:04}-{m:02}-{d:02}T{h:02}:{mi:02}:{s:02}.{ms:03}Z")
+    } else {
+        format!("{y:04}-{m:02}-{d:02}T{h:02}:{mi:02}:{s:02}Z")
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::iso8601;
+
+    #[test]
+    fn iso_times_match_known_dates() {
+        assert_eq!(iso8601(0.0, false), "1970-01-01T00:00:00Z");
+        assert_eq!(iso8601(951_782_400.25, true), "2000-02-29T00:00:00.250Z");
+        assert_eq!(iso8601(1_797_303_845.0, false), "2026-12-15T03:04:05Z");
+        assert_eq!(iso8601(f64::NAN, false), "-");
+    }
+}
