@@ -13,7 +13,11 @@ use memjam::pipeline::table::Table;
 const BIN: &str = env!("CARGO_BIN_EXE_memjam");
 
 fn constants(pipeline: &std::path::Path, store: &std::path::Path) -> Value {
-    let o = Command::new(BIN)
+    constants_by(BIN, pipeline, store)
+}
+
+fn constants_by(bin: &str, pipeline: &std::path::Path, store: &std::path::Path) -> Value {
+    let o = Command::new(bin)
         .args(["constants", "--json"])
         .arg(pipeline)
         .arg("--store")
@@ -542,10 +546,11 @@ fn check_report(store: &std::path::Path, constants: usize) {
     assert_eq!(v["constants"].as_u64(), Some(constants as u64), "{v}");
 }
 
-/// The converged scene's constants (`pipelines/converged.toml`, ≈ 1.5 h: not run in CI). With
+/// The converged scene's constants (`pipelines/converged.toml`, ≈ 1.2 h: not run in CI). With
 /// MEMJAM_CONVERGED_STORE pointing at a store where the scene ran, `cargo test --test constants
 /// -- --ignored converged` holds them against snapshots/converged_constants.snap; the README
-/// says which commit and run produced it.
+/// says which commit and run produced it. A store's keys are those of the code that ran it:
+/// MEMJAM_BIN names that commit's binary when it is not this one.
 #[test]
 #[ignore]
 fn converged_scene_constants() {
@@ -553,7 +558,8 @@ fn converged_scene_constants() {
         .expect("MEMJAM_CONVERGED_STORE: a store where pipelines/converged.toml ran");
     let pipeline =
         std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("pipelines/converged.toml");
-    let c = constants(&pipeline, std::path::Path::new(&store));
+    let bin = std::env::var("MEMJAM_BIN").unwrap_or_else(|_| BIN.to_string());
+    let c = constants_by(&bin, &pipeline, std::path::Path::new(&store));
     insta::with_settings!({ snapshot_path => "../snapshots", prepend_module_to_snapshot => false }, {
         insta::assert_snapshot!("converged_constants", snapshot_text(&c));
     });

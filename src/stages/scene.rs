@@ -181,13 +181,30 @@ fn four() -> u64 {
 fn describe(sc: &Scene) -> String {
     let list = |v: &[f64]| v.iter().map(|x| label(*x)).collect::<Vec<_>>().join(", ");
     let seeds: Vec<String> = sc.seeds.iter().map(|s| s.to_string()).collect();
+    // A rate law's rate_tc is its ceiling; the time step matters to every figure.
+    let law = |p: &Profile| match p {
+        Profile::Constant | Profile::Cosine => "",
+        Profile::Inertial { .. } => " (ceiling of the inertial law)",
+        Profile::Agitation { .. } => " (ceiling of the agitation law)",
+    };
+    let dt = sc
+        .material
+        .as_ref()
+        .and_then(|m| m.get("dt_over_tc"))
+        .and_then(toml::Value::as_float)
+        .unwrap_or(crate::material::Material::default().dt_over_tc);
+    let dt = match 1.0 / dt {
+        div if (div - div.round()).abs() < 1e-9 => format!("t_c/{}", div.round()),
+        _ => format!("{dt}·t_c"),
+    };
     let mut d = format!(
-        "N = {}, seeds {}, φ_max {}, M = {}, ε̇·t_c = {:e}",
+        "N = {}, seeds {}, φ_max {}, M = {}, ε̇·t_c = {:e}{}, dt = {dt}",
         sc.n,
         seeds.join(", "),
         list(&sc.phi_max),
         sc.cycles,
-        sc.rate_tc
+        sc.rate_tc,
+        law(&sc.profile),
     );
     if !sc.shear.is_empty() {
         let extent = if sc.shear_loading_only {
@@ -196,8 +213,9 @@ fn describe(sc: &Scene) -> String {
             format!(" × {} cycles", sc.shear_cycles)
         };
         d.push_str(&format!(
-            "; shear ε̇·t_c = {:e}, ±{}{extent}",
+            "; shear ε̇·t_c = {:e}{}, ±{}{extent}",
             sc.shear_rate_tc.unwrap_or(sc.rate_tc),
+            law(&sc.shear_profile.unwrap_or(sc.profile)),
             sc.shear_amplitude,
         ));
     }
