@@ -155,6 +155,8 @@ pub fn settings() -> Vec<Protocol> {
         p(20.0, uni(), uni()),
         p(25.0, uni(), uni()),
         p(35.0, uni(), uni()),
+        p(15.0, uni(), uni()),
+        p(10.0, uni(), uni()),
         p(50.0, ag4(), uni()),
         p(50.0, ag34(), uni()),
         p(50.0, in4(), uni()),
@@ -911,7 +913,11 @@ mod tests {
     fn differences_pair_by_seed_at_one_dt_and_not_across_dts() {
         let r = settings()[0].label.clone();
         let dt20 = settings()[1].label.clone();
-        let law = settings()[4].label.clone();
+        let law = settings()
+            .into_iter()
+            .find(|s| s.dt_div == REFERENCE_DT && s.label.contains("agitation ceiling=1e-4"))
+            .unwrap()
+            .label;
         let mut runs = vec![
             run(&r, 1, 0.02, 0.6640, 100.0),
             run(&r, 2, 0.02, 0.6650, 100.0),
