@@ -49,7 +49,8 @@ pub fn cache_key() -> String {
     )
 }
 
-/// Measures the per-core throughput (about 2 s: a preparation and 3000 steps).
+/// Measures the per-core throughput (about 2 s: a preparation and 3000 steps, timed by the
+/// thread's CPU time).
 pub fn measure() -> Result<Calibration, String> {
     const N: usize = 1000;
     const PHI: f64 = 0.66;
@@ -74,11 +75,11 @@ pub fn measure() -> Result<Calibration, String> {
     let l = e.state().pbox.l;
     let mut times = Vec::new();
     for _ in 0..3 {
-        let t = std::time::Instant::now();
+        let t = thread_cpu_seconds();
         for _ in 0..STEPS {
             e.step_to(l).map_err(|x| x.to_string())?;
         }
-        times.push(t.elapsed().as_secs_f64());
+        times.push(thread_cpu_seconds() - t);
     }
     times.sort_by(f64::total_cmp);
     Ok(Calibration {
@@ -89,6 +90,28 @@ pub fn measure() -> Result<Calibration, String> {
             .duration_since(std::time::UNIX_EPOCH)
             .map_or(0, |d| d.as_secs()),
     })
+}
+
+/// The calling thread's CPU time (N = 1000 steps on the calling thread alone): a busy machine
+/// stretches a measurement's wall time, not the time the thread spends on a core, so a plan
+/// made while other work runs still prices the host as it is when idle.
+fn thread_cpu_seconds() -> f64 {
+    #[cfg(unix)]
+    {
+        let mut ts = libc::timespec {
+            tv_sec: 0,
+            tv_nsec: 0,
+        };
+        // SAFETY: clock_gettime writes one timespec, which `ts` is.
+        if unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) } == 0 {
+            return ts.tv_sec as f64 + ts.tv_nsec as f64 * 1e-9;
+        }
+    }
+    static START: std::sync::OnceLock<std::time::Instant> = std::sync::OnceLock::new();
+    START
+        .get_or_init(std::time::Instant::now)
+        .elapsed()
+        .as_secs_f64()
 }
 
 /// Where a throughput came from, for the plan's line.
