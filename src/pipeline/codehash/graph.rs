@@ -18,6 +18,8 @@ use super::tokens::{normalise, parse, Tree};
 pub struct Sources {
     files: BTreeMap<Vec<String>, String>,
     trees: BTreeMap<String, Vec<Tree>>,
+    /// What names mean in each file (from its `use` items and `mod` declarations).
+    scopes: BTreeMap<String, Scope>,
 }
 
 /// One `use` leaf: the path and the name it binds (None for a glob).
@@ -40,7 +42,18 @@ impl Sources {
             trees.insert(rel.clone(), normalise(t));
             files.insert(module_path(&rel), rel);
         }
-        Ok(Sources { files, trees })
+        let mut s = Sources {
+            files,
+            trees,
+            scopes: BTreeMap::new(),
+        };
+        // A scope resolves its `use` items against every file's module path: all are known.
+        s.scopes = s
+            .trees
+            .iter()
+            .map(|(rel, trees)| (rel.clone(), s.scope(rel, trees)))
+            .collect();
+        Ok(s)
     }
 
     /// Stage kind → the files (and data files) its results depend on, sorted.
@@ -81,14 +94,13 @@ impl Sources {
         let mut edges: BTreeMap<String, BTreeSet<String>> = BTreeMap::new();
         let mut defined: BTreeMap<String, BTreeSet<String>> = BTreeMap::new();
         let mut impls: Vec<(String, Vec<String>)> = Vec::new();
-        let mut scopes = BTreeMap::new();
         for (rel, trees) in &self.trees {
             let e = edges.entry(rel.clone()).or_default();
-            let scope = self.scope(rel, trees);
+            let scope = &self.scopes[rel];
             visit(trees, &mut |list| {
                 for k in 0..list.len() {
                     if let Some(p) = path_at(list, k) {
-                        e.extend(self.resolve(&scope, &p).map(|(f, _)| f));
+                        e.extend(self.resolve(scope, &p).map(|(f, _)| f));
                     }
                     if let Some(data) = include_at(list, k) {
                         let dir = rel.rsplit_once('/').map_or("", |(d, _)| d);
@@ -119,7 +131,6 @@ impl Sources {
                     }
                 }
             }
-            scopes.insert(rel.clone(), scope);
         }
         // An impl of a type defined elsewhere is part of that type's code: the file that
         // defines it depends on the file that impls it. The type is found as the impl's file
@@ -130,7 +141,7 @@ impl Sources {
             if path.len() == 1 && here(&file) {
                 continue;
             }
-            let scope = &scopes[&file];
+            let scope = &self.scopes[&file];
             let owners: BTreeSet<String> = match self.resolve(scope, &path) {
                 Some((f, _)) => [f].into(),
                 None => {
@@ -233,7 +244,7 @@ impl Sources {
     /// The stage kinds a file defines (`StageKind { name: "…", params: …, run: …, … }`) and
     /// the files their `params` and `run` name.
     fn kinds(&self, rel: &str, trees: &[Tree]) -> Vec<(String, BTreeSet<String>)> {
-        let scope = self.scope(rel, trees);
+        let scope = &self.scopes[rel];
         let mut out = Vec::new();
         visit(trees, &mut |list| {
             for k in 0..list.len() {
@@ -258,7 +269,7 @@ impl Sources {
                         if j > 0 && v[j - 1].is_punct(":") {
                             continue; // inside a path already read
                         }
-                        match self.resolve(&scope, &p) {
+                        match self.resolve(scope, &p) {
                             Some((file, _)) => roots.insert(file),
                             None => roots.insert(rel.to_string()), // defined here
                         };
