@@ -127,6 +127,15 @@ fn jammed_shear(i: f64, ceiling: f64) -> Law {
     }
 }
 
+/// The rate-free protocol (athermal quasi-static): strain increments of `step`, each relaxed
+/// by FIRE to max|F| ≤ `ftol`·⟨f_n⟩. Its rate is not used (the scene still names one).
+fn quasistatic(step: f64, ftol: f64) -> Law {
+    Law {
+        profile: format!("{{ quasistatic = {{ step = {step:e}, ftol = {ftol:e} }} }}"),
+        rate_tc: REFERENCE_RATE,
+    }
+}
+
 fn name(dt_div: f64, iso: &str, shear: &str) -> String {
     format!("dt=t_c/{dt_div} iso {iso} shear {shear}")
 }
@@ -145,6 +154,7 @@ pub fn settings() -> Vec<Protocol> {
     let ag34 = || ("agitation ceiling=3e-4", agitation(3e-4));
     let in4 = || ("inertial I=1e-3 ceiling=1e-4", inertial(1e-3, 1e-4));
     let js = || ("jammed I=1e-3 ceiling=1e-3", jammed_shear(1e-3, 1e-3));
+    let qs = || ("quasistatic step=1e-4 ftol=1e-3", quasistatic(1e-4, 1e-3));
     let mut v = vec![Protocol {
         label: format!("uniform {REFERENCE_RATE:e} dt=t_c/{REFERENCE_DT}"),
         dt_div: REFERENCE_DT,
@@ -164,6 +174,9 @@ pub fn settings() -> Vec<Protocol> {
         p(20.0, ag4(), js()),
         p(25.0, ag4(), js()),
         p(20.0, ag34(), js()),
+        p(15.0, uni(), js()),
+        p(10.0, uni(), js()),
+        p(50.0, qs(), qs()),
     ]);
     v
 }

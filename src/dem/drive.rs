@@ -57,6 +57,37 @@ pub enum Profile {
         #[serde(default = "law_every")]
         every: u64,
     },
+    /// Athermal quasi-static (AQS): no rate at all. The strain goes in increments of `step`
+    /// (true strain per axis for isotropic legs, e of ±e(−1, 1, 0) for shear), each an
+    /// affine remap of the box and the positions from rest, then a FIRE minimisation
+    /// (Bitzek et al. 2006) until the largest net force on a particle is below `ftol`
+    /// times the mean contact force or, where the contacts carry less, times the force of
+    /// a pressure `p_floor` (in units of k/2⟨r⟩), or `max_iter` iterations (see
+    /// [`super::fire`]). The leg's rate is not used. Each FIRE iteration is one engine step:
+    /// the work counts them.
+    Quasistatic {
+        step: f64,
+        ftol: f64,
+        #[serde(default = "fire_p_floor")]
+        p_floor: f64,
+        #[serde(default = "fire_max_iter")]
+        max_iter: u64,
+        /// FIRE's largest time step over t_c (it starts from the material's dt).
+        #[serde(default = "fire_dt_max")]
+        dt_max_over_tc: f64,
+    },
+}
+
+fn fire_max_iter() -> u64 {
+    super::fire::MAX_ITER
+}
+
+fn fire_p_floor() -> f64 {
+    super::fire::P_FLOOR
+}
+
+fn fire_dt_max() -> f64 {
+    super::fire::DT_MAX_OVER_TC
 }
 
 fn law_every() -> u64 {
@@ -75,7 +106,7 @@ impl Profile {
     /// its floor, the longest it can take).
     fn duration(self, de: f64, rate: f64, t_c: f64) -> f64 {
         match self {
-            Profile::Constant => de / rate,
+            Profile::Constant | Profile::Quasistatic { .. } => de / rate,
             Profile::Cosine => PI * de / (2.0 * rate),
             Profile::Inertial { floor_tc, .. } | Profile::Agitation { floor_tc, .. } => {
                 de / (floor_tc / t_c).min(rate)
@@ -130,6 +161,36 @@ impl Profile {
                 }
                 Ok(())
             }
+            Profile::Quasistatic {
+                step,
+                ftol,
+                p_floor,
+                max_iter,
+                dt_max_over_tc,
+            } => {
+                positive("profile.quasistatic.step", step)?;
+                positive("profile.quasistatic.ftol", ftol)?;
+                positive("profile.quasistatic.p_floor", p_floor)?;
+                positive("profile.quasistatic.dt_max_over_tc", dt_max_over_tc)?;
+                if step > 0.01 {
+                    return Err(format!(
+                        "profile.quasistatic.step = {step} is a strain increment: above 0.01 \
+                         the affine remap alone would crush the contacts"
+                    ));
+                }
+                if max_iter == 0 {
+                    return Err("profile.quasistatic.max_iter must be at least 1".into());
+                }
+                Ok(())
+            }
+        }
+    }
+
+    /// The number of increments of a quasi-static leg over strain `de`.
+    fn increments(self, de: f64) -> Option<u64> {
+        match self {
+            Profile::Quasistatic { step, .. } => Some((de.abs() / step).ceil().max(1.0) as u64),
+            _ => None,
         }
     }
 }
@@ -143,7 +204,8 @@ impl std::str::FromStr for Profile {
             _ => Err(format!(
                 "unknown rate profile '{s}' (expected constant or cosine; the state-controlled \
                  laws take parameters: {{ inertial = {{ i, floor_tc }} }} or \
-                 {{ agitation = {{ ratio, floor_tc }} }})"
+                 {{ agitation = {{ ratio, floor_tc }} }}; the rate-free one: \
+                 {{ quasistatic = {{ step, ftol }} }})"
             )),
         }
     }
@@ -185,6 +247,13 @@ pub struct Leg {
     pub e_now: f64,
     #[serde(default, skip_serializing_if = "is_zero")]
     pub rate_now: f64,
+    /// A quasi-static leg's increments whose minimisation stopped at `max_iter`.
+    #[serde(default, skip_serializing_if = "is_zero_u64")]
+    pub unconverged: u64,
+}
+
+fn is_zero_u64(x: &u64) -> bool {
+    *x == 0
 }
 
 fn is_zero(x: &f64) -> bool {
@@ -298,6 +367,7 @@ impl Engine {
             )));
         }
         check_rate(rate)?;
+        profile.check().map_err(EngineError::Input)?;
         let kind = LegKind::Isotropic { phi };
         if !self.resumes(&kind, profile, rate) {
             let e1 = (self.s.volume_fraction() / phi).ln() / 3.0;
@@ -322,6 +392,7 @@ impl Engine {
             )));
         }
         check_rate(rate)?;
+        profile.check().map_err(EngineError::Input)?;
         let kind = LegKind::Shear { eps_d };
         if !self.resumes(&kind, profile, rate) {
             let o = self.s.shear_origin;
@@ -363,6 +434,46 @@ impl Engine {
         self.run_leg(sampler)
     }
 
+    /// A quasi-static leg: each increment an affine jump and a minimisation, the hook called
+    /// after every one (the state is then at rest, and a checkpoint taken there resumes
+    /// exactly: FIRE starts afresh in each increment).
+    fn run_quasistatic(
+        &mut self,
+        mut leg: Leg,
+        fire: &super::fire::Fire,
+        sampler: &mut Sampler,
+    ) -> Result<LegReport, EngineError> {
+        let n = self.s.len() as f64;
+        let start = self.s.step;
+        while leg.done < leg.steps {
+            let next = leg.lengths_at(leg.done + 1);
+            self.affine_jump(next)?;
+            let m = self.minimise(fire)?;
+            leg.done += 1;
+            if !m.converged {
+                leg.unconverged += 1;
+            }
+            let finished = leg.done == leg.steps;
+            self.s.leg = (!finished).then(|| leg.clone());
+            let flow = sampler.call(self)?;
+            if finished || flow == Flow::Stop {
+                return Ok(LegReport {
+                    steps: self.s.step - start,
+                    completed: finished,
+                    converged: None,
+                    ke_per_particle: self.kinetic_energy() / n,
+                });
+            }
+        }
+        self.s.leg = None;
+        Ok(LegReport {
+            steps: 0,
+            completed: true,
+            converged: None,
+            ke_per_particle: self.kinetic_energy() / n,
+        })
+    }
+
     fn resumes(&self, kind: &LegKind, profile: Profile, rate: f64) -> bool {
         matches!(&self.s.leg, Some(l) if &l.kind == kind && l.profile == profile && l.rate == rate)
     }
@@ -379,7 +490,9 @@ impl Engine {
         e1: f64,
     ) -> Leg {
         let t_c = self.s.material.contact_time();
-        let steps = if rate > 0.0 {
+        let steps = if let Some(k) = profile.increments(e1 - e0) {
+            k
+        } else if rate > 0.0 {
             (profile.duration((e1 - e0).abs(), rate, t_c) / self.dt)
                 .ceil()
                 .max(1.0) as u64
@@ -398,6 +511,7 @@ impl Engine {
             done: 0,
             e_now: if profile.follows_state() { e0 } else { 0.0 },
             rate_now: 0.0,
+            unconverged: 0,
         }
     }
 
@@ -406,7 +520,9 @@ impl Engine {
     /// last step landing exactly on the leg's end.
     fn next_lengths(&mut self, leg: &mut Leg) -> Result<[f64; 3], EngineError> {
         let (floor_tc, every) = match leg.profile {
-            Profile::Constant | Profile::Cosine => return Ok(leg.lengths_at(leg.done + 1)),
+            Profile::Constant | Profile::Cosine | Profile::Quasistatic { .. } => {
+                return Ok(leg.lengths_at(leg.done + 1))
+            }
             Profile::Inertial {
                 floor_tc, every, ..
             }
@@ -485,6 +601,23 @@ impl Engine {
     fn run_leg(&mut self, sampler: &mut Sampler) -> Result<LegReport, EngineError> {
         let n = self.s.len() as f64;
         let mut leg = self.s.leg.clone().expect("a leg was just set");
+        if let Profile::Quasistatic {
+            ftol,
+            p_floor,
+            max_iter,
+            dt_max_over_tc,
+            ..
+        } = leg.profile
+        {
+            let m = &self.s.material;
+            let fire = super::fire::Fire {
+                ftol,
+                f_floor: super::fire::floor_force(m, p_floor),
+                max_iter,
+                dt_max: dt_max_over_tc * self.s.material.contact_time(),
+            };
+            return self.run_quasistatic(leg, &fire, sampler);
+        }
         let relax = match leg.kind {
             LegKind::Relax {
                 ke_per_particle,

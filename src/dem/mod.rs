@@ -9,6 +9,7 @@
 
 pub mod contact;
 pub mod drive;
+pub mod fire;
 pub mod init;
 pub mod kernels;
 pub mod neighbor;

@@ -70,8 +70,15 @@ fn leg_steps(m: &Material, de: f64, rate_tc: f64, profile: Profile, floor_share:
             let floor = floor_tc.min(rate_tc);
             floor_share * at(floor) + (1.0 - floor_share) * at(rate_tc)
         }
+        Profile::Quasistatic { step, .. } => {
+            (de.abs() / step).ceil().max(1.0) * FIRE_ITERATIONS_PER_INCREMENT
+        }
     }
 }
+
+/// The FIRE iterations a quasi-static increment takes, all legs together (most increments
+/// of an unjammed state take none, those of a jammed one tens to hundreds).
+const FIRE_ITERATIONS_PER_INCREMENT: f64 = 30.0;
 
 /// The share of an isotropic leg between φ_a and φ_b below [`LAW_FLOOR_BELOW_PHI`].
 fn iso_floor_share(phi_a: f64, phi_b: f64) -> f64 {

@@ -183,9 +183,13 @@ fn describe(sc: &Scene) -> String {
     let seeds: Vec<String> = sc.seeds.iter().map(|s| s.to_string()).collect();
     // A rate law's rate_tc is its ceiling; the time step matters to every figure.
     let law = |p: &Profile| match p {
-        Profile::Constant | Profile::Cosine => "",
-        Profile::Inertial { .. } => " (ceiling of the inertial law)",
-        Profile::Agitation { .. } => " (ceiling of the agitation law)",
+        Profile::Constant | Profile::Cosine => String::new(),
+        Profile::Inertial { .. } => " (ceiling of the inertial law)".into(),
+        Profile::Agitation { .. } => " (ceiling of the agitation law)".into(),
+        Profile::Quasistatic { step, ftol, .. } => format!(
+            " (not used: quasi-static, strain steps of {step:e} relaxed by FIRE to \
+             |F| ≤ {ftol:e}·⟨f_n⟩)"
+        ),
     };
     let dt = sc
         .material
