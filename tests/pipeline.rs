@@ -607,6 +607,29 @@ fn provenance_and_gc() {
     let dry = ok(&memjam(&["gc", p.to_str().unwrap(), "--dry-run"], &store));
     assert!(dry.contains("3 unreachable objects (dry run)"), "{dry}");
     assert_eq!(st.keys().unwrap().len(), 6);
+    // With no pipeline named, gc keeps what the recorded pipeline file (outside pipelines/)
+    // reaches, and removes nothing without --yes (run where no pipelines/ folder is: the
+    // repository's pipelines/toy.toml would reach the old objects too).
+    let bare_gc = |extra: &[&str]| {
+        Command::new(BIN)
+            .arg("gc")
+            .args(extra)
+            .arg("--store")
+            .arg(&store)
+            .current_dir(s.path(""))
+            .output()
+            .unwrap()
+    };
+    let bare = ok(&bare_gc(&[]));
+    assert!(
+        bare.contains(&fs::canonicalize(&p).unwrap().display().to_string())
+            && bare.contains("3 unreachable objects (dry run)")
+            && bare.contains("pass --yes"),
+        "{bare}"
+    );
+    assert_eq!(st.keys().unwrap().len(), 6);
+    ok(&bare_gc(&["--yes"]));
+    assert_eq!(st.keys().unwrap().len(), 3);
     ok(&memjam(&["gc", p.to_str().unwrap()], &store));
     assert_eq!(st.keys().unwrap().len(), 3);
     assert!(ok(&memjam(&["run", p.to_str().unwrap()], &store)).contains("cached 3"));

@@ -6,8 +6,9 @@ use std::path::{Path, PathBuf};
 use memjam::pipeline::queries;
 use memjam::pipeline::short;
 
-use super::common::{code_hash, load_plan, object_prefix, read_events, StoreArg};
+use super::common::{code_hash, load_plan, object_prefix, plan_or_quick, read_events, StoreArg};
 use super::{failed, Failure};
+use memjam::pipeline::plan::Plan;
 
 #[derive(Args)]
 pub struct StatusArgs {
@@ -55,11 +56,16 @@ pub struct VerifyArgs {
 
 #[derive(Args)]
 pub struct GcArgs {
-    /// Pipeline files whose objects stay (default: pipelines/*.toml).
+    /// Pipeline files whose objects stay (default: pipelines/*.toml, the embedded default
+    /// scene and every pipeline file a run on this store read that is still on disk; then
+    /// nothing is removed without --yes).
     pipelines: Vec<PathBuf>,
     /// Say what would be removed, remove nothing.
     #[arg(long)]
     dry_run: bool,
+    /// Remove what no default pipeline reaches (needed when no pipeline is named).
+    #[arg(long)]
+    yes: bool,
     #[command(flatten)]
     store: StoreArg,
 }
@@ -175,39 +181,78 @@ pub fn verify(a: VerifyArgs) -> Result<(), Failure> {
 }
 
 pub fn gc(a: GcArgs) -> Result<(), Failure> {
-    let files = if a.pipelines.is_empty() {
-        let mut v: Vec<PathBuf> = std::fs::read_dir("pipelines")
-            .map_err(|e| format!("pipelines/: {e}"))?
-            .filter_map(|e| e.ok().map(|e| e.path()))
-            .filter(|p| p.extension().is_some_and(|x| x == "toml"))
-            .collect();
-        v.sort();
-        v
-    } else {
-        a.pipelines
-    };
-    let plans = files
-        .iter()
-        .map(|f| load_plan(f))
-        .collect::<Result<Vec<_>, _>>()?;
     let store = a.store.open_existing()?;
+    let named = !a.pipelines.is_empty();
+    let plans = if named {
+        a.pipelines
+            .iter()
+            .map(|f| load_plan(f))
+            .collect::<Result<Vec<_>, _>>()?
+    } else {
+        default_pipelines(&store)?
+    };
+    let dry_run = a.dry_run || !(named || a.yes);
     let dead = queries::unreachable(&plans, &store, &code_hash).map_err(Failure::Run)?;
-    let verb = if a.dry_run { "would remove" } else { "removed" };
+    let verb = if dry_run { "would remove" } else { "removed" };
     for k in &dead {
-        if !a.dry_run {
+        if !dry_run {
             store.remove(k).map_err(failed)?;
         }
         println!("{verb} {k}");
     }
-    let leftovers = store.clean_tmp(a.dry_run).map_err(failed)?;
+    let leftovers = store.clean_tmp(dry_run).map_err(failed)?;
     for t in &leftovers {
         println!("{verb} tmp/{t}");
     }
-    let dry = if a.dry_run { " (dry run)" } else { "" };
+    let dry = if dry_run { " (dry run)" } else { "" };
     println!("{} unreachable objects{dry}", dead.len());
     println!(
         "{} leftovers of dead processes in tmp/{dry}",
         leftovers.len()
     );
+    if dry_run && !a.dry_run && !(dead.is_empty() && leftovers.is_empty()) {
+        println!(
+            "nothing removed: with no pipeline named, pass --yes to remove what the {} default \
+             pipelines above do not reach",
+            plans.len()
+        );
+    }
     Ok(())
+}
+
+/// gc's pipelines when none is named: pipelines/*.toml, the embedded default scene, and every
+/// pipeline file a run on this store recorded that is still on disk (a study whose file lives
+/// outside pipelines/ keeps its objects). Each is named on stdout.
+fn default_pipelines(store: &memjam::pipeline::store::Store) -> Result<Vec<Plan>, Failure> {
+    let mut files: std::collections::BTreeSet<PathBuf> = match std::fs::read_dir("pipelines") {
+        Ok(dir) => dir
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .filter(|p| p.extension().is_some_and(|x| x == "toml"))
+            .filter_map(|p| std::fs::canonicalize(p).ok())
+            .collect(),
+        Err(_) => Default::default(),
+    };
+    let mut gone = std::collections::BTreeSet::new();
+    for e in read_events(store) {
+        let Some(f) = e.pipeline_file else { continue };
+        if f.ends_with("(embedded)") {
+            continue;
+        }
+        let p = PathBuf::from(&f);
+        if p.is_file() {
+            files.insert(p);
+        } else {
+            gone.insert(f);
+        }
+    }
+    let mut plans = vec![plan_or_quick(None)?];
+    println!("keeps what these pipelines reach: the embedded default scene");
+    for f in &files {
+        println!("  {}", f.display());
+        plans.push(load_plan(f)?);
+    }
+    for f in &gone {
+        eprintln!("memjam: warning: {f}, recorded by an earlier run, is gone: its objects count as unreachable");
+    }
+    Ok(plans)
 }
