@@ -192,4 +192,32 @@ fn outputs_replace_a_planted_symlink_instead_of_writing_through_it() {
     let o = run(&["catalog", "toy.toml", "--out", "cat"]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert_eq!(std::fs::read_to_string(&victim).unwrap(), "keep me");
+    // An earlier catalog's link (another pipeline's layout) goes, so that a hive dataset
+    // does not mix partition layouts (issue 33 item 16); the user's own files stay.
+    let csv = std::fs::read_to_string(d.join("cat/catalog.csv")).unwrap();
+    let row = csv.lines().nth(1).unwrap();
+    let (kind, table) = (
+        row.split(',').nth(1).unwrap(),
+        row.split(',').nth(3).unwrap(),
+    );
+    let target = row.split(',').nth(5).unwrap();
+    let stale = d.join(format!("cat/{kind}/{table}/stage=gone/extra=1"));
+    std::fs::create_dir_all(&stale).unwrap();
+    std::os::unix::fs::symlink(target, stale.join(format!("{table}.parquet"))).unwrap();
+    std::fs::write(d.join(format!("cat/{kind}/notes.txt")), "mine").unwrap();
+    let o = run(&["catalog", "toy.toml", "--out", "cat"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        o.status.success() && err.contains("removed 1 links"),
+        "{err}"
+    );
+    assert!(!d.join(format!("cat/{kind}/{table}/stage=gone")).exists());
+    assert_eq!(
+        std::fs::read_to_string(d.join(format!("cat/{kind}/notes.txt"))).unwrap(),
+        "mine"
+    );
+    assert_eq!(
+        std::fs::read_to_string(d.join("cat/catalog.csv")).unwrap(),
+        csv
+    );
 }

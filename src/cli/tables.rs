@@ -280,6 +280,7 @@ pub fn catalog(a: CatalogArgs) -> Result<(), Failure> {
     // Each table is read once, checked against its manifest: a link never points at bytes
     // that are not the key's.
     let mut count = 0;
+    let mut written = std::collections::BTreeSet::new();
     for inst in &plan.instances {
         let Some(m) = stored.get(&inst.name) else {
             continue;
@@ -301,6 +302,7 @@ pub fn catalog(a: CatalogArgs) -> Result<(), Failure> {
             let link = dir.join(format!("{name}.parquet"));
             let _ = std::fs::remove_file(&link);
             std::os::unix::fs::symlink(&file, &link).map_err(|e| io(&link, e))?;
+            written.insert(link.clone());
             let bytes = store
                 .read_verified(m, &format!("{name}.parquet"))
                 .map_err(failed)?;
@@ -323,13 +325,68 @@ pub fn catalog(a: CatalogArgs) -> Result<(), Failure> {
     }
     let cat = a.out.join("catalog.csv");
     super::common::write_output(&cat, rows.as_bytes())?;
+    let stale = remove_stale_links(&a.out, &written).map_err(|e| io(&a.out, e))?;
     eprintln!(
-        "{count} tables of {} stored stages of '{}' in {} (catalog.csv lists them)",
+        "{count} tables of {} stored stages of '{}' in {} (catalog.csv lists them){}",
         stored.len(),
         plan.name,
-        a.out.display()
+        a.out.display(),
+        if stale > 0 {
+            format!("; removed {stale} links of an earlier catalog in that folder")
+        } else {
+            String::new()
+        }
     );
     Ok(())
+}
+
+/// Removes the table links under `out` that this catalog did not write: an earlier catalog's
+/// (another pipeline's, or stages this scene no longer has) would make a hive dataset mix
+/// partition layouts, which DuckDB refuses. Only links to `.parquet` files in a store's
+/// objects/ go; folders left empty go too. A user's own files are never touched.
+fn remove_stale_links(
+    out: &Path,
+    written: &std::collections::BTreeSet<PathBuf>,
+) -> std::io::Result<usize> {
+    fn walk(
+        dir: &Path,
+        written: &std::collections::BTreeSet<PathBuf>,
+        removed: &mut usize,
+    ) -> std::io::Result<bool> {
+        let mut empty = true;
+        for e in std::fs::read_dir(dir)? {
+            let path = e?.path();
+            let meta = std::fs::symlink_metadata(&path)?;
+            if meta.is_dir() {
+                if walk(&path, written, removed)? {
+                    std::fs::remove_dir(&path)?;
+                } else {
+                    empty = false;
+                }
+                continue;
+            }
+            let ours = meta.is_symlink()
+                && path.extension().is_some_and(|x| x == "parquet")
+                && std::fs::read_link(&path)?
+                    .components()
+                    .any(|c| c.as_os_str() == "objects");
+            if ours && !written.contains(&path) {
+                std::fs::remove_file(&path)?;
+                *removed += 1;
+            } else {
+                empty = false;
+            }
+        }
+        Ok(empty)
+    }
+    let mut removed = 0;
+    for e in std::fs::read_dir(out)? {
+        let path = e?.path();
+        if std::fs::symlink_metadata(&path)?.is_dir() && walk(&path, written, &mut removed)? {
+            std::fs::remove_dir(&path)?;
+        }
+    }
+    Ok(removed)
 }
 
 #[cfg(test)]
