@@ -17,7 +17,7 @@ use super::{failed, Failure};
 #[derive(Args)]
 pub struct StoreArg {
     /// The store folder (default: $MEMJAM_STORE, else .memjam in the working directory).
-    #[arg(long, global = true, value_name = "DIR")]
+    #[arg(short, long, global = true, value_name = "DIR")]
     pub store: Option<PathBuf>,
 }
 

@@ -207,4 +207,16 @@ mod tests {
         walk(&Cli::command(), "memjam", &mut missing);
         assert!(missing.is_empty(), "arguments without help: {missing:#?}");
     }
+
+    /// No two flags of a command share a short or long name (clap checks it in debug builds
+    /// only, and a release binary would silently take one of them).
+    #[test]
+    fn the_flags_are_consistent() {
+        Cli::command().debug_assert();
+        let parsed = |args: &[&str]| Cli::try_parse_from(args).is_ok();
+        use clap::Parser;
+        assert!(parsed(&["memjam", "run", "p.toml", "-j", "2", "-s", "st"]));
+        assert!(parsed(&["memjam", "gc", "-n", "-y"]));
+        assert!(parsed(&["memjam", "catalog", "p.toml", "-o", "cat"]));
+    }
 }

@@ -47,7 +47,7 @@ pub struct ReportArgs {
     /// A pipeline file (default: the embedded pipelines/quick.toml).
     pipeline: Option<PathBuf>,
     /// Where index.html, README.md and the figures go.
-    #[arg(long, default_value = "report", value_name = "DIR")]
+    #[arg(short, long, default_value = "report", value_name = "DIR")]
     out: PathBuf,
     /// The report stage (default: the pipeline's only one).
     #[arg(long)]
@@ -57,7 +57,7 @@ pub struct ReportArgs {
     #[arg(long, value_name = "DIR")]
     accuracy: Option<PathBuf>,
     /// Stages run side by side (0: the number of cores).
-    #[arg(long, default_value_t = 0)]
+    #[arg(short, long, default_value_t = 0)]
     jobs: usize,
     #[command(flatten)]
     store: StoreArg,

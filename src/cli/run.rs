@@ -35,7 +35,7 @@ pub struct RunArgs {
     #[arg(long)]
     verify: bool,
     /// Stages run side by side (0: the number of cores; each gets cores/jobs threads).
-    #[arg(long, default_value_t = 0)]
+    #[arg(short, long, default_value_t = 0)]
     jobs: usize,
     #[command(flatten)]
     store: StoreArg,
@@ -46,7 +46,7 @@ pub struct ReproduceArgs {
     /// A pipeline file (default: the embedded pipelines/quick.toml).
     pipeline: Option<PathBuf>,
     /// Stages run side by side (0: the number of cores).
-    #[arg(long, default_value_t = 0)]
+    #[arg(short, long, default_value_t = 0)]
     jobs: usize,
     #[command(flatten)]
     store: StoreArg,
@@ -74,7 +74,7 @@ pub struct PlanArgs {
     #[arg(long, value_parser = ["slurm"])]
     emit: Option<String>,
     /// Where the sbatch scripts and submit.sh go (with --emit).
-    #[arg(long, value_name = "DIR")]
+    #[arg(short, long, value_name = "DIR")]
     out: Option<PathBuf>,
     /// Only what these stages or groups need (default: the pipeline's targets).
     #[arg(long = "target", value_name = "STAGE|GROUP")]

@@ -61,10 +61,10 @@ pub struct GcArgs {
     /// nothing is removed without --yes).
     pipelines: Vec<PathBuf>,
     /// Say what would be removed, remove nothing.
-    #[arg(long)]
+    #[arg(short = 'n', long)]
     dry_run: bool,
     /// Remove what no default pipeline reaches (needed when no pipeline is named).
-    #[arg(long)]
+    #[arg(short, long)]
     yes: bool,
     #[command(flatten)]
     store: StoreArg,

@@ -28,7 +28,7 @@ pub struct TableArgs {
     #[arg(long, default_value = "csv", value_parser = ["parquet", "csv", "json"])]
     format: String,
     /// Output file (default: standard output).
-    #[arg(long)]
+    #[arg(short, long)]
     out: Option<PathBuf>,
     #[command(flatten)]
     store: StoreArg,
@@ -43,7 +43,7 @@ pub struct CatalogArgs {
     /// stage's own or inherited from upstream, that tell the kind's stages apart: seed,
     /// phi_max, phi, …) and catalog.csv (one row per stored table: stage, kind, key,
     /// table, rows, path, then those parameters).
-    #[arg(long, default_value = "catalog", value_name = "DIR")]
+    #[arg(short, long, default_value = "catalog", value_name = "DIR")]
     out: PathBuf,
     #[command(flatten)]
     store: StoreArg,
