@@ -81,8 +81,13 @@ enum Cmd {
         #[arg(value_parser = ["bash", "zsh", "fish", "elvish", "powershell"])]
         shell: String,
     },
-    /// The manual page (roff) on standard output (`memjam man | man -l -`).
-    Man,
+    /// The manual page (roff) on standard output (`memjam man | man -l -`), or with `--out
+    /// DIR` one page per command there (memjam.1, memjam-run.1, …: the pages SEE ALSO names).
+    Man {
+        /// The folder for memjam.1 and the memjam-COMMAND.1 pages.
+        #[arg(short, long, value_name = "DIR")]
+        out: Option<std::path::PathBuf>,
+    },
 }
 
 /// Why a command did not succeed; [`Failure::code`] is the exit code the README documents.
@@ -132,11 +137,70 @@ fn completions(shell: &str) -> Result<(), Failure> {
     Ok(())
 }
 
-fn man() -> Result<(), Failure> {
+/// The sections clap_mangen does not write: what the exit codes mean and which environment
+/// variables are read.
+const MAN_TAIL: &str = r#".SH "EXIT STATUS"
+.TP
+\fB0\fR
+success (and \fB--help\fR, \fB--version\fR).
+.TP
+\fB1\fR
+a stage, a check or an I/O operation failed; what was computed before stays in the store.
+.TP
+\fB2\fR
+bad input: a malformed pipeline file or argument, a store that is not there for a command that only reads it.
+.SH ENVIRONMENT
+.TP
+\fBMEMJAM_STORE\fR
+the store folder when \fB--store\fR is not given (default: .memjam in the working directory).
+.TP
+\fBMEMJAM_CACHE_DIR\fR
+where the throughput calibration is cached (else $XDG_CACHE_HOME/memjam, else ~/.cache/memjam).
+.TP
+\fBMEMJAM_CHECKPOINT_SECS\fR
+seconds between two checkpoints of a running DEM stage (default 60).
+.TP
+\fBMEMJAM_PROGRESS_SECS\fR
+seconds between two progress lines (default 30).
+.TP
+\fBMEMJAM_LOCK_STALE_SECS\fR
+seconds without heartbeat after which a stage's lock counts as abandoned (default 60).
+.TP
+\fBSLURM_CPUS_PER_TASK\fR
+the threads of \fBrun-key\fR inside a Slurm task.
+"#;
+
+fn man_page(cmd: clap::Command, out: &mut dyn std::io::Write) -> std::io::Result<()> {
+    clap_mangen::Man::new(cmd).render(out)?;
+    out.write_all(MAN_TAIL.as_bytes())
+}
+
+fn man(out: Option<&std::path::Path>) -> Result<(), Failure> {
     use clap::CommandFactory;
-    clap_mangen::Man::new(Cli::command())
-        .render(&mut std::io::stdout())
-        .map_err(failed)
+    let mut top = Cli::command();
+    top.build();
+    let Some(dir) = out else {
+        return man_page(top, &mut std::io::stdout()).map_err(failed);
+    };
+    std::fs::create_dir_all(dir).map_err(|e| Failure::Run(format!("{}: {e}", dir.display())))?;
+    let mut pages = vec![("memjam".to_string(), top.clone())];
+    for sub in top.get_subcommands() {
+        let name = format!("memjam-{}", sub.get_name());
+        // clap names are &'static (its `string` feature is not built); the process ends soon.
+        let leaked: &'static str = Box::leak(name.clone().into_boxed_str());
+        pages.push((name, sub.clone().name(leaked)));
+    }
+    for (name, cmd) in pages {
+        let mut bytes = Vec::new();
+        man_page(cmd, &mut bytes).map_err(failed)?;
+        common::write_output(&dir.join(format!("{name}.1")), &bytes)?;
+    }
+    eprintln!(
+        "wrote {} (man -l {}/memjam.1)",
+        dir.display(),
+        dir.display()
+    );
+    Ok(())
 }
 
 pub fn main() -> ExitCode {
@@ -169,7 +233,7 @@ pub fn main() -> ExitCode {
         Cmd::Bench { which } => bench::bench(which),
         Cmd::Material(a) => bench::material(a),
         Cmd::Completions { shell } => completions(&shell),
-        Cmd::Man => man(),
+        Cmd::Man { out } => man(out.as_deref()),
     };
     match r {
         Ok(()) => ExitCode::SUCCESS,
@@ -218,5 +282,27 @@ mod tests {
         assert!(parsed(&["memjam", "run", "p.toml", "-j", "2", "-s", "st"]));
         assert!(parsed(&["memjam", "gc", "-n", "-y"]));
         assert!(parsed(&["memjam", "catalog", "p.toml", "-o", "cat"]));
+    }
+
+    /// `memjam man --out DIR` writes every page the top page's SEE ALSO names, each with the
+    /// exit-status and environment sections.
+    #[test]
+    fn every_man_page_see_also_names_is_written() {
+        let dir = std::env::temp_dir().join(format!("memjam-man-{}", std::process::id()));
+        super::man(Some(&dir)).unwrap();
+        let top = std::fs::read_to_string(dir.join("memjam.1")).unwrap();
+        let named: Vec<&str> = top
+            .split("memjam\\-")
+            .skip(1)
+            .filter_map(|t| t.split_once("(1)").map(|(n, _)| n))
+            .collect();
+        assert!(named.len() > 15, "{named:?}");
+        for n in named {
+            let page =
+                std::fs::read_to_string(dir.join(format!("memjam-{}.1", n.replace("\\-", "-"))))
+                    .unwrap_or_else(|e| panic!("memjam-{n}.1: {e}"));
+            assert!(page.contains(".SH \"EXIT STATUS\"") && page.contains(".SH ENVIRONMENT"));
+        }
+        let _ = std::fs::remove_dir_all(&dir);
     }
 }
