@@ -118,6 +118,7 @@ pub enum BenchCmd {
     /// good", each with its master-curve fit, scatter and seed-to-seed spread.
     Criteria {
         /// The pipeline file whose shears and fit are stored.
+        #[arg(value_hint = clap::ValueHint::FilePath)]
         pipeline: PathBuf,
         /// One JSON document on standard output instead of tables.
         #[arg(long)]

@@ -133,8 +133,68 @@ fn completions(shell: &str) -> Result<(), Failure> {
     let sh: Shell = shell
         .parse()
         .map_err(|_| Failure::Input(format!("unknown shell '{shell}'")))?;
-    clap_complete::generate(sh, &mut Cli::command(), "memjam", &mut std::io::stdout());
+    let mut script = Vec::new();
+    clap_complete::generate(sh, &mut Cli::command(), "memjam", &mut script);
+    let script = String::from_utf8(script).map_err(failed)?;
+    let script = if sh == Shell::Bash {
+        bash_completes_files(&script, &file_commands(&Cli::command(), "memjam"))
+    } else {
+        script
+    };
+    print!("{script}");
     Ok(())
+}
+
+/// clap_complete's bash blocks (`memjam__subcmd__run` …) of the commands whose first
+/// positional is a file (a pipeline, a state file).
+fn file_commands(cmd: &clap::Command, block: &str) -> Vec<String> {
+    let mut v = Vec::new();
+    for sub in cmd.get_subcommands() {
+        let name = format!(
+            "{block}__subcmd__{}",
+            sub.get_name().replace('-', "__subcmd__")
+        );
+        let file = sub
+            .get_positionals()
+            .next()
+            .is_some_and(|a| a.get_value_hint() == clap::ValueHint::FilePath);
+        if file {
+            v.push(name.clone());
+        }
+        v.extend(file_commands(sub, &name));
+    }
+    v
+}
+
+/// clap_complete's bash script offers only the flags where a command's positional goes
+/// (`memjam run <TAB>` never lists the pipeline files): in the blocks of `file_commands`,
+/// flags only after a `-`, files otherwise (the block's last, least indented fallback).
+fn bash_completes_files(script: &str, blocks: &[String]) -> String {
+    let mut out = String::with_capacity(script.len());
+    let mut inside = false;
+    for line in script.lines() {
+        let t = line.trim();
+        if let Some(name) = t.strip_suffix(')').filter(|n| n.starts_with("memjam")) {
+            if line.starts_with("        ") && !line.starts_with("         ") {
+                inside = blocks.iter().any(|b| b == name);
+            }
+        }
+        let line = if inside && t.starts_with("if [[ ${cur} == -* || ${COMP_CWORD} -eq ") {
+            line.replace(
+                &t["if [[ ${cur} == -*".len()..t.find(" ]]").unwrap_or(t.len())],
+                "",
+            )
+        } else if inside
+            && line == r#"            COMPREPLY=( $(compgen -W "${opts}" -- "${cur}") )"#
+        {
+            line.replace(r#"-W "${opts}""#, "-f")
+        } else {
+            line.to_string()
+        };
+        out.push_str(&line);
+        out.push('\n');
+    }
+    out
 }
 
 /// The sections clap_mangen does not write: what the exit codes mean and which environment
@@ -303,6 +363,44 @@ mod tests {
                     .unwrap_or_else(|e| panic!("memjam-{n}.1: {e}"));
             assert!(page.contains(".SH \"EXIT STATUS\"") && page.contains(".SH ENVIRONMENT"));
         }
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    /// `memjam run <TAB>` completes a pipeline file in bash, `memjam run --jo<TAB>` the flag.
+    #[test]
+    fn bash_completes_a_pipeline_file() {
+        let mut script = Vec::new();
+        clap_complete::generate(
+            clap_complete::Shell::Bash,
+            &mut Cli::command(),
+            "memjam",
+            &mut script,
+        );
+        let script = super::bash_completes_files(
+            &String::from_utf8(script).unwrap(),
+            &super::file_commands(&Cli::command(), "memjam"),
+        );
+        let dir = std::env::temp_dir().join(format!("memjam-compl-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        std::fs::write(dir.join("memjam.bash"), script).unwrap();
+        std::fs::write(dir.join("study.toml"), "").unwrap();
+        let probe = r#"source memjam.bash
+COMP_WORDS=(memjam run stu); COMP_CWORD=2; _memjam memjam stu run; echo "${COMPREPLY[@]}"
+COMP_WORDS=(memjam run --jo); COMP_CWORD=2; _memjam memjam --jo run; echo "${COMPREPLY[@]}"
+"#;
+        let o = std::process::Command::new("bash")
+            .arg("-c")
+            .arg(probe)
+            .current_dir(&dir)
+            .output()
+            .unwrap();
+        let out = String::from_utf8_lossy(&o.stdout);
+        assert_eq!(
+            out,
+            "study.toml\n--jobs\n",
+            "{}",
+            String::from_utf8_lossy(&o.stderr)
+        );
         let _ = std::fs::remove_dir_all(&dir);
     }
 }

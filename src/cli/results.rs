@@ -19,6 +19,7 @@ use super::{failed, Failure};
 #[derive(Args)]
 pub struct ConstantsArgs {
     /// The pipeline file (TOML: explicit stages or a [scene]).
+    #[arg(value_hint = clap::ValueHint::FilePath)]
     pipeline: PathBuf,
     /// One JSON object keyed by constant name.
     #[arg(long)]
@@ -33,6 +34,7 @@ pub struct ConstantsArgs {
 #[derive(Args)]
 pub struct PredictArgs {
     /// The pipeline file (TOML: explicit stages or a [scene]).
+    #[arg(value_hint = clap::ValueHint::FilePath)]
     pipeline: PathBuf,
     /// Whose constants the model ran with: ours (our fit, the paper's where ours are
     /// missing) or the paper's.
@@ -45,6 +47,7 @@ pub struct PredictArgs {
 #[derive(Args)]
 pub struct ReportArgs {
     /// A pipeline file (default: the embedded pipelines/quick.toml).
+    #[arg(value_hint = clap::ValueHint::FilePath)]
     pipeline: Option<PathBuf>,
     /// Where index.html, README.md and the figures go.
     #[arg(short, long, default_value = "report", value_name = "DIR")]
@@ -69,7 +72,7 @@ pub struct ExportArgs {
     object: String,
     /// Read OBJECT as a stage of this pipeline file (as `memjam table` names them), e.g.
     /// `memjam export prepare@s1 --pipeline pipelines/quick.toml`.
-    #[arg(long, value_name = "FILE")]
+    #[arg(value_hint = clap::ValueHint::FilePath, long, value_name = "FILE")]
     pipeline: Option<PathBuf>,
     /// vtu (ParaView), xyz (extended XYZ, OVITO), network (the strong-force network as VTK
     /// polylines), lammps-data (a `read_data` file, atom_style sphere, units si), lammps-dump

@@ -20,6 +20,7 @@ use super::{failed, signals, Failure};
 #[derive(Args)]
 pub struct RunArgs {
     /// The pipeline file (TOML: explicit stages or a [scene]).
+    #[arg(value_hint = clap::ValueHint::FilePath)]
     pipeline: PathBuf,
     /// Run only what these stages or target groups need (default: the pipeline's targets).
     #[arg(long = "target", value_name = "STAGE|GROUP")]
@@ -44,6 +45,7 @@ pub struct RunArgs {
 #[derive(Args)]
 pub struct ReproduceArgs {
     /// A pipeline file (default: the embedded pipelines/quick.toml).
+    #[arg(value_hint = clap::ValueHint::FilePath)]
     pipeline: Option<PathBuf>,
     /// Stages run side by side (0: the number of cores).
     #[arg(short, long, default_value_t = 0)]
@@ -55,6 +57,7 @@ pub struct ReproduceArgs {
 #[derive(Args)]
 pub struct PlanArgs {
     /// The pipeline file (TOML: explicit stages or a [scene]).
+    #[arg(value_hint = clap::ValueHint::FilePath)]
     pipeline: PathBuf,
     /// Engine throughput per core used for the time estimate [particle-steps/s]. Default:
     /// measured on this host once (a few seconds: N = 1000, one thread) and cached per CPU

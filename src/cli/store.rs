@@ -13,6 +13,7 @@ use memjam::pipeline::plan::Plan;
 #[derive(Args)]
 pub struct StatusArgs {
     /// The pipeline file (TOML: explicit stages or a [scene]).
+    #[arg(value_hint = clap::ValueHint::FilePath)]
     pipeline: PathBuf,
     /// One JSON object: the pipeline's name and every stage's state, key and cost.
     #[arg(long)]
@@ -32,6 +33,7 @@ pub struct LogArgs {
 #[derive(Args)]
 pub struct WhyArgs {
     /// The pipeline file (TOML: explicit stages or a [scene]).
+    #[arg(value_hint = clap::ValueHint::FilePath)]
     pipeline: PathBuf,
     /// The stage to explain.
     stage: String,
@@ -59,6 +61,7 @@ pub struct GcArgs {
     /// Pipeline files whose objects stay (default: pipelines/*.toml, the embedded default
     /// scene and every pipeline file a run on this store read that is still on disk; then
     /// nothing is removed without --yes).
+    #[arg(value_hint = clap::ValueHint::FilePath)]
     pipelines: Vec<PathBuf>,
     /// Say what would be removed, remove nothing.
     #[arg(short = 'n', long)]

@@ -18,6 +18,7 @@ use super::{failed, Failure};
 #[derive(Args)]
 pub struct TableArgs {
     /// The pipeline file (TOML: explicit stages or a [scene]).
+    #[arg(value_hint = clap::ValueHint::FilePath)]
     pipeline: PathBuf,
     /// A stage of the pipeline (as `memjam status` names it).
     stage: String,
@@ -37,6 +38,7 @@ pub struct TableArgs {
 #[derive(Args)]
 pub struct CatalogArgs {
     /// The pipeline file (TOML: explicit stages or a [scene]).
+    #[arg(value_hint = clap::ValueHint::FilePath)]
     pipeline: PathBuf,
     /// The folder to write: KIND/TABLE/stage=NAME/K=V/…/TABLE.parquet links into the store
     /// (a hive-partitioned dataset per stage kind and table; K=V are the parameters, the
