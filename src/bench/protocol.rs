@@ -15,7 +15,7 @@
 //! starts from the same prepared packings (differences paired by seed, with their standard
 //! error); a different dt is a different realization (compared unpaired, with the seed sds).
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
 use super::accuracy::{run_scene, stored_table};
@@ -182,40 +182,104 @@ pub fn settings() -> Vec<Protocol> {
 }
 
 /// One seed of one setting.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct ProtocolRun {
+    #[serde(skip_deserializing, default = "protocol_knob")]
     pub knob: &'static str,
     pub setting: String,
     pub seed: u64,
     pub cycles: u64,
+    #[serde(deserialize_with = "nan_or")]
     pub dt_over_tc: f64,
     /// Particle-steps of everything but the preparation; of the cycles and of the shears.
+    #[serde(deserialize_with = "nan_or")]
     pub particle_steps: f64,
+    #[serde(deserialize_with = "nan_or")]
     pub particle_steps_iso: f64,
+    #[serde(deserialize_with = "nan_or")]
     pub particle_steps_shear: f64,
     /// The cycles' particle-steps up to the end of each cycle 1..=cycles (so that a short
     /// sweep is priced against the same cycles of the reference).
+    #[serde(deserialize_with = "nan_or_vec")]
     pub iso_steps_by_cycle: Vec<f64>,
+    #[serde(deserialize_with = "nan_or")]
     pub seconds: f64,
     /// φ_J of the unloading branch of cycle 1, 5, 10, 15 (NaN where the fit failed or the
     /// setting ran fewer cycles).
+    #[serde(deserialize_with = "nan_or")]
     pub phi_j: f64,
+    #[serde(deserialize_with = "nan_or")]
     pub phi_j_c5: f64,
+    #[serde(deserialize_with = "nan_or")]
     pub phi_j_c10: f64,
+    #[serde(deserialize_with = "nan_or")]
     pub phi_j_last: f64,
     /// eq:strexp on this seed's φ_J(M), φ_c free (NaN when it does not converge: fifteen
     /// points rarely fix four parameters; the summary fits all seeds at once).
+    #[serde(deserialize_with = "nan_or")]
     pub phi_j_inf: f64,
     /// φ_J of every cycle 1..=cycles (NaN where the branch's fit failed).
+    #[serde(deserialize_with = "nan_or_vec")]
     pub phi_j_cycles: Vec<f64>,
+    #[serde(deserialize_with = "nan_or")]
     pub p_max: f64,
+    #[serde(deserialize_with = "nan_or")]
     pub c_star_max: f64,
     /// ε_SJ at LOADING_PHI and CYCLE_PHI (0: jammed before the shear; NaN: never jammed).
+    #[serde(deserialize_with = "nan_or_vec")]
     pub eps_sj: Vec<f64>,
     /// Of the state through the cycle: ε_SJ,R after the reversal, β_s of the τ/p growth.
+    #[serde(deserialize_with = "nan_or")]
     pub eps_sj_r: f64,
+    #[serde(deserialize_with = "nan_or")]
     pub beta_s: f64,
     pub note: String,
+}
+
+fn protocol_knob() -> &'static str {
+    "protocol"
+}
+
+/// JSON has no NaN: serde_json writes it as null, and a run read back gets it again.
+fn nan_or<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
+}
+
+fn nan_or_vec<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Vec<f64>, D::Error> {
+    let v = Vec::<Option<f64>>::deserialize(d)?;
+    Ok(v.into_iter().map(|x| x.unwrap_or(f64::NAN)).collect())
+}
+
+/// The reference's runs of an earlier bench's protocol.json (`--reference-from`), seeds
+/// 1..=`seeds`: its engine bits at dt = t_c/50 must be today's (the closing note of the run
+/// that reuses them says how that was checked). Refused when the file lacks a seed.
+pub fn reference_runs(json: &str, seeds: u64) -> Result<Vec<ProtocolRun>, String> {
+    #[derive(Deserialize)]
+    struct File {
+        runs: Vec<ProtocolRun>,
+    }
+    let f: File = serde_json::from_str(json).map_err(|e| format!("not a protocol.json: {e}"))?;
+    let reference = settings().swap_remove(0).label;
+    let mut runs: Vec<ProtocolRun> = f
+        .runs
+        .into_iter()
+        .filter(|r| r.setting == reference && (1..=seeds).contains(&r.seed))
+        .collect();
+    runs.sort_by_key(|r| r.seed);
+    runs.dedup_by_key(|r| r.seed);
+    if runs.len() as u64 != seeds {
+        return Err(format!(
+            "it holds {} of the reference's seeds 1..={seeds} ('{reference}')",
+            runs.len()
+        ));
+    }
+    if let Some(r) = runs.iter().find(|r| r.cycles != FULL_CYCLES) {
+        return Err(format!(
+            "its reference seed {} ran {} cycles, not {FULL_CYCLES}",
+            r.seed, r.cycles
+        ));
+    }
+    Ok(runs)
 }
 
 impl ProtocolRun {
@@ -1022,5 +1086,25 @@ mod tests {
             "{}",
             s[1].verdict
         );
+    }
+
+    /// A protocol.json's reference runs read back (`--reference-from`): NaN (written as
+    /// null) comes back as NaN, the other settings are left out, a missing seed is refused.
+    #[test]
+    fn the_reference_runs_of_an_earlier_json_are_read_back() {
+        let reference = settings().swap_remove(0).label;
+        let mut a = run(&reference, 1, 0.02, 0.664, 1e10);
+        a.phi_j_inf = f64::NAN;
+        a.eps_sj = vec![0.1, f64::NAN];
+        let b = run(&reference, 2, 0.02, 0.665, 1e10);
+        let other = run("dt=t_c/10 iso uniform shear uniform", 1, 0.1, 0.663, 2e9);
+        let json = serde_json::json!({ "runs": [b, other, a.clone()] }).to_string();
+        let got = reference_runs(&json, 2).unwrap();
+        assert_eq!(got.iter().map(|r| r.seed).collect::<Vec<_>>(), [1, 2]);
+        assert!(got[0].phi_j_inf.is_nan() && got[0].eps_sj[1].is_nan());
+        assert_eq!(got[0].phi_j, a.phi_j);
+        assert_eq!(got[0].phi_j_cycles, a.phi_j_cycles);
+        let err = reference_runs(&json, 3).unwrap_err();
+        assert!(err.contains("2 of the reference's seeds 1..=3"), "{err}");
     }
 }

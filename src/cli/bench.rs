@@ -74,6 +74,11 @@ pub enum BenchCmd {
         /// runs 15 (a short sweep is compared with the same cycles of it).
         #[arg(long, default_value_t = 15)]
         cycles: u64,
+        /// With `--knob protocol`: take the reference's runs from this earlier protocol.json
+        /// instead of running them (valid while the engine's bits at dt = t_c/50 are
+        /// unchanged: rerun one reference seed to check).
+        #[arg(long, value_name = "FILE", value_hint = clap::ValueHint::FilePath)]
+        reference_from: Option<PathBuf>,
         /// Where accuracy.parquet and the plot go.
         #[arg(long, default_value = "bench-accuracy")]
         out: PathBuf,
@@ -217,8 +222,17 @@ pub fn bench(which: BenchCmd) -> Result<(), Failure> {
             store,
             setting,
             cycles,
+            reference_from,
             ..
-        } if k == "protocol" => protocol(seeds.unwrap_or(8), cycles, &setting, &out, json, &store),
+        } if k == "protocol" => protocol(
+            seeds.unwrap_or(8),
+            cycles,
+            &setting,
+            reference_from.as_deref(),
+            &out,
+            json,
+            &store,
+        ),
         BenchCmd::Accuracy {
             budget,
             seeds,
@@ -540,6 +554,7 @@ fn protocol(
     seeds: u64,
     cycles: u64,
     labels: &[String],
+    reference_from: Option<&Path>,
     out: &Path,
     json: bool,
     store: &StoreArg,
@@ -553,7 +568,21 @@ fn protocol(
             pr::FULL_CYCLES
         )));
     }
-    let settings = pr::select(labels).map_err(Failure::Input)?;
+    let mut settings = pr::select(labels).map_err(Failure::Input)?;
+    let mut runs = Vec::new();
+    if let Some(f) = reference_from {
+        let text = std::fs::read_to_string(f)
+            .map_err(|e| Failure::Input(format!("--reference-from {}: {e}", f.display())))?;
+        let rs = pr::reference_runs(&text, seeds)
+            .map_err(|e| Failure::Input(format!("--reference-from {}: {e}", f.display())))?;
+        eprintln!(
+            "the reference's {} seeds from {} (not run again)",
+            rs.len(),
+            f.display()
+        );
+        runs.extend(rs);
+        settings.retain(|s| !s.is_reference());
+    }
     let st = store.open()?;
     let log = memjam::pipeline::events::EventLog::create(&st).map_err(failed)?;
     std::fs::create_dir_all(out).map_err(|e| Failure::Run(format!("{}: {e}", out.display())))?;
@@ -561,7 +590,6 @@ fn protocol(
         std::fs::write(out.join(name), bytes)
             .map_err(|e| Failure::Run(format!("{}: {e}", out.join(name).display())))
     };
-    let mut runs = Vec::new();
     for s in &settings {
         let rs = pr::measure(s, seeds, cycles, &st, &log).map_err(Failure::Run)?;
         for r in &rs {
@@ -592,6 +620,7 @@ fn protocol(
             "summary": summary,
             "winner": best.map(|b| &b.setting),
             "winner_cost": best.map(|b| b.cost_ratio),
+            "reference_from": reference_from.map(|f| f.display().to_string()),
             "cpu": memjam::bench::dem::cpu_model(),
         });
         serde_json::to_string(&v).map_err(failed)?
