@@ -198,6 +198,32 @@ fn quoted(src: &str) -> String {
 pub const MAX_STAGES: usize = 100_000;
 
 impl Plan {
+    /// A stage's upstream parameters, nearest first (breadth-first over its inputs).
+    pub fn upstream_params<'a>(&'a self, inst: &Instance) -> Vec<&'a Value> {
+        let mut out = Vec::new();
+        let mut seen = std::collections::BTreeSet::new();
+        let mut queue: std::collections::VecDeque<&str> =
+            inst.inputs.values().map(String::as_str).collect();
+        while let Some(u) = queue.pop_front() {
+            if !seen.insert(u) {
+                continue;
+            }
+            if let Some(up) = self.get(u) {
+                out.push(&up.params);
+                queue.extend(up.inputs.values().map(String::as_str));
+            }
+        }
+        out
+    }
+
+    /// A stage's estimated work in particle-steps (its kind's cost model; None without one).
+    pub fn estimate(&self, inst: &Instance) -> Option<f64> {
+        (inst.cost?)(&CostInput {
+            params: &inst.params,
+            upstream: self.upstream_params(inst),
+        })
+    }
+
     pub fn load(file: &Path, catalog: &dyn Catalog) -> Result<Plan, PipelineError> {
         let err = |line: Option<usize>, key: Option<String>, msg: String| PipelineError {
             file: file.to_path_buf(),

@@ -68,6 +68,21 @@ impl Lines {
     }
 }
 
+/// The run's overall line after a stage ran: stages settled, the cost model's particle-steps
+/// of the stages run so far against all it will run, and the time left at the pace so far.
+pub fn overall(settled: usize, of: usize, done: f64, total: f64, elapsed: f64) -> String {
+    let eta = if done > 0.0 && total >= done {
+        human_seconds((total - done) * elapsed / done)
+    } else {
+        "unknown".into()
+    };
+    format!(
+        "{} overall {settled} of {of} stages, {done:.2e} of {total:.2e} particle-steps \
+         (estimated), eta {eta}",
+        now_iso()
+    )
+}
+
 /// Seconds between two progress lines: `MEMJAM_PROGRESS_SECS`, default 30.
 fn progress_every() -> std::time::Duration {
     let secs = std::env::var("MEMJAM_PROGRESS_SECS")
@@ -126,6 +141,17 @@ pub fn iso8601(t: f64, millis: bool) -> String {
 #[cfg(test)]
 mod tests {
     use super::iso8601;
+
+    #[test]
+    fn the_overall_eta_is_the_work_left_at_the_pace_so_far() {
+        let l = super::overall(3, 10, 2e9, 8e9, 100.0);
+        assert!(
+            l.contains("overall 3 of 10 stages, 2.00e9 of 8.00e9"),
+            "{l}"
+        );
+        assert!(l.ends_with("eta 5m00s"), "{l}");
+        assert!(super::overall(1, 2, 0.0, 0.0, 5.0).ends_with("eta unknown"));
+    }
 
     #[test]
     fn iso_times_match_known_dates() {

@@ -141,22 +141,9 @@ pub fn status(
         .collect()
 }
 
-/// Each stage's upstream parameters, nearest first (breadth-first over its inputs).
+/// Each stage's upstream parameters, nearest first (see [`Plan::upstream_params`]).
 pub fn upstream_params<'a>(plan: &'a Plan, inst: &super::plan::Instance) -> Vec<&'a Value> {
-    let mut out = Vec::new();
-    let mut seen = BTreeSet::new();
-    let mut queue: std::collections::VecDeque<&str> =
-        inst.inputs.values().map(String::as_str).collect();
-    while let Some(u) = queue.pop_front() {
-        if !seen.insert(u) {
-            continue;
-        }
-        if let Some(up) = plan.get(u) {
-            out.push(&up.params);
-            queue.extend(up.inputs.values().map(String::as_str));
-        }
-    }
-    out
+    plan.upstream_params(inst)
 }
 
 /// The plan's estimated work with each stage's own parameters passed through `transform`

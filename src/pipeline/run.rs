@@ -262,6 +262,13 @@ pub fn run(
         needed.iter().map(|_| Default::default()).collect();
     // Stages taken up so far, for "stage k of N" in a log.
     let taken = std::sync::atomic::AtomicUsize::new(0);
+    // The overall line: (settled, estimated work of the stages run, of all still to run).
+    let estimate: Vec<f64> = needed
+        .iter()
+        .map(|i| plan.estimate(i).unwrap_or(0.0))
+        .collect();
+    let tally = Mutex::new((0usize, 0.0f64, estimate.iter().sum::<f64>()));
+    let started = Instant::now();
     // Bars on a terminal, plain lines otherwise.
     let bars = std::io::stderr()
         .is_terminal()
@@ -329,10 +336,34 @@ pub fn run(
                 }
             }
         };
+        let overall = |r: &StageResult| {
+            let mut t = tally.lock().unwrap_or_else(|p| p.into_inner());
+            t.0 += 1;
+            match r.outcome {
+                Outcome::Ran { .. } => t.1 += estimate[k],
+                _ => t.2 -= estimate[k],
+            }
+            let line = super::progress::overall(
+                t.0,
+                needed.len(),
+                t.1,
+                t.2,
+                started.elapsed().as_secs_f64(),
+            );
+            if opts.verbose && matches!(r.outcome, Outcome::Ran { .. }) {
+                match &bars {
+                    Some(m) => {
+                        let _ = m.println(line);
+                    }
+                    None => eprintln!("{line}"),
+                }
+            }
+        };
         let mut g = state.lock().unwrap_or_else(|p| p.into_inner());
         match processed {
             Processed::Settled(slot, result) => {
                 say(&result);
+                overall(&result);
                 g.0[k] = slot;
                 g.1.push(result);
             }

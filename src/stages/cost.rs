@@ -76,9 +76,10 @@ fn leg_steps(m: &Material, de: f64, rate_tc: f64, profile: Profile, floor_share:
     }
 }
 
-/// The FIRE iterations a quasi-static increment takes, all legs together (most increments
-/// of an unjammed state take none, those of a jammed one tens to hundreds).
-const FIRE_ITERATIONS_PER_INCREMENT: f64 = 30.0;
+/// The FIRE iterations a quasi-static increment takes, averaged over a cycle to 0.82 (README
+/// "Protocols", the quasi-static row): the states losing their last contacts near φ_J take
+/// thousands, the jammed ones 70–300, so the mean is set by the floppy ones.
+const FIRE_ITERATIONS_PER_INCREMENT: f64 = 800.0;
 
 /// The share of an isotropic leg between φ_a and φ_b below [`LAW_FLOOR_BELOW_PHI`].
 fn iso_floor_share(phi_a: f64, phi_b: f64) -> f64 {
