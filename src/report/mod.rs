@@ -4,5 +4,6 @@
 pub mod assemble;
 pub mod constants;
 pub mod figures;
+pub mod names;
 pub mod page;
 pub mod plot;

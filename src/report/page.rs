@@ -312,7 +312,7 @@ body{{font-family:sans-serif;max-width:1200px;margin:2em auto;padding:0 1em;colo
 table{{border-collapse:collapse;font-size:0.9em}} td,th{{border:1px solid #ccc;padding:2px 6px;text-align:right}}\n\
 td:first-child,th:first-child{{text-align:left}} .far{{background:#fde}} .nf{{color:#888}}\n\
 figure{{margin:2em 0}} figure img{{max-width:100%;border:1px solid #eee}} figcaption{{font-size:0.9em}}\n\
-code{{font-size:0.9em}}\n</style></head><body>\n",
+code{{font-size:0.9em}} .code-name{{color:#888;font-size:0.75em}}\n</style></head><body>\n",
         esc(&p.pipeline)
     );
     let _ = write!(
@@ -355,8 +355,9 @@ code{{font-size:0.9em}}\n</style></head><body>\n",
         };
         let _ = writeln!(
             h,
-            "<tr class=\"constant\"{title}><td>{}</td><td{cls}>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{ds}</td><td>{}</td></tr>",
-            esc(&r.name), esc(&r.value), esc(&r.stderr), esc(&r.spread), esc(&r.paper), esc(&r.equation)
+            "<tr class=\"constant\"{title}><td>{} <code class=\"code-name\">{}</code></td><td{cls}>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{ds}</td><td title=\"{}\">{}</td></tr>",
+            esc(&super::names::symbol(&r.name)), esc(&r.name), esc(&r.value), esc(&r.stderr), esc(&r.spread), esc(&r.paper),
+            esc(&r.equation), esc(&super::names::equation(&r.equation))
         );
     }
     h.push_str("</table>\n<p>Not fitted: hover for the reason (also in <code>memjam constants</code>).</p>\n");
