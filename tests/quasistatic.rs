@@ -2,32 +2,14 @@
 //! mechanical equilibrium to its force tolerance, the leg lands on its target, and the bits
 //! are the same on 1 and 2 threads and after a resume from a state saved mid-leg.
 
+mod common;
+
 use memjam::dem::drive::{Flow, Profile, Sampler};
-use memjam::dem::init::{random_gas, GasSpec};
 use memjam::dem::{Engine, EngineConfig, EngineError, State};
-use memjam::material::Material;
 use memjam::measure::stress::stress;
 
-fn tc() -> f64 {
-    Material::default().contact_time()
-}
-
 fn jammed(n: usize, seed: u64) -> State {
-    let gas = random_gas(
-        &Material::default(),
-        &GasSpec {
-            n,
-            phi: 0.3,
-            seed,
-            v0: 0.05,
-        },
-    )
-    .unwrap();
-    let mut e = Engine::new(gas, EngineConfig::default()).unwrap();
-    e.isotropic_to(0.70, 3e-3 / tc(), Profile::Cosine, &mut Sampler::none())
-        .unwrap();
-    e.relax(1e-30, 2000, 500, &mut Sampler::none()).unwrap();
-    e.into_state()
+    common::jammed_state(n, seed)
 }
 
 const FTOL: f64 = 1e-3;

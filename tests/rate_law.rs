@@ -2,8 +2,9 @@
 //! target between its floor and ceiling, both laws end exactly on the leg's target, give the
 //! same bits on 1 and 2 threads, and resume from a saved state to the same bits.
 
+mod common;
+
 use memjam::dem::drive::{Flow, Profile, Sampler};
-use memjam::dem::init::{random_gas, GasSpec};
 use memjam::dem::{Engine, EngineConfig, EngineError, State};
 use memjam::material::Material;
 use memjam::measure::stress::stress;
@@ -14,21 +15,7 @@ fn tc() -> f64 {
 
 /// A jammed packing at φ = 0.70 (N = 1500: above the size run on one thread).
 fn jammed(seed: u64) -> State {
-    let gas = random_gas(
-        &Material::default(),
-        &GasSpec {
-            n: 1500,
-            phi: 0.3,
-            seed,
-            v0: 0.05,
-        },
-    )
-    .unwrap();
-    let mut e = Engine::new(gas, EngineConfig::default()).unwrap();
-    e.isotropic_to(0.70, 3e-3 / tc(), Profile::Cosine, &mut Sampler::none())
-        .unwrap();
-    e.relax(1e-30, 2000, 500, &mut Sampler::none()).unwrap();
-    e.into_state()
+    common::jammed_state(1500, seed)
 }
 
 const I: f64 = 1e-3;

@@ -91,9 +91,16 @@ fn iso_floor_share(phi_a: f64, phi_b: f64) -> f64 {
     (below / lo).ln() / (hi / lo).ln()
 }
 
-/// A shear leg under a law: at its floor where the state is not jammed. Without a measured
-/// rule, half of the strain.
-const SHEAR_FLOOR_SHARE: f64 = 0.5;
+/// A shear leg under a law: at its floor where the state is not jammed, a share of its strain
+/// measured on converged.toml's shears under the jammed shear law (2026-12-21, 58 stages:
+/// README "The converged scene"): 0.43 for the states between φ_c and φ_J (first loadings
+/// and cycles alike), 0.12 for those above [`LAW_FLOOR_BELOW_PHI`], jammed from the start
+/// (the law's rate there is I·√(p/ρ)/d, below its ceiling); their saturation relaxations
+/// stopped at 0.13 of their step limit, where the uniform shears of smoke and quick took
+/// 0.34 and 0.7.
+const SHEAR_FLOOR_SHARE: f64 = 0.43;
+const SHEAR_FLOOR_SHARE_JAMMED: f64 = 0.12;
+const SATURATION_SHARE_LAW: f64 = 0.13;
 
 /// The cost model of a stage kind (the DEM stages have one).
 pub fn model(kind: &str) -> Option<CostFn> {
@@ -143,8 +150,22 @@ pub fn shear(c: &CostInput) -> Option<f64> {
     // ends with a relaxation of its saturation state (a copy).
     let halves = p.halves();
     let legs = 1.0 + 2.0 * (halves - 1) as f64;
-    let drive = legs * leg_steps(&up.material, de, p.rate_tc, p.profile, SHEAR_FLOOR_SHARE);
-    Some(up.n * (drive + halves as f64 * relaxation_steps(&p.saturation, SATURATION_SHARE)))
+    let jammed = c
+        .inherited("phi")
+        .and_then(Value::as_f64)
+        .is_some_and(|phi| phi > LAW_FLOOR_BELOW_PHI);
+    let floor_share = if jammed {
+        SHEAR_FLOOR_SHARE_JAMMED
+    } else {
+        SHEAR_FLOOR_SHARE
+    };
+    let saturation = if p.profile.follows_state() {
+        SATURATION_SHARE_LAW
+    } else {
+        SATURATION_SHARE
+    };
+    let drive = legs * leg_steps(&up.material, de, p.rate_tc, p.profile, floor_share);
+    Some(up.n * (drive + halves as f64 * relaxation_steps(&p.saturation, saturation)))
 }
 
 #[cfg(test)]

@@ -161,3 +161,33 @@ pub fn object_diff(a: &[Object], b: &[Object]) -> Vec<String> {
     }
     out
 }
+
+/// A jammed packing at φ = 0.70: a gas of `n` at φ = 0.3 compressed by a cosine at
+/// ε̇·t_c = 3·10⁻³, then relaxed for 2000 steps (the rate-law and quasi-static tests' start).
+pub fn jammed_state(n: usize, seed: u64) -> memjam::dem::State {
+    use memjam::dem::drive::{Profile, Sampler};
+    use memjam::dem::init::{random_gas, GasSpec};
+    use memjam::dem::{Engine, EngineConfig};
+    use memjam::material::Material;
+    let m = Material::default();
+    let gas = random_gas(
+        &m,
+        &GasSpec {
+            n,
+            phi: 0.3,
+            seed,
+            v0: 0.05,
+        },
+    )
+    .unwrap();
+    let mut e = Engine::new(gas, EngineConfig::default()).unwrap();
+    e.isotropic_to(
+        0.70,
+        3e-3 / m.contact_time(),
+        Profile::Cosine,
+        &mut Sampler::none(),
+    )
+    .unwrap();
+    e.relax(1e-30, 2000, 500, &mut Sampler::none()).unwrap();
+    e.into_state()
+}
