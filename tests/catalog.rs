@@ -205,6 +205,7 @@ fn outputs_replace_a_planted_symlink_instead_of_writing_through_it() {
     std::fs::create_dir_all(&stale).unwrap();
     std::os::unix::fs::symlink(target, stale.join(format!("{table}.parquet"))).unwrap();
     std::fs::write(d.join(format!("cat/{kind}/notes.txt")), "mine").unwrap();
+    std::fs::create_dir_all(d.join("cat/my-empty-folder")).unwrap();
     let o = run(&["catalog", "toy.toml", "--out", "cat"]);
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(

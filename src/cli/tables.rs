@@ -345,22 +345,26 @@ pub fn catalog(a: CatalogArgs) -> Result<(), Failure> {
 /// Removes the table links under `out` that this catalog did not write: an earlier catalog's
 /// (another pipeline's, or stages this scene no longer has) would make a hive dataset mix
 /// partition layouts, which DuckDB refuses. Only links to `.parquet` files in a store's
-/// objects/ go; folders left empty go too. A user's own files are never touched.
+/// objects/ go, and the folders that held only such links. A user's own files and folders
+/// are never touched.
 fn remove_stale_links(
     out: &Path,
     written: &std::collections::BTreeSet<PathBuf>,
 ) -> std::io::Result<usize> {
+    /// Removes the stale links under `dir`; returns how many, and whether `dir` is left
+    /// empty. A folder goes only when it held such links and nothing else.
     fn walk(
         dir: &Path,
         written: &std::collections::BTreeSet<PathBuf>,
-        removed: &mut usize,
-    ) -> std::io::Result<bool> {
-        let mut empty = true;
+    ) -> std::io::Result<(usize, bool)> {
+        let (mut removed, mut empty) = (0, true);
         for e in std::fs::read_dir(dir)? {
             let path = e?.path();
             let meta = std::fs::symlink_metadata(&path)?;
             if meta.is_dir() {
-                if walk(&path, written, removed)? {
+                let (r, left_empty) = walk(&path, written)?;
+                removed += r;
+                if r > 0 && left_empty {
                     std::fs::remove_dir(&path)?;
                 } else {
                     empty = false;
@@ -374,18 +378,22 @@ fn remove_stale_links(
                     .any(|c| c.as_os_str() == "objects");
             if ours && !written.contains(&path) {
                 std::fs::remove_file(&path)?;
-                *removed += 1;
+                removed += 1;
             } else {
                 empty = false;
             }
         }
-        Ok(empty)
+        Ok((removed, empty))
     }
     let mut removed = 0;
     for e in std::fs::read_dir(out)? {
         let path = e?.path();
-        if std::fs::symlink_metadata(&path)?.is_dir() && walk(&path, written, &mut removed)? {
-            std::fs::remove_dir(&path)?;
+        if std::fs::symlink_metadata(&path)?.is_dir() {
+            let (r, left_empty) = walk(&path, written)?;
+            removed += r;
+            if r > 0 && left_empty {
+                std::fs::remove_dir(&path)?;
+            }
         }
     }
     Ok(removed)
