@@ -53,7 +53,7 @@ pub struct Fire {
 pub struct Minimised {
     pub iterations: u64,
     pub converged: bool,
-    /// max_i |F_i| / ⟨f_n⟩ at the end (0 without contacts).
+    /// max_i |F_i| / max(⟨f_n⟩, f_floor) at the end (0 without contacts).
     pub residual: f64,
 }
 
