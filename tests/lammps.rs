@@ -92,14 +92,49 @@ fn lammps(dir: &Path, m: &Material, steps: u64) -> Vec<(u64, f64, f64)> {
     rows
 }
 
-#[test]
-fn lammps_gives_memjams_pressure_and_contacts_on_the_same_state() {
+/// False (the test returns) only when LAMMPS is missing and MEMJAM_SKIP_LAMMPS=1 says so.
+fn lammps_installed() -> bool {
     if Command::new("lmp").arg("-h").output().is_err() {
         if std::env::var("MEMJAM_SKIP_LAMMPS").is_ok_and(|v| v == "1") {
             eprintln!("LAMMPS (lmp) not installed: skipped as MEMJAM_SKIP_LAMMPS=1 asks");
-            return;
+            return false;
         }
         panic!("LAMMPS (lmp) is not installed: apt-get install lammps (or MEMJAM_SKIP_LAMMPS=1)");
+    }
+    true
+}
+
+/// `bench dem --lammps` gives LAMMPS an input it runs, on 1 rank and on 2 (mpirun), for the
+/// steps and atoms memjam timed; both sides' timings and list builds are read.
+#[test]
+fn bench_dem_times_lammps_on_the_same_packing() {
+    if !lammps_installed() {
+        return;
+    }
+    for threads in ["1", "2"] {
+        let o = Command::new(BIN)
+            .args([
+                "bench", "dem", "--n", "300", "--steps", "200", "--pairs", "1",
+            ])
+            .args(["--lammps", "--json", "--threads", threads])
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        let run = &v["runs"][0];
+        assert_eq!(run["lammps"]["steps"], 200);
+        assert_eq!(run["lammps"]["atoms"], 300);
+        assert_eq!(run["lammps"]["procs"].to_string(), threads);
+        assert_eq!(run["memjam"]["steps"], 200);
+        assert!(run["lammps"]["seconds"].as_f64().unwrap() > 0.0);
+        assert!(v["lammps"].as_str().unwrap().starts_with("LAMMPS "));
+    }
+}
+
+#[test]
+fn lammps_gives_memjams_pressure_and_contacts_on_the_same_state() {
+    if !lammps_installed() {
+        return;
     }
     let dir = Scratch(std::env::temp_dir().join(format!("memjam-lammps-{}", std::process::id())));
     let _ = std::fs::remove_dir_all(&dir.0);

@@ -94,7 +94,7 @@ fn cache_file(b: &DemBench, dir: &Path) -> PathBuf {
 
 /// The prepared packing, from the cache when it holds one (a damaged file is prepared
 /// again and replaced, with a warning).
-fn prepared(b: &DemBench) -> Result<Engine, EngineError> {
+pub fn prepared(b: &DemBench) -> Result<Engine, EngineError> {
     let Some(dir) = &b.cache else {
         return prepare_packing(b);
     };
@@ -119,8 +119,16 @@ fn prepared(b: &DemBench) -> Result<Engine, EngineError> {
 /// Prepares a jammed packing at `phi` (untimed), then times `steps` steps at fixed volume.
 pub fn run(b: &DemBench) -> Result<DemBenchResult, EngineError> {
     let t0 = Instant::now();
-    let mut e = prepared(b)?;
-    let prepare_seconds = t0.elapsed().as_secs_f64();
+    let e = prepared(b)?;
+    time_steps(b, e, t0.elapsed().as_secs_f64())
+}
+
+/// Times `b.steps` steps of the prepared engine `e` at fixed volume.
+pub fn time_steps(
+    b: &DemBench,
+    mut e: Engine,
+    prepare_seconds: f64,
+) -> Result<DemBenchResult, EngineError> {
     if let Some(isa) = b.isa {
         if !isa.detected() {
             let runs: Vec<&str> = crate::dem::kernels::Isa::available()

@@ -5,6 +5,7 @@ pub mod calibrate;
 pub mod collision;
 pub mod criteria;
 pub mod dem;
+pub mod lammps;
 pub mod observables;
 pub mod protocol;
 pub mod rate_law;

@@ -46,6 +46,14 @@ pub enum BenchCmd {
         isa: Option<memjam::dem::kernels::Isa>,
         #[command(flatten)]
         mat: MaterialArgs,
+        /// Time LAMMPS (`lmp`, or $MEMJAM_LAMMPS; `mpirun -np T` for T threads) on the same
+        /// packing, contact law, dt, skin and steps, interleaved with memjam's runs (with
+        /// --cache, its data file and input stay in DIR/lammps-n<N>-s<seed>/).
+        #[arg(long)]
+        lammps: bool,
+        /// With `--lammps`: interleaved pairs of runs (medians are reported).
+        #[arg(long, default_value_t = 5)]
+        pairs: usize,
         /// One JSON document on standard output instead of tables.
         #[arg(long)]
         json: bool,
@@ -320,6 +328,8 @@ pub fn bench(which: BenchCmd) -> Result<(), Failure> {
             cache,
             isa,
             mat,
+            lammps,
+            pairs,
             json,
         } => {
             let config = EngineConfig {
@@ -337,6 +347,9 @@ pub fn bench(which: BenchCmd) -> Result<(), Failure> {
                 cache,
             )?;
             b.isa = isa;
+            if lammps {
+                return thread_pool(threads)?.install(|| versus_lammps(&b, pairs, json));
+            }
             let r = thread_pool(threads)?
                 .install(|| run_dem_bench(&b))
                 .map_err(|e| match e {
@@ -365,6 +378,101 @@ pub fn bench(which: BenchCmd) -> Result<(), Failure> {
             println!("state_hash            {}", r.state_hash);
             Ok(())
         }
+    }
+}
+
+/// `bench dem --lammps`: memjam and LAMMPS on one packing, `pairs` interleaved runs each,
+/// on as many threads (memjam) as ranks (LAMMPS).
+fn versus_lammps(b: &DemBench, pairs: usize, json: bool) -> Result<(), Failure> {
+    use memjam::bench::{dem, lammps};
+    if pairs == 0 {
+        return Err(Failure::Input(
+            "--pairs 0: at least one pair of runs".into(),
+        ));
+    }
+    let version = lammps::version().map_err(Failure::Input)?;
+    let engine_err = |e: memjam::dem::EngineError| match e {
+        memjam::dem::EngineError::Input(m) => Failure::Input(m),
+        e => failed(e),
+    };
+    let t0 = std::time::Instant::now();
+    let state = dem::prepared(b).map_err(engine_err)?.state().clone();
+    let prepare_seconds = t0.elapsed().as_secs_f64();
+    let threads = rayon::current_num_threads();
+    // With --cache the inputs stay there, to be rerun or read by hand; otherwise they go.
+    let (dir, _cleanup) = match &b.cache {
+        Some(c) => (c.join(format!("lammps-n{}-s{}", b.n, b.seed)), None),
+        None => {
+            let d =
+                std::env::temp_dir().join(format!("memjam-bench-lammps-{}", std::process::id()));
+            (d.clone(), Some(RemoveOnDrop(d)))
+        }
+    };
+    let skin = b.config.skin * b.material.r_mean;
+    lammps::write_inputs(&dir, &state, &b.material, skin, b.steps).map_err(failed)?;
+    let mut runs = Vec::new();
+    for i in 0..pairs {
+        let e = memjam::dem::Engine::new(state.clone(), b.config.clone()).map_err(engine_err)?;
+        let m = dem::time_steps(b, e, prepare_seconds).map_err(engine_err)?;
+        let l = lammps::run(&dir, threads).map_err(failed)?;
+        if !json {
+            if i == 0 {
+                println!("cpu {} · memjam tier {} · {version}", m.cpu, m.isa);
+                println!(
+                    "N = {}, φ = {:.4}, {} steps, {threads} threads (LAMMPS: {threads} MPI ranks)",
+                    m.n, m.phi, m.steps
+                );
+                println!("pair  memjam [s]  LAMMPS [s]  ratio  (memjam pair+gather / LAMMPS pair [s], list builds)");
+            }
+            println!(
+                "{:>4}  {:>10.3}  {:>10.3}  {:>5.2}  ({:.3} / {:.3}, {} / {})",
+                i + 1,
+                m.seconds,
+                l.seconds,
+                l.seconds / m.seconds,
+                m.forces_s,
+                l.pair_s,
+                m.neighbor_builds,
+                l.neighbor_builds
+            );
+        }
+        runs.push((m, l));
+    }
+    let med = |mut v: Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        let k = v.len();
+        if k % 2 == 1 {
+            v[k / 2]
+        } else {
+            0.5 * (v[k / 2 - 1] + v[k / 2])
+        }
+    };
+    let memjam_s = med(runs.iter().map(|r| r.0.seconds).collect());
+    let lammps_s = med(runs.iter().map(|r| r.1.seconds).collect());
+    let ratio = med(runs.iter().map(|r| r.1.seconds / r.0.seconds).collect());
+    if json {
+        let v = serde_json::json!({
+            "cpu": runs[0].0.cpu, "isa": runs[0].0.isa, "lammps": version, "threads": threads,
+            "median_memjam_s": memjam_s, "median_lammps_s": lammps_s,
+            "median_pair_ratio": ratio,
+            "runs": runs.iter().map(|(m, l)| serde_json::json!({"memjam": m, "lammps": l})).collect::<Vec<_>>(),
+        });
+        println!("{v}");
+    } else {
+        println!(
+            "median  {memjam_s:>8.3}  {lammps_s:>10.3}  {ratio:>5.2}   memjam/LAMMPS speed: {ratio:.2}× (median of the pairs' ratios; ratio of medians {:.2}×)",
+            lammps_s / memjam_s
+        );
+        println!("state_hash (memjam, every run) {}", runs[0].0.state_hash);
+    }
+    Ok(())
+}
+
+struct RemoveOnDrop(PathBuf);
+
+impl Drop for RemoveOnDrop {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
     }
 }
 

@@ -236,10 +236,10 @@ pub fn plan(a: PlanArgs) -> Result<(), Failure> {
         (f64::NAN, "no priced stages".to_string())
     };
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
-    // What is left to run, and its wall time: the work over the cores, or the longest chain.
+    // What is left to run, and its wall time: the runner's schedule of it on `cores` jobs.
     let (to_run, by_sibling) = queries::work_to_run(&plan, &st, &events);
     let remaining: f64 = to_run.iter().sum();
-    let (shared, chain) = queries::wall_bound(&plan, &to_run, cores);
+    let wall = queries::scheduled_wall(&plan, &to_run, cores);
     let per_hour = |work: f64| {
         if work > 0.0 {
             work / throughput / 3600.0
@@ -247,12 +247,7 @@ pub fn plan(a: PlanArgs) -> Result<(), Failure> {
             0.0
         }
     };
-    let hours = per_hour(shared.max(chain));
-    let bound = if chain > shared {
-        "its longest chain of stages"
-    } else {
-        "its work over the cores"
-    };
+    let hours = per_hour(wall);
     // The same scene without its rate laws (each leg uniform at its law's floor).
     let uniform = queries::total_cost_with(&plan, &memjam::stages::rate_floor::at_floor);
     let has_laws = uniform > total * (1.0 + 1e-9);
@@ -318,7 +313,8 @@ pub fn plan(a: PlanArgs) -> Result<(), Failure> {
                 }
                 println!(
                     "estimated work: {remaining:.3e} particle-steps to run{cached} = {} here \
-                     ({bound}; {cores} cores at {throughput:.2e} particle-steps/s each, {whence})",
+                     (its stages scheduled as `run` takes them, one per core; {cores} cores at \
+                     {throughput:.2e} particle-steps/s each, {whence})",
                     duration(hours)
                 );
             }

@@ -216,23 +216,61 @@ pub fn work_to_run(plan: &Plan, status: &[StageStatus], events: &[Event]) -> (Ve
     (costs, by_sibling)
 }
 
-/// The estimated wall time's two lower bounds, in particle-steps of one core: the work of the stages
-/// still to run shared over `cores`, and the longest chain of them (a stage runs on one core
-/// below the engine's serial size, and no stage starts before its inputs). `costs[i]` is the
-/// work of `plan.instances[i]` still to do (0 when cached or not priced).
-pub fn wall_bound(plan: &Plan, costs: &[f64], cores: usize) -> (f64, f64) {
-    let mut chain: HashMap<&str, f64> = HashMap::new();
-    let mut longest: f64 = 0.0;
-    for (inst, &c) in plan.instances.iter().zip(costs) {
-        let before = inst
-            .inputs
-            .values()
-            .filter_map(|u| chain.get(u.as_str()))
-            .fold(0.0f64, |a, &b| a.max(b));
-        chain.insert(&inst.name, before + c);
-        longest = longest.max(before + c);
+/// The estimated wall time, in particle-steps of one core: the run's own schedule replayed
+/// (`jobs` workers, each taking the first stage in plan order whose inputs are done, as
+/// `pipeline::run` does; a stage on one worker's share of the cores). `costs[i]` is the work of
+/// `plan.instances[i]` still to do (0 when cached or not priced). It is never below the work
+/// over the workers nor below the longest chain of stages.
+pub fn scheduled_wall(plan: &Plan, costs: &[f64], jobs: usize) -> f64 {
+    let index: HashMap<&str, usize> = plan
+        .instances
+        .iter()
+        .enumerate()
+        .map(|(k, i)| (i.name.as_str(), k))
+        .collect();
+    let inputs: Vec<Vec<usize>> = plan
+        .instances
+        .iter()
+        .map(|i| {
+            i.inputs
+                .values()
+                .filter_map(|u| index.get(u.as_str()).copied())
+                .collect()
+        })
+        .collect();
+    schedule(&inputs, costs, jobs)
+}
+
+/// When the last of the stages ends, each stage `k` taking `costs[k]` after its `inputs[k]`,
+/// on `jobs` workers that take the first ready stage in order.
+fn schedule(inputs: &[Vec<usize>], costs: &[f64], jobs: usize) -> f64 {
+    let n = inputs.len();
+    let (mut started, mut done) = (vec![false; n], vec![false; n]);
+    let mut running: Vec<(f64, usize)> = Vec::new();
+    let mut now = 0.0f64;
+    loop {
+        while running.len() < jobs.max(1) {
+            let Some(k) = (0..n).find(|&k| !started[k] && inputs[k].iter().all(|&u| done[u]))
+            else {
+                break;
+            };
+            started[k] = true;
+            running.push((now + costs[k], k));
+        }
+        // The next stage to end (the earliest in plan order on a tie, as the runner would).
+        let Some(next) = (0..running.len()).min_by(|&a, &b| {
+            running[a]
+                .0
+                .total_cmp(&running[b].0)
+                .then(running[a].1.cmp(&running[b].1))
+        }) else {
+            break;
+        };
+        let (end, k) = running.swap_remove(next);
+        now = end;
+        done[k] = true;
     }
-    (costs.iter().sum::<f64>() / cores.max(1) as f64, longest)
+    now
 }
 
 /// The objects (key, file name) holding a file whose blake3 is `hash`, in key order.
@@ -478,4 +516,30 @@ pub fn unreachable(
         }
     }
     Ok(all.into_iter().filter(|k| !live.contains(k)).collect())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::schedule;
+
+    #[test]
+    fn a_schedule_is_the_runners() {
+        // Three independent stages of 1 on two workers: 2, not the work over the cores (1.5).
+        assert_eq!(
+            schedule(&[vec![], vec![], vec![]], &[1.0, 1.0, 1.0], 2),
+            2.0
+        );
+        // A chain is serial however many workers there are.
+        assert_eq!(
+            schedule(&[vec![], vec![0], vec![1]], &[1.0, 2.0, 3.0], 4),
+            6.0
+        );
+        // The first ready stage in order goes first: the long stage 0 holds one worker while
+        // the other runs 1 then 2 (2 waits for 1).
+        let inputs = [vec![], vec![], vec![1], vec![0, 2]];
+        assert_eq!(schedule(&inputs, &[5.0, 1.0, 1.0, 1.0], 2), 6.0);
+        // On one worker: the sum.
+        assert_eq!(schedule(&inputs, &[5.0, 1.0, 1.0, 1.0], 1), 8.0);
+        assert_eq!(schedule(&[], &[], 2), 0.0);
+    }
 }
