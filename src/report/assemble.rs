@@ -176,7 +176,7 @@ fn bench_outputs(dir: &Path, out: &Path) -> Result<(Option<Table>, Option<RateLa
     }
     let rate_law = match laws {
         Some(t) => {
-            use crate::bench::rate_law as law;
+            use super::rate_law as law;
             let summary = law::summarise(&law::runs_from_table(&t)?);
             let (head, rows) = law::summary_rows(&summary);
             Some(RateLaw {

@@ -7,3 +7,4 @@ pub mod figures;
 pub mod names;
 pub mod page;
 pub mod plot;
+pub mod rate_law;

@@ -44,7 +44,7 @@ pub struct Page<'a> {
     pub rate_law: Option<RateLaw>,
 }
 
-/// The rate-law bench's summary as text (from `bench::rate_law::summary_rows`).
+/// The rate-law bench's summary as text (from `report::rate_law::summary_rows`).
 pub struct RateLaw {
     pub note: String,
     pub head: Vec<String>,
