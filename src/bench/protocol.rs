@@ -19,12 +19,13 @@ use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
 use super::accuracy::{run_scene, stored_table};
-use super::rate_law::mean_sd;
+use super::rate_law::{mean_sd, PHI_MAX};
 use crate::fit::relations::{fit_strexp, StrexpData};
 use crate::pipeline::events::{read_all, EventKind, EventLog};
 use crate::pipeline::store::Store;
 use crate::pipeline::table::Table;
 use crate::report::plot::{Figure, Panel};
+use crate::stages::id::StageId;
 
 pub const N: usize = 1000;
 pub const FULL_CYCLES: u64 = 15;
@@ -84,10 +85,10 @@ impl Protocol {
             "[pipeline]\nname = \"bench-protocol\"\ntargets = [\"analysis\"]\n\n[scene]\nn = {N}\n\
              seeds = [{}]\nmaterial = {{ dt_over_tc = {:?} }}\n\
              rate_tc = {:e}\nprepare_rate_tc = 1e-3\nprepare_profile = \"cosine\"\n\
-             profile = {}\nphi_max = [0.82]\ncycles = {cycles}\n\
+             profile = {}\nphi_max = [{PHI_MAX}]\ncycles = {cycles}\n\
              relax = {{ ke_tol = 1e-10, max_steps = 60000, check_every = 1000 }}\n\
-             shear = [{{ phi_max = 0.82, phi = [{LOADING_PHI}], loading_only = true }}, \
-             {{ phi_max = 0.82, phi = [{CYCLE_PHI}], cycles = 1, loading_only = false }}]\n\
+             shear = [{{ phi_max = {PHI_MAX}, phi = [{LOADING_PHI}], loading_only = true }}, \
+             {{ phi_max = {PHI_MAX}, phi = [{CYCLE_PHI}], cycles = 1, loading_only = false }}]\n\
              shear_amplitude = {AMPLITUDE:?}\nshear_rate_tc = {:e}\nshear_profile = {}\n\
              shear_relax = {{ ke_tol = 1e-9, max_steps = 1, check_every = 1 }}\n",
             seeds.join(", "),
@@ -313,7 +314,10 @@ fn measure_seed(
     };
     let read = |key: &str, t: &str| stored_table(store, key, t);
     let e = |x: crate::pipeline::table::TableError| x.to_string();
-    let pj = read(&key(&format!("analyse@s{seed}@0.82"))?, "phi_j")?;
+    let pj = read(
+        &key(&StageId::analyse_iso(seed, PHI_MAX).to_string())?,
+        "phi_j",
+    )?;
     let (cy, ok, v) = (
         pj.get_u64("cycle").map_err(e)?,
         pj.get_bool("converged").map_err(e)?,
@@ -350,7 +354,7 @@ fn measure_seed(
     } else {
         f64::NAN
     };
-    let comp = key(&format!("comp@s{seed}@0.82"))?;
+    let comp = key(&StageId::overcompress(seed, PHI_MAX).to_string())?;
     let series = read(&comp, "series")?;
     let phi = series.get_f64("phi").map_err(e)?;
     let (step, cycle) = (
@@ -376,7 +380,10 @@ fn measure_seed(
     let mut eps_sj = Vec::new();
     let (mut eps_sj_r, mut beta_s) = (f64::NAN, f64::NAN);
     for phi in [LOADING_PHI, CYCLE_PHI] {
-        let sj = read(&key(&format!("analyse@s{seed}@0.82@{phi}"))?, "summary")?;
+        let sj = read(
+            &key(&StageId::analyse_shear(seed, PHI_MAX, phi).to_string())?,
+            "summary",
+        )?;
         if sj.get_bool("jammed_initially").map_err(e)?[0] {
             note.push(format!("jammed at φ = {phi} before the shear"));
             eps_sj.push(0.0);
@@ -389,11 +396,13 @@ fn measure_seed(
         }
     }
     let (mut secs, mut iso, mut shear) = (0.0, 0.0, 0.0);
+    // This seed's cycles, relaxations and shears (the prepared packing is shared).
     let own = |name: &str| {
-        name.strip_prefix("comp@")
-            .or_else(|| name.strip_prefix("relax@"))
-            .or_else(|| name.strip_prefix("shear@"))
-            .is_some_and(|rest| rest.split('@').next() == Some(&format!("s{seed}")))
+        matches!(
+            name.parse::<StageId>(),
+            Ok(id @ (StageId::Overcompress(_) | StageId::Relax(_) | StageId::Shear(_)))
+                if id.seed() == Some(seed)
+        )
     };
     for r in summary.results.iter().filter(|r| own(&r.name)) {
         if let Some(f) = events
@@ -668,13 +677,7 @@ pub fn summarise(runs: &[ProtocolRun]) -> Vec<ProtocolSummary> {
                 eps_sj_r: x.f(|r| r.eps_sj_r),
                 beta_s: x.f(|r| r.beta_s),
                 passes: !is_ref && why.is_empty(),
-                verdict: if is_ref {
-                    "reference".into()
-                } else if why.is_empty() {
-                    "within tolerance".into()
-                } else {
-                    why.join("; ")
-                },
+                verdict: super::rate_law::verdict(is_ref, &why),
             }
         })
         .collect()
@@ -739,7 +742,7 @@ pub fn winner(s: &[ProtocolSummary]) -> Option<&ProtocolSummary> {
 
 pub fn protocol() -> String {
     format!(
-        "N = {N}, {FULL_CYCLES} cycles to φ_max = 0.82 (a short sweep: fewer, compared with the \
+        "N = {N}, {FULL_CYCLES} cycles to φ_max = {PHI_MAX} (a short sweep: fewer, compared with the \
          same cycles of the reference), a first loading at φ = {LOADING_PHI} and a ±{AMPLITUDE} \
          cycle at φ = {CYCLE_PHI} from the first unloading; reference: uniform ε̇·t_c = \
          {REFERENCE_RATE:e} at dt = t_c/{REFERENCE_DT}; a setting passes within {TOL_PHI_J:e} \

@@ -17,9 +17,10 @@ use crate::pipeline::store::Store;
 use crate::report::plot::{Figure, Guide, Mark, Panel, Series};
 pub use crate::report::rate_law::{
     cheapest, is_reference, mean_sd, protocol, runs_from_table, summarise, summary_rows, table,
-    LawRun, LawSummary, CEILING, CYCLES, N, REFERENCE_RATE, SHEAR_AMPLITUDE, SHEAR_PHI,
-    TARGET_COST, TOL_PHI_J,
+    verdict, LawRun, LawSummary, CEILING, CYCLES, N, PHI_MAX, REFERENCE_RATE, SHEAR_AMPLITUDE,
+    SHEAR_PHI, TARGET_COST, TOL_PHI_J,
 };
+use crate::stages::id::StageId;
 
 /// One rate law at one setting.
 #[derive(Clone, Debug, PartialEq, Serialize)]
@@ -44,9 +45,9 @@ impl LawSetting {
         format!(
             "[pipeline]\nname = \"bench-rate-law\"\ntargets = [\"analysis\"]\n\n[scene]\nn = {N}\n\
              seeds = [{seed}]\nrate_tc = {:e}\nprepare_rate_tc = 1e-3\nprepare_profile = \"cosine\"\n\
-             profile = {}\nphi_max = [0.82]\ncycles = {CYCLES}\n\
+             profile = {}\nphi_max = [{PHI_MAX}]\ncycles = {CYCLES}\n\
              relax = {{ ke_tol = 1e-10, max_steps = 60000, check_every = 1000 }}\n\
-             shear = [{{ phi_max = 0.82, phi = [{}] }}]\nshear_rate_tc = {:e}\n\
+             shear = [{{ phi_max = {PHI_MAX}, phi = [{}] }}]\nshear_rate_tc = {:e}\n\
              shear_profile = {}\n\
              shear_amplitude = {SHEAR_AMPLITUDE:?}\nshear_loading_only = true\n\
              shear_relax = {{ ke_tol = 1e-9, max_steps = 1, check_every = 1 }}\n",
@@ -129,7 +130,10 @@ fn measure(s: &LawSetting, seed: u64, store: &Store, log: &EventLog) -> Result<L
     };
     let read = |key: &str, t: &str| stored_table(store, key, t);
     let e = |x: crate::pipeline::table::TableError| x.to_string();
-    let pj = read(&key(&format!("analyse@s{seed}@0.82"))?, "phi_j")?;
+    let pj = read(
+        &key(&StageId::analyse_iso(seed, PHI_MAX).to_string())?,
+        "phi_j",
+    )?;
     let (cy, ok, v) = (
         pj.get_u64("cycle").map_err(e)?,
         pj.get_bool("converged").map_err(e)?,
@@ -140,7 +144,10 @@ fn measure(s: &LawSetting, seed: u64, store: &Store, log: &EventLog) -> Result<L
             .find(|&i| cy[i] == c && ok[i])
             .map_or(f64::NAN, |i| v[i])
     };
-    let series = read(&key(&format!("comp@s{seed}@0.82"))?, "series")?;
+    let series = read(
+        &key(&StageId::overcompress(seed, PHI_MAX).to_string())?,
+        "series",
+    )?;
     let phi = series.get_f64("phi").map_err(e)?;
     let top = (0..phi.len())
         .max_by(|&a, &b| phi[a].total_cmp(&phi[b]))
@@ -148,7 +155,10 @@ fn measure(s: &LawSetting, seed: u64, store: &Store, log: &EventLog) -> Result<L
     let mut note = String::new();
     let mut eps_sj = Vec::new();
     for phi in SHEAR_PHI {
-        let sj = read(&key(&format!("analyse@s{seed}@0.82@{phi}"))?, "summary")?;
+        let sj = read(
+            &key(&StageId::analyse_shear(seed, PHI_MAX, phi).to_string())?,
+            "summary",
+        )?;
         if sj.get_bool("jammed_initially").map_err(e)?[0] {
             note.push_str(&format!("jammed at φ = {phi} before the shear; "));
             eps_sj.push(0.0);

@@ -20,6 +20,15 @@ mod tables;
     about = "Memory of jamming: the paper's study, reproducible"
 )]
 struct Cli {
+    /// The store folder, for any command (the same as the command's own `--store`, which
+    /// wins when both are given; default: $MEMJAM_STORE, else .memjam here).
+    #[arg(
+        short = 's',
+        long = "store",
+        id = "store_before_command",
+        value_name = "DIR"
+    )]
+    store: Option<std::path::PathBuf>,
     #[command(subcommand)]
     cmd: Cmd,
 }
@@ -273,6 +282,10 @@ pub fn main() -> ExitCode {
             return ExitCode::from(code);
         }
     };
+    if let Some(dir) = &cli.store {
+        // Read where every command finds its default store; still single-threaded here.
+        std::env::set_var("MEMJAM_STORE", dir);
+    }
     let r = match cli.cmd {
         Cmd::Run(a) => run::run(a),
         Cmd::ReproduceAll(a) => run::reproduce_all(a),
@@ -342,6 +355,10 @@ mod tests {
         assert!(parsed(&["memjam", "run", "p.toml", "-j", "2", "-s", "st"]));
         assert!(parsed(&["memjam", "gc", "-n", "-y"]));
         assert!(parsed(&["memjam", "catalog", "p.toml", "-o", "cat"]));
+        assert!(parsed(&["memjam", "--store", "st", "status", "p.toml"]));
+        assert!(parsed(&[
+            "memjam", "-s", "st", "run", "p.toml", "-s", "other"
+        ]));
     }
 
     /// `memjam man --out DIR` writes every page the top page's SEE ALSO names, each with the

@@ -10,6 +10,8 @@ use crate::pipeline::table::Table;
 
 pub const CYCLES: u64 = 5;
 pub const N: usize = 1000;
+/// The over-compression the memory is measured on (the paper's largest φ_max).
+pub const PHI_MAX: f64 = 0.82;
 
 /// ε̇·t_c of the uniform reference (the "≤ 10⁻⁵").
 pub const REFERENCE_RATE: f64 = 1e-5;
@@ -233,16 +235,21 @@ pub fn summarise(runs: &[LawRun]) -> Vec<LawSummary> {
                 paired_phi_j_last: paired(&rs, |r| r.phi_j_last),
                 d_eps_sj: d_eps,
                 passes: !is_ref && why.is_empty(),
-                verdict: if is_ref {
-                    "reference".into()
-                } else if why.is_empty() {
-                    "within tolerance".into()
-                } else {
-                    why.join("; ")
-                },
+                verdict: verdict(is_ref, &why),
             }
         })
         .collect()
+}
+
+/// A setting's verdict in words: the reference, within tolerance, or what failed.
+pub fn verdict(is_reference: bool, failed: &[String]) -> String {
+    if is_reference {
+        "reference".into()
+    } else if failed.is_empty() {
+        "within tolerance".into()
+    } else {
+        failed.join("; ")
+    }
 }
 
 /// The cheapest setting that passes, if any.
@@ -254,7 +261,7 @@ pub fn cheapest(s: &[LawSummary]) -> Option<&LawSummary> {
 
 /// What every setting runs, in words (the figure's caption, the report's note).
 pub fn protocol() -> String {
-    format!("N = {N}, {CYCLES} cycles to φ_max = 0.82, shear states at φ = {SHEAR_PHI:?} on the first unloading sheared to ε_d = {SHEAR_AMPLITUDE}; seed means against the uniform ε̇·t_c = {REFERENCE_RATE:e} reference's; floors and ceilings in the labels (ceiling {CEILING:e} where none is named); a setting passes within {TOL_PHI_J:e} in both φ_J's and within one reference seed sd in every ε_SJ; cost: particle-steps over the reference's, in all, of the cycles and of the shears.")
+    format!("N = {N}, {CYCLES} cycles to φ_max = {PHI_MAX}, shear states at φ = {SHEAR_PHI:?} on the first unloading sheared to ε_d = {SHEAR_AMPLITUDE}; seed means against the uniform ε̇·t_c = {REFERENCE_RATE:e} reference's; floors and ceilings in the labels (ceiling {CEILING:e} where none is named); a setting passes within {TOL_PHI_J:e} in both φ_J's and within one reference seed sd in every ε_SJ; cost: particle-steps over the reference's, in all, of the cycles and of the shears.")
 }
 
 pub fn table(runs: &[LawRun]) -> Table {

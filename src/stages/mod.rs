@@ -5,6 +5,7 @@ pub mod analyse;
 pub mod cost;
 pub mod extract;
 pub mod fit;
+pub mod id;
 pub mod meso;
 pub mod predict;
 pub mod rate_floor;

@@ -3,10 +3,10 @@
 //!
 //! Inputs are families, so a scene without shear (or without models) still gets the
 //! figures its data can make: `comp/…` (overcompress), `iso/…` (analyse.iso), `shear/…`
-//! (shear), `sheared/…` (analyse.shear), whose names after the family prefix are
-//! `s{seed}@{φ_max}[@{φ}]`, and `fit/…`, `model/…` (fit, predict, extract, meso — told
-//! apart by their kind; a predict input whose name ends in `@paper` is the prediction with
-//! the paper's constants). Everything here is content: the HTML page with run costs and
+//! (shear), `sheared/…` (analyse.shear), whose names after the family prefix are a
+//! `stages::id::Tag` (`s{seed}@{φ_max}[@{φ}]`), and `fit/…`, `model/…` (fit, predict,
+//! extract, meso — told apart by their kind; the predict input named `model/predict@paper`
+//! is the prediction with the paper's constants). Everything here is content: the HTML page with run costs and
 //! provenance is assembled outside the store by `memjam report`, since wall times are not.
 
 use serde::{Deserialize, Serialize};
@@ -14,6 +14,7 @@ use serde_json::{json, Value};
 
 use crate::pipeline::stage::{normalise, parse, Ctx, Params, StageError, StageKind};
 use crate::report::figures::{self, Data, Focus, Run};
+use crate::stages::id::{family, StageId, Tag};
 
 pub static KINDS: [StageKind; 1] = [StageKind {
     name: "report",
@@ -42,31 +43,16 @@ pub struct Report {
 
 impl Params for Report {}
 
-/// `s1@0.82@0.6584` → (1, 0.82, 0.6584); φ is NaN when absent.
-fn labels(name: &str) -> Option<(u64, f64, f64)> {
-    let mut it = name.split('@');
-    let seed = it.next()?.strip_prefix('s')?.parse().ok()?;
-    let pm = it.next()?.parse().ok()?;
-    let phi = match it.next() {
-        Some(p) => p.parse().ok()?,
-        None => f64::NAN,
-    };
-    it.next().is_none().then_some((seed, pm, phi))
-}
-
 fn runs(ctx: &Ctx, family: &str) -> Result<Vec<Run>, StageError> {
     let mut out = Vec::new();
     for input in ctx.inputs_with_prefix(family) {
-        let rest = &input[family.len()..];
-        let (seed, phi_max, phi) = labels(rest).ok_or_else(|| {
-            StageError::Input(format!(
-                "input '{input}': the name after '{family}' must be s{{seed}}@{{φ_max}}[@{{φ}}]"
-            ))
-        })?;
+        let tag: Tag = input[family.len()..]
+            .parse()
+            .map_err(|e| StageError::Input(format!("input '{input}': {e}")))?;
         out.push(Run {
-            seed,
-            phi_max,
-            phi,
+            seed: tag.seed,
+            phi_max: tag.phi_max,
+            phi: tag.phi.unwrap_or(f64::NAN),
             tables: ctx.input_tables(&input)?,
         });
     }
@@ -78,20 +64,24 @@ fn report(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> {
     let mut d = Data {
         scene: r.scene.clone(),
         focus: r.focus,
-        comp: runs(ctx, "comp/")?,
-        iso: runs(ctx, "iso/")?,
-        shear: runs(ctx, "shear/")?,
-        sheared: runs(ctx, "sheared/")?,
+        comp: runs(ctx, family::COMP)?,
+        iso: runs(ctx, family::ISO)?,
+        shear: runs(ctx, family::SHEAR)?,
+        sheared: runs(ctx, family::SHEARED)?,
         ..Data::default()
     };
     for input in ctx
-        .inputs_with_prefix("fit/")
+        .inputs_with_prefix(family::FIT)
         .into_iter()
-        .chain(ctx.inputs_with_prefix("model/"))
+        .chain(ctx.inputs_with_prefix(family::MODEL))
     {
+        let paper = input
+            .strip_prefix(family::MODEL)
+            .and_then(|n| n.parse::<StageId>().ok())
+            == Some(StageId::PredictPaper);
         let slot = match ctx.input_kind(&input)? {
             "fit" => &mut d.fit,
-            "predict" if input.ends_with("@paper") => &mut d.predict_paper,
+            "predict" if paper => &mut d.predict_paper,
             "predict" => &mut d.predict,
             "extract" => &mut d.extract,
             "meso" => &mut d.meso,
@@ -140,16 +130,19 @@ fn report(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> {
 
 #[cfg(test)]
 mod tests {
-    use super::labels;
+    use super::{family, KINDS};
 
     #[test]
-    fn labels_parse_from_input_names() {
-        let (seed, pm, phi) = labels("s1@0.82").unwrap();
-        assert_eq!((seed, pm), (1, 0.82));
-        assert!(phi.is_nan());
-        assert_eq!(labels("s12@0.73@0.6584"), Some((12, 0.73, 0.6584)));
-        assert_eq!(labels("x1@0.8"), None);
-        assert_eq!(labels("s1@0.8@0.6@1"), None);
-        assert_eq!(labels("s1"), None);
+    fn the_report_takes_every_family_the_scene_names_its_inputs_by() {
+        let f = [
+            family::COMP,
+            family::ISO,
+            family::SHEAR,
+            family::SHEARED,
+            family::FIT,
+            family::MODEL,
+        ];
+        let want: Vec<String> = f.iter().map(|f| format!("{f}*")).collect();
+        assert_eq!(KINDS[0].inputs, want);
     }
 }
