@@ -1,7 +1,7 @@
 //! The constitutive model's parameters: from our own fit stage (its `constants` table) or,
 //! when asked, from the paper's tables.
 
-use crate::fit::names;
+use crate::fit::names::{self, Branches};
 use crate::fit::paper::reference;
 use crate::pipeline::table::{Table, TableError};
 
@@ -70,48 +70,45 @@ pub enum ConstantsError {
     Table(#[from] TableError),
 }
 
-const NAMES: [&str; 27] = [
-    names::PHI_C,
-    names::MU_I,
-    names::BETA_I,
-    names::ALPHA_MAX,
-    names::BETA,
-    names::ALPHA,
-    names::EPS0,
-    names::EPS0_R,
-    names::PHI_CR,
-    "p0",
-    "gamma_p",
-    "c1",
-    "theta",
-    "phi_c_fnr",
-    "phi_v",
-    "ratio_max_qa",
-    "ratio_max_qc",
-    "ratio_max_psi",
-    "beta_s_qa",
-    "beta_s_qc",
-    "beta_s_psi",
-    "fd_max_qa",
-    "fd_max_qc",
-    "fd_max_psi",
-    "beta_f_qa",
-    "beta_f_qc",
-    "beta_f_psi",
-];
+/// Every constant the model takes from a fit, by its code name (each spelled once, in
+/// `fit::names`), in the order the tables list them and [`Constants::by_name`] gives them.
+pub fn names() -> Vec<String> {
+    let mut v: Vec<String> = [
+        names::PHI_C,
+        names::MU_I,
+        names::BETA_I,
+        names::ALPHA_MAX,
+        names::BETA,
+        names::ALPHA,
+        names::EPS0,
+        names::EPS0_R,
+        names::PHI_CR,
+    ]
+    .map(String::from)
+    .to_vec();
+    let [[c1, theta], [fnr_a, fnr_v], [p0, gamma_p]] = names::table_one(Branches::Isotropic);
+    v.extend([p0, gamma_p, c1, theta, fnr_a, fnr_v]);
+    v.extend(names::GROWTH.into_iter().flat_map(names::table_two));
+    v
+}
 
 impl Constants {
     fn from_lookup(get: impl Fn(&str) -> Option<f64>) -> Result<Constants, ConstantsError> {
-        let missing: Vec<&str> = NAMES.iter().copied().filter(|n| get(n).is_none()).collect();
+        let missing: Vec<String> = names().into_iter().filter(|n| get(n).is_none()).collect();
         if !missing.is_empty() {
             return Err(ConstantsError::Missing(missing.join(", ")));
         }
         let g = |n: &str| get(n).expect("checked");
-        let q = |b: &str| QaQc {
-            qa: g(&format!("{b}_qa")),
-            qc: g(&format!("{b}_qc")),
-            psi: g(&format!("{b}_psi")),
+        let q = |growth: &str| {
+            let [qa, qc, psi] = names::table_two(growth);
+            QaQc {
+                qa: g(&qa),
+                qc: g(&qc),
+                psi: g(&psi),
+            }
         };
+        let [[c1, theta], [fnr_a, fnr_v], [p0, gamma_p]] = names::table_one(Branches::Isotropic);
+        let [ratio_max, beta_s, fd_max, beta_f] = names::GROWTH;
         Ok(Constants {
             phi_c: g(names::PHI_C),
             mu: g(names::MU_I),
@@ -122,18 +119,47 @@ impl Constants {
             eps0: g(names::EPS0),
             eps0_r: g(names::EPS0_R),
             phi_cr: g(names::PHI_CR),
-            p0: g("p0"),
-            gamma_p: g("gamma_p"),
+            p0: g(&p0),
+            gamma_p: g(&gamma_p),
             c0: names::C0,
-            c1: g("c1"),
-            theta: g("theta"),
-            fnr_a: g("phi_c_fnr"),
-            fnr_v: g("phi_v"),
-            ratio_max: q("ratio_max"),
-            beta_s: q("beta_s"),
-            fd_max: q("fd_max"),
-            beta_f: q("beta_f"),
+            c1: g(&c1),
+            theta: g(&theta),
+            fnr_a: g(&fnr_a),
+            fnr_v: g(&fnr_v),
+            ratio_max: q(ratio_max),
+            beta_s: q(beta_s),
+            fd_max: q(fd_max),
+            beta_f: q(beta_f),
         })
+    }
+
+    /// Every constant taken from a fit (not C₀, a threshold) with its code name, in the order
+    /// of [`names`] (a test reads them back through `from_lookup`).
+    pub fn by_name(&self) -> Vec<(String, f64)> {
+        let values = [
+            self.phi_c,
+            self.mu,
+            self.beta_i,
+            self.alpha_max,
+            self.beta,
+            self.alpha,
+            self.eps0,
+            self.eps0_r,
+            self.phi_cr,
+            self.p0,
+            self.gamma_p,
+            self.c1,
+            self.theta,
+            self.fnr_a,
+            self.fnr_v,
+        ];
+        let growth = [&self.ratio_max, &self.beta_s, &self.fd_max, &self.beta_f]
+            .into_iter()
+            .flat_map(|q| [q.qa, q.qc, q.psi]);
+        names()
+            .into_iter()
+            .zip(values.into_iter().chain(growth))
+            .collect()
     }
 
     /// The paper's values (Tables 1 and 2, §3–5).
@@ -160,12 +186,7 @@ impl Constants {
         thresholds: Option<&Table>,
     ) -> Result<(Constants, Vec<String>), ConstantsError> {
         let (mut k, borrowed) = match source {
-            Source::Paper => {
-                return Ok((
-                    Constants::paper(),
-                    NAMES.iter().map(|n| n.to_string()).collect(),
-                ))
-            }
+            Source::Paper => return Ok((Constants::paper(), names())),
             Source::Ours => (Constants::from_table(t)?, Vec::new()),
             Source::OursThenPaper => Constants::from_table_or_paper(t)?,
         };
@@ -183,11 +204,7 @@ impl Constants {
                 .find(|&k| name[k] == n && err[k].is_empty() && value[k].is_finite())
                 .map(|k| value[k])
         };
-        let borrowed: Vec<String> = NAMES
-            .iter()
-            .filter(|n| ours(n).is_none())
-            .map(|n| n.to_string())
-            .collect();
+        let borrowed: Vec<String> = names().into_iter().filter(|n| ours(n).is_none()).collect();
         let k = Constants::from_lookup(|n| ours(n).or_else(|| reference(n).map(|r| r.0)))?;
         Ok((k, borrowed))
     }
@@ -208,6 +225,26 @@ mod tests {
             .str("name", rows.iter().map(|r| r.0.to_string()).collect())
             .f64("value", "1", rows.iter().map(|r| r.1).collect())
             .str("error", rows.iter().map(|r| r.2.to_string()).collect())
+    }
+
+    /// `by_name` and `names` list the same constants in the same order: every value reads
+    /// back into its own field.
+    #[test]
+    fn every_constant_reads_back_by_its_name() {
+        let mut k = Constants::paper();
+        // Distinct values, so a swapped pair would show.
+        k.p0 = 0.0421;
+        k.gamma_p = 0.0017;
+        k.fnr_v = 15.5;
+        k.beta_f.psi = 16.25;
+        let named = k.by_name();
+        assert_eq!(named.len(), names().len());
+        assert_eq!(named.len(), 27);
+        let back =
+            Constants::from_lookup(|n| named.iter().find(|x| x.0 == n).map(|x| x.1)).unwrap();
+        assert_eq!(back.by_name(), named);
+        assert_eq!((back.p0, back.gamma_p, back.fnr_v), (0.0421, 0.0017, 15.5));
+        assert_eq!(back.beta_f.psi, 16.25);
     }
 
     #[test]

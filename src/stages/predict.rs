@@ -12,7 +12,6 @@
 //! or `ours_then_paper` (default: ours where fitted, the paper's for the rest, listed in the
 //! `constants_used` table).
 
-use crate::fit::names;
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
 
@@ -217,23 +216,6 @@ fn predict(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> {
             .f64("rms", "1", rms_rows.iter().map(|r| r.2).collect())
             .u64("points", "1", rms_rows.iter().map(|r| r.3).collect()),
     )?;
-    let used = [
-        (names::PHI_C, k.phi_c),
-        (names::MU_I, k.mu),
-        (names::BETA_I, k.beta_i),
-        (names::ALPHA_MAX, k.alpha_max),
-        (names::BETA, k.beta),
-        (names::ALPHA, k.alpha),
-        (names::EPS0, k.eps0),
-        (names::EPS0_R, k.eps0_r),
-        (names::PHI_CR, k.phi_cr),
-        ("p0", k.p0),
-        ("gamma_p", k.gamma_p),
-        ("c1", k.c1),
-        ("theta", k.theta),
-        ("phi_c_fnr", k.fnr_a),
-        ("phi_v", k.fnr_v),
-    ];
     let source = |n: &str| {
         if borrowed.iter().any(|b| b == n) {
             "paper".to_string()
@@ -241,19 +223,7 @@ fn predict(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> {
             "ours".to_string()
         }
     };
-    let mut names: Vec<String> = used.iter().map(|u| u.0.to_string()).collect();
-    let mut values: Vec<f64> = used.iter().map(|u| u.1).collect();
-    for (b, q) in [
-        ("ratio_max", k.ratio_max),
-        ("beta_s", k.beta_s),
-        ("fd_max", k.fd_max),
-        ("beta_f", k.beta_f),
-    ] {
-        for (s, v) in [("qa", q.qa), ("qc", q.qc), ("psi", q.psi)] {
-            names.push(format!("{b}_{s}"));
-            values.push(v);
-        }
-    }
+    let (names, values): (Vec<String>, Vec<f64>) = k.by_name().into_iter().unzip();
     let sources: Vec<String> = names.iter().map(|n| source(n)).collect();
     ctx.write_table(
         "constants_used",
