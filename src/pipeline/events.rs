@@ -87,7 +87,7 @@ impl Event {
 pub struct EventLog {
     path: PathBuf,
     run: String,
-    pipeline: std::sync::OnceLock<(String, String)>,
+    pipeline: std::sync::RwLock<Option<(String, String)>>,
     state: Mutex<(fs::File, u64)>,
 }
 
@@ -120,17 +120,16 @@ impl EventLog {
         Ok(EventLog {
             path,
             run,
-            pipeline: std::sync::OnceLock::new(),
+            pipeline: std::sync::RwLock::new(None),
             state: Mutex::new((f, 0)),
         })
     }
 
     /// Names the pipeline this process runs; its records carry the name and the file from
-    /// then on.
+    /// then on, until another is named (a bench runs one scene after another on one log).
     pub fn set_pipeline(&self, name: &str, file: &Path) {
-        let _ = self
-            .pipeline
-            .set((name.to_string(), pipeline_identity(file)));
+        *self.pipeline.write().unwrap_or_else(|p| p.into_inner()) =
+            Some((name.to_string(), pipeline_identity(file)));
     }
 
     pub fn run_id(&self) -> &str {
@@ -143,7 +142,8 @@ impl EventLog {
         e.run = self.run.clone();
         e.seq = g.1;
         if e.pipeline.is_none() {
-            if let Some((name, file)) = self.pipeline.get() {
+            let named = self.pipeline.read().unwrap_or_else(|p| p.into_inner());
+            if let Some((name, file)) = named.as_ref() {
                 e.pipeline = Some(name.clone());
                 e.pipeline_file = Some(file.clone());
             }
@@ -214,4 +214,30 @@ pub fn read_all(store: &Store, warn: &mut dyn FnMut(String)) -> Vec<Event> {
             .then(a.seq.cmp(&b.seq))
     });
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A bench runs one scene after another on one log: each scene's records carry its own
+    /// pipeline, not the first one's.
+    #[test]
+    fn records_carry_the_pipeline_named_last() {
+        let dir = std::env::temp_dir().join(format!("memjam-events-{}", std::process::id()));
+        let store = Store::open(&dir).unwrap();
+        let log = EventLog::create(&store).unwrap();
+        log.set_pipeline("a", Path::new("scene (a)"));
+        log.append(Event::new(EventKind::Planned, "s", "k1"))
+            .unwrap();
+        log.set_pipeline("b", Path::new("scene (b)"));
+        log.append(Event::new(EventKind::Planned, "s", "k2"))
+            .unwrap();
+        let got: Vec<(String, String)> = read_all(&store, &mut |_| {})
+            .into_iter()
+            .map(|e| (e.key, e.pipeline.unwrap_or_default()))
+            .collect();
+        assert_eq!(got, [("k1".into(), "a".into()), ("k2".into(), "b".into())]);
+        let _ = std::fs::remove_dir_all(&dir);
+    }
 }
