@@ -66,12 +66,7 @@ fn compare(got: &[f64], reference: &[f64]) -> (u64, f64) {
 
 /// Per method: samples where it is defined, and its RMS difference from `reference`; then
 /// each pair of methods against each other where both are defined.
-fn score(
-    summary: &mut Vec<(String, String, u64, u64, f64)>,
-    protocol: &str,
-    got: &[Vec<f64>; 3],
-    reference: &[f64],
-) {
+fn score(summary: &mut Vec<Scored>, protocol: &str, got: &[Vec<f64>; 3], reference: &[f64]) {
     let names = ["c_star", "f_nr", "p"];
     for (name, g) in names.iter().zip(got) {
         let defined = g.iter().filter(|x| x.is_finite()).count() as u64;
@@ -109,8 +104,29 @@ fn extract(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> {
     let (k, _) = Constants::select(a.source, &table, thresholds.as_ref())
         .map_err(|e| StageError::Input(e.to_string()))?;
     let m = Model::new(k.clone());
-    let mut summary: Vec<(String, String, u64, u64, f64)> = Vec::new();
+    let mut summary = Vec::new();
+    extract_iso(ctx, &k, &mut summary)?;
+    extract_shear(ctx, &k, &m, &mut summary)?;
+    ctx.write_table(
+        "summary",
+        &Table::new()
+            .str("protocol", summary.iter().map(|r| r.0.clone()).collect())
+            .str("method", summary.iter().map(|r| r.1.clone()).collect())
+            .u64("defined", "1", summary.iter().map(|r| r.2).collect())
+            .u64("compared", "1", summary.iter().map(|r| r.3).collect())
+            .f64(
+                "rms_vs_reference",
+                "1",
+                summary.iter().map(|r| r.4).collect(),
+            ),
+    )
+}
 
+/// One row of the `summary` table: (protocol, method, defined, compared, RMS vs reference).
+type Scored = (String, String, u64, u64, f64);
+
+/// φ_J(H) inverted from the isotropic series, against the unloading branches' fitted φ_J.
+fn extract_iso(ctx: &mut Ctx, k: &Constants, summary: &mut Vec<Scored>) -> Result<(), StageError> {
     let iso = ctx.input_table("iso", "series")?;
     let fits = first_phi_j(&ctx.input_table("iso_fit", "phi_j")?)?;
     let (cycle, branch) = (iso.get_u64("cycle")?, iso.get_i64("branch")?);
@@ -124,8 +140,8 @@ fn extract(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> {
             }
         })
         .collect();
-    let got = invert(&k, &iso)?;
-    score(&mut summary, "isotropic", &got, &reference);
+    let got = invert(k, &iso)?;
+    score(summary, "isotropic", &got, &reference);
     let [a1, a2, a3] = got;
     ctx.write_table(
         "iso",
@@ -139,6 +155,16 @@ fn extract(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> {
             .f64("phi_j_unloading_fit", "1", reference),
     )?;
 
+    Ok(())
+}
+
+/// φ_J(H) inverted from the shear series, against eq:scalejamming2 along its first loading.
+fn extract_shear(
+    ctx: &mut Ctx,
+    k: &Constants,
+    m: &Model,
+    summary: &mut Vec<Scored>,
+) -> Result<(), StageError> {
     let sh = ctx.input_table("shear", "series")?;
     let start = first_phi_j(&ctx.input_table("start", "phi_j")?)?;
     let phi_j0 = start
@@ -158,8 +184,8 @@ fn extract(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> {
             }
         })
         .collect();
-    let got = invert(&k, &sh)?;
-    score(&mut summary, "shear", &got, &model);
+    let got = invert(k, &sh)?;
+    score(summary, "shear", &got, &model);
     let [b1, b2, b3] = got;
     ctx.write_table(
         "shear",
@@ -172,17 +198,5 @@ fn extract(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> {
             .f64("phi_j_p", "1", b3)
             .f64("phi_j_scalejamming2", "1", model),
     )?;
-    ctx.write_table(
-        "summary",
-        &Table::new()
-            .str("protocol", summary.iter().map(|r| r.0.clone()).collect())
-            .str("method", summary.iter().map(|r| r.1.clone()).collect())
-            .u64("defined", "1", summary.iter().map(|r| r.2).collect())
-            .u64("compared", "1", summary.iter().map(|r| r.3).collect())
-            .f64(
-                "rms_vs_reference",
-                "1",
-                summary.iter().map(|r| r.4).collect(),
-            ),
-    )
+    Ok(())
 }

@@ -69,6 +69,9 @@ fn model_cols(t: Table, pts: &[Point], shear: bool) -> Table {
     }
 }
 
+/// One row of the `rms` table: (protocol, quantity, RMS difference, points compared).
+type Rms = (String, String, f64, u64);
+
 fn predict(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> {
     let a: Predict = parse(v)?;
     let table = ctx.input_table("constants", "constants")?;
@@ -76,138 +79,11 @@ fn predict(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> {
     let bad = |e: crate::model::constants::ConstantsError| StageError::Input(e.to_string());
     let (k, borrowed) = Constants::select(a.source, &table, thresholds.as_ref()).map_err(bad)?;
     let m = Model::new(k.clone());
-    let mut rms_rows: Vec<(String, String, f64, u64)> = Vec::new();
-
-    // Isotropic: the overcompress series' own φ path.
-    let iso = ctx.input_table("iso", "series")?;
-    let (phi, cycle, branch) = (
-        iso.get_f64("phi")?,
-        iso.get_u64("cycle")?,
-        iso.get_i64("branch")?,
-    );
-    let mut phi_j = k.phi_c;
-    let pts: Vec<Point> = (0..phi.len())
-        .map(|i| {
-            if branch[i] == 1 {
-                phi_j = m.phi_j_loading(phi_j, phi[i], cycle[i]);
-            }
-            m.isotropic_point(phi[i], phi_j, cycle[i], branch[i])
-        })
-        .collect();
-    let dem = |t: &Table, n: &str| -> Result<Vec<f64>, StageError> { Ok(t.get_f64(n)?.to_vec()) };
-    let (p_d, cs_d, f_d) = (dem(&iso, "p")?, dem(&iso, "c_star")?, dem(&iso, "f_nr")?);
-    for (q, d, f) in [
-        ("p", &p_d, (|p: &Point| p.p) as fn(&Point) -> f64),
-        (
-            "c_star",
-            &cs_d,
-            |p: &Point| if p.p > 0.0 { p.c_star } else { f64::NAN },
-        ),
-        ("f_nr", &f_d, |p: &Point| p.f_nr),
-    ] {
-        let model: Vec<f64> = pts.iter().map(f).collect();
-        let (r, n) = rms_difference(d, &model);
-        rms_rows.push(("isotropic".into(), q.into(), r, n));
-    }
-    let t = Table::new()
-        .f64("phi", "1", phi.to_vec())
-        .u64("cycle", "1", cycle.to_vec())
-        .i64("branch", "1", branch.to_vec())
-        .f64("p", "1", p_d)
-        .f64("c_star", "1", cs_d)
-        .f64("f_nr", "1", f_d);
-    ctx.write_table("iso", &model_cols(t, &pts, false))?;
-    // The model alone, M = 1 and M = many, between the series' φ_t and φ_max.
-    let (lo, hi) = phi
-        .iter()
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| {
-            (a.min(x), b.max(x))
-        });
-    let mut fig: Vec<(u64, Point)> = Vec::new();
-    for mm in [1, a.many] {
-        let all = m.isotropic_cycles(lo, hi, mm, 1e-3, k.phi_c);
-        fig.extend(all.into_iter().filter(|p| p.cycle == mm).map(|p| (mm, p)));
-    }
-    let col = |f: fn(&Point) -> f64| fig.iter().map(|(_, p)| f(p)).collect::<Vec<f64>>();
-    ctx.write_table(
-        "fig11_iso",
-        &Table::new()
-            .u64("m", "1", fig.iter().map(|f| f.0).collect())
-            .i64("branch", "1", fig.iter().map(|f| f.1.branch).collect())
-            .f64("phi", "1", col(|p| p.phi))
-            .f64("phi_j", "1", col(|p| p.phi_j))
-            .f64("p", "1", col(|p| p.p))
-            .f64("c_star", "1", col(|p| p.c_star)),
-    )?;
-
-    // Shear: the series' own ε_d path, from the first-cycle φ_J of its source.
-    let start = ctx.input_table("start", "phi_j")?;
-    let (cy, ok, pj) = (
-        start.get_u64("cycle")?,
-        start.get_bool("converged")?,
-        start.get_f64("phi_j")?,
-    );
-    let phi_j0 = (0..start.rows())
-        .find(|&i| cy[i] == 1 && ok[i])
-        .map(|i| pj[i])
-        .ok_or_else(|| {
-            StageError::Input("the start input has no converged first-cycle φ_J".into())
-        })?;
-    let sh = ctx.input_table("shear", "series")?;
-    let (eps, scy, sbr) = (
-        sh.get_f64("eps_d")?,
-        sh.get_u64("cycle")?,
-        sh.get_i64("branch")?,
-    );
-    let sphi = sh.get_f64("phi")?[0];
-    let mut state = Shear::new(sphi, phi_j0);
-    let half = |i: usize| 2 * (scy[i] - 1) + u64::from(sbr[i] < 0);
-    let spts: Vec<Point> = (0..eps.len())
-        .map(|i| state.at(&m, half(i), eps[i]))
-        .collect();
-    let names = ["p", "c_star", "f_nr", "tau_over_p", "fd"];
-    let dems: Vec<Vec<f64>> = names
-        .iter()
-        .map(|n| dem(&sh, n))
-        .collect::<Result<_, _>>()?;
-    let getters: [fn(&Point) -> f64; 5] = [
-        |p| p.p,
-        |p| if p.p > 0.0 { p.c_star } else { f64::NAN },
-        |p| p.f_nr,
-        |p| p.ratio,
-        |p| p.fd,
-    ];
-    for ((q, d), g) in names.iter().zip(&dems).zip(getters) {
-        let model: Vec<f64> = spts.iter().map(g).collect();
-        let (r, n) = rms_difference(d, &model);
-        rms_rows.push(("shear".into(), q.to_string(), r, n));
-    }
-    let mut t = Table::new()
-        .f64("eps_d", "1", eps.to_vec())
-        .u64("cycle", "1", scy.to_vec())
-        .i64("branch", "1", sbr.to_vec())
-        .f64("phi", "1", vec![sphi; eps.len()])
-        .f64("phi_j0", "1", vec![phi_j0; eps.len()]);
-    for (n, d) in names.iter().zip(dems) {
-        t = t.f64(n, "1", d);
-    }
-    ctx.write_table("shear", &model_cols(t, &spts, true))?;
-    // The model alone: three cycles at the series' amplitude (the paper's Fig. 11c).
-    let amplitude = eps.iter().fold(0.0f64, |a, e| a.max(e.abs()));
-    let f11 = m.shear_cycles(sphi, phi_j0, amplitude, 3, 1e-3);
-    let col = |f: fn(&Point) -> f64| f11.iter().map(f).collect::<Vec<f64>>();
-    ctx.write_table(
-        "fig11_shear",
-        &Table::new()
-            .u64("half", "1", f11.iter().map(|p| p.cycle).collect())
-            .f64("eps_d", "1", col(|p| p.eps_d))
-            .f64("phi_j", "1", col(|p| p.phi_j))
-            .f64("p", "1", col(|p| p.p))
-            .f64("c_star", "1", col(|p| p.c_star))
-            .f64("f_nr", "1", col(|p| p.f_nr))
-            .f64("tau_over_p", "1", col(|p| p.ratio))
-            .f64("fd", "1", col(|p| p.fd)),
-    )?;
+    let mut rms_rows = iso_path(ctx, &m, &k)?;
+    iso_alone(ctx, &m, &k, a.many)?;
+    let (shear_rows, path) = shear_path(ctx, &m)?;
+    rms_rows.extend(shear_rows);
+    shear_alone(ctx, &m, path)?;
     ctx.write_table(
         "rms",
         &Table::new()
@@ -231,5 +107,172 @@ fn predict(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> {
             .str("name", names)
             .f64("value", "1", values)
             .str("source", sources),
+    )
+}
+
+fn dem(t: &Table, n: &str) -> Result<Vec<f64>, StageError> {
+    Ok(t.get_f64(n)?.to_vec())
+}
+
+/// Isotropic: the model along the overcompress series' own φ path (the `iso` table), and
+/// its RMS difference from the DEM's p, C*, f_NR.
+fn iso_path(ctx: &mut Ctx, m: &Model, k: &Constants) -> Result<Vec<Rms>, StageError> {
+    let iso = ctx.input_table("iso", "series")?;
+    let (phi, cycle, branch) = (
+        iso.get_f64("phi")?,
+        iso.get_u64("cycle")?,
+        iso.get_i64("branch")?,
+    );
+    let mut phi_j = k.phi_c;
+    let pts: Vec<Point> = (0..phi.len())
+        .map(|i| {
+            if branch[i] == 1 {
+                phi_j = m.phi_j_loading(phi_j, phi[i], cycle[i]);
+            }
+            m.isotropic_point(phi[i], phi_j, cycle[i], branch[i])
+        })
+        .collect();
+    let (p_d, cs_d, f_d) = (dem(&iso, "p")?, dem(&iso, "c_star")?, dem(&iso, "f_nr")?);
+    let mut rows = Vec::new();
+    for (q, d, f) in [
+        ("p", &p_d, (|p: &Point| p.p) as fn(&Point) -> f64),
+        (
+            "c_star",
+            &cs_d,
+            |p: &Point| if p.p > 0.0 { p.c_star } else { f64::NAN },
+        ),
+        ("f_nr", &f_d, |p: &Point| p.f_nr),
+    ] {
+        let model: Vec<f64> = pts.iter().map(f).collect();
+        let (r, n) = rms_difference(d, &model);
+        rows.push(("isotropic".into(), q.into(), r, n));
+    }
+    let t = Table::new()
+        .f64("phi", "1", phi.to_vec())
+        .u64("cycle", "1", cycle.to_vec())
+        .i64("branch", "1", branch.to_vec())
+        .f64("p", "1", p_d)
+        .f64("c_star", "1", cs_d)
+        .f64("f_nr", "1", f_d);
+    ctx.write_table("iso", &model_cols(t, &pts, false))?;
+    Ok(rows)
+}
+
+/// The model alone, M = 1 and M = many, between the series' φ_t and φ_max (`fig11_iso`).
+fn iso_alone(ctx: &mut Ctx, m: &Model, k: &Constants, many: u64) -> Result<(), StageError> {
+    let iso = ctx.input_table("iso", "series")?;
+    let (lo, hi) = iso
+        .get_f64("phi")?
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| {
+            (a.min(x), b.max(x))
+        });
+    let mut fig: Vec<(u64, Point)> = Vec::new();
+    for mm in [1, many] {
+        let all = m.isotropic_cycles(lo, hi, mm, 1e-3, k.phi_c);
+        fig.extend(all.into_iter().filter(|p| p.cycle == mm).map(|p| (mm, p)));
+    }
+    let col = |f: fn(&Point) -> f64| fig.iter().map(|(_, p)| f(p)).collect::<Vec<f64>>();
+    ctx.write_table(
+        "fig11_iso",
+        &Table::new()
+            .u64("m", "1", fig.iter().map(|f| f.0).collect())
+            .i64("branch", "1", fig.iter().map(|f| f.1.branch).collect())
+            .f64("phi", "1", col(|p| p.phi))
+            .f64("phi_j", "1", col(|p| p.phi_j))
+            .f64("p", "1", col(|p| p.p))
+            .f64("c_star", "1", col(|p| p.c_star)),
+    )
+}
+
+/// Where the shear series starts and how far it goes: its φ, the first-cycle φ_J of its
+/// source, its amplitude in ε_d.
+struct ShearStart {
+    phi: f64,
+    phi_j0: f64,
+    amplitude: f64,
+}
+
+/// Shear: the model along the series' own ε_d path from the first-cycle φ_J of its source
+/// (the `shear` table), and its RMS difference from the DEM's.
+fn shear_path(ctx: &mut Ctx, m: &Model) -> Result<(Vec<Rms>, ShearStart), StageError> {
+    let start = ctx.input_table("start", "phi_j")?;
+    let (cy, ok, pj) = (
+        start.get_u64("cycle")?,
+        start.get_bool("converged")?,
+        start.get_f64("phi_j")?,
+    );
+    let phi_j0 = (0..start.rows())
+        .find(|&i| cy[i] == 1 && ok[i])
+        .map(|i| pj[i])
+        .ok_or_else(|| {
+            StageError::Input("the start input has no converged first-cycle φ_J".into())
+        })?;
+    let sh = ctx.input_table("shear", "series")?;
+    let (eps, scy, sbr) = (
+        sh.get_f64("eps_d")?,
+        sh.get_u64("cycle")?,
+        sh.get_i64("branch")?,
+    );
+    let sphi = sh.get_f64("phi")?[0];
+    let mut state = Shear::new(sphi, phi_j0);
+    let half = |i: usize| 2 * (scy[i] - 1) + u64::from(sbr[i] < 0);
+    let spts: Vec<Point> = (0..eps.len())
+        .map(|i| state.at(m, half(i), eps[i]))
+        .collect();
+    let names = ["p", "c_star", "f_nr", "tau_over_p", "fd"];
+    let dems: Vec<Vec<f64>> = names
+        .iter()
+        .map(|n| dem(&sh, n))
+        .collect::<Result<_, _>>()?;
+    let getters: [fn(&Point) -> f64; 5] = [
+        |p| p.p,
+        |p| if p.p > 0.0 { p.c_star } else { f64::NAN },
+        |p| p.f_nr,
+        |p| p.ratio,
+        |p| p.fd,
+    ];
+    let mut rows = Vec::new();
+    for ((q, d), g) in names.iter().zip(&dems).zip(getters) {
+        let model: Vec<f64> = spts.iter().map(g).collect();
+        let (r, n) = rms_difference(d, &model);
+        rows.push(("shear".into(), q.to_string(), r, n));
+    }
+    let mut t = Table::new()
+        .f64("eps_d", "1", eps.to_vec())
+        .u64("cycle", "1", scy.to_vec())
+        .i64("branch", "1", sbr.to_vec())
+        .f64("phi", "1", vec![sphi; eps.len()])
+        .f64("phi_j0", "1", vec![phi_j0; eps.len()]);
+    for (n, d) in names.iter().zip(dems) {
+        t = t.f64(n, "1", d);
+    }
+    ctx.write_table("shear", &model_cols(t, &spts, true))?;
+    let amplitude = eps.iter().fold(0.0f64, |a, e| a.max(e.abs()));
+    Ok((
+        rows,
+        ShearStart {
+            phi: sphi,
+            phi_j0,
+            amplitude,
+        },
+    ))
+}
+
+/// The model alone: three cycles at the series' amplitude (the paper's Fig. 11c).
+fn shear_alone(ctx: &mut Ctx, m: &Model, s: ShearStart) -> Result<(), StageError> {
+    let f11 = m.shear_cycles(s.phi, s.phi_j0, s.amplitude, 3, 1e-3);
+    let col = |f: fn(&Point) -> f64| f11.iter().map(f).collect::<Vec<f64>>();
+    ctx.write_table(
+        "fig11_shear",
+        &Table::new()
+            .u64("half", "1", f11.iter().map(|p| p.cycle).collect())
+            .f64("eps_d", "1", col(|p| p.eps_d))
+            .f64("phi_j", "1", col(|p| p.phi_j))
+            .f64("p", "1", col(|p| p.p))
+            .f64("c_star", "1", col(|p| p.c_star))
+            .f64("f_nr", "1", col(|p| p.f_nr))
+            .f64("tau_over_p", "1", col(|p| p.ratio))
+            .f64("fd", "1", col(|p| p.fd)),
     )
 }
