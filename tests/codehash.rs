@@ -360,6 +360,7 @@ fn baked_hashes_match_the_source_tree_and_the_closures_hold_only_stage_code() {
         for f in files {
             let outside = f.starts_with("src/cli/")
                 || f.starts_with("src/bench/")
+                || f.starts_with("src/stages/scene/")
                 || [
                     "src/pipeline/run.rs",
                     "src/pipeline/store.rs",
@@ -369,7 +370,6 @@ fn baked_hashes_match_the_source_tree_and_the_closures_hold_only_stage_code() {
                     "src/pipeline/plan.rs",
                     "src/pipeline/queries.rs",
                     "src/stages/cost.rs",
-                    "src/stages/scene.rs",
                     "src/stages/mod.rs",
                 ]
                 .contains(&f.as_str());
