@@ -245,16 +245,25 @@ pub fn scheduled_wall(plan: &Plan, costs: &[f64], jobs: usize) -> f64 {
 /// on `jobs` workers that take the first ready stage in order.
 fn schedule(inputs: &[Vec<usize>], costs: &[f64], jobs: usize) -> f64 {
     let n = inputs.len();
-    let (mut started, mut done) = (vec![false; n], vec![false; n]);
+    // Each stage's inputs still running or waiting, and who waits on it: a finished stage
+    // readies its dependents, so the replay stays O(n log n) up to the plan's 100 000 stages.
+    let mut waiting: Vec<usize> = vec![0; n];
+    let mut dependents: Vec<Vec<usize>> = vec![Vec::new(); n];
+    for (k, ins) in inputs.iter().enumerate() {
+        let distinct: BTreeSet<usize> = ins.iter().copied().collect();
+        waiting[k] = distinct.len();
+        for u in distinct {
+            dependents[u].push(k);
+        }
+    }
+    let mut ready: BTreeSet<usize> = (0..n).filter(|&k| waiting[k] == 0).collect();
     let mut running: Vec<(f64, usize)> = Vec::new();
     let mut now = 0.0f64;
     loop {
         while running.len() < jobs.max(1) {
-            let Some(k) = (0..n).find(|&k| !started[k] && inputs[k].iter().all(|&u| done[u]))
-            else {
+            let Some(k) = ready.pop_first() else {
                 break;
             };
-            started[k] = true;
             running.push((now + costs[k], k));
         }
         // The next stage to end (the earliest in plan order on a tie, as the runner would).
@@ -268,7 +277,12 @@ fn schedule(inputs: &[Vec<usize>], costs: &[f64], jobs: usize) -> f64 {
         };
         let (end, k) = running.swap_remove(next);
         now = end;
-        done[k] = true;
+        for &d in &dependents[k] {
+            waiting[d] -= 1;
+            if waiting[d] == 0 {
+                ready.insert(d);
+            }
+        }
     }
     now
 }
@@ -541,5 +555,14 @@ mod tests {
         // On one worker: the sum.
         assert_eq!(schedule(&inputs, &[5.0, 1.0, 1.0, 1.0], 1), 8.0);
         assert_eq!(schedule(&[], &[], 2), 0.0);
+        // An input named twice (extract's `start` and `iso_fit` may be one stage) is one wait.
+        assert_eq!(schedule(&[vec![], vec![0, 0]], &[1.0, 1.0], 2), 2.0);
+        // The plan's largest size replays at once: 100 000 stages fanning out of one.
+        let n = 100_000;
+        let fan: Vec<Vec<usize>> = (0..n)
+            .map(|k| if k == 0 { vec![] } else { vec![0] })
+            .collect();
+        // 99 999 stages of 1 on two workers after the first: 50 000 more.
+        assert_eq!(schedule(&fan, &vec![1.0; n], 2), 50_001.0);
     }
 }
