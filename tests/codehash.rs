@@ -340,8 +340,9 @@ fn copy_tree(from: &Path, to: &Path) {
 }
 
 /// What the derivation finds on the real tree: the engine in the DEM stages, and none of
-/// the runner, the store, the event log, the progress display, the cost model, the scene
-/// compiler, the benches or the command line in any closure.
+/// the runner, the store, the event log, the progress display, the cost model (and a rate
+/// law's price, what-if and words), the scene compiler, the benches or the command line in
+/// any closure.
 #[test]
 fn baked_hashes_match_the_source_tree_and_the_closures_hold_only_stage_code() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
@@ -371,6 +372,9 @@ fn baked_hashes_match_the_source_tree_and_the_closures_hold_only_stage_code() {
                     "src/pipeline/queries.rs",
                     "src/stages/cost.rs",
                     "src/stages/mod.rs",
+                    "src/dem/law/cost.rs",
+                    "src/dem/law/floor.rs",
+                    "src/dem/law/words.rs",
                 ]
                 .contains(&f.as_str());
             assert!(!outside, "{kind} depends on {f}: {files:?}");
@@ -381,6 +385,7 @@ fn baked_hashes_match_the_source_tree_and_the_closures_hold_only_stage_code() {
         );
     }
     assert!(all["prepare"].contains(&"src/dem/kernels/avx.rs".to_string()));
+    assert!(all["shear"].contains(&"src/dem/law/mod.rs".to_string()));
     assert!(all["report"].contains(&"src/report/fonts/DejaVuSans.ttf".to_string()));
     assert!(!all["prepare"].contains(&"src/stages/study/shear.rs".to_string()));
     for kind in stages::registry() {

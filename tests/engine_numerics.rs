@@ -1,8 +1,9 @@
 #![allow(clippy::needless_range_loop)]
 //! The engine's bookkeeping: neighbour search, drives, determinism, resume, bad input.
 
-use memjam::dem::drive::{Flow, Profile, Sampler};
+use memjam::dem::drive::{Flow, Sampler};
 use memjam::dem::init::{random_gas, GasSpec};
+use memjam::dem::law::Profile;
 use memjam::dem::neighbor::NeighborList;
 use memjam::dem::pbox::{norm2, PeriodicBox};
 use memjam::dem::{state_from_particles, Contact, Engine, EngineConfig, EngineError, State};

@@ -1,8 +1,9 @@
 //! The engine against formulas: binary collisions, energy and momentum conservation.
 
 use memjam::bench::collision::worst_errors;
-use memjam::dem::drive::{Profile, Sampler};
+use memjam::dem::drive::Sampler;
 use memjam::dem::init::{random_gas, GasSpec};
+use memjam::dem::law::Profile;
 use memjam::dem::{Engine, EngineConfig};
 use memjam::material::Material;
 

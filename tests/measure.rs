@@ -3,8 +3,9 @@
 
 use std::f64::consts::PI;
 
-use memjam::dem::drive::{Profile, Sampler};
+use memjam::dem::drive::Sampler;
 use memjam::dem::init::{random_gas, GasSpec};
+use memjam::dem::law::Profile;
 use memjam::dem::pbox::PeriodicBox;
 use memjam::dem::{state_from_particles, Contact, Engine, EngineConfig, State};
 use memjam::material::Material;

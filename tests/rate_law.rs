@@ -4,7 +4,8 @@
 
 mod common;
 
-use memjam::dem::drive::{Flow, Profile, Sampler};
+use memjam::dem::drive::{Flow, Sampler};
+use memjam::dem::law::Profile;
 use memjam::dem::{Engine, EngineConfig, EngineError, State};
 use memjam::material::Material;
 use memjam::measure::stress::stress;

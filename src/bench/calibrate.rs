@@ -11,8 +11,9 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use super::dem::cpu_model;
-use crate::dem::drive::{Profile, Sampler};
+use crate::dem::drive::Sampler;
 use crate::dem::init::{random_gas, GasSpec};
+use crate::dem::law::Profile;
 use crate::dem::{Engine, EngineConfig};
 use crate::material::Material;
 

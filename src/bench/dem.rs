@@ -4,8 +4,9 @@ use serde::Serialize;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use crate::dem::drive::{Profile, Sampler};
+use crate::dem::drive::Sampler;
 use crate::dem::init::{random_gas, GasSpec};
+use crate::dem::law::Profile;
 use crate::dem::{Engine, EngineConfig, EngineError};
 use crate::material::Material;
 

@@ -12,8 +12,9 @@
 use serde::Serialize;
 use std::time::Instant;
 
-use crate::dem::drive::{Profile, Sampler};
+use crate::dem::drive::Sampler;
 use crate::dem::init::{random_gas, GasSpec};
+use crate::dem::law::Profile;
 use crate::dem::{Engine, EngineConfig};
 use crate::material::Material;
 

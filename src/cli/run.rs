@@ -160,9 +160,9 @@ pub fn reproduce_all(a: ReproduceArgs) -> Result<(), Failure> {
         verbose: true,
         ..RunOptions::default()
     };
-    run_plan(&plan, &a.store, &opts)?;
-    // The study's result: its constants, when the pipeline fits them.
-    if plan.instances.iter().any(|i| i.kind.name == "fit") {
+    let summary = run_plan(&plan, &a.store, &opts)?;
+    // The study's result: its constants, when the pipeline's targets fit them.
+    if summary.results.iter().any(|r| r.kind == "fit") {
         let fit = only_stage_of_kind(&plan, "fit", None)?;
         let t = stored_table(&plan, &a.store.open()?, fit, "constants")?;
         println!();
@@ -249,7 +249,7 @@ pub fn plan(a: PlanArgs) -> Result<(), Failure> {
     };
     let hours = per_hour(wall);
     // The same scene without its rate laws (each leg uniform at its law's floor).
-    let uniform = queries::total_cost_with(&plan, &memjam::stages::rate_floor::at_floor);
+    let uniform = queries::total_cost_with(&plan, &memjam::dem::law::floor::at_floor);
     let has_laws = uniform > total * (1.0 + 1e-9);
     let uniform_hours = per_hour(uniform / cores as f64);
     match a.format.as_str() {

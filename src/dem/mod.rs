@@ -12,6 +12,7 @@ pub mod drive;
 pub mod fire;
 pub mod init;
 pub mod kernels;
+pub mod law;
 pub mod neighbor;
 pub mod pbox;
 pub mod rng;

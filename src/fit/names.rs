@@ -14,6 +14,15 @@ pub const C0: f64 = 6.0;
 /// (analyse.shear's f_NR criterion and the report's guide line).
 pub const FNR_THRESHOLD: f64 = 0.82;
 
+/// The serde defaults of every parameter struct that takes the thresholds (the scene,
+/// analyse.shear, the fit): `#[serde(default = "crate::fit::names::c0")]`.
+pub fn c0() -> f64 {
+    C0
+}
+pub fn fnr_threshold() -> f64 {
+    FNR_THRESHOLD
+}
+
 /// The thresholds refused with the reason when they cannot be one.
 pub fn check_thresholds(c0: f64, fnr_threshold: f64) -> Result<(), String> {
     if !(c0.is_finite() && c0 > 0.0) {

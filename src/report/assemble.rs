@@ -7,6 +7,7 @@ use std::fs;
 use std::path::Path;
 
 use super::page::{html, markdown, CostRow, Page, RateLaw};
+use crate::dem::law::words;
 use crate::pipeline::events::{Event, EventKind};
 use crate::pipeline::plan::Plan;
 use crate::pipeline::queries;
@@ -38,30 +39,10 @@ fn show(v: Option<Value>) -> String {
 
 /// A leg's rate profile in words (a state-controlled law with its parameters).
 fn profile(v: Option<Value>) -> String {
-    use crate::dem::drive::Profile;
-    match v
-        .clone()
-        .and_then(|v| serde_json::from_value::<Profile>(v).ok())
-    {
-        Some(Profile::Agitation {
-            ratio, floor_tc, ..
-        }) => format!(
-            "agitation law: faster while E_kin/E_el < {ratio}, slower above, ε̇·t_c between \
-             {floor_tc} and the peak"
-        ),
-        Some(Profile::Inertial {
-            i,
-            floor_tc,
-            growth,
-            ..
-        }) => {
-            let ramp = growth.map_or(String::new(), |g| {
-                format!(", each leg from the floor (at most ×{g} it at the first evaluation), growing at most ×{g} per evaluation")
-            });
-            format!("inertial law: I = {i}, ε̇·t_c between {floor_tc} and the peak{ramp}")
-        }
-        _ => show(v),
-    }
+    let law = v.clone().and_then(|v| serde_json::from_value(v).ok());
+    law.as_ref()
+        .and_then(words::describe)
+        .unwrap_or_else(|| show(v))
 }
 
 /// The protocol's settings next to the paper's (§2 and constants.md).

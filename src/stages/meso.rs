@@ -103,114 +103,119 @@ fn fit_shear(eps: &[f64], d: &[f64]) -> Result<FitResult, String> {
     .map_err(|e| e.to_string())
 }
 
-fn meso(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> {
-    let p: Meso = parse(v)?;
-    let mut comp: Vec<(u64, f64, u64, f64)> = Vec::new();
-    let mut shear: Vec<(u64, f64, f64)> = Vec::new();
-    let mut fits: Vec<(u64, String, f64, String, f64, f64, String)> = Vec::new();
-    let top = p.amplitudes.iter().copied().fold(f64::MIN, f64::max);
-    for (done, &seed) in p.seeds.iter().enumerate() {
-        let land = Landscape::new(p.levels, p.hurst, seed);
-        let mut group = Vec::new();
-        let (mut ms, mut ds) = (Vec::new(), Vec::new());
-        let mut d0 = 0.0;
-        let mut compacted = None;
-        for (g, &a) in p.amplitudes.iter().enumerate() {
-            let mut e = Ensemble::quenched_random(&land, p.walkers, seed.wrapping_mul(7919) + 1);
-            d0 = e.depth();
-            comp.push((seed, a, 0, d0));
-            for m in 1..=p.perturbations {
-                e.perturb(a, p.steps);
-                let d = e.depth();
-                comp.push((seed, a, m, d));
-                group.push(g);
-                ms.push(m as f64);
-                ds.push(d);
-            }
-            if a == top {
-                compacted = Some(e);
-            }
-        }
-        let r = fit_strexp(
-            &StrexpData {
-                group: &group,
-                m: &ms,
-                phi_j: &ds,
-                sigma: None,
-            },
-            Some(d0),
-        );
-        let mut names: Vec<String> = vec!["mu".into(), "beta".into()];
-        names.extend(p.amplitudes.iter().map(|a| format!("d_inf@{a}")));
-        match &r {
-            Ok(f) => {
-                for (k, n) in names.iter().enumerate() {
-                    fits.push((
-                        seed,
-                        "compaction".into(),
-                        top,
-                        n.clone(),
-                        f.theta[k],
-                        f.stderr[k],
-                        String::new(),
-                    ));
-                }
-            }
-            Err(e) => fits.push((
-                seed,
-                "compaction".into(),
-                top,
-                "all".into(),
-                f64::NAN,
-                f64::NAN,
-                e.to_string(),
-            )),
-        }
-        let mut e = compacted.expect("the largest amplitude is listed");
-        let n = (p.strain / p.deps).round() as usize;
-        let (mut eps, mut dep) = (vec![0.0], vec![e.depth()]);
-        shear.push((seed, 0.0, e.depth()));
-        for k in 1..=n {
-            e.shear(p.deps, p.g);
-            let x = k as f64 * p.deps;
-            eps.push(x);
-            dep.push(e.depth());
-            shear.push((seed, x, e.depth()));
-        }
-        match fit_shear(&eps, &dep) {
-            Ok(f) => {
-                for (k, n) in ["d_ss", "eps0", "alpha"].iter().enumerate() {
-                    fits.push((
-                        seed,
-                        "shear".into(),
-                        top,
-                        n.to_string(),
-                        f.theta[k],
-                        f.stderr[k],
-                        String::new(),
-                    ));
-                }
-            }
-            Err(err) => fits.push((
-                seed,
-                "shear".into(),
-                top,
-                "all".into(),
-                f64::NAN,
-                f64::NAN,
-                err,
-            )),
-        }
-        ctx.progress(done as u64 + 1, p.seeds.len() as u64);
-    }
-    // Over seeds: the exponents and how much faster shear undoes what compaction built.
-    let vals = |what: &str, name: &str| -> Vec<f64> {
-        fits.iter()
-            .filter(|f| f.1 == what && f.3 == name && f.6.is_empty())
-            .map(|f| f.4)
-            .collect()
+/// One fitted parameter of one seed (or the error that stopped its fit, `name` "all").
+struct FitRow {
+    seed: u64,
+    protocol: &'static str,
+    amplitude: f64,
+    name: String,
+    value: f64,
+    stderr: f64,
+    error: String,
+}
+
+/// A fit's parameters as rows, or its error as one.
+fn fit_rows(
+    seed: u64,
+    protocol: &'static str,
+    amplitude: f64,
+    names: &[String],
+    fit: Result<FitResult, String>,
+) -> Vec<FitRow> {
+    let row = |name: String, value, stderr, error| FitRow {
+        seed,
+        protocol,
+        amplitude,
+        name,
+        value,
+        stderr,
+        error,
     };
-    let mut summary: Vec<(String, f64, f64, u64)> = Vec::new();
+    match fit {
+        Ok(f) => names
+            .iter()
+            .enumerate()
+            .map(|(k, n)| row(n.clone(), f.theta[k], f.stderr[k], String::new()))
+            .collect(),
+        Err(e) => vec![row("all".into(), f64::NAN, f64::NAN, e)],
+    }
+}
+
+/// Step 1 of a seed: M perturbations at each amplitude from the quenched random population
+/// (rows of `compaction`: seed, amplitude, m, depth), fitted with eq:strexp. Returns the
+/// ensemble compacted at the largest amplitude `top`.
+fn compaction<'l>(
+    p: &Meso,
+    land: &'l Landscape,
+    seed: u64,
+    top: f64,
+    comp: &mut Vec<(u64, f64, u64, f64)>,
+    fits: &mut Vec<FitRow>,
+) -> Ensemble<'l> {
+    let mut group = Vec::new();
+    let (mut ms, mut ds) = (Vec::new(), Vec::new());
+    let mut d0 = 0.0;
+    let mut compacted = None;
+    for (g, &a) in p.amplitudes.iter().enumerate() {
+        let mut e = Ensemble::quenched_random(land, p.walkers, seed.wrapping_mul(7919) + 1);
+        d0 = e.depth();
+        comp.push((seed, a, 0, d0));
+        for m in 1..=p.perturbations {
+            e.perturb(a, p.steps);
+            let d = e.depth();
+            comp.push((seed, a, m, d));
+            group.push(g);
+            ms.push(m as f64);
+            ds.push(d);
+        }
+        if a == top {
+            compacted = Some(e);
+        }
+    }
+    let data = StrexpData {
+        group: &group,
+        m: &ms,
+        phi_j: &ds,
+        sigma: None,
+    };
+    let r = fit_strexp(&data, Some(d0)).map_err(|e| e.to_string());
+    let mut names: Vec<String> = vec!["mu".into(), "beta".into()];
+    names.extend(p.amplitudes.iter().map(|a| format!("d_inf@{a}")));
+    fits.extend(fit_rows(seed, "compaction", top, &names, r));
+    compacted.expect("the largest amplitude is listed")
+}
+
+/// Step 2 of a seed: the compacted ensemble sheared (rows of `shear`: seed, ε, depth), its
+/// depth fitted with [`fit_shear`].
+fn shear(
+    p: &Meso,
+    mut e: Ensemble<'_>,
+    seed: u64,
+    top: f64,
+    rows: &mut Vec<(u64, f64, f64)>,
+    fits: &mut Vec<FitRow>,
+) {
+    let n = (p.strain / p.deps).round() as usize;
+    let (mut eps, mut dep) = (vec![0.0], vec![e.depth()]);
+    rows.push((seed, 0.0, e.depth()));
+    for k in 1..=n {
+        e.shear(p.deps, p.g);
+        let x = k as f64 * p.deps;
+        eps.push(x);
+        dep.push(e.depth());
+        rows.push((seed, x, e.depth()));
+    }
+    let names: Vec<String> = ["d_ss", "eps0", "alpha"].map(String::from).to_vec();
+    fits.extend(fit_rows(seed, "shear", top, &names, fit_shear(&eps, &dep)));
+}
+
+/// Over seeds: the exponents and how much faster shear undoes what compaction built
+/// (compaction slower than exponential, β < 1; shear faster, α > 1: their ratio per seed).
+fn summary(seeds: &[u64], fits: &[FitRow]) -> Vec<(String, f64, f64, u64)> {
+    let ok = |f: &&FitRow, what: &str, name: &str| {
+        f.protocol == what && f.name == name && f.error.is_empty()
+    };
+    let mut out: Vec<(String, f64, f64, u64)> = Vec::new();
     for (what, name) in [
         ("compaction", "beta"),
         ("compaction", "mu"),
@@ -218,25 +223,53 @@ fn meso(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> {
         ("shear", "eps0"),
         ("shear", "d_ss"),
     ] {
-        let v = vals(what, name);
+        let v: Vec<f64> = fits
+            .iter()
+            .filter(|f| ok(f, what, name))
+            .map(|f| f.value)
+            .collect();
         let (m, sd) = mean_sd(&v);
-        summary.push((format!("{what}.{name}"), m, sd, v.len() as u64));
+        out.push((format!("{what}.{name}"), m, sd, v.len() as u64));
     }
-    // Compaction slower than exponential (β < 1), shear faster (α > 1): their ratio per seed.
-    let ratio: Vec<f64> = p
-        .seeds
+    let ratio: Vec<f64> = seeds
         .iter()
         .filter_map(|&seed| {
             let get = |what: &str, name: &str| {
                 fits.iter()
-                    .find(|f| f.0 == seed && f.1 == what && f.3 == name && f.6.is_empty())
-                    .map(|f| f.4)
+                    .find(|f| f.seed == seed && ok(f, what, name))
+                    .map(|f| f.value)
             };
             Some(get("shear", "alpha")? / get("compaction", "beta")?)
         })
         .collect();
     let (m, sd) = mean_sd(&ratio);
-    summary.push(("alpha_over_beta".into(), m, sd, ratio.len() as u64));
+    out.push(("alpha_over_beta".into(), m, sd, ratio.len() as u64));
+    out
+}
+
+fn meso(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> {
+    let p: Meso = parse(v)?;
+    let mut comp: Vec<(u64, f64, u64, f64)> = Vec::new();
+    let mut sheared: Vec<(u64, f64, f64)> = Vec::new();
+    let mut fits: Vec<FitRow> = Vec::new();
+    let top = p.amplitudes.iter().copied().fold(f64::MIN, f64::max);
+    for (done, &seed) in p.seeds.iter().enumerate() {
+        let land = Landscape::new(p.levels, p.hurst, seed);
+        let e = compaction(&p, &land, seed, top, &mut comp, &mut fits);
+        shear(&p, e, seed, top, &mut sheared, &mut fits);
+        ctx.progress(done as u64 + 1, p.seeds.len() as u64);
+    }
+    let summary = summary(&p.seeds, &fits);
+    write(ctx, &comp, &sheared, &fits, &summary)
+}
+
+fn write(
+    ctx: &mut Ctx,
+    comp: &[(u64, f64, u64, f64)],
+    shear: &[(u64, f64, f64)],
+    fits: &[FitRow],
+    summary: &[(String, f64, f64, u64)],
+) -> Result<(), StageError> {
     ctx.write_table(
         "compaction",
         &Table::new()
@@ -255,13 +288,16 @@ fn meso(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> {
     ctx.write_table(
         "fits",
         &Table::new()
-            .u64("seed", "1", fits.iter().map(|f| f.0).collect())
-            .str("protocol", fits.iter().map(|f| f.1.clone()).collect())
-            .f64("amplitude", "1", fits.iter().map(|f| f.2).collect())
-            .str("name", fits.iter().map(|f| f.3.clone()).collect())
-            .f64("value", "1", fits.iter().map(|f| f.4).collect())
-            .f64("stderr", "1", fits.iter().map(|f| f.5).collect())
-            .str("error", fits.iter().map(|f| f.6.clone()).collect()),
+            .u64("seed", "1", fits.iter().map(|f| f.seed).collect())
+            .str(
+                "protocol",
+                fits.iter().map(|f| f.protocol.to_string()).collect(),
+            )
+            .f64("amplitude", "1", fits.iter().map(|f| f.amplitude).collect())
+            .str("name", fits.iter().map(|f| f.name.clone()).collect())
+            .f64("value", "1", fits.iter().map(|f| f.value).collect())
+            .f64("stderr", "1", fits.iter().map(|f| f.stderr).collect())
+            .str("error", fits.iter().map(|f| f.error.clone()).collect()),
     )?;
     ctx.write_table(
         "summary",

@@ -8,7 +8,6 @@ pub mod fit;
 pub mod id;
 pub mod meso;
 pub mod predict;
-pub mod rate_floor;
 pub mod report;
 pub mod scene;
 pub mod study;

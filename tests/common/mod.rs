@@ -165,8 +165,9 @@ pub fn object_diff(a: &[Object], b: &[Object]) -> Vec<String> {
 /// A jammed packing at φ = 0.70: a gas of `n` at φ = 0.3 compressed by a cosine at
 /// ε̇·t_c = 3·10⁻³, then relaxed for 2000 steps (the rate-law and quasi-static tests' start).
 pub fn jammed_state(n: usize, seed: u64) -> memjam::dem::State {
-    use memjam::dem::drive::{Profile, Sampler};
+    use memjam::dem::drive::Sampler;
     use memjam::dem::init::{random_gas, GasSpec};
+    use memjam::dem::law::Profile;
     use memjam::dem::{Engine, EngineConfig};
     use memjam::material::Material;
     let m = Material::default();

@@ -104,7 +104,7 @@ impl Sources {
                     }
                     if let Some(data) = include_at(list, k) {
                         let dir = rel.rsplit_once('/').map_or("", |(d, _)| d);
-                        e.insert(format!("{dir}/{data}"));
+                        e.insert(lexical(&format!("{dir}/{data}")));
                     }
                 }
             });
@@ -445,4 +445,20 @@ fn impl_self_type(t: &[Tree]) -> Option<Vec<String>> {
         .map(str::to_string)
         .collect();
     (!path.is_empty()).then_some(path)
+}
+
+/// A `/`-separated relative path with its `.` and `..` components resolved (an
+/// `include_bytes!("../x")` names the file its closure lists).
+fn lexical(path: &str) -> String {
+    let mut parts: Vec<&str> = Vec::new();
+    for c in path.split('/') {
+        match c {
+            "." | "" => {}
+            ".." if parts.last().is_some_and(|p| *p != "..") => {
+                parts.pop();
+            }
+            _ => parts.push(c),
+        }
+    }
+    parts.join("/")
 }

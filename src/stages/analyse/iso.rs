@@ -111,17 +111,28 @@ pub(super) fn analyse_iso(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> {
             }
         })
         .collect();
-    let mut p0s: Vec<f64> = rows
-        .iter()
-        .filter_map(|r| r.free.as_ref().ok().map(|f| f.theta[1]))
-        .collect();
-    p0s.sort_by(f64::total_cmp);
-    let p0_median = (!p0s.is_empty()).then(|| p0s[p0s.len() / 2]);
+    let p0_median = median_p0(&rows);
     if let Some(p0) = p0_median {
         for r in &mut rows {
             r.fixed = Some(run(&window(r.cycle), Some(p0)));
         }
     }
+    ctx.write_table("phi_j", &phi_j_table(&a, &rows, p0_median))?;
+    ctx.write_table("branches", &branches_table(&a, &t, &rows)?)
+}
+
+/// The median p₀ of the branches' free fits: the one p₀ every branch is fitted again with.
+fn median_p0(rows: &[Row]) -> Option<f64> {
+    let mut p0s: Vec<f64> = rows
+        .iter()
+        .filter_map(|r| r.free.as_ref().ok().map(|f| f.theta[1]))
+        .collect();
+    p0s.sort_by(f64::total_cmp);
+    (!p0s.is_empty()).then(|| p0s[p0s.len() / 2])
+}
+
+/// One row per unloading branch: its free fit, and φ_J at the common p₀.
+fn phi_j_table(a: &AnalyseIso, rows: &[Row], p0_median: Option<f64>) -> Table {
     let get = |r: &Row, k: usize, se: bool| -> f64 {
         match &r.free {
             Ok(f) => {
@@ -147,7 +158,7 @@ pub(super) fn analyse_iso(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> {
         }
     };
     let col = |f: &dyn Fn(&Row) -> f64| rows.iter().map(f).collect::<Vec<f64>>();
-    let table = Table::new()
+    Table::new()
         .u64("seed", "1", a.labels.seed_col(rows.len()))
         .f64("phi_max", "1", a.labels.phi_max_col(rows.len()))
         .u64("cycle", "1", rows.iter().map(|r| r.cycle).collect())
@@ -172,10 +183,14 @@ pub(super) fn analyse_iso(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> {
             rows.iter()
                 .map(|r| r.free.as_ref().err().cloned().unwrap_or_default())
                 .collect(),
-        );
-    ctx.write_table("phi_j", &table)?;
-    // Every unloading sample of a branch with a fitted φ_J, with that φ_J: the points of
-    // Table 1's relations (the global fit picks its window).
+        )
+}
+
+/// Every unloading sample of a branch with a fitted φ_J, with that φ_J: the points of
+/// Table 1's relations (the global fit picks its window).
+fn branches_table(a: &AnalyseIso, t: &Table, rows: &[Row]) -> Result<Table, StageError> {
+    let (phi, p, c) = (t.get_f64("phi")?, t.get_f64("p")?, t.get_f64("c")?);
+    let (cycle, branch) = (t.get_u64("cycle")?, t.get_i64("branch")?);
     let (c_star, f_nr) = (t.get_f64("c_star")?, t.get_f64("f_nr")?);
     let phi_j_of = |cy: u64| {
         rows.iter()
@@ -188,7 +203,7 @@ pub(super) fn analyse_iso(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> {
         .filter_map(|k| phi_j_of(cycle[k]).map(|j| (k, j)))
         .collect();
     let pick = |v: &[f64]| pts.iter().map(|&(k, _)| v[k]).collect::<Vec<f64>>();
-    let branches = Table::new()
+    Ok(Table::new()
         .u64("seed", "1", a.labels.seed_col(pts.len()))
         .f64("phi_max", "1", a.labels.phi_max_col(pts.len()))
         .u64("cycle", "1", pts.iter().map(|&(k, _)| cycle[k]).collect())
@@ -197,6 +212,5 @@ pub(super) fn analyse_iso(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> {
         .f64("p", "1", pick(p))
         .f64("c", "1", pick(c))
         .f64("c_star", "1", pick(c_star))
-        .f64("f_nr", "1", pick(f_nr));
-    ctx.write_table("branches", &branches)
+        .f64("f_nr", "1", pick(f_nr)))
 }

@@ -36,11 +36,11 @@ pub struct AnalyseShear {
     #[serde(default)]
     pub labels: Labels,
     /// C₀: the C* criterion's threshold (the scene's `c0`, default `names::C0`).
-    #[serde(default = "c0")]
+    #[serde(default = "crate::fit::names::c0")]
     pub c0: f64,
     /// The f_NR criterion's threshold (the scene's `fnr_threshold`, default
     /// `names::FNR_THRESHOLD`).
-    #[serde(default = "fnr_threshold")]
+    #[serde(default = "crate::fit::names::fnr_threshold")]
     pub fnr_threshold: f64,
     /// Half-width of the running mean over samples before a crossing is looked for.
     #[serde(default = "smooth")]
@@ -56,12 +56,6 @@ pub struct AnalyseShear {
     pub min_points: usize,
 }
 
-fn c0() -> f64 {
-    names::C0
-}
-fn fnr_threshold() -> f64 {
-    names::FNR_THRESHOLD
-}
 fn first() -> Reading {
     Reading::First
 }
@@ -107,53 +101,12 @@ pub(super) fn analyse_shear(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> 
     let a: AnalyseShear = parse(v)?;
     let t = ctx.input_table("series", "series")?;
     let sat = ctx.input_table("series", "saturation")?;
-    let (eps, phi) = (t.get_f64("eps_d")?, t.get_f64("phi")?);
-    let (cycle, branch) = (t.get_u64("cycle")?, t.get_i64("branch")?);
-    let (c_star, f_nr) = (t.get_f64("c_star")?, t.get_f64("f_nr")?);
-    let (ratio, fd, p) = (t.get_f64("tau_over_p")?, t.get_f64("fd")?, t.get_f64("p")?);
-    let class = t.get_str("class").ok();
-    if eps.is_empty() {
+    let s = Series::read(&t)?;
+    if s.eps.is_empty() {
         return Err(StageError::Input("the shear series is empty".into()));
     }
-    // No non-rattlers: C* undefined, and certainly below C₀.
-    let cs: Vec<f64> = c_star
-        .iter()
-        .map(|&c| if c.is_nan() { 0.0 } else { c })
-        .collect();
-    let wrapped: Option<Vec<f64>> = class.map(|cl| {
-        cl.iter()
-            .map(|c| f64::from(u8::from(c.starts_with("shear_jammed"))))
-            .collect()
-    });
-    // Half cycles in series order; each starts where the previous one ended (its origin).
-    let mut halves: Vec<(u64, i64, Vec<usize>)> = Vec::new();
-    for k in 0..eps.len() {
-        match halves.last_mut() {
-            Some(h) if h.0 == cycle[k] && h.1 == branch[k] => h.2.push(k),
-            _ => halves.push((cycle[k], branch[k], vec![k])),
-        }
-    }
-    let mut out: Vec<Half> = Vec::new();
-    let mut origin = eps[0];
-    for (h, (cy, br, idx)) in halves.iter().enumerate() {
-        let reversal = h > 0;
-        let x: Vec<f64> = idx.iter().map(|&k| (eps[k] - origin).abs()).collect();
-        let sel = |v: &[f64]| idx.iter().map(|&k| v[k]).collect::<Vec<f64>>();
-        out.push(Half {
-            cycle: *cy,
-            branch: *br,
-            start: origin,
-            throughout: running_mean(&sel(&cs), a.smooth).iter().all(|&c| c >= a.c0),
-            cstar: a.reading.crossing(&x, &sel(&cs), a.c0, a.smooth, reversal),
-            fnr: a
-                .reading
-                .crossing(&x, &sel(f_nr), a.fnr_threshold, a.smooth, reversal),
-            perc: wrapped
-                .as_ref()
-                .and_then(|w| a.reading.crossing(&x, &sel(w), 0.5, a.smooth, reversal)),
-        });
-        origin = eps[*idx.last().expect("non-empty")];
-    }
+    let halves = split_halves(s.cycle, s.branch);
+    let out = crossings(&a, &s, &halves);
     let n = out.len();
     // Saturation rows are one per half cycle, in the same order.
     if sat.rows() != n {
@@ -162,18 +115,124 @@ pub(super) fn analyse_shear(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> 
             sat.rows()
         )));
     }
-    let phi0 = phi[0];
     let resisted: Vec<bool> = out
         .iter()
         .enumerate()
         .map(|(h, x)| h > 0 && x.throughout)
         .collect();
+    let phi0 = s.phi[0];
+    ctx.write_table("halves", &halves_table(&a, &out, phi0, &resisted, &sat)?)?;
+    // Reversals: the strain to re-jam, over those that unjammed and re-jammed.
+    let rev: Vec<f64> = out
+        .iter()
+        .enumerate()
+        .skip(1)
+        .filter(|(h, _)| !resisted[*h])
+        .filter_map(|(_, x)| x.cstar)
+        .collect();
+    let growth = first_loading_growth(&a, &s, &halves[0].2, out[0].cstar);
+    let summary = summary_table(&a, &out, phi0, &resisted, &rev, &growth);
+    ctx.write_table("summary", &summary)
+}
+
+/// The columns of the shear series this analysis reads.
+struct Series<'t> {
+    eps: &'t [f64],
+    phi: &'t [f64],
+    cycle: &'t [u64],
+    branch: &'t [i64],
+    /// C* with "no non-rattlers" (NaN) read as 0: undefined, and certainly below C₀.
+    c_star: Vec<f64>,
+    f_nr: &'t [f64],
+    ratio: &'t [f64],
+    fd: &'t [f64],
+    p: &'t [f64],
+    /// 1 where the strong network wraps in all three directions (when recorded).
+    wrapped: Option<Vec<f64>>,
+}
+
+impl<'t> Series<'t> {
+    fn read(t: &'t Table) -> Result<Series<'t>, StageError> {
+        let c_star = t.get_f64("c_star")?;
+        let wrapped = t.get_str("class").ok().map(|cl| {
+            cl.iter()
+                .map(|c| f64::from(u8::from(c.starts_with("shear_jammed"))))
+                .collect()
+        });
+        Ok(Series {
+            eps: t.get_f64("eps_d")?,
+            phi: t.get_f64("phi")?,
+            cycle: t.get_u64("cycle")?,
+            branch: t.get_i64("branch")?,
+            c_star: c_star
+                .iter()
+                .map(|&c| if c.is_nan() { 0.0 } else { c })
+                .collect(),
+            f_nr: t.get_f64("f_nr")?,
+            ratio: t.get_f64("tau_over_p")?,
+            fd: t.get_f64("fd")?,
+            p: t.get_f64("p")?,
+            wrapped,
+        })
+    }
+}
+
+/// Half cycles in series order: (cycle, branch, the samples' indices).
+fn split_halves(cycle: &[u64], branch: &[i64]) -> Vec<(u64, i64, Vec<usize>)> {
+    let mut halves: Vec<(u64, i64, Vec<usize>)> = Vec::new();
+    for k in 0..cycle.len() {
+        match halves.last_mut() {
+            Some(h) if h.0 == cycle[k] && h.1 == branch[k] => h.2.push(k),
+            _ => halves.push((cycle[k], branch[k], vec![k])),
+        }
+    }
+    halves
+}
+
+/// Each half cycle's jamming strains by the three criteria, counted from its start (where
+/// the previous one ended).
+fn crossings(a: &AnalyseShear, s: &Series, halves: &[(u64, i64, Vec<usize>)]) -> Vec<Half> {
+    let mut out: Vec<Half> = Vec::new();
+    let mut origin = s.eps[0];
+    for (h, (cy, br, idx)) in halves.iter().enumerate() {
+        let reversal = h > 0;
+        let x: Vec<f64> = idx.iter().map(|&k| (s.eps[k] - origin).abs()).collect();
+        let sel = |v: &[f64]| idx.iter().map(|&k| v[k]).collect::<Vec<f64>>();
+        let cs = sel(&s.c_star);
+        out.push(Half {
+            cycle: *cy,
+            branch: *br,
+            start: origin,
+            throughout: running_mean(&cs, a.smooth).iter().all(|&c| c >= a.c0),
+            cstar: a.reading.crossing(&x, &cs, a.c0, a.smooth, reversal),
+            fnr: a
+                .reading
+                .crossing(&x, &sel(s.f_nr), a.fnr_threshold, a.smooth, reversal),
+            perc: s
+                .wrapped
+                .as_ref()
+                .and_then(|w| a.reading.crossing(&x, &sel(w), 0.5, a.smooth, reversal)),
+        });
+        origin = s.eps[*idx.last().expect("non-empty")];
+    }
+    out
+}
+
+/// One row per half cycle: its crossings and its relaxed saturation state.
+fn halves_table(
+    a: &AnalyseShear,
+    out: &[Half],
+    phi0: f64,
+    resisted: &[bool],
+    sat: &Table,
+) -> Result<Table, StageError> {
+    let n = out.len();
     let sat_col = |name: &str| -> Result<Vec<f64>, StageError> { Ok(sat.get_f64(name)?.to_vec()) };
     let relaxed = sat
         .get_bool("relaxed")
         .map(|v| v.to_vec())
         .unwrap_or(vec![false; n]);
-    let halves_t = Table::new()
+    Ok(Table::new()
         .u64("seed", "1", a.labels.seed_col(n))
         .f64("phi_max", "1", a.labels.phi_max_col(n))
         .f64("phi", "1", vec![phi0; n])
@@ -192,7 +251,7 @@ pub(super) fn analyse_shear(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> 
             "1",
             out.iter().map(|h| nan(h.perc)).collect(),
         )
-        .bool("resisted", resisted.clone())
+        .bool("resisted", resisted.to_vec())
         .f64("sat_p", "1", sat_col("p")?)
         .f64("sat_tau", "1", sat_col("tau")?)
         .f64("sat_ratio", "1", sat_col("tau_over_p")?)
@@ -201,24 +260,27 @@ pub(super) fn analyse_shear(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> 
         .f64("sat_c", "1", sat_col("c")?)
         .f64("sat_fv", "1", sat_col("fv")?)
         .f64("sat_fd", "1", sat_col("fd")?)
-        .bool("sat_relaxed", relaxed);
-    ctx.write_table("halves", &halves_t)?;
+        .bool("sat_relaxed", relaxed))
+}
 
-    // Reversals: the strain to re-jam, over those that unjammed and re-jammed.
-    let rev: Vec<f64> = out
-        .iter()
-        .enumerate()
-        .skip(1)
-        .filter(|(h, _)| !resisted[*h])
-        .filter_map(|(_, x)| x.cstar)
-        .collect();
-    let (rev_mean, rev_sd) = mean_sd(&rev);
-    // Growth on the first loading.
-    let first = &halves[0].2;
-    let x0: Vec<f64> = first.iter().map(|&k| (eps[k] - eps[0]).abs()).collect();
-    let from = out[0].cstar.unwrap_or(f64::INFINITY);
+/// The growth fits of the first loading: τ/p from the C* shear-jamming point `from` on
+/// (where p > 0), F_d over the whole loading (its sign follows the loading direction; the
+/// first loading is positive).
+struct Growth {
+    ratio: Result<FitResult, String>,
+    fd: Result<FitResult, String>,
+}
+
+fn first_loading_growth(
+    a: &AnalyseShear,
+    s: &Series,
+    first: &[usize],
+    from: Option<f64>,
+) -> Growth {
+    let x0: Vec<f64> = first.iter().map(|&k| (s.eps[k] - s.eps[0]).abs()).collect();
+    let from = from.unwrap_or(f64::INFINITY);
     let jammed: Vec<usize> = (0..first.len())
-        .filter(|&i| x0[i] >= from && p[first[i]] > 0.0 && ratio[first[i]].is_finite())
+        .filter(|&i| x0[i] >= from && s.p[first[i]] > 0.0 && s.ratio[first[i]].is_finite())
         .collect();
     let growth = |pts: &[usize], v: &[f64]| -> Result<FitResult, String> {
         if pts.len() < a.min_points {
@@ -233,16 +295,31 @@ pub(super) fn analyse_shear(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> 
         fit_approach(&e, &q).map_err(|e| e.to_string())
     };
     let all: Vec<usize> = (0..first.len()).collect();
-    let g_ratio = growth(&jammed, ratio);
-    // F_d's sign follows the loading direction; the first loading is positive.
-    let g_fd = growth(&all, fd);
+    Growth {
+        ratio: growth(&jammed, s.ratio),
+        fd: growth(&all, s.fd),
+    }
+}
+
+/// The experiment in one row: the first loading's crossings and growth, the reversals.
+fn summary_table(
+    a: &AnalyseShear,
+    out: &[Half],
+    phi0: f64,
+    resisted: &[bool],
+    rev: &[f64],
+    g: &Growth,
+) -> Table {
+    let n = out.len();
+    let (rev_mean, rev_sd) = mean_sd(rev);
     let val = |g: &Result<FitResult, String>, k: usize, se: bool| match g {
         Ok(f) if se => f.stderr[k],
         Ok(f) => f.theta[k],
         Err(_) => f64::NAN,
     };
     let err = |g: &Result<FitResult, String>| g.as_ref().err().cloned().unwrap_or_default();
-    let summary = Table::new()
+    let (g_ratio, g_fd) = (&g.ratio, &g.fd);
+    Table::new()
         .u64("seed", "1", a.labels.seed_col(1))
         .f64("phi_max", "1", a.labels.phi_max_col(1))
         .f64("phi", "1", vec![phi0])
@@ -259,17 +336,16 @@ pub(super) fn analyse_shear(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> 
         .u64("rejammed", "1", vec![rev.len() as u64])
         .f64("eps_sj_r", "1", vec![rev_mean])
         .f64("eps_sj_r_sd", "1", vec![rev_sd])
-        .f64("ratio_max", "1", vec![val(&g_ratio, 0, false)])
-        .f64("ratio_max_se", "1", vec![val(&g_ratio, 0, true)])
-        .f64("ratio_0", "1", vec![val(&g_ratio, 1, false)])
-        .f64("beta_s", "1", vec![val(&g_ratio, 2, false)])
-        .f64("beta_s_se", "1", vec![val(&g_ratio, 2, true)])
-        .str("ratio_error", vec![err(&g_ratio)])
-        .f64("fd_max", "1", vec![val(&g_fd, 0, false)])
-        .f64("fd_max_se", "1", vec![val(&g_fd, 0, true)])
-        .f64("fd_0", "1", vec![val(&g_fd, 1, false)])
-        .f64("beta_f", "1", vec![val(&g_fd, 2, false)])
-        .f64("beta_f_se", "1", vec![val(&g_fd, 2, true)])
-        .str("fd_error", vec![err(&g_fd)]);
-    ctx.write_table("summary", &summary)
+        .f64("ratio_max", "1", vec![val(g_ratio, 0, false)])
+        .f64("ratio_max_se", "1", vec![val(g_ratio, 0, true)])
+        .f64("ratio_0", "1", vec![val(g_ratio, 1, false)])
+        .f64("beta_s", "1", vec![val(g_ratio, 2, false)])
+        .f64("beta_s_se", "1", vec![val(g_ratio, 2, true)])
+        .str("ratio_error", vec![err(g_ratio)])
+        .f64("fd_max", "1", vec![val(g_fd, 0, false)])
+        .f64("fd_max_se", "1", vec![val(g_fd, 0, true)])
+        .f64("fd_0", "1", vec![val(g_fd, 1, false)])
+        .f64("beta_f", "1", vec![val(g_fd, 2, false)])
+        .f64("beta_f_se", "1", vec![val(g_fd, 2, true)])
+        .str("fd_error", vec![err(g_fd)])
 }

@@ -39,7 +39,8 @@ use crate::fit::paper::reference;
 use crate::fit::{mean_sd, names};
 use crate::pipeline::stage::{normalise, parse, Ctx, Params, StageError, StageKind};
 use crate::pipeline::table::Table;
-use data::read;
+use data::{read, Data};
+use out::{Constant, Out};
 use steps::compute;
 
 pub static KINDS: [StageKind; 1] = [StageKind {
@@ -107,19 +108,12 @@ pub struct FitParams {
     #[serde(default = "yes")]
     pub table1_shear_phi_c: bool,
     /// C₀ of `eq:cstareqn` (the scene's `c0`, which analyse.shear's C* criterion also uses).
-    #[serde(default = "c0")]
+    #[serde(default = "crate::fit::names::c0")]
     pub c0: f64,
     /// The scene's f_NR threshold of analyse.shear, recorded with the constants (the report
     /// draws it).
-    #[serde(default = "fnr_threshold")]
+    #[serde(default = "crate::fit::names::fnr_threshold")]
     pub fnr_threshold: f64,
-}
-
-fn c0() -> f64 {
-    names::C0
-}
-fn fnr_threshold() -> f64 {
-    names::FNR_THRESHOLD
 }
 
 fn x_max() -> f64 {
@@ -171,6 +165,14 @@ fn fit_stage(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> {
         ));
     }
     let all = compute(&d, &p);
+    let spread = seed_spread(&d, &p, &all);
+    ctx.write_table("constants", &constants(&all.rows, &spread, &p))?;
+    write_points(ctx, &all, &p)
+}
+
+/// Each constant's spread over seeds fitted one by one (sd, seeds that gave it): with one
+/// seed, none.
+fn seed_spread(d: &Data, p: &FitParams, all: &Out) -> Vec<(f64, u64)> {
     let seeds = d.seeds();
     let mut per_seed: BTreeMap<String, Vec<f64>> = BTreeMap::new();
     if seeds.len() > 1 {
@@ -182,15 +184,19 @@ fn fit_stage(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> {
             }
         }
     }
-    let rows = &all.rows;
-    let spread: Vec<(f64, u64)> = rows
+    all.rows
         .iter()
         .map(|c| match per_seed.get(&c.name) {
             Some(v) if v.len() > 1 => (mean_sd(v).1, v.len() as u64),
             Some(v) => (f64::NAN, v.len() as u64),
             None => (f64::NAN, 0),
         })
-        .collect();
+        .collect()
+}
+
+/// The constants table: each value with its error (at least the seeds' error of the mean),
+/// the paper's value and the difference in σ.
+fn constants(rows: &[Constant], spread: &[(f64, u64)], p: &FitParams) -> Table {
     let paper: Vec<(f64, f64)> = rows
         .iter()
         .map(|c| match reference(&c.name) {
@@ -203,7 +209,7 @@ fn fit_stage(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> {
     // correlations the fit does not model).
     let stderr: Vec<f64> = rows
         .iter()
-        .zip(&spread)
+        .zip(spread)
         .map(|(c, &(sd, n))| {
             let of_seeds = sd / (n as f64).sqrt();
             // A constant the fit did not determine keeps no error, whatever the seeds gave.
@@ -224,7 +230,7 @@ fn fit_stage(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> {
             (c.value - r.0) / (se * se + pm * pm).sqrt()
         })
         .collect();
-    let t = Table::new()
+    Table::new()
         .str("name", rows.iter().map(|c| c.name.clone()).collect())
         .str(
             "equation",
@@ -245,8 +251,12 @@ fn fit_stage(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> {
         .f64("diff_sigma", "1", diff_sigma)
         .str("scene", vec![p.scene.clone(); rows.len()])
         .str("error", rows.iter().map(|c| c.error.clone()).collect())
-        .str("flag", rows.iter().map(|c| c.flag.clone()).collect());
-    ctx.write_table("constants", &t)?;
+        .str("flag", rows.iter().map(|c| c.flag.clone()).collect())
+}
+
+/// The points the report draws (master curves, reversals, the fits' data) and the scene's
+/// thresholds the constants depend on.
+fn write_points(ctx: &mut Ctx, all: &Out, p: &FitParams) -> Result<(), StageError> {
     let m = &all.master;
     ctx.write_table(
         "master",

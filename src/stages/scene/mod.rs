@@ -34,7 +34,7 @@ mod check;
 
 use serde::{Deserialize, Serialize};
 
-use crate::dem::drive::Profile;
+use crate::dem::law::Profile;
 use crate::dem::EngineConfig;
 use crate::fit::label;
 use crate::pipeline::plan::Expanded;
@@ -98,10 +98,10 @@ struct Scene {
     #[serde(default)]
     percolation: bool,
     /// C₀ of the C* jamming criterion and of eq:cstareqn (analyse.shear and the fit).
-    #[serde(default = "c0")]
+    #[serde(default = "crate::fit::names::c0")]
     c0: f64,
     /// f_NR threshold of the f_NR jamming criterion (analyse.shear; the report draws it).
-    #[serde(default = "fnr_threshold")]
+    #[serde(default = "crate::fit::names::fnr_threshold")]
     fnr_threshold: f64,
     /// Relaxation of the shear saturation states (default: `relax`).
     #[serde(default)]
@@ -164,12 +164,6 @@ fn phi_t() -> f64 {
 }
 fn cosine() -> Profile {
     Profile::Cosine
-}
-fn c0() -> f64 {
-    crate::fit::names::C0
-}
-fn fnr_threshold() -> f64 {
-    crate::fit::names::FNR_THRESHOLD
 }
 fn amplitude() -> f64 {
     0.3

@@ -10,8 +10,9 @@ use serde::{Deserialize, Serialize};
 use serde_json::Value;
 use std::time::{Duration, Instant};
 
-use crate::dem::drive::{Flow, Profile, Sampler};
+use crate::dem::drive::{Flow, Sampler};
 use crate::dem::init::{random_gas, GasSpec};
+use crate::dem::law::Profile;
 use crate::dem::{Engine, EngineConfig, EngineError, State};
 use crate::material::Material;
 use crate::measure::{measure, MeasureParams, Measurement, Observables};

@@ -197,7 +197,17 @@ pub(super) fn overcompress(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> {
     let saved = std::mem::take(&mut run.extra.states);
     let ctx = run.ctx;
     ctx.add_work(steps as f64 * n);
-    ctx.write_table("series", &series_table(&rows))?;
+    write_outputs(ctx, &rows, &saved, e.state())
+}
+
+/// The series, the states captured on the way down (with their index) and the final state.
+fn write_outputs(
+    ctx: &mut Ctx,
+    rows: &[Sample],
+    saved: &[(f64, u64, State)],
+    last: &State,
+) -> Result<(), StageError> {
+    ctx.write_table("series", &series_table(rows))?;
     let mut index = Vec::new();
     for (k, (phi, step, s)) in saved.iter().enumerate() {
         write_state(ctx, &format!("state_{k}"), s)?;
@@ -211,5 +221,5 @@ pub(super) fn overcompress(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> {
             .u64("step", "1", index.iter().map(|r| r.2).collect())
             .f64("phi", "1", index.iter().map(|r| r.3).collect()),
     )?;
-    write_state(ctx, "state", e.state())
+    write_state(ctx, "state", last)
 }

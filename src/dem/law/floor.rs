@@ -1,10 +1,10 @@
-//! What the rate laws save: a stage's parameters with each state-controlled law replaced by
+//! What the rate laws save (`memjam plan`'s what-if): a stage's parameters with each state-controlled law replaced by
 //! a uniform rate at its floor (the rate the law falls back to where the state needs it),
 //! so `memjam plan` can price the same scene without the laws next to the scene as written.
 
 use serde_json::{json, Value};
 
-use crate::dem::drive::Profile;
+use super::Profile;
 
 /// `params` with a state-controlled `profile` turned into `constant` at its floor (the
 /// smaller of the law's floor and the stage's `rate_tc`); other parameters as they are.
