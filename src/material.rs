@@ -52,6 +52,38 @@ pub struct Material {
     pub w: f64,
     /// Time step as a fraction of t_c.
     pub dt_over_tc: f64,
+    /// Coulomb friction with a tangential spring (the paper's spheres have none: its
+    /// question (iv)). Absent, and not written, for the frictionless material, so its
+    /// states and keys keep their bytes.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub friction: Option<Friction>,
+}
+
+/// The tangential contact: a linear spring of stiffness k_t = `kt_over_kn`·k on the
+/// accumulated tangential displacement ξ (kept per contact, rotated into the tangent plane
+/// each step), a dashpot γ_t = `damping_t_over_n`·γ on the tangential velocity of the
+/// contact point, and a Coulomb cap |f_t| ≤ μ·|f_n| (f_n with its dashpot). A sliding
+/// contact's spring is reset to the cap, as LAMMPS's `tangential linear_history` does
+/// (Luding 2008, eq. 17; LAMMPS `pair granular`). The moment of inertia is a solid
+/// sphere's, 2/5·m·r².
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Friction {
+    pub mu: f64,
+    #[serde(default = "kt_over_kn")]
+    pub kt_over_kn: f64,
+    #[serde(default = "damping_t_over_n")]
+    pub damping_t_over_n: f64,
+}
+
+/// k_t/k = 2/7: the tangential and normal oscillations of a sticking contact between
+/// solid spheres then have the same period (Luding 2008), the common DEM choice.
+fn kt_over_kn() -> f64 {
+    2.0 / 7.0
+}
+
+fn damping_t_over_n() -> f64 {
+    0.0
 }
 
 impl Default for Material {
@@ -64,6 +96,7 @@ impl Default for Material {
             r_mean: 1e-3,
             w: 3.0,
             dt_over_tc: 1.0 / 50.0,
+            friction: None,
         }
     }
 }
@@ -105,6 +138,9 @@ impl Material {
                 value: self.w,
                 why: "polydispersity r_max/r_min must be finite and at least 1",
             });
+        }
+        if let Some(f) = &self.friction {
+            f.validate()?;
         }
         let m_red = self.reduced_mass_smallest();
         let critical = 2.0 * (self.k * m_red).sqrt();
@@ -165,9 +201,21 @@ impl Material {
         self.dt_over_tc * self.contact_time()
     }
 
-    /// 2/ω₀ of the stiffest (smallest) pair: the explicit integrator's stability limit.
+    /// 2/ω of the stiffest mode of the smallest pair: the explicit integrator's stability
+    /// limit. With friction the sticking contact's tangential mode, of stiffness k_t on the
+    /// effective mass m_red/(1 + m_red·r²/I_red) = 2/7·m_red (solid spheres), can be the
+    /// faster one.
     pub fn stability_limit(&self) -> f64 {
-        2.0 / (self.k / self.reduced_mass_smallest()).sqrt()
+        let m_red = self.reduced_mass_smallest();
+        let tangential = self
+            .friction
+            .map_or(0.0, |f| f.kt_over_kn * self.k / (2.0 / 7.0 * m_red));
+        2.0 / (self.k / m_red).max(tangential).sqrt()
+    }
+
+    /// The moment of inertia of a solid sphere of radius `r`, 2/5·m·r².
+    pub fn inertia(&self, r: f64) -> f64 {
+        0.4 * self.mass(r) * r * r
     }
 
     /// Radii uniform in [r_min, r_max] from `uniform` draws in [0, 1): one multiply-add per
@@ -187,6 +235,34 @@ impl Material {
             a * a * a
         };
         4.0 / 3.0 * PI * mean_r3
+    }
+}
+
+impl Friction {
+    /// μ ≥ 0, k_t/k in (0, 1], γ_t/γ ≥ 0, each refused with the reason.
+    pub fn validate(&self) -> Result<(), MaterialError> {
+        if !(self.mu.is_finite() && self.mu >= 0.0) {
+            return Err(MaterialError::Invalid {
+                name: "friction.mu",
+                value: self.mu,
+                why: "the Coulomb coefficient must be finite and non-negative",
+            });
+        }
+        if !(self.kt_over_kn > 0.0 && self.kt_over_kn <= 1.0) {
+            return Err(MaterialError::Invalid {
+                name: "friction.kt_over_kn",
+                value: self.kt_over_kn,
+                why: "the tangential stiffness ratio k_t/k must lie in (0, 1]",
+            });
+        }
+        if !(self.damping_t_over_n.is_finite() && self.damping_t_over_n >= 0.0) {
+            return Err(MaterialError::Invalid {
+                name: "friction.damping_t_over_n",
+                value: self.damping_t_over_n,
+                why: "the tangential damping ratio γ_t/γ must be finite and non-negative",
+            });
+        }
+        Ok(())
     }
 }
 

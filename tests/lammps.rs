@@ -270,3 +270,102 @@ fn contacts_of(s: State) -> (State, Vec<memjam::dem::Contact>) {
     let c = e.contacts().unwrap();
     (e.into_state(), c)
 }
+
+/// The frictional contact against LAMMPS's `pair granular hooke … tangential linear_history
+/// … damping velocity` with `fix nve/sphere`: a frictional packing (μ = 0.5, k_t/k = 2/7,
+/// γ_t/γ = 0.5) at φ = 0.70 with its velocities and spins, the springs zeroed (a data file
+/// carries none), 2000 steps at fixed volume in both: pressure (the virial of normal and
+/// tangential forces) and contacts at step 0 and at the end.
+#[test]
+fn lammps_gives_memjams_frictional_pressure_and_contacts() {
+    use memjam::dem::drive::Sampler;
+    use memjam::dem::init::{random_gas, GasSpec};
+    use memjam::dem::law::Profile;
+    use memjam::formats::export::{export, Format};
+    use memjam::material::Friction;
+    if !lammps_installed() {
+        return;
+    }
+    let dir =
+        Scratch(std::env::temp_dir().join(format!("memjam-lammps-fr-{}", std::process::id())));
+    let _ = std::fs::remove_dir_all(&dir.0);
+    std::fs::create_dir_all(&dir.0).unwrap();
+    let m = Material {
+        friction: Some(Friction {
+            mu: 0.5,
+            kt_over_kn: 2.0 / 7.0,
+            damping_t_over_n: 0.5,
+        }),
+        ..Material::default()
+    };
+    let gas = random_gas(
+        &m,
+        &GasSpec {
+            n: 500,
+            phi: 0.5,
+            seed: 3,
+            v0: 0.0,
+        },
+    )
+    .unwrap();
+    let mut e = Engine::new(gas, EngineConfig::default()).unwrap();
+    let rate = 1e-3 / m.contact_time();
+    e.isotropic_to(0.70, rate, Profile::Constant, &mut Sampler::none())
+        .unwrap();
+    e.relax(1e-300, 3000, 3000, &mut Sampler::none()).unwrap();
+    let mut s = e.into_state();
+    s.springs.clear();
+    s.strain_rate = [0.0; 3];
+    let text = export(&s, &[], Format::LammpsData, 0.0);
+    std::fs::write(dir.0.join("state.data"), text).unwrap();
+    // memjam from the state LAMMPS reads: the file's own numbers.
+    let p = import::read(
+        &std::fs::read_to_string(dir.0.join("state.data")).unwrap(),
+        import::Format::LammpsData,
+    )
+    .unwrap();
+    let mut st = state_from_particles(m.clone(), PeriodicBox { l: p.l }, p.pos, p.vel, 1);
+    // The file holds the spins too; memjam's reader keeps the particles in id order.
+    st.omega = vec![[0.0; 3]; s.len()];
+    for (k, &id) in s.id.iter().enumerate() {
+        st.omega[id as usize] = s.omega[k];
+    }
+    let mut e = Engine::new(
+        st,
+        EngineConfig {
+            dashpot_window: false,
+            ..EngineConfig::default()
+        },
+    )
+    .unwrap();
+    let measure = |e: &mut Engine| {
+        let c = e.contacts().unwrap();
+        (stress(e.state(), &c).pressure, c.len() as f64)
+    };
+    let (p0, n0) = measure(&mut e);
+    let steps = 2000;
+    let rows = lammps(&dir.0, &m, steps);
+    let at = |s: u64| rows.iter().rev().find(|r| r.0 == s).copied().unwrap();
+    let (_, lp0, lc0) = at(0);
+    e.relax(1e-300, steps, steps, &mut Sampler::none()).unwrap();
+    let (p1, n1) = measure(&mut e);
+    let (_, lp1, lc1) = at(steps);
+    eprintln!(
+        "frictional: step 0 P memjam {p0:.9e} LAMMPS {lp0:.9e} ({:.2e}), contacts {n0} / {}; \
+         after {steps} P memjam {p1:.9e} LAMMPS {lp1:.9e} ({:.2e}), contacts {n1} / {}",
+        (lp0 - p0) / p0,
+        lc0 / 2.0,
+        (lp1 - p1) / p1,
+        lc1 / 2.0
+    );
+    assert_eq!(lc0 / 2.0, n0, "contacts at step 0");
+    assert!(((lp0 - p0) / p0).abs() < 1e-9, "pressure at step 0");
+    assert!(
+        ((lp1 - p1) / p1).abs() < 1e-4,
+        "pressure after {steps} steps"
+    );
+    assert!(
+        (lc1 / 2.0 - n1).abs() <= 0.005 * n1,
+        "contacts after {steps} steps"
+    );
+}

@@ -4,7 +4,7 @@
 use clap::Args;
 use std::path::{Path, PathBuf};
 
-use memjam::material::Material;
+use memjam::material::{Friction, Material};
 use memjam::pipeline::events::{self, Event};
 use memjam::pipeline::plan::Plan;
 use memjam::pipeline::queries;
@@ -75,6 +75,15 @@ pub struct MaterialArgs {
     /// Time step dt/t_c.
     #[arg(long, default_value_t = Material::default().dt_over_tc)]
     dt_over_tc: f64,
+    /// Coulomb friction μ (a tangential spring with history; none when not given).
+    #[arg(long)]
+    mu: Option<f64>,
+    /// With --mu: the tangential stiffness k_t/k.
+    #[arg(long, requires = "mu", default_value_t = 2.0 / 7.0)]
+    kt_over_kn: f64,
+    /// With --mu: the tangential damping γ_t/γ.
+    #[arg(long, requires = "mu", default_value_t = 0.0)]
+    damping_t_over_n: f64,
 }
 
 impl MaterialArgs {
@@ -87,6 +96,11 @@ impl MaterialArgs {
             r_mean: self.r_mean,
             w: self.w,
             dt_over_tc: self.dt_over_tc,
+            friction: self.mu.map(|mu| Friction {
+                mu,
+                kt_over_kn: self.kt_over_kn,
+                damping_t_over_n: self.damping_t_over_n,
+            }),
         };
         m.validate().map_err(|e| Failure::Input(e.to_string()))?;
         Ok(m)

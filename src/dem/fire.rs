@@ -61,6 +61,13 @@ impl Engine {
     /// The box to `next_l` in no time: positions remapped affinely, every particle at rest,
     /// forces recomputed at the new positions.
     pub fn affine_jump(&mut self, next_l: [f64; 3]) -> Result<(), EngineError> {
+        if self.s.material.friction.is_some() {
+            return Err(EngineError::Input(
+                "the quasi-static protocol (FIRE) is frictionless only: a frictional \
+                 material's springs need a rate (give the leg a profile in time or a law)"
+                    .into(),
+            ));
+        }
         let new = pbox::PeriodicBox { l: next_l };
         let scale: [f64; 3] = std::array::from_fn(|a| new.l[a] / self.s.pbox.l[a]);
         for p in &mut self.s.pos {

@@ -10,6 +10,7 @@
 pub mod contact;
 pub mod drive;
 pub mod fire;
+pub mod friction;
 pub mod init;
 pub mod kernels;
 pub mod law;
@@ -136,6 +137,10 @@ pub struct Engine {
     /// steps the drift pass measures it).
     d_bound: f64,
     pair_force: Vec<[f64; 3]>,
+    /// A frictional material's predicted angular velocities, pair results and 1/I.
+    omega_est: Vec<[f64; 3]>,
+    pair_out: Vec<friction::PairOut>,
+    inv_inertia: Vec<f64>,
     nl: NeighborList,
     pub timers: Timers,
 }
@@ -167,9 +172,15 @@ impl Engine {
             margin: 0.0,
             d_bound: f64::INFINITY,
             pair_force: Vec::new(),
+            omega_est: Vec::new(),
+            pair_out: Vec::new(),
+            inv_inertia: Vec::new(),
             nl: NeighborList::new(skin),
             timers: Timers::default(),
         };
+        if e.s.material.friction.is_some() {
+            e.start_rotation()?;
+        }
         if e.s.step == 0 {
             for (ve, v) in e.vest.iter_mut().zip(&e.s.vel) {
                 *ve = [v[0], v[1], v[2], 0.0];
@@ -283,6 +294,9 @@ impl Engine {
             let grow = scale.iter().fold(1.0f64, |m, &s| m.max(s));
             (self.d_bound + 3f64.sqrt() * dxmax) * grow * (1.0 + 1e-12)
         };
+        if self.s.material.friction.is_some() {
+            self.open_rotation(h);
+        }
         self.s.pbox = new;
         self.s.step += 1;
         self.s.time += dt;
@@ -347,6 +361,9 @@ impl Engine {
     /// Forces at the current positions with the predicted velocities `vest`; then, when
     /// `kick`, the closing half kick v ← v + dt/2·a.
     fn forces(&mut self, kick: bool) -> Result<(), EngineError> {
+        if let Some(fr) = self.s.material.friction {
+            return self.forces_frictional(fr, kick);
+        }
         let m = &self.s.material;
         let gamma_b = m.gamma_b;
         let h = 0.5 * self.dt;
@@ -445,6 +462,147 @@ impl Engine {
         Ok(())
     }
 
+    /// A frictional state's rotation arrays (zero where the state has none) and 1/I.
+    fn start_rotation(&mut self) -> Result<(), EngineError> {
+        let n = self.s.len();
+        if !self.cfg.half_list {
+            return Err(EngineError::Input(
+                "a frictional material needs the half list (engine half_list = true)".into(),
+            ));
+        }
+        for (name, v) in [("omega", &mut self.s.omega), ("alpha", &mut self.s.alpha)] {
+            if v.is_empty() {
+                *v = vec![[0.0; 3]; n];
+            } else if v.len() != n {
+                return Err(EngineError::Input(format!(
+                    "state array {name} has {} entries, positions have {n}",
+                    v.len()
+                )));
+            }
+        }
+        let m = &self.s.material;
+        self.inv_inertia = self.s.pos.iter().map(|p| 1.0 / m.inertia(p[3])).collect();
+        self.omega_est = self.s.omega.clone();
+        Ok(())
+    }
+
+    /// The rotation's opening half kick ω ← ω + h·α and its prediction ω̂ = ω + h·α.
+    fn open_rotation(&mut self, h: f64) {
+        for ((w, a), we) in self
+            .s
+            .omega
+            .iter_mut()
+            .zip(&self.s.alpha)
+            .zip(&mut self.omega_est)
+        {
+            for k in 0..3 {
+                w[k] += h * a[k];
+                we[k] = w[k] + h * a[k];
+            }
+        }
+    }
+
+    /// [`Engine::forces`] for a frictional material: the pair pass of `friction` (each pair
+    /// once, chunked as the frictionless one), the same translational gather, then each
+    /// particle's torque in list order and the rotation's closing kick. A step (`kick`)
+    /// advances the springs; the first force call only reads them.
+    fn forces_frictional(
+        &mut self,
+        fr: crate::material::Friction,
+        kick: bool,
+    ) -> Result<(), EngineError> {
+        let m = &self.s.material;
+        let h = 0.5 * self.dt;
+        let window = if self.cfg.dashpot_window {
+            self.dt
+        } else {
+            0.0
+        };
+        let law = Law {
+            k: m.k,
+            gamma: m.gamma,
+            window,
+            rate: self.s.strain_rate,
+        };
+        let t = friction::Tangential {
+            friction: fr,
+            kt: fr.kt_over_kn * m.k,
+            gamma_t: fr.damping_t_over_n * m.gamma,
+            dt: self.dt,
+            update: kick,
+            id: &self.s.id,
+            springs: &self.s.springs,
+        };
+        let v = friction::Velocities {
+            half: &self.s.vel,
+            est: &self.vest,
+            omega_half: &self.s.omega,
+            omega_est: &self.omega_est,
+        };
+        let (pos, nl, serial) = (&self.s.pos, &self.nl, self.serial());
+        let edges = Edges::of(&self.s.pbox);
+        let t0 = Instant::now();
+        self.pair_out
+            .resize(nl.pairs.len(), friction::PairOut::default());
+        let chunks = pos.len().div_ceil(CHUNK);
+        let start = |c: usize| nl.pairs.partition_point(|p| (p[0] as usize) < c * CHUNK);
+        let out_s = SplitMut::new(&mut self.pair_out, 1);
+        map_chunks(chunks, serial, |c| {
+            let (a, b) = (start(c), start(c + 1));
+            // SAFETY: `c` comes from map_chunks, once each; the chunks' pair ranges are disjoint.
+            let o = unsafe { out_s.range(a, b) };
+            friction::pair_pass(&nl.pairs[a..b], pos, &v, &edges, &law, &t, o);
+        });
+        let ok = self.pair_out.iter().all(|o| !o.bad);
+        if kick {
+            self.s.springs = friction::springs(&nl.pairs, &self.pair_out, &self.s.id);
+        }
+        self.pair_force.clear();
+        self.pair_force
+            .extend(self.pair_out.iter().map(|o| o.force));
+        self.timers.pairs += t0.elapsed();
+        let closing = Closing {
+            gamma_b: m.gamma_b,
+            h,
+            kick,
+        };
+        let (vest, inv_mass, isa) = (&self.vest, &self.inv_mass, self.isa);
+        let pair_force = &self.pair_force;
+        let acc_s = SplitMut::new(&mut self.s.acc, CHUNK);
+        let vel_s = SplitMut::new(&mut self.s.vel, CHUNK);
+        let ok2 = map_chunks(acc_s.chunks(), serial, |c| {
+            // SAFETY: `c` comes from map_chunks, once each.
+            let (acc, vel) = unsafe { (acc_s.chunk(c), vel_s.chunk(c)) };
+            let g = Gather {
+                off: &nl.off,
+                entry_pair: &nl.entry_pair,
+                pair_force,
+                vest,
+                inv_mass,
+                closing,
+            };
+            gather_pass(&g, c * CHUNK, acc, vel, isa)
+        })
+        .iter()
+        .all(|&x| x);
+        let mut ok3 = true;
+        for i in 0..self.s.len() {
+            let tq = friction::torque_of(i, &nl.off, &nl.entry_pair, &self.pair_out);
+            let a: [f64; 3] = tq.map(|x| x * self.inv_inertia[i]);
+            ok3 &= a.iter().all(|x| x.is_finite());
+            self.s.alpha[i] = a;
+            if kick {
+                for k in 0..3 {
+                    self.s.omega[i][k] += h * a[k];
+                }
+            }
+        }
+        if !(ok && ok2 && ok3) {
+            return Err(self.first_force_error());
+        }
+        Ok(())
+    }
+
     /// The offending particle with the smallest storage index (a deterministic report).
     fn first_runaway(&self, max_move: f64) -> EngineError {
         for (i, v) in self.s.vel.iter().enumerate() {
@@ -517,6 +675,10 @@ impl Engine {
         }
         self.s.permute(&perm);
         self.inv_mass = self.s.mass.iter().map(|m| 1.0 / m).collect();
+        if !self.inv_inertia.is_empty() {
+            let m = &self.s.material;
+            self.inv_inertia = self.s.pos.iter().map(|p| 1.0 / m.inertia(p[3])).collect();
+        }
         self.nl.invalidate();
     }
 
@@ -541,6 +703,9 @@ impl Engine {
     /// tests compare it with brute force to check the rebuild criterion.
     #[doc(hidden)]
     pub fn contacts_with_list(&self) -> Vec<Contact> {
+        if let Some(fr) = self.s.material.friction {
+            return self.frictional_contacts(fr);
+        }
         let m = &self.s.material;
         let (pos, vel, bx) = (&self.s.pos, &self.s.vel, &self.s.pbox);
         let law = Law {
@@ -574,6 +739,61 @@ impl Engine {
             })
             .collect();
         parts.concat()
+    }
+
+    /// A frictional state's contacts: the force with its tangential part from the stored
+    /// springs (read, not advanced) and the current velocities and spins.
+    fn frictional_contacts(&self, fr: crate::material::Friction) -> Vec<Contact> {
+        let m = &self.s.material;
+        let law = Law {
+            k: m.k,
+            gamma: m.gamma,
+            window: 0.0,
+            rate: self.s.strain_rate,
+        };
+        let t = friction::Tangential {
+            friction: fr,
+            kt: fr.kt_over_kn * m.k,
+            gamma_t: fr.damping_t_over_n * m.gamma,
+            dt: self.dt,
+            update: false,
+            id: &self.s.id,
+            springs: &self.s.springs,
+        };
+        let est: Vec<[f64; 4]> = self.s.vel.iter().map(|v| [v[0], v[1], v[2], 0.0]).collect();
+        let v = friction::Velocities {
+            half: &self.s.vel,
+            est: &est,
+            omega_half: &self.s.omega,
+            omega_est: &self.s.omega,
+        };
+        let pairs = &self.nl.pairs;
+        let mut out = vec![friction::PairOut::default(); pairs.len()];
+        friction::pair_pass(
+            pairs,
+            &self.s.pos,
+            &v,
+            &Edges::of(&self.s.pbox),
+            &law,
+            &t,
+            &mut out,
+        );
+        pairs
+            .iter()
+            .zip(&out)
+            .filter(|(_, o)| o.overlap > 0.0)
+            .map(|(&[i, j], o)| {
+                let (i, j) = (i as usize, j as usize);
+                Contact {
+                    i,
+                    j,
+                    branch: Edges::of(&self.s.pbox).separation(self.s.pos[i], self.s.pos[j]),
+                    overlap: o.overlap,
+                    fnorm: o.fnorm,
+                    force: o.force,
+                }
+            })
+            .collect()
     }
 
     /// Σ ½ m v² of the velocities relative to the affine flow [J], summed in fixed chunks.
@@ -712,5 +932,8 @@ pub fn state_from_particles(
         time: 0.0,
         rng: rng::Rng::from_seed(seed),
         leg: None,
+        omega: Vec::new(),
+        alpha: Vec::new(),
+        springs: Vec::new(),
     }
 }

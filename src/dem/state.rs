@@ -31,6 +31,25 @@ pub struct State {
     pub rng: Rng,
     /// The drive leg in progress, if a run stopped inside one.
     pub leg: Option<Leg>,
+    /// A frictional material's rotation: angular velocity [rad/s] and angular acceleration
+    /// at the current positions [rad/s²], per storage slot; its contacts' tangential springs,
+    /// sorted by particle ids (so the bytes depend on neither the storage order nor the
+    /// threads). Empty, and not written, for a frictionless material.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub omega: Vec<[f64; 3]>,
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub alpha: Vec<[f64; 3]>,
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub springs: Vec<Spring>,
+}
+
+/// The tangential spring ξ [m] of one contact between the particles of ids `i` < `j`: the
+/// accumulated tangential displacement of i's contact point relative to j's.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Spring {
+    pub i: u32,
+    pub j: u32,
+    pub xi: [f64; 3],
 }
 
 impl State {
@@ -103,5 +122,9 @@ impl State {
         apply(&mut self.vel, perm);
         apply(&mut self.acc, perm);
         apply(&mut self.mass, perm);
+        if !self.omega.is_empty() {
+            apply(&mut self.omega, perm);
+            apply(&mut self.alpha, perm);
+        }
     }
 }

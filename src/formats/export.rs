@@ -265,9 +265,14 @@ fn lammps_data(out: &mut String, s: &State) {
     out.push_str("\nVelocities\n\n");
     for k in 0..n {
         let v = s.vel[k];
+        // A frictional state's angular velocities; a frictionless one has none.
+        let w = match s.omega.get(k) {
+            Some(w) => format!("{:e} {:e} {:e}", w[0], w[1], w[2]),
+            None => "0 0 0".into(),
+        };
         let _ = writeln!(
             out,
-            "{} {:e} {:e} {:e} 0 0 0",
+            "{} {:e} {:e} {:e} {w}",
             s.id[k] as u64 + 1,
             v[0],
             v[1],
@@ -360,10 +365,20 @@ mod tests {
 /// (`pair_style granular` with `hooke k γ`, no tangential force, `damping velocity`: LAMMPS's
 /// F = k·δ + γ·v_n; `fix viscous γ_b`), for a state exported as a data file in SI units.
 pub fn lammps_input_lines(m: &crate::material::Material) -> String {
+    // `damping velocity`: the normal dashpot γ·δ̇; the tangential one is γ_t = xgammat·γ.
+    let tangential = match m.friction {
+        None => "tangential linear_nohistory 0 0".to_string(),
+        Some(f) => format!(
+            "tangential linear_history {:e} {:e} {:e}",
+            f.kt_over_kn * m.k,
+            f.damping_t_over_n,
+            f.mu
+        ),
+    };
     format!(
         "units si\natom_style sphere\nboundary p p p\ncomm_modify vel yes\n\
          pair_style granular\n\
-         pair_coeff * * hooke {:e} {:e} tangential linear_nohistory 0 0 damping velocity\n\
+         pair_coeff * * hooke {:e} {:e} {tangential} damping velocity\n\
          fix 1 all nve/sphere\nfix 2 all viscous {:e}\ntimestep {:e}\n",
         m.k,
         m.gamma,
