@@ -19,7 +19,7 @@
 use super::contact::{normal, Edges, Law};
 use super::kernels::lanes::dot3;
 use super::neighbor::NEGATED;
-use super::state::Spring;
+use super::state::{Spring, State};
 use crate::material::Friction;
 
 /// What the frictional pair pass needs besides the pairs.
@@ -35,6 +35,23 @@ pub struct Tangential<'a> {
     pub id: &'a [u32],
     /// The springs at the start of the step, sorted by ids.
     pub springs: &'a [Spring],
+}
+
+impl<'a> Tangential<'a> {
+    /// The tangential law of `s`'s material and the springs it starts from (advanced when
+    /// `update`).
+    pub fn of(s: &'a State, dt: f64, friction: Friction, update: bool) -> Tangential<'a> {
+        let m = &s.material;
+        Tangential {
+            friction,
+            kt: friction.kt_over_kn * m.k,
+            gamma_t: friction.damping_t_over_n * m.gamma,
+            dt,
+            update,
+            id: &s.id,
+            springs: &s.springs,
+        }
+    }
 }
 
 /// One pair's result: the force on i, the torques on i and j, and the spring it leaves

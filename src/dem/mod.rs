@@ -367,17 +367,7 @@ impl Engine {
         let m = &self.s.material;
         let gamma_b = m.gamma_b;
         let h = 0.5 * self.dt;
-        let window = if self.cfg.dashpot_window {
-            self.dt
-        } else {
-            0.0
-        };
-        let law = Law {
-            k: m.k,
-            gamma: m.gamma,
-            window,
-            rate: self.s.strain_rate,
-        };
+        let law = self.step_law();
         let (pos, vest, inv_mass, nl, bx) = (
             &self.s.pos,
             &self.vest,
@@ -502,6 +492,22 @@ impl Engine {
         }
     }
 
+    /// The contact law of a step: the dashpot over the kick window when the engine asks
+    /// for it, the box's strain rate.
+    fn step_law(&self) -> Law<f64> {
+        let m = &self.s.material;
+        Law {
+            k: m.k,
+            gamma: m.gamma,
+            window: if self.cfg.dashpot_window {
+                self.dt
+            } else {
+                0.0
+            },
+            rate: self.s.strain_rate,
+        }
+    }
+
     /// [`Engine::forces`] for a frictional material: the pair pass of `friction` (each pair
     /// once, chunked as the frictionless one), the same translational gather, then each
     /// particle's torque in list order and the rotation's closing kick. A step (`kick`)
@@ -513,26 +519,8 @@ impl Engine {
     ) -> Result<(), EngineError> {
         let m = &self.s.material;
         let h = 0.5 * self.dt;
-        let window = if self.cfg.dashpot_window {
-            self.dt
-        } else {
-            0.0
-        };
-        let law = Law {
-            k: m.k,
-            gamma: m.gamma,
-            window,
-            rate: self.s.strain_rate,
-        };
-        let t = friction::Tangential {
-            friction: fr,
-            kt: fr.kt_over_kn * m.k,
-            gamma_t: fr.damping_t_over_n * m.gamma,
-            dt: self.dt,
-            update: kick,
-            id: &self.s.id,
-            springs: &self.s.springs,
-        };
+        let law = self.step_law();
+        let t = friction::Tangential::of(&self.s, self.dt, fr, kick);
         let v = friction::Velocities {
             half: &self.s.vel,
             est: &self.vest,
@@ -751,15 +739,7 @@ impl Engine {
             window: 0.0,
             rate: self.s.strain_rate,
         };
-        let t = friction::Tangential {
-            friction: fr,
-            kt: fr.kt_over_kn * m.k,
-            gamma_t: fr.damping_t_over_n * m.gamma,
-            dt: self.dt,
-            update: false,
-            id: &self.s.id,
-            springs: &self.s.springs,
-        };
+        let t = friction::Tangential::of(&self.s, self.dt, fr, false);
         let est: Vec<[f64; 4]> = self.s.vel.iter().map(|v| [v[0], v[1], v[2], 0.0]).collect();
         let v = friction::Velocities {
             half: &self.s.vel,
