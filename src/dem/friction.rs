@@ -32,15 +32,21 @@ pub struct Tangential<'a> {
     /// Whether the springs advance (a step) or are only read (the first force call, a
     /// measurement).
     pub update: bool,
-    pub id: &'a [u32],
-    /// The springs at the start of the step, sorted by ids.
-    pub springs: &'a [Spring],
+    /// The springs at the start of the step, one per pair of the pass (oriented i → j; zero
+    /// where the pair had none): [`align`] makes them from the state's.
+    pub old: &'a [[f64; 3]],
 }
 
 impl<'a> Tangential<'a> {
     /// The tangential law of `s`'s material and the springs it starts from (advanced when
     /// `update`).
-    pub fn of(s: &'a State, dt: f64, friction: Friction, update: bool) -> Tangential<'a> {
+    pub fn of(
+        s: &State,
+        dt: f64,
+        friction: Friction,
+        update: bool,
+        old: &'a [[f64; 3]],
+    ) -> Tangential<'a> {
         let m = &s.material;
         Tangential {
             friction,
@@ -48,8 +54,7 @@ impl<'a> Tangential<'a> {
             gamma_t: friction.damping_t_over_n * m.gamma,
             dt,
             update,
-            id: &s.id,
-            springs: &s.springs,
+            old,
         }
     }
 }
@@ -75,15 +80,23 @@ fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
     ]
 }
 
-/// The stored spring of the pair of storage slots (i, j), oriented i → j.
-fn spring_of(t: &Tangential, i: usize, j: usize) -> [f64; 3] {
-    let (a, b) = (t.id[i], t.id[j]);
-    let key = (a.min(b), a.max(b));
-    match t.springs.binary_search_by_key(&key, |s| (s.i, s.j)) {
-        Ok(k) if a < b => t.springs[k].xi,
-        Ok(k) => t.springs[k].xi.map(|x| -x),
-        Err(_) => [0.0; 3],
-    }
+/// The state's springs (any order) laid out one per pair of `pairs` (storage slots i < j),
+/// oriented i → j, zero where a pair has none: looked up by ids once per list build, so a
+/// step reads its pair's spring directly.
+pub fn align(pairs: &[[u32; 2]], id: &[u32], springs: &[Spring]) -> Vec<[f64; 3]> {
+    let mut sorted: Vec<&Spring> = springs.iter().collect();
+    sorted.sort_unstable_by_key(|s| (s.i, s.j));
+    pairs
+        .iter()
+        .map(|&[i, j]| {
+            let (a, b) = (id[i as usize], id[j as usize]);
+            match sorted.binary_search_by_key(&(a.min(b), a.max(b)), |s| (s.i, s.j)) {
+                Ok(k) if a < b => sorted[k].xi,
+                Ok(k) => sorted[k].xi.map(|x| -x),
+                Err(_) => [0.0; 3],
+            }
+        })
+        .collect()
 }
 
 /// The contact point's relative tangential velocity.
@@ -119,7 +132,7 @@ pub fn pair_pass(
     t: &Tangential,
     out: &mut [PairOut],
 ) {
-    for (o, &[i, j]) in out.iter_mut().zip(pairs) {
+    for ((o, &[i, j]), &old) in out.iter_mut().zip(pairs).zip(t.old) {
         let (i, j) = (i as usize, j as usize);
         let (xi, xj) = (pos[i], pos[j]);
         let d = edges.separation(xi, xj);
@@ -141,7 +154,7 @@ pub fn pair_pass(
                 std::array::from_fn(|k| a[k] - b[k] + law.rate[k] * d[k])
             };
             let (ri, rj) = (xi[3], xj[3]);
-            let mut s = spring_of(t, i, j);
+            let mut s = old;
             if t.update {
                 // Into the tangent plane, its length kept (the contact has turned).
                 let along = dot3(s, n);
@@ -209,10 +222,10 @@ pub fn pair_pass(
     }
 }
 
-/// The springs the pass leaves, sorted by ids (the state's bytes are the same whatever the
-/// storage order and the threads).
+/// The springs the pass leaves, in pair order, each oriented from the smaller id (the state
+/// writes them sorted by ids: its bytes depend on neither the storage order nor the list).
 pub fn springs(pairs: &[[u32; 2]], out: &[PairOut], id: &[u32]) -> Vec<Spring> {
-    let mut v: Vec<Spring> = pairs
+    pairs
         .iter()
         .zip(out)
         .filter_map(|(&[i, j], o)| {
@@ -228,9 +241,7 @@ pub fn springs(pairs: &[[u32; 2]], out: &[PairOut], id: &[u32]) -> Vec<Spring> {
                 }
             })
         })
-        .collect();
-    v.sort_unstable_by_key(|s| (s.i, s.j));
-    v
+        .collect()
 }
 
 /// The torque on particle `i`: its list entries' torques in list order.

@@ -141,6 +141,10 @@ pub struct Engine {
     omega_est: Vec<[f64; 3]>,
     pair_out: Vec<friction::PairOut>,
     inv_inertia: Vec<f64>,
+    /// The springs one per pair of the list (oriented i → j), and the list build they were
+    /// laid out for (a rebuild or a reorder lays them out again from the state's).
+    pair_xi: Vec<[f64; 3]>,
+    pair_xi_build: Option<u64>,
     nl: NeighborList,
     pub timers: Timers,
 }
@@ -175,6 +179,8 @@ impl Engine {
             omega_est: Vec::new(),
             pair_out: Vec::new(),
             inv_inertia: Vec::new(),
+            pair_xi: Vec::new(),
+            pair_xi_build: None,
             nl: NeighborList::new(skin),
             timers: Timers::default(),
         };
@@ -520,7 +526,11 @@ impl Engine {
         let m = &self.s.material;
         let h = 0.5 * self.dt;
         let law = self.step_law();
-        let t = friction::Tangential::of(&self.s, self.dt, fr, kick);
+        if self.pair_xi_build != Some(self.nl.builds) || self.pair_xi.len() != self.nl.pairs.len() {
+            self.pair_xi = friction::align(&self.nl.pairs, &self.s.id, &self.s.springs);
+            self.pair_xi_build = Some(self.nl.builds);
+        }
+        let t = friction::Tangential::of(&self.s, self.dt, fr, kick, &self.pair_xi);
         let v = friction::Velocities {
             half: &self.s.vel,
             est: &self.vest,
@@ -539,11 +549,18 @@ impl Engine {
             let (a, b) = (start(c), start(c + 1));
             // SAFETY: `c` comes from map_chunks, once each; the chunks' pair ranges are disjoint.
             let o = unsafe { out_s.range(a, b) };
+            let t = friction::Tangential {
+                old: &t.old[a..b],
+                ..t
+            };
             friction::pair_pass(&nl.pairs[a..b], pos, &v, &edges, &law, &t, o);
         });
         let ok = self.pair_out.iter().all(|o| !o.bad);
         if kick {
             self.s.springs = friction::springs(&nl.pairs, &self.pair_out, &self.s.id);
+            for (x, o) in self.pair_xi.iter_mut().zip(&self.pair_out) {
+                *x = o.spring.unwrap_or([0.0; 3]);
+            }
         }
         self.pair_force.clear();
         self.pair_force
@@ -573,18 +590,30 @@ impl Engine {
         })
         .iter()
         .all(|&x| x);
-        let mut ok3 = true;
-        for i in 0..self.s.len() {
-            let tq = friction::torque_of(i, &nl.off, &nl.entry_pair, &self.pair_out);
-            let a: [f64; 3] = tq.map(|x| x * self.inv_inertia[i]);
-            ok3 &= a.iter().all(|x| x.is_finite());
-            self.s.alpha[i] = a;
-            if kick {
-                for k in 0..3 {
-                    self.s.omega[i][k] += h * a[k];
+        // Each particle's torque in its list order, chunk by chunk as the gather.
+        let (pair_out, inv_inertia) = (&self.pair_out, &self.inv_inertia);
+        let alpha_s = SplitMut::new(&mut self.s.alpha, CHUNK);
+        let omega_s = SplitMut::new(&mut self.s.omega, CHUNK);
+        let ok3 = map_chunks(alpha_s.chunks(), serial, |c| {
+            // SAFETY: `c` comes from map_chunks, once each.
+            let (alpha, omega) = unsafe { (alpha_s.chunk(c), omega_s.chunk(c)) };
+            let mut ok = true;
+            for (kk, (a_out, w)) in alpha.iter_mut().zip(omega.iter_mut()).enumerate() {
+                let i = c * CHUNK + kk;
+                let tq = friction::torque_of(i, &nl.off, &nl.entry_pair, pair_out);
+                let a: [f64; 3] = tq.map(|x| x * inv_inertia[i]);
+                ok &= a.iter().all(|x| x.is_finite());
+                *a_out = a;
+                if kick {
+                    for k in 0..3 {
+                        w[k] += h * a[k];
+                    }
                 }
             }
-        }
+            ok
+        })
+        .iter()
+        .all(|&x| x);
         if !(ok && ok2 && ok3) {
             return Err(self.first_force_error());
         }
@@ -739,7 +768,8 @@ impl Engine {
             window: 0.0,
             rate: self.s.strain_rate,
         };
-        let t = friction::Tangential::of(&self.s, self.dt, fr, false);
+        let old = friction::align(&self.nl.pairs, &self.s.id, &self.s.springs);
+        let t = friction::Tangential::of(&self.s, self.dt, fr, false, &old);
         let est: Vec<[f64; 4]> = self.s.vel.iter().map(|v| [v[0], v[1], v[2], 0.0]).collect();
         let v = friction::Velocities {
             half: &self.s.vel,

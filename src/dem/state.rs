@@ -33,13 +33,18 @@ pub struct State {
     pub leg: Option<Leg>,
     /// A frictional material's rotation: angular velocity [rad/s] and angular acceleration
     /// at the current positions [rad/s²], per storage slot; its contacts' tangential springs,
-    /// sorted by particle ids (so the bytes depend on neither the storage order nor the
-    /// threads). Empty, and not written, for a frictionless material.
+    /// in any order in memory and written sorted by particle ids (so the bytes depend on
+    /// neither the storage order, the list nor the threads). Empty, and not written, for a
+    /// frictionless material.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub omega: Vec<[f64; 3]>,
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub alpha: Vec<[f64; 3]>,
-    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    #[serde(
+        default,
+        skip_serializing_if = "Vec::is_empty",
+        serialize_with = "sorted_springs"
+    )]
     pub springs: Vec<Spring>,
 }
 
@@ -50,6 +55,12 @@ pub struct Spring {
     pub i: u32,
     pub j: u32,
     pub xi: [f64; 3],
+}
+
+fn sorted_springs<S: serde::Serializer>(springs: &[Spring], s: S) -> Result<S::Ok, S::Error> {
+    let mut v: Vec<&Spring> = springs.iter().collect();
+    v.sort_unstable_by_key(|x| (x.i, x.j));
+    s.collect_seq(v)
 }
 
 impl State {
