@@ -409,22 +409,26 @@ impl Engine {
         let closing = Closing { gamma_b, h, kick };
         // Pass 2 (or the only pass): each particle sums its entries in list order, so both
         // ways give the same bits (the (j, i) side of a pair is exactly the negated force).
+        let g = Gather {
+            off: &nl.off,
+            entry_pair: &nl.entry_pair,
+            pair_force,
+            vest,
+            inv_mass,
+            closing,
+        };
+        if half {
+            let ok2 = half_gather(&g, &mut self.s.acc, &mut self.s.vel, serial, isa);
+            if !(ok && ok2) {
+                return Err(self.first_force_error());
+            }
+            return Ok(());
+        }
         let acc_s = SplitMut::new(&mut self.s.acc, CHUNK);
         let vel_s = SplitMut::new(&mut self.s.vel, CHUNK);
         let ok2 = map_chunks(acc_s.chunks(), serial, |c| {
             // SAFETY: `c` comes from map_chunks, once each.
             let (acc, vel) = unsafe { (acc_s.chunk(c), vel_s.chunk(c)) };
-            if half {
-                let g = Gather {
-                    off: &nl.off,
-                    entry_pair: &nl.entry_pair,
-                    pair_force,
-                    vest,
-                    inv_mass,
-                    closing,
-                };
-                return gather_pass(&g, c * CHUNK, acc, vel, isa);
-            }
             // The full list: each particle computes every pair of its own.
             let edges = Edges::of(bx);
             let mut ok = true;
@@ -573,23 +577,15 @@ impl Engine {
         };
         let (vest, inv_mass, isa) = (&self.vest, &self.inv_mass, self.isa);
         let pair_force = &self.pair_force;
-        let acc_s = SplitMut::new(&mut self.s.acc, CHUNK);
-        let vel_s = SplitMut::new(&mut self.s.vel, CHUNK);
-        let ok2 = map_chunks(acc_s.chunks(), serial, |c| {
-            // SAFETY: `c` comes from map_chunks, once each.
-            let (acc, vel) = unsafe { (acc_s.chunk(c), vel_s.chunk(c)) };
-            let g = Gather {
-                off: &nl.off,
-                entry_pair: &nl.entry_pair,
-                pair_force,
-                vest,
-                inv_mass,
-                closing,
-            };
-            gather_pass(&g, c * CHUNK, acc, vel, isa)
-        })
-        .iter()
-        .all(|&x| x);
+        let g = Gather {
+            off: &nl.off,
+            entry_pair: &nl.entry_pair,
+            pair_force,
+            vest,
+            inv_mass,
+            closing,
+        };
+        let ok2 = half_gather(&g, &mut self.s.acc, &mut self.s.vel, serial, isa);
         // Each particle's torque in its list order, chunk by chunk as the gather.
         let (pair_out, inv_inertia) = (&self.pair_out, &self.inv_inertia);
         let alpha_s = SplitMut::new(&mut self.s.alpha, CHUNK);
@@ -916,6 +912,27 @@ pub fn validate_state(s: &State) -> Result<(), EngineError> {
         }
     }
     Ok(())
+}
+
+/// Pass 2 of the half list: each particle sums its entries' pair forces in list order (so
+/// the full list gives the same bits: the (j, i) side of a pair is exactly the negated
+/// force), chunk by chunk, and takes the closing kick. False if an acceleration is not finite.
+fn half_gather(
+    g: &Gather,
+    acc: &mut [[f64; 3]],
+    vel: &mut [[f64; 3]],
+    serial: bool,
+    isa: Isa,
+) -> bool {
+    let acc_s = SplitMut::new(acc, CHUNK);
+    let vel_s = SplitMut::new(vel, CHUNK);
+    map_chunks(acc_s.chunks(), serial, |c| {
+        // SAFETY: `c` comes from map_chunks, once each.
+        let (acc, vel) = unsafe { (acc_s.chunk(c), vel_s.chunk(c)) };
+        gather_pass(g, c * CHUNK, acc, vel, isa)
+    })
+    .iter()
+    .all(|&x| x)
 }
 
 /// Builds a state from explicit particles (hand-made configurations, tests).
