@@ -469,6 +469,19 @@ fn check_report(store: &std::path::Path, constants: usize) {
                 "{id}: the legend lists '{entry}', which is not drawn"
             );
         }
+        // One swatch, one meaning: no two entries drawn alike (issue 33, item 4).
+        let labels = f["legend"].as_array().unwrap();
+        let swatches = f["swatches"].as_array().unwrap();
+        assert_eq!(labels.len(), swatches.len(), "{id}");
+        for i in 0..swatches.len() {
+            for j in 0..i {
+                assert_ne!(
+                    swatches[i], swatches[j],
+                    "{id}: '{}' and '{}' are drawn alike",
+                    labels[i], labels[j]
+                );
+            }
+        }
         let png = fs::read(out.join(format!("{id}.png"))).unwrap();
         assert_eq!(&png[1..4], b"PNG", "{id}.png");
         let w = u32::from_be_bytes(png[16..20].try_into().unwrap());

@@ -190,6 +190,26 @@ pub fn export(a: ExportArgs) -> Result<(), Failure> {
             }
         )));
     }
+    // A state whose relaxation stopped at its step limit is exported all the same, but not
+    // silently: its summary's `converged` (relax) or `relaxed` (prepare) says so.
+    if m.files.iter().any(|f| f.name == "summary.json") {
+        let summary: Option<serde_json::Value> = store
+            .read_verified(&m, "summary.json")
+            .ok()
+            .and_then(|b| serde_json::from_slice(&b).ok());
+        let calm = summary.as_ref().and_then(|v| {
+            v.get("converged")
+                .or_else(|| v.get("relaxed"))
+                .and_then(serde_json::Value::as_bool)
+        });
+        if calm == Some(false) {
+            eprintln!(
+                "warning: object {} ({}) stopped its relaxation at the step limit before the kinetic-energy criterion held (summary.json); the exported state is not at rest",
+                short(&key),
+                m.kind
+            );
+        }
+    }
     let bytes = store.read_verified(&m, &file).map_err(failed)?;
     let text = String::from_utf8_lossy(&bytes);
     let s = memjam::dem::State::from_json(&text).map_err(|e| {

@@ -6,7 +6,7 @@ use std::collections::HashMap;
 use std::fs;
 use std::path::Path;
 
-use super::page::{html, markdown, CostRow, Page, RateLaw};
+use super::page::{html, markdown, CostRow, Page, RateLaw, NOT_CONVERGED};
 use crate::dem::law::words;
 use crate::pipeline::events::{Event, EventKind};
 use crate::pipeline::plan::Plan;
@@ -220,22 +220,36 @@ pub fn write(
     for e in events.iter().filter(|e| e.event == EventKind::Finished) {
         finished.insert(&e.key, e);
     }
+    // A relaxation that stopped at its step limit says so in its summary (`converged` of
+    // relax, `relaxed` of prepare): the page says it next to the stage.
+    let calm = |name: &str| -> Option<bool> {
+        let m = stored.get(name)?;
+        m.files.iter().find(|f| f.name == "summary.json")?;
+        let v: Value = serde_json::from_slice(&read(&m.key, "summary.json").ok()?).ok()?;
+        v.get("converged")
+            .or_else(|| v.get("relaxed"))
+            .and_then(Value::as_bool)
+    };
     let costs = summary
         .results
         .iter()
         .map(|r| {
             let ev = r.key.as_deref().and_then(|k| finished.get(k));
+            let outcome = match &r.outcome {
+                Outcome::Ran { resumed: true, .. } => "ran (resumed)".into(),
+                Outcome::Ran { .. } => "ran".into(),
+                Outcome::Cached => "cache hit".into(),
+                Outcome::Failed(e) => format!("failed: {e}"),
+                Outcome::Skipped(e) => format!("skipped: {e}"),
+            };
             CostRow {
                 stage: r.name.clone(),
                 kind: r.kind.clone(),
                 key: r.key.clone(),
                 code_hash: stored.get(&r.name).map(|m| m.code_hash.clone()),
-                outcome: match &r.outcome {
-                    Outcome::Ran { resumed: true, .. } => "ran (resumed)".into(),
-                    Outcome::Ran { .. } => "ran".into(),
-                    Outcome::Cached => "cache hit".into(),
-                    Outcome::Failed(e) => format!("failed: {e}"),
-                    Outcome::Skipped(e) => format!("skipped: {e}"),
+                outcome: match calm(&r.name) {
+                    Some(false) => format!("{outcome}{NOT_CONVERGED}"),
+                    _ => outcome,
                 },
                 seconds: ev.and_then(|e| e.seconds),
                 work: ev.and_then(|e| e.work),

@@ -26,6 +26,10 @@ pub struct CostRow {
     pub work: Option<f64>,
 }
 
+/// How a stage's outcome cell ends when its stored summary says its relaxation stopped at
+/// its step limit.
+pub const NOT_CONVERGED: &str = "; its relaxation did not converge";
+
 pub struct Page<'a> {
     pub pipeline: String,
     pub scene: String,
@@ -416,7 +420,22 @@ code{{font-size:0.9em}} .code-name{{color:#888;font-size:0.75em}}\n</style></hea
             },
         );
     }
-    h.push_str("<h2>Run cost and keys</h2>\n<table id=\"costs\"><tr><th>stage</th><th>kind</th><th>this run</th><th>wall time [s]</th><th>particle-steps</th><th>key</th><th>code hash</th></tr>\n");
+    let restless: Vec<&str> = p
+        .costs
+        .iter()
+        .filter(|c| c.outcome.ends_with(NOT_CONVERGED))
+        .map(|c| c.stage.as_str())
+        .collect();
+    h.push_str("<h2>Run cost and keys</h2>\n");
+    if !restless.is_empty() {
+        let _ = writeln!(
+            h,
+            "<p class=\"far\">{} relaxation(s) stopped at their step limit before the kinetic-energy criterion held: {}. Their stored states are not at rest: each object's <code>summary.json</code> says so, and a relax stage's table carries it as the column <code>converged</code>.</p>",
+            restless.len(),
+            esc(&restless.join(", "))
+        );
+    }
+    h.push_str("<table id=\"costs\"><tr><th>stage</th><th>kind</th><th>this run</th><th>wall time [s]</th><th>particle-steps</th><th>key</th><th>code hash</th></tr>\n");
     let (mut secs, mut work) = (0.0, 0.0);
     for c in &p.costs {
         secs += c.seconds.unwrap_or(0.0);

@@ -122,7 +122,7 @@ fn report(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> {
             "svg": format!("{}.svg", f.id), "png": format!("{}.png", f.id),
             "data": format!("{}.parquet", f.id),
             "width": f.svg_size().0, "height": f.svg_size().1, "panels": panels,
-            "legend": f.legend_labels(),
+            "legend": f.legend_labels(), "swatches": f.legend_swatches(),
         }));
     }
     ctx.write_json("figures", &json!({ "scene": r.scene, "figures": list }))

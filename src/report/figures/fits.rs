@@ -73,7 +73,7 @@ fn panel(
         })
         .collect();
     if !errors.is_empty() {
-        p.push(Series::new("± standard error", errors, Mark::Cross, 1).size(2));
+        p.push(Series::new("± standard error", errors, Mark::ErrorBar, 1).size(2));
     }
     let (ours, paper) = (pick(3), pick(4));
     let line = |v: Vec<(f64, f64)>| {
@@ -142,13 +142,14 @@ pub fn fig_table1(d: &Data) -> Option<Figure> {
             "The points each Table 1 fit used (above: the isotropic branches, each point against its branch's own φ_J, within the fit's window; below: the relaxed saturation states of the shears against φ_c), the law at our fitted constants (red) and at the paper's Table 1 (black, dashed; for p both laws are drawn at each point, as eq:pstareqn depends on the point's C). Dense point sets are thinned evenly for drawing.",
         ),
         panels,
-        cols: 3,
+        cols: 2,
     })
 }
 
 /// Table 2: eq:QaQceqn on each growth quantity of the first loadings.
 pub fn fig_table2(d: &Data) -> Option<Figure> {
     let u = d.fit.as_ref()?.get("used")?;
+    let (mut missing, mut fitted) = (Vec::new(), Vec::new());
     let panels: Vec<Panel> = [
         ("ratio_max", "(τ/p)^max"),
         ("beta_s", "β_s"),
@@ -163,6 +164,9 @@ pub fn fig_table2(d: &Data) -> Option<Figure> {
             .iter()
             .map(|n| crate::fit::paper::reference(n).map(|r| r.0))
             .collect();
+        if ours.is_some() {
+            fitted.push(*label);
+        }
         let law = |t: &[f64], x: f64| relations::qaqc(t[0], t[1], t[2], 1.0 + x, 1.0);
         let (our_law, paper_law);
         let laws = match (&ours, &paper) {
@@ -173,14 +177,18 @@ pub fn fig_table2(d: &Data) -> Option<Figure> {
             }
             _ => None,
         };
-        panel(
+        let p = panel(
             &format!("{label} (eq:QaQceqn)"),
             label,
             &rows(u, q, "shear"),
             true,
             500,
             laws,
-        )
+        );
+        if p.is_none() {
+            missing.push(*label);
+        }
+        p
     })
     .collect();
     if panels.is_empty() {
@@ -189,9 +197,22 @@ pub fn fig_table2(d: &Data) -> Option<Figure> {
     Some(Figure {
         id: "fitT2".into(),
         title: "Table 2 — the growth fits over their data".into(),
-        caption: d.caption(
-            "Each shear state's growth constants (from eq:stressratioeqn and eq:fabriceqn fitted along its first loading, ± their standard errors) against φ/φ_J − 1, with eq:QaQceqn at our fitted Q_a, Q_c, Ψ (red) and at the paper's Table 2 (black, dashed). β_s and β_F come only from states whose τ/p or F_d rises to its maximum (fit parameter table2_rising_only, default: a decay's rate is not a growth rate); error bars longer than a quarter of the data's span beyond it are cut there.",
-        ),
+        caption: d.caption(&format!(
+            "Each shear state's growth constants (from eq:stressratioeqn and eq:fabriceqn fitted along its first loading, ± their standard errors as bars) against φ/φ_J − 1, with eq:QaQceqn {} and at the paper's Table 2 (black, dashed). β_s and β_F come only from states whose τ/p or F_d rises to its maximum (fit parameter table2_rising_only, default: a decay's rate is not a growth rate); error bars longer than a quarter of the data's span beyond it are cut there.{}",
+            match fitted.len() {
+                0 => "(our fit determined none of its Q_a, Q_c, Ψ: the constants table says why)".to_string(),
+                4 => "at our fitted Q_a, Q_c, Ψ (red)".to_string(),
+                _ => format!("at our fitted Q_a, Q_c, Ψ (red; for {} only)", fitted.join(", ")),
+            },
+            if missing.is_empty() {
+                String::new()
+            } else {
+                format!(
+                    " No panel for {}: no state gave that constant a value the fit used.",
+                    missing.join(", ")
+                )
+            }
+        )),
         panels,
         cols: 2,
     })

@@ -40,10 +40,13 @@ pub fn fig1a(d: &Data) -> Option<Figure> {
             inset.push(s);
         }
         if let Some(pj) = d.phi_j(Some(seed), pm, 1) {
-            main.guide(Guide::V {
+            let g = Guide::V {
                 x: pj,
                 label: format!("¹φ_J({pm}) = {}", num(pj)),
-            });
+            };
+            // Crowded on the main panel's range: the inset is where they read.
+            main.guide(g.clone());
+            inset.guide(g);
         }
     }
     let t = d.comp_of(seed, hi)?;
@@ -61,19 +64,23 @@ pub fn fig1a(d: &Data) -> Option<Figure> {
             inset.push(s);
         }
         if let Some(pj) = d.phi_j(Some(seed), hi, m) {
-            main.guide(Guide::V {
+            let g = Guide::V {
                 x: pj,
                 label: format!("^{{{m}}}φ_J({hi}) = {}", num(pj)),
-            });
+            };
+            main.guide(g.clone());
+            inset.guide(g);
         }
     }
     // The paper's values from its caption of Fig. 1a.
     for pm in [0.68, 0.82] {
         if let Some((v, _)) = paper::reference(&names::phi_j_first(pm)) {
-            main.guide(Guide::PaperV {
+            let g = Guide::PaperV {
                 x: v,
                 label: format!("paper: ¹φ_J({pm}) = {v}"),
-            });
+            };
+            main.guide(g.clone());
+            inset.guide(g);
         }
     }
     let lo_j = d
@@ -92,7 +99,7 @@ pub fn fig1a(d: &Data) -> Option<Figure> {
         id: "fig1a".into(),
         title: "Fig. 1a — pressure under isotropic over-compression".into(),
         caption: d.caption(&format!(
-            "Dimensionless pressure p against φ for seed {seed}: compression from φ_t to φ_max and back (open symbols loading, filled unloading), M = 1 for φ_max = {}, and cycle {m} for φ_max = {hi}. Dashed vertical lines: our φ_J from eq:pstar fits of the unloading branches; dotted green: the paper's ¹φ_J from its caption (legend).",
+            "Dimensionless pressure p against φ for seed {seed}: compression from φ_t to φ_max and back (open symbols loading, filled unloading), M = 1 for φ_max = {}, and cycle {m} for φ_max = {hi}. Dashed vertical lines: our φ_J from eq:pstar fits of the unloading branches; green, dotted or dashed: the paper's ¹φ_J from its caption (each in its own pattern, legend).",
             pms.iter().map(|p| p.to_string()).collect::<Vec<_>>().join(" and ")
         )),
         panels: vec![main, inset],
@@ -180,6 +187,7 @@ pub fn fig1b(d: &Data) -> Option<Figure> {
 /// stretched exponential eq:strexp through our fitted μ, β_i and φ_J^∞(φ_max).
 pub fn fig2a(d: &Data) -> Option<Figure> {
     let mut p = Panel::new("(a) φ_J against M", "M", "φ_J").log_x();
+    let (mut lines, mut missing) = (0, Vec::new());
     for (k, &pm) in d.phi_maxes().iter().enumerate() {
         let mut mean = Vec::new();
         let mut each = Vec::new();
@@ -219,6 +227,9 @@ pub fn fig2a(d: &Data) -> Option<Figure> {
                 Mark::Line,
                 k,
             ));
+            lines += 1;
+        } else {
+            missing.push(pm.to_string());
         }
     }
     if let Some(c) = d.constant(names::PHI_C) {
@@ -233,7 +244,22 @@ pub fn fig2a(d: &Data) -> Option<Figure> {
     Some(Figure {
         id: "fig2a".into(),
         title: "Fig. 2a — jamming density after M cycles".into(),
-        caption: d.caption("φ_J of each unloading branch against the cycle number M, mean over seeds (circles) and each seed (crosses); lines: eq:strexp with our μ, β_i and φ_J^∞(φ_max)."),
+        caption: d.caption(&format!(
+            "φ_J of each unloading branch against the cycle number M, mean over seeds (circles) and each seed (crosses){}{}",
+            if lines > 0 {
+                "; lines: eq:strexp with our μ, β_i and φ_J^∞(φ_max)"
+            } else {
+                ""
+            },
+            if missing.is_empty() {
+                ".".to_string()
+            } else {
+                format!(
+                    "; no eq:strexp line at φ_max = {}: the fit did not determine μ, β_i or φ_J^∞ there.",
+                    missing.join(", ")
+                )
+            }
+        )),
         panels: vec![p],
         cols: 1,
     })
@@ -255,8 +281,10 @@ pub fn fig2b(d: &Data) -> Option<Figure> {
         return None;
     }
     let mut p = Panel::new("(b) φ_J^1 and φ_J^∞ against φ_max", "φ_max", "φ_J");
+    let no_first = first.is_empty();
     p.push(Series::new("¹φ_J (M = 1)", first, Mark::Circle, 0).size(4));
     p.push(Series::new("^∞φ_J (eq:strexp)", inf.clone(), Mark::Square, 1).size(4));
+    let mut drawn = Vec::new();
     if let (Some(c), Some(a), Some(b)) = (
         d.constant(names::PHI_C_USED),
         d.constant(names::ALPHA_MAX),
@@ -277,11 +305,26 @@ pub fn fig2b(d: &Data) -> Option<Figure> {
             y1: top,
             label: format!("J-segment [{}, {}]", num(c), num(top)),
         });
+        drawn.push("line: eq:asymptoticrelation with our α_max and β; shaded: the J-segment from our φ_c to the largest φ_J^∞");
     }
+    let points = match (inf.is_empty(), no_first) {
+        (false, false) => {
+            "Our ¹φ_J (first cycle) and φ_J^∞ (the stretched exponential's limit) against φ_max"
+        }
+        (true, _) => {
+            "Our ¹φ_J (first cycle) against φ_max (no φ_J^∞: the fit of eq:strexp did not converge)"
+        }
+        (false, true) => "Our φ_J^∞ (the stretched exponential's limit) against φ_max",
+    };
+    let rest = if drawn.is_empty() {
+        "; no eq:asymptoticrelation line: the fit did not determine φ_c, α_max or β.".to_string()
+    } else {
+        format!("; {}.", drawn.join("; "))
+    };
     Some(Figure {
         id: "fig2b".into(),
         title: "Fig. 2b — the range of jamming densities".into(),
-        caption: d.caption("Our ¹φ_J (first cycle) and φ_J^∞ (the stretched exponential's limit) against φ_max; line: eq:asymptoticrelation with our α_max and β; shaded: the J-segment from our φ_c to the largest φ_J^∞."),
+        caption: d.caption(&format!("{points}{rest}")),
         panels: vec![p],
         cols: 1,
     })

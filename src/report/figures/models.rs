@@ -57,8 +57,13 @@ pub fn fig8a(d: &Data) -> Option<Figure> {
                 .collect();
             let first = pts[0].1;
             a.push(Series::new(format!("φ_max = {pm}"), pts, Mark::Line, k));
+            // The model's own first cycle, not the DEM's (named beside it when measured).
+            let dem = d
+                .phi_j(None, pm, 1)
+                .map(|v| format!(" (DEM: {})", num(v)))
+                .unwrap_or_default();
             b.push(Series::new(
-                format!("from ¹φ_J({pm}) = {}", num(first)),
+                format!("from the model's ¹φ_J({pm}) = {}{dem}", num(first)),
                 curve(0.0, 1.0, 120, false, |e| m.phi_j_shear(first, e)),
                 Mark::Dashed,
                 k,
@@ -91,6 +96,8 @@ pub fn fig8a(d: &Data) -> Option<Figure> {
             let m = c.get_u64("m").unwrap_or(&[]);
             let depth = c.get_f64("depth").unwrap_or(&[]);
             let amp = c.get_f64("amplitude").unwrap_or(&[]);
+            // Colours after the φ_max's of the panels above: one colour, one meaning.
+            let skip = d.phi_maxes().len();
             for (k, &a) in amps.iter().enumerate() {
                 let pts = (0..m.len().min(depth.len()).min(amp.len()))
                     .filter(|&i| amp[i] == a)
@@ -100,7 +107,7 @@ pub fn fig8a(d: &Data) -> Option<Figure> {
                     format!("A = {a}"),
                     seed_mean(pts),
                     Mark::Line,
-                    k,
+                    skip + k,
                 ));
             }
             panels.push(p);
@@ -108,10 +115,10 @@ pub fn fig8a(d: &Data) -> Option<Figure> {
         if let Some(s) = t.get("shear") {
             let mut p = Panel::new("landscape model: shear", "ε", "mean depth");
             p.push(Series::new(
-                "seed mean",
+                "landscape model under shear, seed mean",
                 seed_mean(xy(s, "eps", "depth", |_| true)),
-                Mark::Dashed,
-                0,
+                Mark::Line,
+                7,
             ));
             panels.push(p);
         }
@@ -151,8 +158,13 @@ fn predict_iso(d: &Data, quantity: &str, ylab: &str, id: &str, title: &str) -> O
                 .size(3)
                 .hollow_if(hollow),
             );
+            let name = if b == 1 {
+                format!("model, our constants, M = {c}")
+            } else {
+                String::new()
+            };
             p.push(Series::new(
-                "",
+                name,
                 xy(t, "phi", &format!("{quantity}_model"), on(t, c, b)),
                 Mark::Line,
                 col,
@@ -239,10 +251,10 @@ pub fn fig11c(d: &Data) -> Option<Figure> {
     if let Some(e) = d.extract.as_ref().and_then(|e| e.get("shear")) {
         p.push(
             Series::new(
-                "DEM, from C*",
+                "DEM φ_J(H), from C*",
                 xy(e, "eps_d", "phi_j_c_star", |_| true),
-                Mark::Circle,
-                0,
+                Mark::Square,
+                2,
             )
             .size(2),
         );
@@ -276,7 +288,7 @@ pub fn fig11c(d: &Data) -> Option<Figure> {
             d.focus.map(|f| format!("the state at φ = {} from φ_max = {}", f.phi, f.phi_max)).unwrap_or_else(|| "the focus state".into())
         )),
         panels,
-        cols: 3,
+        cols: 2,
     })
 }
 

@@ -253,10 +253,10 @@ pub fn fig5(d: &Data) -> Option<Figure> {
         id: "fig5".into(),
         title: "Fig. 5a–e — isotropic and deviatoric quantities against φ".into(),
         caption: d.caption(&format!(
-            "Black ×: the first isotropic loading to φ_max = {pm} (seed {seed}); green and blue: every sample of the shear cycles of states below and above ¹φ_J; cyan circles and brown squares: the states at the ends of the loading and unloading half cycles after relaxation at fixed box. Dashed vertical lines: our φ_c and ¹φ_J; dotted green: the paper's (legend)."
+            "Black ×: the first isotropic loading to φ_max = {pm} (seed {seed}); green and blue: every sample of the shear cycles of states below and above ¹φ_J; cyan circles and brown squares: the states at the ends of the loading and unloading half cycles after relaxation at fixed box. Dashed vertical lines: our φ_c and ¹φ_J; green, dotted or dashed: the paper's (legend)."
         )),
         panels,
-        cols: 3,
+        cols: 2,
     })
 }
 
@@ -410,6 +410,7 @@ pub fn fig6b(d: &Data) -> Option<Figure> {
     let mut b = Panel::new("(b, inset) collapse", "(φ − φ_c)/(¹φ_J − φ_c)", "ε_SJ");
     if let Some(t) = d.fit.as_ref().and_then(|f| f.get("master")) {
         let crit = t.get_str("criterion").unwrap_or(&[]);
+        // Colours from the palette's end: the left panel's colours are the φ_max.
         for (k, (c, n)) in [
             ("cstar", "C* ≥ 6"),
             ("fnr", "f_NR ≥ 0.82"),
@@ -425,7 +426,7 @@ pub fn fig6b(d: &Data) -> Option<Figure> {
                         crit.get(i).map(String::as_str) == Some(*c)
                     }),
                     [Mark::Circle, Mark::Square, Mark::Triangle][k],
-                    k,
+                    7 - k,
                 )
                 .size(4),
             );
@@ -543,12 +544,34 @@ pub fn fig7(d: &Data) -> Option<Figure> {
             ));
         }
     }
-    paper_master_curve(&mut b, names::EPS0_R);
+    let collapsed = b.points() > 0;
+    let law = e0.is_some() && al.is_some() && collapsed;
+    let caption = format!(
+        "The strain after the first reversal at which states below φ_cr shear jam again, against φ{}{}",
+        if collapsed {
+            ", and collapsed with the scaled distance to φ_c and φ_cr"
+        } else {
+            " (no collapse panel: the fit did not determine φ_c or φ_cr)"
+        },
+        if law {
+            "; lines: eq:scalejamming_cr with our ε⁰,R, φ_cr and α."
+        } else if collapsed {
+            "; no eq:scalejamming_cr line: the fit did not determine ε⁰,R or α."
+        } else {
+            "."
+        }
+    );
+    let panels = if collapsed {
+        paper_master_curve(&mut b, names::EPS0_R);
+        vec![a, b]
+    } else {
+        vec![a]
+    };
     Some(Figure {
         id: "fig7".into(),
         title: "Fig. 7 — reversal strains".into(),
-        caption: d.caption("The strain after the first reversal at which states below φ_cr shear jam again, against φ, and collapsed with the scaled distance to φ_c and φ_cr; lines: eq:scalejamming_cr with our ε⁰,R, φ_cr and α."),
-        panels: vec![a, b],
-        cols: 2,
+        caption: d.caption(&caption),
+        cols: panels.len(),
+        panels,
     })
 }

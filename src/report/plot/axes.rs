@@ -4,7 +4,8 @@ use plotters::coord::ranged1d::{AsRangedCoord, Ranged, ValueFormatter};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
-use super::style::{draw_marker, BAND, GUIDES, PAPER};
+use super::legend::GuideStyles;
+use super::style::{dashes, draw_marker, error_bar, BAND, GUIDES, PAPER};
 use super::text::{rich, Anchor};
 use super::*;
 
@@ -105,7 +106,8 @@ pub(super) fn draw_panel<DB: DrawingBackend>(
     p: &Panel,
     area: &DrawingArea<DB, Shift>,
     k: u32,
-    guide_labels: &[String],
+    svg: bool,
+    styles: &GuideStyles,
 ) -> Result<(), String> {
     let pts = || {
         p.series
@@ -138,7 +140,7 @@ pub(super) fn draw_panel<DB: DrawingBackend>(
         guides: p.guides.iter().filter(|g| guide_in(g)).cloned().collect(),
         ..p.clone()
     };
-    let d = Draw { k, guide_labels };
+    let d = Draw { k, svg, styles };
     match (p.x_log, p.y_log) {
         (false, false) => d.chart(p, area, xr.0..xr.1, yr.0..yr.1, xr, yr),
         (false, true) => d.chart(p, area, xr.0..xr.1, (yr.0..yr.1).log_scale(), xr, yr),
@@ -154,10 +156,12 @@ pub(super) fn draw_panel<DB: DrawingBackend>(
     }
 }
 
-/// How a panel is drawn: the scale (pixels per SVG pixel) and the figure's guide colours.
+/// How a panel is drawn: the scale (pixels per SVG pixel), for an SVG or a bitmap, and the
+/// figure's guide colours.
 pub(super) struct Draw<'a> {
     k: u32,
-    guide_labels: &'a [String],
+    svg: bool,
+    styles: &'a GuideStyles,
 }
 
 impl Draw<'_> {
@@ -171,7 +175,8 @@ impl Draw<'_> {
 
     fn guide_color(&self, label: &str) -> RGBColor {
         let i = self
-            .guide_labels
+            .styles
+            .lines
             .iter()
             .position(|l| l == label)
             .unwrap_or(0);
@@ -207,10 +212,13 @@ impl Draw<'_> {
             Anchor::Center,
             false,
             &BLACK,
+            self.svg,
         )
         .map_err(s)?;
         let mut c = ChartBuilder::on(area)
             .margin(self.px(12))
+            // Room for the last x tick label, centred on the axis's end.
+            .margin_right(self.px(22))
             .margin_top(self.px(30))
             .x_label_area_size(self.px(44))
             .y_label_area_size(self.px(66))
@@ -239,6 +247,7 @@ impl Draw<'_> {
             Anchor::Center,
             false,
             &BLACK,
+            self.svg,
         )
         .map_err(s)?;
         rich(
@@ -249,6 +258,7 @@ impl Draw<'_> {
             Anchor::Center,
             true,
             &BLACK,
+            self.svg,
         )
         .map_err(s)?;
         let grey = RGBColor(90, 90, 90);
@@ -268,13 +278,15 @@ impl Draw<'_> {
                     c.draw_series(DashedLineSeries::new([(xr.0, *y), (xr.1, *y)], a, b, style))
                         .map_err(s)?;
                 }
-                Guide::PaperV { x, .. } => {
-                    let (a, b) = dash(2, 3);
+                Guide::PaperV { x, label } => {
+                    let (a, b) = self.styles.paper_dash(label);
+                    let (a, b) = dash(a, b);
                     c.draw_series(DashedLineSeries::new([(*x, yr.0), (*x, yr.1)], a, b, paper))
                         .map_err(s)?;
                 }
-                Guide::PaperH { y, .. } => {
-                    let (a, b) = dash(2, 3);
+                Guide::PaperH { y, label } => {
+                    let (a, b) = self.styles.paper_dash(label);
+                    let (a, b) = dash(a, b);
                     c.draw_series(DashedLineSeries::new([(xr.0, *y), (xr.1, *y)], a, b, paper))
                         .map_err(s)?;
                 }
@@ -312,13 +324,30 @@ impl Draw<'_> {
                         .map_err(s)?;
                 }
                 Mark::Dashed => {
-                    c.draw_series(DashedLineSeries::new(
-                        pts,
-                        self.px(7),
-                        self.px(5),
-                        col.stroke_width(2 * k),
-                    ))
-                    .map_err(s)?;
+                    let plot = c.plotting_area();
+                    let pixels = plot.strip_coord_spec();
+                    let (bx, by) = pixels.get_base_pixel();
+                    let px: Vec<(f64, f64)> = pts
+                        .iter()
+                        .map(|q| plot.map_coordinate(q))
+                        .map(|a| ((a.0 - bx) as f64, (a.1 - by) as f64))
+                        .collect();
+                    let (on, off) = (self.px(7) as f64, self.px(5) as f64);
+                    for d in dashes(&px, on, on + off) {
+                        pixels
+                            .draw(&PathElement::new(d, col.stroke_width(2 * k)))
+                            .map_err(s)?;
+                    }
+                }
+                Mark::ErrorBar => {
+                    let plot = c.plotting_area();
+                    let pixels = plot.strip_coord_spec();
+                    let (bx, by) = pixels.get_base_pixel();
+                    let ends = se.points.chunks_exact(2);
+                    for e in ends.filter(|e| p.drawable(e[0]) && p.drawable(e[1])) {
+                        let (a, b) = (plot.map_coordinate(&e[0]), plot.map_coordinate(&e[1]));
+                        error_bar(&pixels, a.0 - bx, (a.1 - by, b.1 - by), z, col, k).map_err(s)?;
+                    }
                 }
                 m => {
                     // Markers in pixels on the plotting area (clipped to it), so that open

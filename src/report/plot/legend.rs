@@ -19,7 +19,39 @@ pub(super) enum Swatch {
         color: usize,
         band: bool,
     },
-    Paper,
+    /// The paper's reference values: green, each label in its own dash pattern.
+    Paper {
+        pattern: usize,
+    },
+}
+
+/// The dash patterns (on, off in pixels) of the paper's reference lines, in the order of
+/// their labels in a figure.
+pub(super) const PAPER_DASHES: [(u32, u32); 4] = [(2, 3), (7, 3), (1, 6), (12, 4)];
+
+/// Which label a figure's guides carry, in order: the colour of our guide lines and the
+/// dash pattern of the paper's follow from it, so one label is drawn alike in every panel.
+#[derive(Default)]
+pub(super) struct GuideStyles {
+    pub lines: Vec<String>,
+    pub paper: Vec<String>,
+}
+
+impl GuideStyles {
+    fn index(list: &mut Vec<String>, label: &str) -> usize {
+        match list.iter().position(|l| l == label) {
+            Some(k) => k,
+            None => {
+                list.push(label.to_string());
+                list.len() - 1
+            }
+        }
+    }
+
+    pub fn paper_dash(&self, label: &str) -> (u32, u32) {
+        let k = self.paper.iter().position(|l| l == label).unwrap_or(0);
+        PAPER_DASHES[k % PAPER_DASHES.len()]
+    }
 }
 
 /// Pixels per character of a label at font size 1 (DejaVu Sans averages ≈ 0.55 em): the
@@ -32,27 +64,20 @@ pub(super) const SWATCH: u32 = 26;
 impl Figure {
     /// The figure's legend: every labelled series and guide of its panels once, in order.
     /// Guides share colours across panels by label, so one entry means one style.
-    pub(super) fn legend(&self) -> (Vec<(String, Swatch)>, Vec<String>) {
+    pub(super) fn legend(&self) -> (Vec<(String, Swatch)>, GuideStyles) {
         let mut entries: Vec<(String, Swatch)> = Vec::new();
-        let mut guide_labels: Vec<String> = Vec::new();
+        let mut styles = GuideStyles::default();
         for p in &self.panels {
             for g in p.guides.iter().filter(|g| p.guide_drawn(g)) {
                 let label = g.label().to_string();
                 let sw = match g {
-                    Guide::PaperV { .. } | Guide::PaperH { .. } => Swatch::Paper,
-                    _ => {
-                        let k = match guide_labels.iter().position(|l| *l == label) {
-                            Some(k) => k,
-                            None => {
-                                guide_labels.push(label.clone());
-                                guide_labels.len() - 1
-                            }
-                        };
-                        Swatch::Guide {
-                            color: k,
-                            band: matches!(g, Guide::Band { .. } | Guide::HBand { .. }),
-                        }
-                    }
+                    Guide::PaperV { .. } | Guide::PaperH { .. } => Swatch::Paper {
+                        pattern: GuideStyles::index(&mut styles.paper, &label) % PAPER_DASHES.len(),
+                    },
+                    _ => Swatch::Guide {
+                        color: GuideStyles::index(&mut styles.lines, &label),
+                        band: matches!(g, Guide::Band { .. } | Guide::HBand { .. }),
+                    },
                 };
                 if !label.is_empty() && !entries.contains(&(label.clone(), sw.clone())) {
                     entries.push((label, sw));
@@ -75,13 +100,40 @@ impl Figure {
                 }
             }
         }
-        (entries, guide_labels)
+        (entries, styles)
     }
 
     /// The legend's labels, in order (figures.json lists them; a test holds them against
     /// the figure's data).
     pub fn legend_labels(&self) -> Vec<String> {
         self.legend().0.into_iter().map(|(l, _)| l).collect()
+    }
+
+    /// Each legend entry's style, aligned with [`Figure::legend_labels`]: two entries drawn
+    /// alike would mean two things with one swatch (figures.json lists them; a test holds
+    /// them unique).
+    pub fn legend_swatches(&self) -> Vec<String> {
+        self.legend()
+            .0
+            .into_iter()
+            .map(|(_, sw)| match sw {
+                Swatch::Data {
+                    mark,
+                    color,
+                    hollow,
+                } => format!(
+                    "{mark:?} {} {}",
+                    color % super::style::PALETTE.len(),
+                    if hollow { "open" } else { "filled" }
+                ),
+                Swatch::Guide { color, band } => format!(
+                    "guide {} {}",
+                    color % GUIDES.len(),
+                    if band { "band" } else { "line" }
+                ),
+                Swatch::Paper { pattern } => format!("paper {pattern}"),
+            })
+            .collect()
     }
 
     /// The legend's rows: entries laid out left to right in the figure's width.
@@ -119,6 +171,7 @@ pub(super) fn draw_legend<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
     rows: &[Vec<(String, Swatch, u32)>],
     k: u32,
+    svg: bool,
 ) -> Result<(), String> {
     let s = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
     let ki = k as i32;
@@ -174,10 +227,12 @@ pub(super) fn draw_legend<DB: DrawingBackend>(
                         }
                     }
                 }
-                Swatch::Paper => {
-                    for d in (0..SWATCH as i32).step_by(5) {
+                Swatch::Paper { pattern } => {
+                    let (on, off) = PAPER_DASHES[*pattern];
+                    for d in (0..SWATCH).step_by((on + off) as usize) {
+                        let end = (d + on).min(SWATCH) as i32;
                         area.draw(&PathElement::new(
-                            vec![(x0 + d * ki, y), (x0 + (d + 2) * ki, y)],
+                            vec![(x0 + d as i32 * ki, y), (x0 + end * ki, y)],
                             PAPER.stroke_width(2 * k),
                         ))
                         .map_err(s)?;
@@ -192,6 +247,7 @@ pub(super) fn draw_legend<DB: DrawingBackend>(
                 Anchor::Left,
                 false,
                 &BLACK,
+                svg,
             )
             .map_err(s)?;
             x += (*w * k) as i32;

@@ -26,6 +26,10 @@ pub use text::{html, plain};
 
 /// Panel size in SVG pixels; the PNG is drawn at [`PNG_SCALE`] times this.
 pub const PANEL: (u32, u32) = (560, 420);
+/// At most this many panels side by side: the report page's body is 1200 px wide, so two
+/// panels show at their own size, where three were shrunk to 6–9 px text.
+pub const MAX_COLS: usize = 2;
+
 /// The PNG's pixels per SVG pixel (sharp on high-density screens and in print).
 pub const PNG_SCALE: u32 = 2;
 
@@ -38,6 +42,8 @@ pub enum Mark {
     Square,
     Triangle,
     Cross,
+    /// Vertical error bars: the points come in pairs (x, y − e), (x, y + e).
+    ErrorBar,
 }
 
 #[derive(Clone, Debug, Serialize)]
@@ -207,7 +213,7 @@ pub enum PlotError {
 
 impl Figure {
     fn grid(&self) -> (usize, usize) {
-        let cols = self.cols.clamp(1, self.panels.len().max(1));
+        let cols = self.cols.clamp(1, self.panels.len().clamp(1, MAX_COLS));
         (self.panels.len().div_ceil(cols).max(1), cols)
     }
 
@@ -274,7 +280,7 @@ impl Figure {
                 ("panel", "panel index, left to right, top to bottom (0-based)"),
                 ("series", "the legend label (NULL: a series without one, e.g. a fit drawn with its data)"),
                 ("kind", "data (a plotted point), guide (our reference line or span), paper (the paper's reference value)"),
-                ("mark", "how it is drawn: circle, square, triangle, cross, line, dashed; vline, hline, vband, hband"),
+                ("mark", "how it is drawn: circle, square, triangle, cross, line, dashed, errorbar (rows in pairs: the bar's lower and upper end); vline, hline, vband, hband"),
                 ("x", "abscissa, in the panel's x_label (NULL for a horizontal guide)"),
                 ("y", "ordinate, in the panel's y_label (NULL for a vertical guide)"),
             ])
@@ -293,9 +299,9 @@ impl Figure {
         let mut s = String::new();
         {
             let root = SVGBackend::with_string(&mut s, self.size(1)).into_drawing_area();
-            self.draw(&root, 1)?;
+            self.draw(&root, 1, true)?;
         }
-        Ok(s)
+        Ok(text::tspans(&s))
     }
 
     pub fn png(&self) -> Result<Vec<u8>, PlotError> {
@@ -304,7 +310,7 @@ impl Figure {
         let mut buf = vec![0u8; (w * h * 3) as usize];
         {
             let root = BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area();
-            self.draw(&root, PNG_SCALE)?;
+            self.draw(&root, PNG_SCALE, false)?;
         }
         let mut out = Vec::new();
         let err = |e: png::EncodingError| PlotError::Png(self.id.clone(), e.to_string());
@@ -328,17 +334,18 @@ impl Figure {
         &self,
         root: &DrawingArea<DB, Shift>,
         k: u32,
+        svg: bool,
     ) -> Result<(), PlotError> {
         let e = |m: String| PlotError::Draw(self.id.clone(), m);
         root.fill(&WHITE).map_err(|x| e(x.to_string()))?;
         let (rows, cols) = self.grid();
         let (grid, legend) = root.split_vertically(PANEL.1 * rows as u32 * k);
         let areas = grid.split_evenly((rows, cols));
-        let (_, guide_labels) = self.legend();
+        let (_, styles) = self.legend();
         for (panel, area) in self.panels.iter().zip(areas.iter()) {
-            draw_panel(panel, area, k, &guide_labels).map_err(e)?;
+            draw_panel(panel, area, k, svg, &styles).map_err(e)?;
         }
-        draw_legend(&legend, &self.legend_rows(), k).map_err(e)?;
+        draw_legend(&legend, &self.legend_rows(), k, svg).map_err(e)?;
         root.present().map_err(|x| e(x.to_string()))
     }
 }

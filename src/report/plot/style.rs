@@ -79,6 +79,116 @@ pub(super) fn draw_marker<DB: DrawingBackend>(
             }
         }
         Mark::Cross => area.draw(&Cross::new((x, y), z, col.stroke_width(k))),
+        Mark::ErrorBar => error_bar(area, x, (y - zi, y + zi), z, col, k),
         Mark::Circle | Mark::Line | Mark::Dashed => area.draw(&Circle::new((x, y), z, style)),
+    }
+}
+
+/// A vertical bar from `y.0` to `y.1` at `x`, with caps `z` pixels wide on each side.
+pub(super) fn error_bar<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    x: i32,
+    (y0, y1): (i32, i32),
+    z: u32,
+    col: RGBColor,
+    k: u32,
+) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
+    let (zi, st) = (z as i32, col.stroke_width(k));
+    area.draw(&PathElement::new(vec![(x, y0), (x, y1)], st))?;
+    for y in [y0, y1] {
+        area.draw(&PathElement::new(vec![(x - zi, y), (x + zi, y)], st))?;
+    }
+    Ok(())
+}
+
+/// The dashes of a polyline in pixels, `on` long in every `period`. The phase is locked to
+/// the position (to x along a segment that runs more across than up, else to y), not to the
+/// length drawn so far: two branches that run along one curve (a model's loading and
+/// unloading above φ_J) put their dashes in the same places instead of filling each other's
+/// gaps into a solid line.
+pub(super) fn dashes(pts: &[(f64, f64)], on: f64, period: f64) -> Vec<Vec<(i32, i32)>> {
+    let mut out: Vec<Vec<(i32, i32)>> = Vec::new();
+    let px = |q: (f64, f64)| (q.0.round() as i32, q.1.round() as i32);
+    let mut open = false;
+    for w in pts.windows(2) {
+        let (a, b) = (w[0], w[1]);
+        let (dx, dy) = (b.0 - a.0, b.1 - a.1);
+        let (ua, ub) = if dx.abs() >= dy.abs() {
+            (a.0, b.0)
+        } else {
+            (a.1, b.1)
+        };
+        if ua == ub {
+            open = false;
+            continue;
+        }
+        let at = |u: f64| {
+            let t = (u - ua) / (ub - ua);
+            (a.0 + t * dx, a.1 + t * dy)
+        };
+        let (lo, hi) = (ua.min(ub), ua.max(ub));
+        // The pattern's breakpoints inside the segment, then the dashes between them.
+        let mut cuts = vec![lo, hi];
+        let mut k = (lo / period).floor();
+        while k * period <= hi {
+            for u in [k * period, k * period + on] {
+                if u > lo && u < hi {
+                    cuts.push(u);
+                }
+            }
+            k += 1.0;
+        }
+        cuts.sort_by(f64::total_cmp);
+        if ua > ub {
+            cuts.reverse();
+        }
+        for c in cuts.windows(2) {
+            let mid = 0.5 * (c[0] + c[1]);
+            if mid.rem_euclid(period) < on {
+                let (p0, p1) = (px(at(c[0])), px(at(c[1])));
+                match out.last_mut() {
+                    Some(d) if open && d.last() == Some(&p0) => d.push(p1),
+                    _ => out.push(vec![p0, p1]),
+                }
+                open = true;
+            } else {
+                open = false;
+            }
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::dashes;
+
+    #[test]
+    fn dashes_fall_where_the_position_puts_them() {
+        // 30 px across in one segment and in three: the same dashes, 7 on in every 12.
+        let one = dashes(&[(0.0, 5.0), (30.0, 5.0)], 7.0, 12.0);
+        let three = dashes(
+            &[(0.0, 5.0), (10.0, 5.0), (20.0, 5.0), (30.0, 5.0)],
+            7.0,
+            12.0,
+        );
+        assert_eq!(
+            one,
+            vec![
+                vec![(0, 5), (7, 5)],
+                vec![(12, 5), (19, 5)],
+                vec![(24, 5), (30, 5)]
+            ]
+        );
+        assert_eq!(one, three);
+        // Run backwards, along the same line: dashes on the same pixels.
+        let back = dashes(&[(30.0, 5.0), (0.0, 5.0)], 7.0, 12.0);
+        let mut ends: Vec<_> = back.iter().map(|d| (d[d.len() - 1], d[0])).collect();
+        ends.reverse();
+        let fwd: Vec<_> = one.iter().map(|d| (d[0], d[d.len() - 1])).collect();
+        assert_eq!(ends, fwd);
+        // A steep segment is dashed along y.
+        let up = dashes(&[(0.0, 0.0), (1.0, 24.0)], 7.0, 12.0);
+        assert_eq!(up.len(), 2);
     }
 }

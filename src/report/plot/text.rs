@@ -101,8 +101,21 @@ pub fn plain(text: &str) -> String {
     runs(text).into_iter().map(|r| r.0).collect()
 }
 
+/// Where the indices of an SVG label start and end: [`rich`] writes a label as one text with
+/// these marks, and [`tspans`] turns them into `<tspan>`s that the browser lays out with
+/// whatever font it has (pieces placed at our font's widths detach in a wider one).
+const SUB_MARK: char = '\u{E000}';
+const SUP_MARK: char = '\u{E001}';
+const END_MARK: char = '\u{E002}';
+/// An index's size and its baseline shift (down positive), in units of the label's size.
+const INDEX_SIZE: f64 = 0.72;
+const SUB_SHIFT: f64 = 0.28;
+const SUP_SHIFT: f64 = -0.38;
+
 /// Draws a label with real subscripts and superscripts (smaller, shifted), anchored at
-/// `at` (vertically centred); `vertical` writes it bottom to top (a y axis).
+/// `at` (vertically centred); `vertical` writes it bottom to top (a y axis). For an SVG
+/// (`svg`) it is one text element, marked for [`tspans`]; for a bitmap, one text per piece.
+#[allow(clippy::too_many_arguments)]
 pub(super) fn rich<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
     text: &str,
@@ -111,13 +124,37 @@ pub(super) fn rich<DB: DrawingBackend>(
     anchor: Anchor,
     vertical: bool,
     col: &RGBColor,
+    svg: bool,
 ) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
+    if svg {
+        let marked: String = runs(text)
+            .into_iter()
+            .map(|(t, sc)| match sc {
+                Script::Normal => t,
+                Script::Sub => format!("{SUB_MARK}{t}{END_MARK}"),
+                Script::Sup => format!("{SUP_MARK}{t}{END_MARK}"),
+            })
+            .collect();
+        let h = match anchor {
+            Anchor::Left => HPos::Left,
+            Anchor::Center => HPos::Center,
+        };
+        let style = TextStyle::from(("sans-serif", size).into_font())
+            .color(col)
+            .pos(Pos::new(h, VPos::Center));
+        let style = if vertical {
+            style.transform(FontTransform::Rotate270)
+        } else {
+            style
+        };
+        return area.draw(&Text::new(marked, at, style));
+    }
     let pieces: Vec<(String, f64, f64)> = runs(text)
         .into_iter()
         .map(|(t, sc)| match sc {
             Script::Normal => (t, size, 0.0),
-            Script::Sub => (t, 0.72 * size, 0.28 * size),
-            Script::Sup => (t, 0.72 * size, -0.38 * size),
+            Script::Sub => (t, INDEX_SIZE * size, SUB_SHIFT * size),
+            Script::Sup => (t, INDEX_SIZE * size, SUP_SHIFT * size),
         })
         .collect();
     let widths: Vec<i32> = pieces
@@ -150,6 +187,89 @@ pub(super) fn rich<DB: DrawingBackend>(
         pos += w;
     }
     Ok(())
+}
+
+/// The font the SVGs name: the one their layout was measured with (embedded for the PNGs),
+/// then the browser's sans-serif.
+const SVG_FONT: &str = "DejaVu Sans, Verdana, sans-serif";
+
+/// Rewrites an SVG drawn with [`rich`]'s marked labels: each index becomes a `<tspan>` of
+/// the index size shifted off the baseline by `dy` (and the text after it shifted back), and
+/// every text names [`SVG_FONT`].
+pub(super) fn tspans(svg: &str) -> String {
+    let svg = svg.replace(
+        "font-family=\"sans-serif\"",
+        &format!("font-family=\"{SVG_FONT}\""),
+    );
+    let mut out = String::with_capacity(svg.len() + svg.len() / 8);
+    let mut rest = svg.as_str();
+    while let Some(open) = rest.find("<text") {
+        let Some(gt) = rest[open..].find('>').map(|g| open + g + 1) else {
+            break;
+        };
+        let Some(close) = rest[gt..].find("</text>").map(|c| gt + c) else {
+            break;
+        };
+        out.push_str(&rest[..gt]);
+        // plotters writes font-size as the size / 1.24 (its em box is 1.24 of the size).
+        let font_size = attribute(&rest[open..gt], "font-size").unwrap_or(10.0);
+        out.push_str(&indices(&rest[gt..close], font_size));
+        rest = &rest[close..];
+    }
+    out.push_str(rest);
+    out
+}
+
+fn attribute(tag: &str, name: &str) -> Option<f64> {
+    let at = tag.find(&format!(" {name}=\""))? + name.len() + 3;
+    let end = tag[at..].find('"')? + at;
+    tag[at..end].parse().ok()
+}
+
+/// A text's content with its marked indices as `<tspan>`s; `font_size` is the text's.
+fn indices(content: &str, font_size: f64) -> String {
+    if !content.contains([SUB_MARK, SUP_MARK]) {
+        return content.to_string();
+    }
+    let size = font_size * 1.24;
+    let (mut out, mut normal, mut index) = (String::new(), String::new(), String::new());
+    // The baseline offset the next piece starts from, and the index being read.
+    let (mut shift, mut open): (f64, Option<f64>) = (0.0, None);
+    let flush_normal = |out: &mut String, normal: &mut String, shift: &mut f64| {
+        if normal.is_empty() {
+            return;
+        }
+        if *shift != 0.0 {
+            out.push_str(&format!("<tspan dy=\"{:.2}\">{normal}</tspan>", -*shift));
+            *shift = 0.0;
+        } else {
+            out.push_str(normal);
+        }
+        normal.clear();
+    };
+    for c in content.chars() {
+        match (c, open) {
+            (SUB_MARK | SUP_MARK, None) => {
+                flush_normal(&mut out, &mut normal, &mut shift);
+                let to = if c == SUB_MARK { SUB_SHIFT } else { SUP_SHIFT } * size;
+                open = Some(to);
+            }
+            (END_MARK, Some(to)) => {
+                out.push_str(&format!(
+                    "<tspan font-size=\"{:.2}\" dy=\"{:.2}\">{index}</tspan>",
+                    INDEX_SIZE * font_size,
+                    to - shift
+                ));
+                shift = to;
+                index.clear();
+                open = None;
+            }
+            (_, Some(_)) => index.push(c),
+            (_, None) => normal.push(c),
+        }
+    }
+    flush_normal(&mut out, &mut normal, &mut shift);
+    out
 }
 
 #[cfg(test)]
@@ -201,5 +321,25 @@ mod tests {
             html("ε̇·t_c < 1", |t| t.replace('<', "&lt;")),
             "ε̇·t<sub>c</sub> &lt; 1"
         );
+    }
+
+    #[test]
+    fn svg_indices_are_tspans_that_return_to_the_baseline() {
+        let marked = format!("φ{SUB_MARK}J{END_MARK}{SUP_MARK}∞{END_MARK}(0.82)");
+        let svg = format!(
+            "<svg><text x=\"1\" font-family=\"sans-serif\" font-size=\"10\">{marked}</text><text font-size=\"10\">plain &amp; simple</text></svg>"
+        );
+        let out = tspans(&svg);
+        assert!(out.contains("font-family=\"DejaVu Sans, Verdana, sans-serif\""));
+        // Down by 0.28 of the size (12.4), then up to 0.38 above the baseline, then back.
+        assert!(
+            out.contains(
+                "φ<tspan font-size=\"7.20\" dy=\"3.47\">J</tspan>\
+                 <tspan font-size=\"7.20\" dy=\"-8.18\">∞</tspan><tspan dy=\"4.71\">(0.82)</tspan>"
+            ),
+            "{out}"
+        );
+        assert!(out.contains(">plain &amp; simple</text>"));
+        assert!(!out.contains([SUB_MARK, SUP_MARK, END_MARK]));
     }
 }
