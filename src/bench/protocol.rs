@@ -177,6 +177,7 @@ pub fn settings() -> Vec<Protocol> {
         p(20.0, ag34(), js()),
         p(15.0, uni(), js()),
         p(10.0, uni(), js()),
+        p(50.0, qs(), uni()),
         p(50.0, qs(), qs()),
     ]);
     v
