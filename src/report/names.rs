@@ -39,6 +39,27 @@ pub fn equation(label: &str) -> String {
         .join("; ")
 }
 
+/// A text with every `eq:label` it names written as "eq. (n)" (labels it does not know stay).
+pub fn equations_in(text: &str) -> String {
+    let mut out = String::with_capacity(text.len());
+    let mut rest = text;
+    while let Some(at) = rest.find("eq:") {
+        out.push_str(&rest[..at]);
+        let tail = &rest[at + 3..];
+        let len = tail
+            .find(|c: char| !(c.is_ascii_alphanumeric() || c == '_'))
+            .unwrap_or(tail.len());
+        let label = &tail[..len];
+        match EQUATIONS.iter().find(|(name, ..)| *name == label) {
+            Some((_, n, _)) => out.push_str(&format!("eq. ({n})")),
+            None => out.push_str(&rest[at..at + 3 + len]),
+        }
+        rest = &tail[len..];
+    }
+    out.push_str(rest);
+    out
+}
+
 /// The symbol of a constant's code name; a name it does not know comes back as it is.
 pub fn symbol(name: &str) -> String {
     let (base, at) = match name.split_once('@') {
@@ -126,5 +147,14 @@ mod tests {
         assert_eq!(equation("eq:QaQceqn"), "eq. (14), Q(φ)");
         assert_eq!(equation("§3.2.2 τ → 0"), "§3.2.2 τ → 0");
         assert_eq!(equation("eq:nope"), "eq:nope");
+    }
+
+    #[test]
+    fn equations_in_text_are_numbered() {
+        assert_eq!(
+            equations_in("lines: eq:strexp with μ; eq:scalejamming_cr, eq:nope and eq:QaQceqn."),
+            "lines: eq. (4) with μ; eq. (15), eq:nope and eq. (14)."
+        );
+        assert_eq!(equations_in("no equation"), "no equation");
     }
 }

@@ -72,7 +72,7 @@ pub fn prepare(c: &CostInput) -> Option<f64> {
         (p.phi_t / from).ln().abs() / 3.0,
         p.rate_tc,
         p.profile,
-        iso_floor_share(from, p.phi_t),
+        iso_floor_share(from, p.phi_t, p.profile),
     ) + relaxation_steps(&p.relax, RELAX_SHARE);
     Some(p.n as f64 * steps)
 }
@@ -83,7 +83,7 @@ pub fn overcompress(c: &CostInput) -> Option<f64> {
     // Cycles return to the prepared φ unless the stage sets its own.
     let phi_t = p.phi_t.unwrap_or(up.phi_t);
     let de = (p.phi_max / phi_t).ln() / 3.0;
-    let share = iso_floor_share(phi_t, p.phi_max);
+    let share = iso_floor_share(phi_t, p.phi_max, p.profile);
     Some(up.n * 2.0 * p.cycles as f64 * leg_steps(&up.material, de, p.rate_tc, p.profile, share))
 }
 

@@ -35,13 +35,34 @@ pub fn leg_steps(m: &Material, de: f64, rate_tc: f64, profile: Profile, floor_sh
 /// thousands, the jammed ones 70–300, so the mean is set by the floppy ones.
 const FIRE_ITERATIONS_PER_INCREMENT: f64 = 800.0;
 
-/// The share of an isotropic leg between φ_a and φ_b below [`LAW_FLOOR_BELOW_PHI`].
-pub fn iso_floor_share(phi_a: f64, phi_b: f64) -> f64 {
+/// The floor rate at which [`LAW_FLOOR_BELOW_PHI`] was measured (quick.toml's), and how the
+/// threshold moves per decade of floor: a slower floor leaves the packing calmer, so a law
+/// reaches its ceiling at a lower φ. Read off the protocol bench's agitation laws at floor
+/// 10⁻⁵ (ceilings 10⁻⁴ and 3·10⁻⁴, 8 seeds each: strain shares 0.230 and 0.243 of 0.64 → 0.82
+/// cycles, thresholds 0.678 and 0.680) against quick's 0.69 at 3·10⁻⁵ (README "Protocols",
+/// the cost model's rows; the inertial law at 10⁻⁵ was held out as the check).
+const THRESHOLD_FLOOR_TC: f64 = 3e-5;
+const THRESHOLD_PER_DECADE: f64 = 0.0231;
+
+/// The φ above which a law on an isotropic leg runs at its ceiling, for its floor rate.
+pub fn law_threshold(profile: Profile) -> f64 {
+    match profile {
+        Profile::Inertial { floor_tc, .. } | Profile::Agitation { floor_tc, .. } => {
+            let decades = (floor_tc / THRESHOLD_FLOOR_TC).log10();
+            (LAW_FLOOR_BELOW_PHI + THRESHOLD_PER_DECADE * decades).clamp(0.64, 0.74)
+        }
+        _ => LAW_FLOOR_BELOW_PHI,
+    }
+}
+
+/// The share of an isotropic leg between φ_a and φ_b below the law's threshold
+/// ([`law_threshold`]).
+pub fn iso_floor_share(phi_a: f64, phi_b: f64, profile: Profile) -> f64 {
     let (lo, hi) = (phi_a.min(phi_b), phi_a.max(phi_b));
     if hi <= lo {
         return 0.0;
     }
-    let below = LAW_FLOOR_BELOW_PHI.clamp(lo, hi);
+    let below = law_threshold(profile).clamp(lo, hi);
     (below / lo).ln() / (hi / lo).ln()
 }
 
@@ -72,14 +93,24 @@ mod tests {
 
     #[test]
     fn a_law_leg_is_at_its_floor_below_the_threshold_and_at_its_ceiling_above() {
-        let t = LAW_FLOOR_BELOW_PHI;
-        assert_eq!(iso_floor_share(0.64, t - 0.01), 1.0);
-        assert_eq!(iso_floor_share(t + 0.01, 0.9), 0.0);
-        let s = iso_floor_share(0.64, 0.82);
+        let law = |floor_tc| Profile::Agitation {
+            ratio: 1e-2,
+            floor_tc,
+            every: 50,
+        };
+        let q = law(THRESHOLD_FLOOR_TC);
+        let t = law_threshold(q);
+        assert_eq!(t, LAW_FLOOR_BELOW_PHI);
+        assert_eq!(iso_floor_share(0.64, t - 0.01, q), 1.0);
+        assert_eq!(iso_floor_share(t + 0.01, 0.9, q), 0.0);
+        let s = iso_floor_share(0.64, 0.82, q);
         assert!((s - (t / 0.64).ln() / (0.82f64 / 0.64).ln()).abs() < 1e-15);
         // Loading and unloading between the same φ cost the same.
-        assert_eq!(iso_floor_share(0.82, 0.64), s);
-        assert_eq!(iso_floor_share(0.7, 0.7), 0.0);
+        assert_eq!(iso_floor_share(0.82, 0.64, q), s);
+        assert_eq!(iso_floor_share(0.7, 0.7, q), 0.0);
+        // A slower floor reaches the ceiling earlier: a smaller share at the floor.
+        let slow = iso_floor_share(0.64, 0.82, law(1e-5));
+        assert!(slow < s && slow > 0.2, "{slow}");
     }
 
     #[test]

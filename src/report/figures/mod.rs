@@ -209,7 +209,22 @@ pub fn all(d: &Data) -> Vec<Figure> {
         fits::fig_table1,
         fits::fig_table2,
     ];
-    builders.iter().filter_map(|b| b(d)).collect()
+    builders.iter().filter_map(|b| b(d)).map(readable).collect()
+}
+
+/// A figure in the reader's words: its equations by their number in the paper (`eq:strexp`
+/// → "eq. (4)"), in its title, caption, panel titles and legend.
+fn readable(mut f: Figure) -> Figure {
+    use crate::report::names::equations_in;
+    f.title = equations_in(&f.title);
+    f.caption = equations_in(&f.caption);
+    for p in &mut f.panels {
+        p.title = equations_in(&p.title);
+        for s in &mut p.series {
+            s.name = equations_in(&s.name);
+        }
+    }
+    f
 }
 
 #[cfg(test)]
