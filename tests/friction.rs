@@ -190,3 +190,82 @@ fn a_frictionless_state_writes_no_rotation_and_refuses_bad_friction() {
         assert!(e.contains(why), "{e}");
     }
 }
+
+/// A jammed frictional packing, every damping off, stirred: the energy it stores in its
+/// normal and tangential springs and carries in translation and rotation stays what it was
+/// while its contacts stick (μ large), and falls when they slide (μ small): the energy
+/// balance of the frictional contact without dissipation, and with Coulomb's alone. Returns
+/// the total energy every 100 steps, less its start, over the kinetic energy of the stir.
+fn stirred_energy(mu: f64) -> Vec<f64> {
+    let mut e = Engine::new(dense(mu), EngineConfig::default()).unwrap();
+    let rate = 1e-3 / e.state().material.contact_time();
+    e.isotropic_to(0.70, rate, Profile::Constant, &mut Sampler::none())
+        .unwrap();
+    e.relax(1e-300, 20_000, 1000, &mut Sampler::none()).unwrap();
+    let mut s = e.into_state();
+    s.material.gamma = 0.0;
+    s.material.gamma_b = 0.0;
+    s.material.friction.as_mut().unwrap().damping_t_over_n = 0.0;
+    if mu == 0.0 {
+        s.material.friction = None;
+        s.omega.clear();
+        s.alpha.clear();
+        s.springs.clear();
+    }
+    let v0 = 1e-3 * s.material.r_mean / s.material.contact_time();
+    for (k, v) in s.vel.iter_mut().enumerate() {
+        let a = k as f64;
+        *v = [
+            (a * 0.7).sin() * v0,
+            (a * 1.3).cos() * v0,
+            (a * 2.9).sin() * v0,
+        ];
+    }
+    let mut e = Engine::new(s, EngineConfig::default()).unwrap();
+    let stir = e.kinetic_energy();
+    let mut total = |e: &mut Engine| {
+        e.kinetic_energy()
+            + e.rotational_energy()
+            + e.elastic_energy().unwrap()
+            + e.tangential_energy()
+    };
+    e.relax(1e-300, 1, 1, &mut Sampler::none()).unwrap();
+    let e0 = total(&mut e);
+    (0..20)
+        .map(|_| {
+            e.relax(1e-300, 100, 100, &mut Sampler::none()).unwrap();
+            (total(&mut e) - e0) / stir
+        })
+        .collect()
+}
+
+#[test]
+fn a_stirred_frictional_packing_keeps_its_energy_unless_contacts_slide() {
+    let max = |v: &[f64]| v.iter().map(|d| d.abs()).fold(0.0, f64::max);
+    // The control: without friction the integrator keeps the energy to 10⁻⁵ of the stir's.
+    let control = max(&stirred_energy(0.0));
+    assert!(
+        control < 1e-4,
+        "frictionless: drifts by {control:.2e} of the stir's"
+    );
+    // Sticking, it is kept to a few 10⁻² of the stir's (measured 3.2·10⁻² here, 1.8·10⁻² at
+    // φ = 0.665): a thousand times the control's, and not from the torque's arm r − δ/2 (it
+    // does not shrink with the overlaps). Issue 32 keeps this open; the bound holds it.
+    let stick = stirred_energy(1e6);
+    let drift = max(&stick);
+    eprintln!("control {control:.2e}, sticking {stick:?}");
+    assert!(
+        drift < 5e-2,
+        "sticking: the energy drifts by {drift:.2e} of the stir's"
+    );
+    let slide = stirred_energy(1e-3);
+    eprintln!("sliding {slide:?}");
+    let lost = -slide[slide.len() - 1];
+    assert!(
+        lost > 5.0 * drift,
+        "sliding loses {lost:.2e} of the stir's energy"
+    );
+    for w in slide.windows(2) {
+        assert!(w[1] <= w[0] + drift, "sliding gains energy: {w:?}");
+    }
+}

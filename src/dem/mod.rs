@@ -829,6 +829,31 @@ impl Engine {
             .sum())
     }
 
+    /// Σ ½ I ω² of the spins [J] (0 without friction).
+    pub fn rotational_energy(&self) -> f64 {
+        let m = &self.s.material;
+        self.s
+            .omega
+            .iter()
+            .zip(&self.s.pos)
+            .map(|(w, p)| 0.5 * m.inertia(p[3]) * pbox::norm2(*w))
+            .sum()
+    }
+
+    /// Σ ½ k_t |ξ|² of the tangential springs [J] (0 without friction): with the normal
+    /// springs' [`Engine::elastic_energy`], the energy a frictional packing stores.
+    pub fn tangential_energy(&self) -> f64 {
+        let Some(f) = self.s.material.friction else {
+            return 0.0;
+        };
+        let kt = f.kt_over_kn * self.s.material.k;
+        self.s
+            .springs
+            .iter()
+            .map(|sp| 0.5 * kt * pbox::norm2(sp.xi))
+            .sum()
+    }
+
     /// Total momentum Σ m v [kg·m/s].
     pub fn momentum(&self) -> [f64; 3] {
         let mut p = [0.0; 3];

@@ -98,7 +98,8 @@ impl State {
         }
     }
 
-    /// blake3 of the positions and velocities in particle-id order (little-endian f64).
+    /// blake3 of the positions and velocities in particle-id order (little-endian f64), then
+    /// the spins and the tangential springs of a frictional state.
     pub fn hash(&self) -> String {
         let mut order: Vec<usize> = (0..self.len()).collect();
         order.sort_unstable_by_key(|&s| self.id[s]);
@@ -109,6 +110,22 @@ impl State {
             }
             for v in &self.vel[s] {
                 h.update(&v.to_le_bytes());
+            }
+            // A frictional state's spins and springs are state too (none without friction,
+            // so a frictionless state hashes as before).
+            if let Some(w) = self.omega.get(s) {
+                for x in w {
+                    h.update(&x.to_le_bytes());
+                }
+            }
+        }
+        let mut springs: Vec<&Spring> = self.springs.iter().collect();
+        springs.sort_unstable_by_key(|x| (x.i, x.j));
+        for sp in springs {
+            h.update(&sp.i.to_le_bytes());
+            h.update(&sp.j.to_le_bytes());
+            for x in sp.xi {
+                h.update(&x.to_le_bytes());
             }
         }
         h.finalize().to_hex().to_string()

@@ -32,6 +32,11 @@ pub struct Particles {
     /// Centre and radius.
     pub pos: Vec<[f64; 4]>,
     pub vel: Vec<[f64; 3]>,
+    /// Angular velocities [rad/s] (LAMMPS's wx wy wz; zero where the file has none).
+    pub omega: Vec<[f64; 3]>,
+    /// Why the file does not give every particle its spin (None: it does, or it gives no
+    /// velocities at all, a packing at rest). A frictional material refuses such a file.
+    pub spins_missing: Option<String>,
     /// LAMMPS's per-atom density (mass / volume); empty for XYZ.
     pub density: Vec<f64>,
 }
@@ -142,6 +147,7 @@ fn finish(p: &mut Particles) -> Result<(), String> {
     p.id = order.iter().map(|&k| p.id[k]).collect();
     p.pos = order.iter().map(|&k| p.pos[k]).collect();
     p.vel = order.iter().map(|&k| p.vel[k]).collect();
+    p.omega = order.iter().map(|&k| p.omega[k]).collect();
     if !p.density.is_empty() {
         p.density = order.iter().map(|&k| p.density[k]).collect();
     }
@@ -157,6 +163,8 @@ fn lammps_data(text: &str) -> Result<Particles, String> {
     let mut section = String::new();
     let mut atoms: BTreeMap<u64, ([f64; 4], f64)> = BTreeMap::new();
     let mut vel: BTreeMap<u64, [f64; 3]> = BTreeMap::new();
+    let mut spin: BTreeMap<u64, [f64; 3]> = BTreeMap::new();
+    let mut no_spin: Option<String> = None;
     for (k, raw) in text.lines().enumerate() {
         let line = k + 1;
         if k == 0 {
@@ -240,6 +248,14 @@ fn lammps_data(text: &str) -> Result<Particles, String> {
                 let id = int(toks[0], line, "the atom id")?;
                 let v = nums(&toks[1..4], line, "a velocity")?;
                 vel.insert(id, [v[0], v[1], v[2]]);
+                if toks.len() == 7 {
+                    let w = nums(&toks[4..7], line, "an angular velocity")?;
+                    spin.insert(id, [w[0], w[1], w[2]]);
+                } else if no_spin.is_none() {
+                    no_spin = Some(format!(
+                        "line {line}: a Velocities line without wx wy wz (angular velocities)"
+                    ));
+                }
             }
             _ => {} // Masses, Bonds, …
         }
@@ -260,11 +276,17 @@ fn lammps_data(text: &str) -> Result<Particles, String> {
             ["x", "y", "z"][a]
         ));
     }
+    // Velocities for some atoms only leave the others at rest, spins included.
+    if no_spin.is_none() && !vel.is_empty() && spin.len() != vel.len() {
+        no_spin = Some("some Velocities lines lack wx wy wz".into());
+    }
     let mut p = Particles {
         l: std::array::from_fn(|a| hi[a] - lo[a]),
         id: Vec::new(),
         pos: Vec::new(),
         vel: Vec::new(),
+        omega: Vec::new(),
+        spins_missing: no_spin,
         density: Vec::new(),
     };
     // The map's order is the ids' (finish keeps it).
@@ -272,6 +294,7 @@ fn lammps_data(text: &str) -> Result<Particles, String> {
         p.id.push(id);
         p.pos.push([x[0] - lo[0], x[1] - lo[1], x[2] - lo[2], x[3]]);
         p.vel.push(vel.get(&id).copied().unwrap_or([0.0; 3]));
+        p.omega.push(spin.get(&id).copied().unwrap_or([0.0; 3]));
         p.density.push(rho);
     }
     Ok(p)
@@ -374,6 +397,8 @@ fn xyz(text: &str) -> Result<Particles, String> {
         id: Vec::new(),
         pos: Vec::new(),
         vel: Vec::new(),
+        omega: Vec::new(),
+        spins_missing: velo.map(|_| "extended XYZ carries no angular velocities".to_string()),
         density: Vec::new(),
     };
     for k in 0..n {
@@ -407,6 +432,7 @@ fn xyz(text: &str) -> Result<Particles, String> {
             ],
             None => [0.0; 3],
         });
+        p.omega.push([0.0; 3]);
     }
     if lines.any(|l| !l.trim().is_empty()) {
         return Err(format!(
@@ -588,7 +614,17 @@ pub fn load(
             q.id[k], q.density[k], m.rho
         ));
     }
-    let s = state_from_particles(m.clone(), PeriodicBox { l: q.l }, q.pos, q.vel, seed);
+    if let (Some(f), Some(why)) = (&m.friction, &q.spins_missing) {
+        return Err(format!(
+            "start file {name}: a frictional material (mu = {}) needs every particle's angular              velocity, and this file has none ({why}); write it with LAMMPS's atom_style sphere              (write_data gives Velocities as id vx vy vz wx wy wz), or give no velocities for a              packing at rest",
+            f.mu
+        ));
+    }
+    let mut s = state_from_particles(m.clone(), PeriodicBox { l: q.l }, q.pos, q.vel, seed);
+    if m.friction.is_some() {
+        // In the state's storage order (state_from_particles keeps the file's id order).
+        s.omega = q.omega;
+    }
     Ok((s, hash))
 }
 
@@ -737,5 +773,55 @@ mod tests {
             let e = read(text, Format::Xyz).unwrap_err();
             assert!(e.contains(why), "{why}: {e}");
         }
+    }
+
+    #[test]
+    fn a_frictional_material_takes_the_spins_and_refuses_a_file_without_them() {
+        use crate::material::Friction;
+        let m = Material {
+            friction: Some(Friction {
+                mu: 0.5,
+                kt_over_kn: 2.0 / 7.0,
+                damping_t_over_n: 0.0,
+            }),
+            ..Material::default()
+        };
+        let r = m.r_mean;
+        let (d, rho) = (2.0 * r, m.rho);
+        let head = format!(
+            "t\n\n2 atoms\n1 atom types\n0 {l} xlo xhi\n0 {l} ylo yhi\n0 {l} zlo zhi\n\nAtoms # sphere\n\n\
+             1 1 {d} {rho} {a} {a} {a}\n2 1 {d} {rho} {b} {a} {a}\n",
+            l = 10.0 * r,
+            a = 2.0 * r,
+            b = 6.0 * r
+        );
+        let dir = std::env::temp_dir().join(format!("memjam-spins-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let load_text = |name: &str, text: &str, mat: &Material| {
+            let f = dir.join(name);
+            std::fs::write(&f, text).unwrap();
+            let st = Start {
+                file: f.to_str().unwrap().into(),
+                format: "lammps-data".into(),
+                blake3: None,
+                phi: None,
+            };
+            load(&st, 2, mat, 0).map(|(s, _)| s)
+        };
+        let with = format!("{head}\nVelocities\n\n1 0 0 0 1 2 3\n2 0 0 0 -1 0 0.5\n");
+        let s = load_text("with.data", &with, &m).unwrap();
+        assert_eq!(s.omega, [[1.0, 2.0, 3.0], [-1.0, 0.0, 0.5]]);
+        // At rest: no Velocities at all is a packing whose spins are zero.
+        let s = load_text("rest.data", &head, &m).unwrap();
+        assert!(s.omega.iter().all(|w| *w == [0.0; 3]));
+        let without = format!("{head}\nVelocities\n\n1 0.1 0 0\n2 0 0 0\n");
+        let e = load_text("without.data", &without, &m).unwrap_err();
+        assert!(
+            e.contains("frictional material (mu = 0.5)") && e.contains("without wx wy wz"),
+            "{e}"
+        );
+        // A frictionless material reads the same file (its spins are not state).
+        assert!(load_text("without.data", &without, &Material::default()).is_ok());
+        std::fs::remove_dir_all(&dir).ok();
     }
 }
