@@ -431,6 +431,22 @@ impl<'c, 'a, X: Serialize + serde::de::DeserializeOwned> Runner<'c, 'a, X> {
         Ok(if stop { Flow::Stop } else { Flow::Continue })
     }
 
+    /// A hook that only reports progress (the current phase, at its end): for work between
+    /// legs that is not checkpointed, such as a shear's saturation relaxation of a copy, so
+    /// the progress line keeps its beat through it.
+    pub(super) fn heartbeat(
+        &mut self,
+    ) -> impl FnMut(&mut Engine) -> Result<Flow, EngineError> + use<'_, 'c, 'a, X> {
+        let (at, of) = (self.phase * 1000 + 999, self.phases.max(1) * 1000);
+        move |_: &mut Engine| {
+            if self.last_progress.elapsed() >= Duration::from_millis(200) {
+                self.ctx.progress(at, of);
+                self.last_progress = Instant::now();
+            }
+            Ok(Flow::Continue)
+        }
+    }
+
     /// Ends a phase: the next one starts from a checkpoint.
     pub(super) fn next_phase(&mut self, e: &Engine) -> Result<(), StageError> {
         self.phase += 1;

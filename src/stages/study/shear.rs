@@ -112,14 +112,17 @@ pub(super) fn shear(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> {
         // unrelaxed state.
         let mut copy = Engine::new(e.state().clone(), p.engine.clone()).map_err(engine_err)?;
         let from = copy.state().step;
+        // The progress line keeps beating through it (it is not checkpointed: a copy).
+        let mut beat = run.heartbeat();
         let r = copy
             .relax(
                 p.saturation.threshold(&m),
                 p.saturation.max_steps,
                 p.saturation.check_every,
-                &mut Sampler::none(),
+                &mut Sampler::every(1, &mut beat),
             )
             .map_err(engine_err)?;
+        drop(beat);
         let sat = sample(&mut copy, perc, cycle, branch).map_err(engine_err)?;
         let relax_steps = copy.state().step - from;
         run.extra
