@@ -6,15 +6,18 @@
 /// an estimate of the time left (from this run's own pace).
 pub struct Lines {
     position: (usize, usize),
+    /// What the start line adds: the stage's estimated work and time, when known.
+    hint: String,
     started: std::time::Instant,
     last: Option<std::time::Instant>,
     first: Option<(std::time::Instant, f64)>,
 }
 
 impl Lines {
-    pub fn new(k: usize, of: usize) -> Lines {
+    pub fn new(k: usize, of: usize, hint: String) -> Lines {
         Lines {
             position: (k, of),
+            hint,
             started: std::time::Instant::now(),
             last: None,
             first: None,
@@ -29,8 +32,9 @@ impl Lines {
             ""
         };
         eprintln!(
-            "{} start   {stage:<28} {kind:<14} stage {k} of {n}{from}",
-            now_iso()
+            "{} start   {stage:<28} {kind:<14} stage {k} of {n}{from}{}",
+            now_iso(),
+            self.hint
         );
     }
 
@@ -65,6 +69,21 @@ impl Lines {
             100.0 * f,
             human_seconds(now.duration_since(self.started).as_secs_f64())
         );
+    }
+}
+
+/// A start line's hint: the cost model's particle-steps for the stage and, once stages of
+/// this run have finished, its time at their pace (seconds per estimated particle-step).
+pub fn start_hint(estimate: f64, seconds_per_step: Option<f64>) -> String {
+    if estimate <= 0.0 {
+        return String::new();
+    }
+    match seconds_per_step {
+        Some(r) if r > 0.0 => format!(
+            ", {estimate:.2e} particle-steps (estimated), eta {} at this run's pace",
+            human_seconds(estimate * r)
+        ),
+        _ => format!(", {estimate:.2e} particle-steps (estimated)"),
     }
 }
 
@@ -144,6 +163,15 @@ mod tests {
 
     #[test]
     fn the_overall_eta_is_the_work_left_at_the_pace_so_far() {
+        assert_eq!(super::start_hint(0.0, Some(1.0)), "");
+        assert_eq!(
+            super::start_hint(2e9, None),
+            ", 2.00e9 particle-steps (estimated)"
+        );
+        assert!(super::start_hint(2e9, Some(3e-8)).ends_with(&format!(
+            "eta {} at this run's pace",
+            super::human_seconds(60.0)
+        )));
         let l = super::overall(3, 10, 2e9, 8e9, 100.0);
         assert!(
             l.contains("overall 3 of 10 stages, 2.00e9 of 8.00e9"),

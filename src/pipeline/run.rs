@@ -268,6 +268,8 @@ pub fn run(
         .map(|i| plan.estimate(i).unwrap_or(0.0))
         .collect();
     let tally = Mutex::new((0usize, 0.0f64, estimate.iter().sum::<f64>()));
+    // The pace of the stages that ran: (their wall seconds, their estimated particle-steps).
+    let pace = Mutex::new((0.0f64, 0.0f64));
     let started = Instant::now();
     // Bars on a terminal, plain lines otherwise.
     let bars = std::io::stderr()
@@ -309,7 +311,15 @@ pub fn run(
         // Outside a terminal (a Slurm log, `2>log`, a pipe): a start line with the stage's
         // place in the run, and a progress line every 30 s.
         let k_of_n = taken.fetch_add(1, Ordering::Relaxed) + 1;
-        let lines = (opts.verbose && bars.is_none()).then(|| Lines::new(k_of_n, needed.len()));
+        let lines = (opts.verbose && bars.is_none()).then(|| {
+            let (secs, work) = *pace.lock().unwrap_or_else(|p| p.into_inner());
+            let rate = (work > 0.0).then(|| secs / work);
+            Lines::new(
+                k_of_n,
+                needed.len(),
+                super::progress::start_hint(estimate[k], rate),
+            )
+        });
         let processed = process(
             inst,
             inputs,
@@ -340,7 +350,14 @@ pub fn run(
             let mut t = tally.lock().unwrap_or_else(|p| p.into_inner());
             t.0 += 1;
             match r.outcome {
-                Outcome::Ran { .. } => t.1 += estimate[k],
+                Outcome::Ran { seconds, .. } => {
+                    t.1 += estimate[k];
+                    if estimate[k] > 0.0 {
+                        let mut p = pace.lock().unwrap_or_else(|p| p.into_inner());
+                        p.0 += seconds;
+                        p.1 += estimate[k];
+                    }
+                }
                 _ => t.2 -= estimate[k],
             }
             let line = super::progress::overall(
