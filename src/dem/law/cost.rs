@@ -30,10 +30,11 @@ pub fn leg_steps(m: &Material, de: f64, rate_tc: f64, profile: Profile, floor_sh
     }
 }
 
-/// The FIRE iterations a quasi-static increment takes, averaged over a cycle to 0.82 (README
-/// "Protocols", the quasi-static row): the states losing their last contacts near φ_J take
-/// thousands, the jammed ones 70–300, so the mean is set by the floppy ones.
-const FIRE_ITERATIONS_PER_INCREMENT: f64 = 800.0;
+/// The FIRE iterations a quasi-static increment takes, averaged over a cycle from 0.64 to
+/// 0.82 and back at step 10⁻⁴, ftol 10⁻³ (README "Protocols", the quasi-static rows: the
+/// protocol bench's seeds 1 and 2 took 1.12·10¹⁰ and 1.06·10¹⁰ particle-steps, 6600 per
+/// increment; the states losing their last contacts near φ_J take most of them).
+const FIRE_ITERATIONS_PER_INCREMENT: f64 = 6600.0;
 
 /// The floor rate at which [`LAW_FLOOR_BELOW_PHI`] was measured (quick.toml's), and how the
 /// threshold moves per decade of floor: a slower floor leaves the packing calmer, so a law
