@@ -57,7 +57,60 @@ pub struct Material {
     /// states and keys keep their bytes.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub friction: Option<Friction>,
+    /// The normal law: the paper's linear spring-dashpot (`"hooke"`, the default, not
+    /// written, so its states and keys keep their bytes) or Hertz's (`{ hertz = { … } }`).
+    #[serde(default, skip_serializing_if = "NormalLaw::is_hooke")]
+    pub normal: NormalLaw,
 }
+
+/// The normal contact law.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase", deny_unknown_fields)]
+pub enum NormalLaw {
+    /// f = k·δ + γ·δ̇ (the paper's).
+    #[default]
+    Hooke,
+    Hertz(Hertz),
+}
+
+impl NormalLaw {
+    pub fn is_hooke(&self) -> bool {
+        matches!(self, NormalLaw::Hooke)
+    }
+
+    pub fn hertz(&self) -> Option<Hertz> {
+        match self {
+            NormalLaw::Hertz(h) => Some(*h),
+            NormalLaw::Hooke => None,
+        }
+    }
+}
+
+/// Hertz's elastic spheres with the viscoelastic damping of Brilliantov et al. (1996), as
+/// LAMMPS's `pair granular … hertz/material E η ν … damping viscoelastic`:
+/// f = (4/3)E*·a·δ + η·m_eff·a·δ̇ with the contact radius a = √(R_eff·δ), E* = E/(2(1−ν²))
+/// for two spheres of one material, R_eff = r_i r_j/(r_i + r_j), m_eff likewise. Its
+/// restitution falls with the impact speed, as a viscoelastic sphere's does.
+///
+/// Its stiffness grows with the overlap, so the time step follows the contact time at the
+/// largest overlap the user expects (`max_overlap`, as a fraction of r_min, for the two
+/// smallest particles): t_c is the duration of their undamped collision that reaches it.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Hertz {
+    /// Young's modulus E [Pa].
+    pub youngs: f64,
+    /// Poisson's ratio ν.
+    pub poisson: f64,
+    /// The viscoelastic damping η [1/(m·s)] (LAMMPS's `damping viscoelastic` coefficient).
+    #[serde(default)]
+    pub damping: f64,
+    /// The largest overlap expected, δ_max/r_min, at which t_c (so dt) is taken.
+    pub max_overlap: f64,
+}
+
+/// t_c·v₀/δ_max of an undamped Hertz collision: 2∫₀¹ du/√(1 − u^{5/2}) = (4/5)·B(2/5, 1/2).
+pub const HERTZ_DURATION: f64 = 2.943_275_184_324_705;
 
 /// The tangential contact: a linear spring of stiffness k_t = `kt_over_kn`·k on the
 /// accumulated tangential displacement ξ (kept per contact, rotated into the tangent plane
@@ -97,6 +150,7 @@ impl Default for Material {
             w: 3.0,
             dt_over_tc: 1.0 / 50.0,
             friction: None,
+            normal: NormalLaw::Hooke,
         }
     }
 }
@@ -142,6 +196,23 @@ impl Material {
         if let Some(f) = &self.friction {
             f.validate()?;
         }
+        if let Some(h) = self.normal.hertz() {
+            h.validate()?;
+            let d = Material::default();
+            for (name, value, default) in [("k", self.k, d.k), ("gamma", self.gamma, d.gamma)] {
+                if value != default {
+                    return Err(MaterialError::Invalid {
+                        name,
+                        value,
+                        why: "k and gamma are the Hooke contact's, whose contact time would set \
+                              dt; a Hertz material's stiffness, damping and dt follow \
+                              normal.hertz (youngs, poisson, damping, max_overlap): leave k and \
+                              gamma out",
+                    });
+                }
+            }
+            return self.check_stable();
+        }
         let m_red = self.reduced_mass_smallest();
         let critical = 2.0 * (self.k * m_red).sqrt();
         if self.gamma >= critical {
@@ -150,6 +221,10 @@ impl Material {
                 critical,
             });
         }
+        self.check_stable()
+    }
+
+    fn check_stable(&self) -> Result<(), MaterialError> {
         let limit = self.stability_limit();
         let dt = self.dt();
         if dt >= limit {
@@ -192,9 +267,71 @@ impl Material {
         (-eta * self.contact_time_for(m_red)).exp()
     }
 
-    /// t_c of the two smallest particles (0.2279 µs for the paper's material).
+    /// The restitution of the two smallest particles: for Hertz (whose restitution falls
+    /// with the impact speed) at the speed whose undamped collision reaches `max_overlap`,
+    /// by integrating m_red·δ̈ = −K·δ^{3/2} − η·m_red·√R_eff·√δ·δ̇ (RK4, t_c/20000 steps).
+    pub fn restitution_smallest(&self) -> f64 {
+        let m_red = self.reduced_mass_smallest();
+        let Some(h) = self.normal.hertz() else {
+            return self.restitution_for(m_red);
+        };
+        let sqrt_r = (0.5 * self.r_min()).sqrt();
+        let kk = h.stiffness() * sqrt_r;
+        let d = h.max_overlap * self.r_min();
+        let v0 = (0.8 * kk * d.powf(2.5) / m_red).sqrt();
+        let acc = |x: f64, v: f64| {
+            let x = x.max(0.0);
+            -kk / m_red * x * x.sqrt() - h.damping * sqrt_r * x.sqrt() * v
+        };
+        let dt = self.contact_time() / 20000.0;
+        let (mut x, mut v) = (0.0, v0);
+        for _ in 0..200_000 {
+            let (k1x, k1v) = (v, acc(x, v));
+            let (k2x, k2v) = (
+                v + 0.5 * dt * k1v,
+                acc(x + 0.5 * dt * k1x, v + 0.5 * dt * k1v),
+            );
+            let (k3x, k3v) = (
+                v + 0.5 * dt * k2v,
+                acc(x + 0.5 * dt * k2x, v + 0.5 * dt * k2v),
+            );
+            let (k4x, k4v) = (v + dt * k3v, acc(x + dt * k3x, v + dt * k3v));
+            x += dt / 6.0 * (k1x + 2.0 * k2x + 2.0 * k3x + k4x);
+            v += dt / 6.0 * (k1v + 2.0 * k2v + 2.0 * k3v + k4v);
+            if x <= 0.0 && v < 0.0 {
+                return -v / v0;
+            }
+        }
+        f64::NAN
+    }
+
+    /// t_c of the two smallest particles (0.2279 µs for the paper's material). For Hertz,
+    /// the duration of their undamped collision whose overlap peaks at `max_overlap`·r_min:
+    /// HERTZ_DURATION·δ_max/v₀ with ½m_red·v₀² = (2/5)·K·δ_max^{5/2}, K = (4/3)E*√R_eff.
     pub fn contact_time(&self) -> f64 {
-        self.contact_time_for(self.reduced_mass_smallest())
+        let m_red = self.reduced_mass_smallest();
+        match self.normal.hertz() {
+            None => self.contact_time_for(m_red),
+            Some(h) => {
+                let d = h.max_overlap * self.r_min();
+                let kk = h.stiffness() * (0.5 * self.r_min()).sqrt();
+                let v0 = (0.8 * kk * d.powf(2.5) / m_red).sqrt();
+                HERTZ_DURATION * d / v0
+            }
+        }
+    }
+
+    /// The stiffness that sets the scales of stress and energy: k for Hooke; for Hertz
+    /// dF/dδ of the two smallest particles at the largest expected overlap,
+    /// (3/2)·K·√δ_max (the stiffness whose period bounds dt).
+    pub fn stiffness(&self) -> f64 {
+        match self.normal.hertz() {
+            None => self.k,
+            Some(h) => {
+                let d = h.max_overlap * self.r_min();
+                1.5 * h.stiffness() * (0.5 * self.r_min() * d).sqrt()
+            }
+        }
     }
 
     pub fn dt(&self) -> f64 {
@@ -205,12 +342,20 @@ impl Material {
     /// limit. With friction the sticking contact's tangential mode, of stiffness k_t on the
     /// effective mass m_red/(1 + m_red·r²/I_red) = 2/7·m_red (solid spheres), can be the
     /// faster one.
+    /// For Hertz, the normal mode at the largest expected overlap ([`Material::stiffness`]).
     pub fn stability_limit(&self) -> f64 {
         let m_red = self.reduced_mass_smallest();
+        let k = self.stiffness();
         let tangential = self
             .friction
-            .map_or(0.0, |f| f.kt_over_kn * self.k / (2.0 / 7.0 * m_red));
-        2.0 / (self.k / m_red).max(tangential).sqrt()
+            .map_or(0.0, |f| f.kt_over_kn * k / (2.0 / 7.0 * m_red));
+        2.0 / (k / m_red).max(tangential).sqrt()
+    }
+
+    /// The tangential spring's stiffness k_t = `kt_over_kn`·[`Material::stiffness`] (for
+    /// Hertz a constant, as LAMMPS's `linear_history` keeps it).
+    pub fn tangential_stiffness(&self) -> Option<f64> {
+        self.friction.map(|f| f.kt_over_kn * self.stiffness())
     }
 
     /// The moment of inertia of a solid sphere of radius `r`, 2/5·m·r².
@@ -235,6 +380,47 @@ impl Material {
             a * a * a
         };
         4.0 / 3.0 * PI * mean_r3
+    }
+}
+
+impl Hertz {
+    /// (4/3)·E* with E* = E/(2(1 − ν²)): the force is this times a·δ [Pa].
+    pub fn stiffness(&self) -> f64 {
+        4.0 / 3.0 * self.youngs / (2.0 * (1.0 - self.poisson * self.poisson))
+    }
+
+    pub fn validate(&self) -> Result<(), MaterialError> {
+        let bad = |name, value, why| Err(MaterialError::Invalid { name, value, why });
+        if !(self.youngs.is_finite() && self.youngs > 0.0) {
+            return bad(
+                "normal.hertz.youngs",
+                self.youngs,
+                "Young's modulus must be finite and positive",
+            );
+        }
+        if !(self.poisson > -1.0 && self.poisson < 0.5) {
+            return bad(
+                "normal.hertz.poisson",
+                self.poisson,
+                "Poisson's ratio of an isotropic elastic solid lies in (-1, 0.5)",
+            );
+        }
+        if !(self.damping.is_finite() && self.damping >= 0.0) {
+            return bad(
+                "normal.hertz.damping",
+                self.damping,
+                "the viscoelastic damping must be finite and non-negative",
+            );
+        }
+        if !(self.max_overlap > 0.0 && self.max_overlap <= 0.5) {
+            return bad(
+                "normal.hertz.max_overlap",
+                self.max_overlap,
+                "the largest expected overlap δ_max/r_min, which sets t_c and dt, must lie in \
+                 (0, 0.5]",
+            );
+        }
+        Ok(())
     }
 }
 
@@ -292,7 +478,7 @@ impl Derived {
             dt: m.dt(),
             dt_over_tc: m.dt_over_tc,
             stability_limit_dt: m.stability_limit(),
-            restitution_smallest_pair: m.restitution_for(m.mass(r_min) / 2.0),
+            restitution_smallest_pair: m.restitution_smallest(),
         }
     }
 }
@@ -347,6 +533,52 @@ mod tests {
             bad(|m| m.gamma = 1e5),
             MaterialError::Overdamped { .. }
         ));
+    }
+
+    #[test]
+    fn a_hertz_material_is_read_from_toml_and_its_bad_values_are_named() {
+        let parse = |t: &str| toml::from_str::<Material>(t).map_err(|e| e.to_string());
+        let ok = "normal = { hertz = { youngs = 1e9, poisson = 0.3, max_overlap = 0.05 } }";
+        let m = parse(ok).unwrap();
+        m.validate().unwrap();
+        let h = m.normal.hertz().unwrap();
+        assert_eq!(h.damping, 0.0);
+        // Its t_c is the smallest pair's collision that peaks at δ_max, its stiffness the
+        // slope there, and the step stays far inside the stability limit.
+        assert!(m.contact_time() > 0.0 && m.dt() < 0.2 * m.stability_limit());
+        let default_bytes = serde_json::to_string(&Material::default()).unwrap();
+        assert!(!default_bytes.contains("normal"), "{default_bytes}");
+        let refused = |t: &str, name: &str| {
+            let e = parse(t)
+                .and_then(|m| m.validate().map_err(|e| e.to_string()))
+                .unwrap_err();
+            assert!(e.contains(name), "{t}: {e}");
+        };
+        refused(&format!("k = 2e8\n{ok}"), "k = 200000000");
+        refused(&format!("gamma = 3.0\n{ok}"), "gamma = 3");
+        refused(
+            "normal = { hertz = { youngs = 1e9, poisson = 0.5, max_overlap = 0.05 } }",
+            "normal.hertz.poisson",
+        );
+        refused(
+            "normal = { hertz = { youngs = -1.0, poisson = 0.3, max_overlap = 0.05 } }",
+            "normal.hertz.youngs",
+        );
+        refused(
+            "normal = { hertz = { youngs = 1e9, poisson = 0.3, max_overlap = 0.0 } }",
+            "normal.hertz.max_overlap",
+        );
+        refused(
+            "normal = { hertz = { youngs = 1e9, poisson = 0.3, damping = -1.0, max_overlap = 0.05 } }",
+            "normal.hertz.damping",
+        );
+        refused(
+            "normal = { hertz = { youngs = 1e9, poisson = 0.3 } }",
+            "max_overlap",
+        );
+        refused(&format!("dt_over_tc = 0.7\n{ok}"), "stability limit");
+        assert!(parse("normal = \"hooke\"").unwrap().normal.is_hooke());
+        assert!(parse("normal = \"coulomb\"").is_err());
     }
 
     #[test]

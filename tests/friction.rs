@@ -223,7 +223,7 @@ fn stirred_energy(mu: f64) -> Vec<f64> {
     }
     let mut e = Engine::new(s, EngineConfig::default()).unwrap();
     let stir = e.kinetic_energy();
-    let mut total = |e: &mut Engine| {
+    let total = |e: &mut Engine| {
         e.kinetic_energy()
             + e.rotational_energy()
             + e.elastic_energy().unwrap()

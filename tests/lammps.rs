@@ -278,18 +278,7 @@ fn contacts_of(s: State) -> (State, Vec<memjam::dem::Contact>) {
 /// tangential forces) and contacts at step 0 and at the end.
 #[test]
 fn lammps_gives_memjams_frictional_pressure_and_contacts() {
-    use memjam::dem::drive::Sampler;
-    use memjam::dem::init::{random_gas, GasSpec};
-    use memjam::dem::law::Profile;
-    use memjam::formats::export::{export, Format};
     use memjam::material::Friction;
-    if !lammps_installed() {
-        return;
-    }
-    let dir =
-        Scratch(std::env::temp_dir().join(format!("memjam-lammps-fr-{}", std::process::id())));
-    let _ = std::fs::remove_dir_all(&dir.0);
-    std::fs::create_dir_all(&dir.0).unwrap();
     let m = Material {
         friction: Some(Friction {
             mu: 0.5,
@@ -298,8 +287,51 @@ fn lammps_gives_memjams_frictional_pressure_and_contacts() {
         }),
         ..Material::default()
     };
+    same_run_in_lammps("frictional", &m, 0.70, 1e-4);
+}
+
+/// Hertz's contact against LAMMPS's `hertz/material E η ν … damping viscoelastic`, with
+/// friction (`tangential linear_history`, its dashpot scaled by the normal one's η·m_eff·a
+/// in both): the same packing, pressure and contacts at step 0 and after 2000 steps.
+#[test]
+fn lammps_gives_memjams_hertz_pressure_and_contacts() {
+    use memjam::material::{Friction, Hertz, NormalLaw};
+    let m = Material {
+        normal: NormalLaw::Hertz(Hertz {
+            youngs: 1e9,
+            poisson: 0.3,
+            damping: 1e6,
+            max_overlap: 0.05,
+        }),
+        friction: Some(Friction {
+            mu: 0.5,
+            kt_over_kn: 2.0 / 7.0,
+            damping_t_over_n: 0.5,
+        }),
+        ..Material::default()
+    };
+    same_run_in_lammps("hertz", &m, 0.68, 1e-4);
+}
+
+/// A packing of `m` compressed to `phi` and relaxed, exported as a LAMMPS data file with its
+/// velocities and spins (the springs zeroed: a data file carries none), run 2000 steps at
+/// fixed volume by both engines from the file's own numbers: pressure (the virial of normal
+/// and tangential forces) and contacts at step 0 and at the end.
+fn same_run_in_lammps(label: &str, m: &Material, phi: f64, tol_after: f64) {
+    use memjam::dem::drive::Sampler;
+    use memjam::dem::init::{random_gas, GasSpec};
+    use memjam::dem::law::Profile;
+    use memjam::formats::export::{export, Format};
+    if !lammps_installed() {
+        return;
+    }
+    let dir =
+        Scratch(std::env::temp_dir().join(format!("memjam-lammps-{label}-{}", std::process::id())));
+    let _ = std::fs::remove_dir_all(&dir.0);
+    std::fs::create_dir_all(&dir.0).unwrap();
+    m.validate().unwrap();
     let gas = random_gas(
-        &m,
+        m,
         &GasSpec {
             n: 500,
             phi: 0.5,
@@ -310,7 +342,7 @@ fn lammps_gives_memjams_frictional_pressure_and_contacts() {
     .unwrap();
     let mut e = Engine::new(gas, EngineConfig::default()).unwrap();
     let rate = 1e-3 / m.contact_time();
-    e.isotropic_to(0.70, rate, Profile::Constant, &mut Sampler::none())
+    e.isotropic_to(phi, rate, Profile::Constant, &mut Sampler::none())
         .unwrap();
     e.relax(1e-300, 3000, 3000, &mut Sampler::none()).unwrap();
     let mut s = e.into_state();
@@ -326,9 +358,11 @@ fn lammps_gives_memjams_frictional_pressure_and_contacts() {
     .unwrap();
     let mut st = state_from_particles(m.clone(), PeriodicBox { l: p.l }, p.pos, p.vel, 1);
     // The file holds the spins too; memjam's reader keeps the particles in id order.
-    st.omega = vec![[0.0; 3]; s.len()];
-    for (k, &id) in s.id.iter().enumerate() {
-        st.omega[id as usize] = s.omega[k];
+    if m.friction.is_some() {
+        st.omega = vec![[0.0; 3]; s.len()];
+        for (k, &id) in s.id.iter().enumerate() {
+            st.omega[id as usize] = s.omega[k];
+        }
     }
     let mut e = Engine::new(
         st,
@@ -344,28 +378,31 @@ fn lammps_gives_memjams_frictional_pressure_and_contacts() {
     };
     let (p0, n0) = measure(&mut e);
     let steps = 2000;
-    let rows = lammps(&dir.0, &m, steps);
+    let rows = lammps(&dir.0, m, steps);
     let at = |s: u64| rows.iter().rev().find(|r| r.0 == s).copied().unwrap();
     let (_, lp0, lc0) = at(0);
     e.relax(1e-300, steps, steps, &mut Sampler::none()).unwrap();
     let (p1, n1) = measure(&mut e);
     let (_, lp1, lc1) = at(steps);
     eprintln!(
-        "frictional: step 0 P memjam {p0:.9e} LAMMPS {lp0:.9e} ({:.2e}), contacts {n0} / {}; \
+        "{label}: step 0 P memjam {p0:.9e} LAMMPS {lp0:.9e} ({:.2e}), contacts {n0} / {}; \
          after {steps} P memjam {p1:.9e} LAMMPS {lp1:.9e} ({:.2e}), contacts {n1} / {}",
         (lp0 - p0) / p0,
         lc0 / 2.0,
         (lp1 - p1) / p1,
         lc1 / 2.0
     );
-    assert_eq!(lc0 / 2.0, n0, "contacts at step 0");
-    assert!(((lp0 - p0) / p0).abs() < 1e-9, "pressure at step 0");
+    assert_eq!(lc0 / 2.0, n0, "{label}: contacts at step 0");
     assert!(
-        ((lp1 - p1) / p1).abs() < 1e-4,
-        "pressure after {steps} steps"
+        ((lp0 - p0) / p0).abs() < 1e-9,
+        "{label}: pressure at step 0"
+    );
+    assert!(
+        ((lp1 - p1) / p1).abs() < tol_after,
+        "{label}: pressure after {steps} steps"
     );
     assert!(
         (lc1 / 2.0 - n1).abs() <= 0.005 * n1,
-        "contacts after {steps} steps"
+        "{label}: contacts after {steps} steps"
     );
 }

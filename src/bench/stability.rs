@@ -406,7 +406,8 @@ pub fn energy_budget(
                     let visc = c.fnorm - m.k * c.overlap;
                     pd += visc * visc / m.gamma;
                 }
-                el += crate::dem::contact::elastic_energy(m.k, c.overlap);
+                let pos = &e.state().pos;
+                el += crate::dem::contact::elastic_energy(&m, pos[c.i][3], pos[c.j][3], c.overlap);
             }
             let st = e.state();
             pd += st

@@ -538,8 +538,22 @@ pub fn material(a: MaterialCmd) -> Result<(), Failure> {
         println!("{}", serde_json::to_string(&v).map_err(failed)?);
         return Ok(());
     }
-    println!("k                          {:.6e} kg/s²", m.k);
-    println!("γ (contact viscosity)      {:.6e} kg/s", m.gamma);
+    match m.normal.hertz() {
+        None => {
+            println!("k                          {:.6e} kg/s²", m.k);
+            println!("γ (contact viscosity)      {:.6e} kg/s", m.gamma);
+        }
+        Some(h) => {
+            println!(
+                "Hertz: E, ν                {:.6e} Pa, {}",
+                h.youngs, h.poisson
+            );
+            println!("(4/3)E* (f = (4/3)E*·a·δ)  {:.6e} Pa", h.stiffness());
+            println!("η (viscoelastic damping)   {:.6e} 1/(m·s)", h.damping);
+            println!("δ_max/r_min (sets t_c, dt) {}", h.max_overlap);
+            println!("stiffness at δ_max         {:.6e} kg/s²", m.stiffness());
+        }
+    }
     println!("γ_b (background damping)   {:.6e} kg/s", m.gamma_b);
     println!("ρ                          {:.6e} kg/m³", m.rho);
     println!("⟨r⟩, w (r_max/r_min)       {:.6e} m, {}", m.r_mean, m.w);
@@ -547,11 +561,24 @@ pub fn material(a: MaterialCmd) -> Result<(), Failure> {
     println!("r_max                      {:.6e} m", d.r_max);
     println!("m_min                      {:.6e} kg", d.m_min);
     println!("m_max                      {:.6e} kg", d.m_max);
-    println!("t_c (smallest pair)        {:.6e} s", d.t_c);
+    println!(
+        "t_c (smallest pair{})  {:.6e} s",
+        if m.normal.is_hooke() {
+            ")      "
+        } else {
+            ", at δ_max)"
+        },
+        d.t_c
+    );
     println!("dt (= {:.4} t_c)         {:.6e} s", d.dt_over_tc, d.dt);
     println!("stability limit 2/ω        {:.6e} s", d.stability_limit_dt);
     println!(
-        "restitution (smallest)     {:.6}",
+        "restitution (smallest{}  {:.6}",
+        if m.normal.is_hooke() {
+            ")   "
+        } else {
+            ", at δ_max)"
+        },
         d.restitution_smallest_pair
     );
     println!("\nThe same material in a LAMMPS input (memjam export --format lammps-data writes the state):");

@@ -4,7 +4,7 @@
 use clap::Args;
 use std::path::{Path, PathBuf};
 
-use memjam::material::{Friction, Material};
+use memjam::material::{Friction, Hertz, Material, NormalLaw};
 use memjam::pipeline::events::{self, Event};
 use memjam::pipeline::plan::Plan;
 use memjam::pipeline::queries;
@@ -84,6 +84,19 @@ pub struct MaterialArgs {
     /// With --mu: the tangential damping γ_t/γ.
     #[arg(long, requires = "mu", default_value_t = 0.0)]
     damping_t_over_n: f64,
+    /// Hertz contacts with Young's modulus E [Pa] (LAMMPS's hertz/material; Hooke when not
+    /// given). k and γ are then the Hooke law's and must stay at their defaults.
+    #[arg(long)]
+    youngs: Option<f64>,
+    /// With --youngs: Poisson's ratio ν.
+    #[arg(long, requires = "youngs", default_value_t = 0.3)]
+    poisson: f64,
+    /// With --youngs: the viscoelastic damping η [1/(m·s)] (LAMMPS's damping viscoelastic).
+    #[arg(long, requires = "youngs", default_value_t = 0.0)]
+    hertz_damping: f64,
+    /// With --youngs: the largest expected overlap δ_max/r_min, at which t_c and dt are taken.
+    #[arg(long, requires = "youngs", default_value_t = 0.05)]
+    max_overlap: f64,
 }
 
 impl MaterialArgs {
@@ -101,6 +114,15 @@ impl MaterialArgs {
                 kt_over_kn: self.kt_over_kn,
                 damping_t_over_n: self.damping_t_over_n,
             }),
+            normal: match self.youngs {
+                None => NormalLaw::Hooke,
+                Some(youngs) => NormalLaw::Hertz(Hertz {
+                    youngs,
+                    poisson: self.poisson,
+                    damping: self.hertz_damping,
+                    max_overlap: self.max_overlap,
+                }),
+            },
         };
         m.validate().map_err(|e| Failure::Input(e.to_string()))?;
         Ok(m)

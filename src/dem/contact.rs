@@ -1,4 +1,5 @@
-//! The contact law: linear spring-dashpot along the normal, no tangential force.
+//! The contact law: linear spring-dashpot along the normal, no tangential force; and
+//! Hertz's law for a material that asks for it ([`hertz`], scalar).
 //!
 //! f = k·δ + γ·δ̇ for overlap δ = r_i + r_j − |d| > 0. As in the group's linear model the
 //! force is not clipped at zero: the small attractive viscous force at the very end of a
@@ -11,6 +12,7 @@
 
 use super::kernels::lanes::{dot3, min_image, Lanes};
 use super::pbox::PeriodicBox;
+use crate::material::Material;
 
 /// What the law needs besides the pair: the same for every pair of a step.
 #[derive(Clone, Copy)]
@@ -187,7 +189,67 @@ pub fn pair(
     })
 }
 
-/// The elastic energy ½kδ² of a contact of overlap δ (the linear spring's potential).
-pub fn elastic_energy(k: f64, overlap: f64) -> f64 {
-    0.5 * k * overlap * overlap
+/// The elastic energy of a contact of overlap δ between radii `ri`, `rj`: ½kδ² (the linear
+/// spring's potential) or, for Hertz, (2/5)·K·a·δ² with a = √(R_eff·δ).
+pub fn elastic_energy(m: &Material, ri: f64, rj: f64, overlap: f64) -> f64 {
+    match m.normal.hertz() {
+        None => 0.5 * m.k * overlap * overlap,
+        Some(h) => 0.4 * h.stiffness() * (ri * rj / (ri + rj) * overlap).sqrt() * overlap * overlap,
+    }
+}
+
+/// Hertz's law for the scalar pass (`Material::normal`): f = K·a·δ + η·m_eff·a·δ̇ with
+/// a = √(R_eff·δ), K = (4/3)E*; LAMMPS's `hertz/material … damping viscoelastic`.
+#[derive(Clone, Copy, Debug)]
+pub struct HertzLaw {
+    pub stiffness: f64,
+    pub damping: f64,
+}
+
+/// One pair's Hertz contact and its damping prefactor η·m_eff·a (the tangential dashpot's
+/// scale, as LAMMPS scales it). No kick window: the dashpot vanishes with a as the contact
+/// opens and closes. The force is not clipped at zero, as the Hooke law's is not.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+pub fn hertz(
+    d: [f64; 3],
+    r2: f64,
+    radii: [f64; 2],
+    masses: [f64; 2],
+    vi: [f64; 3],
+    vj: [f64; 3],
+    rate: [f64; 3],
+    law: &HertzLaw,
+) -> (Normal<f64>, f64) {
+    let dist = r2.sqrt();
+    let inv = 1.0 / dist;
+    let overlap = radii[0] + radii[1] - dist;
+    if overlap <= 0.0 {
+        let fnorm = 0.0;
+        return (
+            Normal {
+                dist,
+                inv,
+                overlap,
+                fnorm,
+            },
+            0.0,
+        );
+    }
+    let r_eff = radii[0] * radii[1] / (radii[0] + radii[1]);
+    let m_eff = masses[0] * masses[1] / (masses[0] + masses[1]);
+    let a = (r_eff * overlap).sqrt();
+    let vrel: [f64; 3] = std::array::from_fn(|k| vi[k] - vj[k] + rate[k] * d[k]);
+    let od = -dot3(vrel, d) * inv;
+    let damp = law.damping * m_eff * a;
+    let fnorm = law.stiffness * a * overlap + damp * od;
+    (
+        Normal {
+            dist,
+            inv,
+            overlap,
+            fnorm,
+        },
+        damp,
+    )
 }

@@ -361,12 +361,12 @@ impl Engine {
     /// The contact pressure P = Σ_c f_c·|l_c| / 3V [Pa] and elastic energy Σ_c ½kδ² [J] of
     /// the current state (summed in the contacts' fixed order).
     fn pressure_and_elastic(&mut self) -> Result<(f64, f64), EngineError> {
-        let k = self.s.material.k;
         let contacts = self.contacts()?;
+        let (m, pos) = (&self.s.material, &self.s.pos);
         let (mut w, mut el) = (0.0, 0.0);
         for c in &contacts {
             w += c.fnorm * super::pbox::norm2(c.branch).sqrt();
-            el += super::contact::elastic_energy(k, c.overlap);
+            el += super::contact::elastic_energy(m, pos[c.i][3], pos[c.j][3], c.overlap);
         }
         Ok((w / (3.0 * self.s.pbox.volume()), el))
     }

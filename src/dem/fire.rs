@@ -32,7 +32,7 @@ pub const P_FLOOR: f64 = 1e-6;
 /// The contact force of a packing at pressure `p` (units of k/2⟨r⟩): P·(2⟨r⟩)², so that
 /// p = 10⁻⁶ is f = 10⁻⁶·k·2⟨r⟩ [N].
 pub fn floor_force(m: &crate::material::Material, p: f64) -> f64 {
-    p * m.k * 2.0 * m.r_mean
+    p * m.stiffness() * 2.0 * m.r_mean
 }
 
 /// One minimisation's settings.

@@ -1,5 +1,7 @@
-//! The frictional contact (`Material::friction`): the normal law of `contact` plus a
-//! tangential spring with history, capped by Coulomb, and the torques it exerts.
+//! The scalar contact pass, for a material the frictionless vector passes do not cover: a
+//! frictional one (`Material::friction`), a Hertz one (`Material::normal`), or both. The
+//! normal law of `contact` (Hooke's or Hertz's) plus, with friction, a tangential spring with
+//! history, capped by Coulomb, and the torques it exerts.
 //!
 //! Per touching pair (overlap δ > 0, n = (x_i − x_j)/|x_i − x_j|), as LAMMPS's `pair granular
 //! … tangential linear_history` (Luding 2008, eq. 17):
@@ -7,16 +9,18 @@
 //!   v_rel relative to the affine flow;
 //! - the spring ξ is turned into the tangent plane (its length kept), then grows by v_t·dt
 //!   with the half-step velocities (the step's own displacement);
-//! - f_t = −k_t ξ − γ_t v_t with the predicted velocities (those of the normal dashpot);
-//!   where |f_t| > μ|f_n|, f_t is cut to μ|f_n| and ξ reset to the spring that gives it;
+//! - f_t = −k_t ξ − γ_t v_t with the predicted velocities (those of the normal dashpot), γ_t
+//!   = `damping_t_over_n` times the normal dashpot's prefactor (γ for Hooke, η·m_eff·a for
+//!   Hertz, as LAMMPS scales it); where |f_t| > μ|f_n|, f_t is cut to μ|f_n| and ξ reset to
+//!   the spring that gives it;
 //! - the force on i is f_n n + f_t, on j its negative; the torques are
 //!   −(r_i − δ/2) n × f_t on i and −(r_j − δ/2) n × f_t on j.
 //!
-//! Scalar only, and only for a frictional material: the frictionless engine keeps its
-//! vector passes and its bits. Springs are looked up by particle ids, so they survive list
-//! rebuilds, storage reordering, checkpoints and restarts.
+//! Scalar only: the frictionless Hooke engine keeps its vector passes and its bits. Springs
+//! are looked up by particle ids, so they survive list rebuilds, storage reordering,
+//! checkpoints and restarts.
 
-use super::contact::{normal, Edges, Law};
+use super::contact::{hertz, normal, Edges, HertzLaw, Law};
 use super::kernels::lanes::dot3;
 use super::neighbor::NEGATED;
 use super::state::{Spring, State};
@@ -25,7 +29,7 @@ use crate::material::Friction;
 /// What the frictional pair pass needs besides the pairs.
 pub struct Tangential<'a> {
     pub friction: Friction,
-    /// k_t [kg/s²] and γ_t [kg/s].
+    /// k_t [kg/s²] and γ_t over the normal dashpot's prefactor.
     pub kt: f64,
     pub gamma_t: f64,
     pub dt: f64,
@@ -50,8 +54,8 @@ impl<'a> Tangential<'a> {
         let m = &s.material;
         Tangential {
             friction,
-            kt: friction.kt_over_kn * m.k,
-            gamma_t: friction.damping_t_over_n * m.gamma,
+            kt: friction.kt_over_kn * m.stiffness(),
+            gamma_t: friction.damping_t_over_n,
             dt,
             update,
             old,
@@ -114,7 +118,8 @@ fn tangential_velocity(
     std::array::from_fn(|a| vrel[a] - vn * n[a] + nw[a])
 }
 
-/// Particle velocities: translational at half step and predicted, angular likewise.
+/// Particle velocities: translational at half step and predicted, angular likewise (empty
+/// without friction).
 pub struct Velocities<'a> {
     pub half: &'a [[f64; 3]],
     pub est: &'a [[f64; 4]],
@@ -122,39 +127,59 @@ pub struct Velocities<'a> {
     pub omega_est: &'a [[f64; 3]],
 }
 
-/// The pairs' forces, torques and springs.
+/// The normal law of the pass: Hooke's (`law`, also the strain rate) or Hertz's.
+#[derive(Clone, Copy)]
+pub struct NormalPass<'a> {
+    pub law: Law<f64>,
+    pub hertz: Option<HertzLaw>,
+    /// The particles' masses (Hertz's m_eff).
+    pub mass: &'a [f64],
+}
+
+/// The pairs' forces, torques and springs (`t`: the tangential law, with friction).
 pub fn pair_pass(
     pairs: &[[u32; 2]],
     pos: &[[f64; 4]],
     v: &Velocities,
     edges: &Edges<f64>,
-    law: &Law<f64>,
-    t: &Tangential,
+    np: &NormalPass,
+    t: Option<&Tangential>,
     out: &mut [PairOut],
 ) {
-    for ((o, &[i, j]), &old) in out.iter_mut().zip(pairs).zip(t.old) {
+    let law = &np.law;
+    for (k, (o, &[i, j])) in out.iter_mut().zip(pairs).enumerate() {
         let (i, j) = (i as usize, j as usize);
         let (xi, xj) = (pos[i], pos[j]);
         let d = edges.separation(xi, xj);
         let (vi, vj) = (v.est[i], v.est[j]);
-        let c = normal(
-            d,
-            dot3(d, d),
-            xi[3] + xj[3],
-            [vi[0], vi[1], vi[2]],
-            [vj[0], vj[1], vj[2]],
-            law,
-        );
+        let (vi3, vj3) = ([vi[0], vi[1], vi[2]], [vj[0], vj[1], vj[2]]);
+        let (c, damp) = match &np.hertz {
+            None => (
+                normal(d, dot3(d, d), xi[3] + xj[3], vi3, vj3, law),
+                law.gamma,
+            ),
+            Some(h) => hertz(
+                d,
+                dot3(d, d),
+                [xi[3], xj[3]],
+                [np.mass[i], np.mass[j]],
+                vi3,
+                vj3,
+                law.rate,
+                h,
+            ),
+        };
         let n: [f64; 3] = d.map(|x| x * c.inv);
         let mut force = n.map(|x| c.fnorm * x);
         let mut torque = [[0.0; 3]; 2];
         let mut spring = None;
-        if c.overlap > 0.0 {
+        if let (Some(t), true) = (t, c.overlap > 0.0) {
+            let gamma_t = t.gamma_t * damp;
             let rel = |a: [f64; 3], b: [f64; 3]| -> [f64; 3] {
                 std::array::from_fn(|k| a[k] - b[k] + law.rate[k] * d[k])
             };
             let (ri, rj) = (xi[3], xj[3]);
-            let mut s = old;
+            let mut s = t.old[k];
             if t.update {
                 // Into the tangent plane, its length kept (the contact has turned).
                 let along = dot3(s, n);
@@ -180,21 +205,14 @@ pub fn pair_pass(
                     s[k] += vh[k] * t.dt;
                 }
             }
-            let ve = tangential_velocity(
-                n,
-                rel([vi[0], vi[1], vi[2]], [vj[0], vj[1], vj[2]]),
-                ri,
-                rj,
-                v.omega_est[i],
-                v.omega_est[j],
-            );
-            let mut ft: [f64; 3] = std::array::from_fn(|k| -t.kt * s[k] - t.gamma_t * ve[k]);
+            let ve = tangential_velocity(n, rel(vi3, vj3), ri, rj, v.omega_est[i], v.omega_est[j]);
+            let mut ft: [f64; 3] = std::array::from_fn(|k| -t.kt * s[k] - gamma_t * ve[k]);
             let cap = t.friction.mu * c.fnorm.abs();
             let mag = dot3(ft, ft).sqrt();
             if mag > cap {
                 if dot3(s, s) != 0.0 {
                     let u = ft.map(|x| x / mag);
-                    s = std::array::from_fn(|k| -(cap * u[k] + t.gamma_t * ve[k]) / t.kt);
+                    s = std::array::from_fn(|k| -(cap * u[k] + gamma_t * ve[k]) / t.kt);
                     ft = u.map(|x| x * cap);
                 } else {
                     ft = [0.0; 3];

@@ -184,6 +184,12 @@ impl Engine {
             nl: NeighborList::new(skin),
             timers: Timers::default(),
         };
+        if scalar_pass(&e.s.material) && !e.cfg.half_list {
+            return Err(EngineError::Input(
+                "a frictional or Hertz material needs the half list (engine half_list = true)"
+                    .into(),
+            ));
+        }
         if e.s.material.friction.is_some() {
             e.start_rotation()?;
         }
@@ -367,8 +373,8 @@ impl Engine {
     /// Forces at the current positions with the predicted velocities `vest`; then, when
     /// `kick`, the closing half kick v ← v + dt/2·a.
     fn forces(&mut self, kick: bool) -> Result<(), EngineError> {
-        if let Some(fr) = self.s.material.friction {
-            return self.forces_frictional(fr, kick);
+        if scalar_pass(&self.s.material) {
+            return self.forces_scalar(kick);
         }
         let m = &self.s.material;
         let gamma_b = m.gamma_b;
@@ -465,11 +471,6 @@ impl Engine {
     /// A frictional state's rotation arrays (zero where the state has none) and 1/I.
     fn start_rotation(&mut self) -> Result<(), EngineError> {
         let n = self.s.len();
-        if !self.cfg.half_list {
-            return Err(EngineError::Input(
-                "a frictional material needs the half list (engine half_list = true)".into(),
-            ));
-        }
         for (name, v) in [("omega", &mut self.s.omega), ("alpha", &mut self.s.alpha)] {
             if v.is_empty() {
                 *v = vec![[0.0; 3]; n];
@@ -518,23 +519,25 @@ impl Engine {
         }
     }
 
-    /// [`Engine::forces`] for a frictional material: the pair pass of `friction` (each pair
-    /// once, chunked as the frictionless one), the same translational gather, then each
-    /// particle's torque in list order and the rotation's closing kick. A step (`kick`)
-    /// advances the springs; the first force call only reads them.
-    fn forces_frictional(
-        &mut self,
-        fr: crate::material::Friction,
-        kick: bool,
-    ) -> Result<(), EngineError> {
-        let m = &self.s.material;
+    /// [`Engine::forces`] for a frictional or Hertz material: the scalar pair pass of
+    /// `friction` (each pair once, chunked as the frictionless one), the same translational
+    /// gather, then, with friction, each particle's torque in list order and the rotation's
+    /// closing kick. A step (`kick`) advances the springs; the first force call only reads
+    /// them.
+    fn forces_scalar(&mut self, kick: bool) -> Result<(), EngineError> {
+        let fr = self.s.material.friction;
         let h = 0.5 * self.dt;
         let law = self.step_law();
-        if self.pair_xi_build != Some(self.nl.builds) || self.pair_xi.len() != self.nl.pairs.len() {
+        if fr.is_some()
+            && (self.pair_xi_build != Some(self.nl.builds)
+                || self.pair_xi.len() != self.nl.pairs.len())
+        {
             self.pair_xi = friction::align(&self.nl.pairs, &self.s.id, &self.s.springs);
             self.pair_xi_build = Some(self.nl.builds);
         }
-        let t = friction::Tangential::of(&self.s, self.dt, fr, kick, &self.pair_xi);
+        let m = &self.s.material;
+        let t = fr.map(|fr| friction::Tangential::of(&self.s, self.dt, fr, kick, &self.pair_xi));
+        let np = normal_pass(m, law, &self.s.mass);
         let v = friction::Velocities {
             half: &self.s.vel,
             est: &self.vest,
@@ -553,14 +556,14 @@ impl Engine {
             let (a, b) = (start(c), start(c + 1));
             // SAFETY: `c` comes from map_chunks, once each; the chunks' pair ranges are disjoint.
             let o = unsafe { out_s.range(a, b) };
-            let t = friction::Tangential {
+            let t = t.as_ref().map(|t| friction::Tangential {
                 old: &t.old[a..b],
-                ..t
-            };
-            friction::pair_pass(&nl.pairs[a..b], pos, &v, &edges, &law, &t, o);
+                ..*t
+            });
+            friction::pair_pass(&nl.pairs[a..b], pos, &v, &edges, &np, t.as_ref(), o);
         });
         let ok = self.pair_out.iter().all(|o| !o.bad);
-        if kick {
+        if kick && fr.is_some() {
             self.s.springs = friction::springs(&nl.pairs, &self.pair_out, &self.s.id);
             for (x, o) in self.pair_xi.iter_mut().zip(&self.pair_out) {
                 *x = o.spring.unwrap_or([0.0; 3]);
@@ -571,7 +574,7 @@ impl Engine {
             .extend(self.pair_out.iter().map(|o| o.force));
         self.timers.pairs += t0.elapsed();
         let closing = Closing {
-            gamma_b: m.gamma_b,
+            gamma_b: self.s.material.gamma_b,
             h,
             kick,
         };
@@ -586,6 +589,12 @@ impl Engine {
             closing,
         };
         let ok2 = half_gather(&g, &mut self.s.acc, &mut self.s.vel, serial, isa);
+        if fr.is_none() {
+            if !(ok && ok2) {
+                return Err(self.first_force_error());
+            }
+            return Ok(());
+        }
         // Each particle's torque in its list order, chunk by chunk as the gather.
         let (pair_out, inv_inertia) = (&self.pair_out, &self.inv_inertia);
         let alpha_s = SplitMut::new(&mut self.s.alpha, CHUNK);
@@ -716,8 +725,8 @@ impl Engine {
     /// tests compare it with brute force to check the rebuild criterion.
     #[doc(hidden)]
     pub fn contacts_with_list(&self) -> Vec<Contact> {
-        if let Some(fr) = self.s.material.friction {
-            return self.frictional_contacts(fr);
+        if scalar_pass(&self.s.material) {
+            return self.scalar_contacts();
         }
         let m = &self.s.material;
         let (pos, vel, bx) = (&self.s.pos, &self.s.vel, &self.s.pbox);
@@ -754,9 +763,9 @@ impl Engine {
         parts.concat()
     }
 
-    /// A frictional state's contacts: the force with its tangential part from the stored
-    /// springs (read, not advanced) and the current velocities and spins.
-    fn frictional_contacts(&self, fr: crate::material::Friction) -> Vec<Contact> {
+    /// A frictional or Hertz state's contacts: the force with its tangential part from the
+    /// stored springs (read, not advanced) and the current velocities and spins.
+    fn scalar_contacts(&self) -> Vec<Contact> {
         let m = &self.s.material;
         let law = Law {
             k: m.k,
@@ -764,8 +773,14 @@ impl Engine {
             window: 0.0,
             rate: self.s.strain_rate,
         };
-        let old = friction::align(&self.nl.pairs, &self.s.id, &self.s.springs);
-        let t = friction::Tangential::of(&self.s, self.dt, fr, false, &old);
+        let old = match m.friction {
+            Some(_) => friction::align(&self.nl.pairs, &self.s.id, &self.s.springs),
+            None => Vec::new(),
+        };
+        let t = m
+            .friction
+            .map(|fr| friction::Tangential::of(&self.s, self.dt, fr, false, &old));
+        let np = normal_pass(m, law, &self.s.mass);
         let est: Vec<[f64; 4]> = self.s.vel.iter().map(|v| [v[0], v[1], v[2], 0.0]).collect();
         let v = friction::Velocities {
             half: &self.s.vel,
@@ -780,8 +795,8 @@ impl Engine {
             &self.s.pos,
             &v,
             &Edges::of(&self.s.pbox),
-            &law,
-            &t,
+            &np,
+            t.as_ref(),
             &mut out,
         );
         pairs
@@ -819,13 +834,13 @@ impl Engine {
             .sum()
     }
 
-    /// Σ_c ½ k δ² [J].
+    /// Σ_c ½ k δ² [J] (Hertz: Σ_c (2/5)·K·a·δ²).
     pub fn elastic_energy(&mut self) -> Result<f64, EngineError> {
-        let k = self.s.material.k;
-        Ok(self
-            .contacts()?
+        let contacts = self.contacts()?;
+        let (m, pos) = (&self.s.material, &self.s.pos);
+        Ok(contacts
             .iter()
-            .map(|c| contact::elastic_energy(k, c.overlap))
+            .map(|c| contact::elastic_energy(m, pos[c.i][3], pos[c.j][3], c.overlap))
             .sum())
     }
 
@@ -843,10 +858,9 @@ impl Engine {
     /// Σ ½ k_t |ξ|² of the tangential springs [J] (0 without friction): with the normal
     /// springs' [`Engine::elastic_energy`], the energy a frictional packing stores.
     pub fn tangential_energy(&self) -> f64 {
-        let Some(f) = self.s.material.friction else {
+        let Some(kt) = self.s.material.tangential_stiffness() else {
             return 0.0;
         };
-        let kt = f.kt_over_kn * self.s.material.k;
         self.s
             .springs
             .iter()
@@ -872,6 +886,27 @@ impl Engine {
 }
 
 /// Checks a state's arrays before the engine touches them.
+/// Whether a material runs the scalar pair pass (`friction`): a frictional or a Hertz one.
+fn scalar_pass(m: &crate::material::Material) -> bool {
+    m.friction.is_some() || !m.normal.is_hooke()
+}
+
+/// The scalar pass's normal law for a material.
+fn normal_pass<'a>(
+    m: &crate::material::Material,
+    law: Law<f64>,
+    mass: &'a [f64],
+) -> friction::NormalPass<'a> {
+    friction::NormalPass {
+        law,
+        hertz: m.normal.hertz().map(|h| contact::HertzLaw {
+            stiffness: h.stiffness(),
+            damping: h.damping,
+        }),
+        mass,
+    }
+}
+
 pub fn validate_state(s: &State) -> Result<(), EngineError> {
     let n = s.len();
     if n == 0 {

@@ -362,26 +362,35 @@ mod tests {
 }
 
 /// The LAMMPS input lines that give `m`'s contact law, background damping and time step
-/// (`pair_style granular` with `hooke k γ`, no tangential force, `damping velocity`: LAMMPS's
-/// F = k·δ + γ·v_n; `fix viscous γ_b`), for a state exported as a data file in SI units.
+/// (`pair_style granular` with `hooke k γ … damping velocity`: LAMMPS's F = k·δ + γ·v_n, or
+/// `hertz/material E η ν … damping viscoelastic`; `fix viscous γ_b`), for a state exported
+/// as a data file in SI units.
 pub fn lammps_input_lines(m: &crate::material::Material) -> String {
-    // `damping velocity`: the normal dashpot γ·δ̇; the tangential one is γ_t = xgammat·γ.
-    let tangential = match m.friction {
-        None => "tangential linear_nohistory 0 0".to_string(),
-        Some(f) => format!(
+    // The tangential dashpot is LAMMPS's xgammat times the normal one's prefactor.
+    let tangential = match (m.friction, m.tangential_stiffness()) {
+        (Some(f), Some(kt)) => format!(
             "tangential linear_history {:e} {:e} {:e}",
-            f.kt_over_kn * m.k,
-            f.damping_t_over_n,
-            f.mu
+            kt, f.damping_t_over_n, f.mu
         ),
+        _ => "tangential linear_nohistory 0 0".to_string(),
+    };
+    let normal = match m.normal.hertz() {
+        None => format!("hooke {:e} {:e}", m.k, m.gamma),
+        Some(h) => format!(
+            "hertz/material {:e} {:e} {:e}",
+            h.youngs, h.damping, h.poisson
+        ),
+    };
+    let damping = if m.normal.is_hooke() {
+        "velocity"
+    } else {
+        "viscoelastic"
     };
     format!(
         "units si\natom_style sphere\nboundary p p p\ncomm_modify vel yes\n\
          pair_style granular\n\
-         pair_coeff * * hooke {:e} {:e} {tangential} damping velocity\n\
+         pair_coeff * * {normal} {tangential} damping {damping}\n\
          fix 1 all nve/sphere\nfix 2 all viscous {:e}\ntimestep {:e}\n",
-        m.k,
-        m.gamma,
         m.gamma_b,
         m.dt()
     )

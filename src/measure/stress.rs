@@ -10,7 +10,7 @@ pub struct Stress {
     pub sigma: Tensor,
     /// P = tr σ / 3 [Pa].
     pub pressure: f64,
-    /// p = P·2⟨r⟩/k.
+    /// p = P·2⟨r⟩/k (k: `Material::stiffness`, Hertz's at its largest expected overlap).
     pub p: f64,
     /// τ = Q_d(σ)·2⟨r⟩/k.
     pub tau: f64,
@@ -29,7 +29,7 @@ pub fn stress(s: &State, contacts: &[Contact]) -> Stress {
     }
     scale(&mut sigma, 1.0 / s.pbox.volume());
     let pressure = trace(&sigma) / 3.0;
-    let unit = 2.0 * s.material.r_mean / s.material.k;
+    let unit = 2.0 * s.material.r_mean / s.material.stiffness();
     let p = pressure * unit;
     let tau = deviatoric(&sigma) * unit;
     Stress {

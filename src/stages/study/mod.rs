@@ -63,7 +63,7 @@ impl RelaxSpec {
     }
 
     pub(super) fn threshold(&self, m: &Material) -> f64 {
-        self.ke_tol * m.k * m.r_mean * m.r_mean
+        self.ke_tol * m.stiffness() * m.r_mean * m.r_mean
     }
 }
 
