@@ -78,6 +78,15 @@ impl NormalLaw {
         matches!(self, NormalLaw::Hooke)
     }
 
+    /// α of the elastic force f ∝ δ^α: 1 for Hooke, 3/2 for Hertz (the power of the strain
+    /// in the pressure near jamming, which the φ_J fit uses).
+    pub fn force_exponent(&self) -> f64 {
+        match self {
+            NormalLaw::Hooke => 1.0,
+            NormalLaw::Hertz(_) => 1.5,
+        }
+    }
+
     pub fn hertz(&self) -> Option<Hertz> {
         match self {
             NormalLaw::Hertz(h) => Some(*h),

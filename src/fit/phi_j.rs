@@ -1,6 +1,8 @@
 //! The unloading branch near jamming (`eq:pstar`):
 //! p = (φ·C/φ_J)·p₀·(−ε_v)·(1 − γ_p·(−ε_v)), −ε_v = ln(φ/φ_J),
-//! with φ_J, p₀, γ_p free, or φ_J, γ_p with p₀ fixed.
+//! with φ_J, p₀, γ_p free, or φ_J, γ_p with p₀ fixed. For contacts whose force grows as
+//! δ^α (Hertz: α = 3/2) the mean force, so p/(φC), grows as (−ε_v)^α: the branch's
+//! `exponent` (1, the paper's linear contacts, unless the material says otherwise).
 
 use super::{correlation_inflation, fit, FitError, FitResult, Model};
 
@@ -11,6 +13,22 @@ pub struct Branch<'a> {
     pub p: &'a [f64],
     /// p₀ held fixed (the two-parameter variant), or free.
     pub p0_fixed: Option<f64>,
+    /// α of f ∝ δ^α (`NormalLaw::force_exponent`).
+    pub exponent: f64,
+}
+
+/// sign(x)·|x|^α: the branch's strain power, smooth through φ = φ_J while a fit explores.
+fn power(x: f64, alpha: f64) -> f64 {
+    x.signum() * x.abs().powf(alpha)
+}
+
+/// [`model`] for contacts with f ∝ δ^α.
+pub fn model_with(phi: f64, c: f64, phi_j: f64, p0: f64, gamma_p: f64, alpha: f64) -> f64 {
+    if alpha == 1.0 {
+        return model(phi, c, phi_j, p0, gamma_p);
+    }
+    let x = (phi / phi_j).ln();
+    phi * c / phi_j * p0 * power(x, alpha) * (1.0 - gamma_p * x)
 }
 
 pub fn model(phi: f64, c: f64, phi_j: f64, p0: f64, gamma_p: f64) -> f64 {
@@ -31,7 +49,7 @@ impl Model for Branch<'_> {
     fn residuals(&self, t: &[f64]) -> Vec<f64> {
         let (phi_j, p0, g) = self.unpack(t);
         (0..self.phi.len())
-            .map(|k| model(self.phi[k], self.c[k], phi_j, p0, g) - self.p[k])
+            .map(|k| model_with(self.phi[k], self.c[k], phi_j, p0, g, self.exponent) - self.p[k])
             .collect()
     }
 
@@ -41,9 +59,24 @@ impl Model for Branch<'_> {
             .map(|k| {
                 let a = self.phi[k] * self.c[k];
                 let x = (self.phi[k] / phi_j).ln();
-                let d_phi_j = -(a * p0 / (phi_j * phi_j)) * ((1.0 - 2.0 * g * x) + (x - g * x * x));
-                let d_p0 = a / phi_j * x * (1.0 - g * x);
-                let d_g = -a / phi_j * p0 * x * x;
+                let al = self.exponent;
+                let (d_phi_j, d_p0, d_g) = if al == 1.0 {
+                    (
+                        -(a * p0 / (phi_j * phi_j)) * ((1.0 - 2.0 * g * x) + (x - g * x * x)),
+                        a / phi_j * x * (1.0 - g * x),
+                        -a / phi_j * p0 * x * x,
+                    )
+                } else {
+                    // h = x^α(1 − g·x), dx/dφ_J = −1/φ_J.
+                    let xa = power(x, al);
+                    let h = xa * (1.0 - g * x);
+                    let dh = al * power(x, al - 1.0) * (1.0 - g * x) - g * xa;
+                    (
+                        -(a * p0 / (phi_j * phi_j)) * (h + dh),
+                        a / phi_j * h,
+                        -a / phi_j * p0 * xa * x,
+                    )
+                };
                 match self.p0_fixed {
                     Some(_) => vec![d_phi_j, d_g],
                     None => vec![d_phi_j, d_p0, d_g],
@@ -66,9 +99,15 @@ pub fn fit_branch(b: &Branch) -> Result<FitResult, FitError> {
             k: 3,
         });
     }
-    let (sx, sy) = (b.phi.iter().sum::<f64>(), b.p.iter().sum::<f64>());
+    // The start: where a straight line through p^{1/α} against φ crosses zero.
+    let lin: Vec<f64> = if b.exponent == 1.0 {
+        b.p.to_vec()
+    } else {
+        b.p.iter().map(|&p| power(p, 1.0 / b.exponent)).collect()
+    };
+    let (sx, sy) = (b.phi.iter().sum::<f64>(), lin.iter().sum::<f64>());
     let sxx: f64 = b.phi.iter().map(|x| x * x).sum();
-    let sxy: f64 = b.phi.iter().zip(b.p).map(|(x, y)| x * y).sum();
+    let sxy: f64 = b.phi.iter().zip(&lin).map(|(x, y)| x * y).sum();
     let den = n * sxx - sx * sx;
     let slope = if den != 0.0 {
         (n * sxy - sx * sy) / den
@@ -82,7 +121,12 @@ pub fn fit_branch(b: &Branch) -> Result<FitResult, FitError> {
     let phi_min = b.phi.iter().cloned().fold(f64::INFINITY, f64::min);
     let phi_j0 = (-icpt / slope).min(phi_min * (1.0 - 1e-6));
     let c_mean = b.c.iter().sum::<f64>() / n;
-    let p0_0 = slope * phi_j0 / c_mean;
+    // p^{1/α} ≈ (C·p₀)^{1/α}·(φ − φ_J)/φ_J near φ_J.
+    let p0_0 = if b.exponent == 1.0 {
+        slope * phi_j0 / c_mean
+    } else {
+        (slope * phi_j0).powf(b.exponent) / c_mean
+    };
     let start = match b.p0_fixed {
         Some(_) => vec![phi_j0, 0.0],
         None => vec![phi_j0, p0_0, 0.0],
@@ -143,6 +187,7 @@ mod tests {
                 c: &c,
                 p: &p,
                 p0_fixed: None,
+                exponent: 1.0,
             })
             .unwrap();
             for a in 0..3 {
@@ -165,6 +210,56 @@ mod tests {
                 "param {a}: {frac} within 2σ"
             );
         }
+    }
+
+    #[test]
+    fn a_hertz_branch_is_fitted_with_its_own_exponent() {
+        // p ∝ (−ε_v)^{3/2}: the fit at α = 3/2 recovers φ_J within its errors; the linear
+        // contacts' α = 1 on the same points misses it by many of them, or is refused.
+        let (phi_j, p0, g) = (0.6452, 0.03, 0.05);
+        let (mut z_hertz, mut bias_linear) = (0.0f64, f64::INFINITY);
+        for seed in 0..40 {
+            let mut rng = Rng::from_seed(seed);
+            let phi: Vec<f64> = (0..40)
+                .map(|k| phi_j * (1.001 + 0.0008 * k as f64))
+                .collect();
+            let c: Vec<f64> = phi.iter().map(|ph| 6.0 + 40.0 * (ph - phi_j)).collect();
+            let clean: Vec<f64> = phi
+                .iter()
+                .zip(&c)
+                .map(|(&ph, &cc)| model_with(ph, cc, phi_j, p0, g, 1.5))
+                .collect();
+            let top = clean.iter().cloned().fold(0.0, f64::max);
+            let p: Vec<f64> = clean
+                .iter()
+                .map(|x| x + 0.01 * top * (2.0 * rng.uniform() - 1.0))
+                .collect();
+            let fit_at = |exponent: f64| {
+                fit_branch(&Branch {
+                    phi: &phi,
+                    c: &c,
+                    p: &p,
+                    p0_fixed: None,
+                    exponent,
+                })
+            };
+            let h = fit_at(1.5).unwrap();
+            z_hertz = z_hertz.max((h.theta[0] - phi_j).abs() / h.stderr[0]);
+            // The linear model on a convex branch: φ_J far off, or above the points.
+            let off =
+                fit_at(1.0).map_or(f64::INFINITY, |l| (l.theta[0] - phi_j).abs() / l.stderr[0]);
+            bias_linear = bias_linear.min(off);
+            assert!((h.theta[1] / p0 - 1.0).abs() < 0.2, "p₀ {}", h.theta[1]);
+        }
+        assert!(z_hertz < 5.0, "α = 3/2: φ_J off by {z_hertz} σ");
+        assert!(
+            bias_linear > 10.0,
+            "α = 1 on Hertz data: only {bias_linear} σ off"
+        );
+        assert_eq!(
+            model_with(0.67, 6.1, 0.66, 0.04, 0.05, 1.0),
+            model(0.67, 6.1, 0.66, 0.04, 0.05)
+        );
     }
 
     #[test]
@@ -193,6 +288,7 @@ mod tests {
                 c: &c,
                 p: &p,
                 p0_fixed: None,
+                exponent: 1.0,
             };
             let r = fit_branch(&b).unwrap();
             let plain = r.stderr[0] / correlation_inflation(&b.residuals(&r.theta));
@@ -219,6 +315,7 @@ mod tests {
             c: &c,
             p: &p,
             p0_fixed: Some(0.045),
+            exponent: 1.0,
         })
         .unwrap();
         assert!((r.theta[0] - 0.6612).abs() < 3.0 * r.stderr[0] + 1e-12);
@@ -235,6 +332,7 @@ mod tests {
             c: &c,
             p: &flat,
             p0_fixed: None,
+            exponent: 1.0,
         })
         .unwrap_err();
         assert!(
@@ -249,6 +347,7 @@ mod tests {
             c: &c[..3],
             p: &flat[..3],
             p0_fixed: None,
+            exponent: 1.0,
         })
         .unwrap_err();
         assert!(matches!(e, FitError::TooFewPoints { .. }));

@@ -5,7 +5,8 @@
 /// Progress for a log file: a start line, then a line every 30 s with the fraction done and
 /// an estimate of the time left (from this run's own pace).
 pub struct Lines {
-    position: (usize, usize),
+    /// The run's count of start lines printed (shared by its workers) and its stage count.
+    position: (Started, usize),
     /// What the start line adds: the stage's estimated work and time, when known.
     hint: String,
     started: std::time::Instant,
@@ -13,10 +14,14 @@ pub struct Lines {
     first: Option<(std::time::Instant, f64)>,
 }
 
+/// The start lines a run has printed: each takes its number as it prints, under the lock,
+/// so "stage k of N" counts up in the log even when two workers start within a millisecond.
+pub type Started = std::sync::Arc<std::sync::Mutex<usize>>;
+
 impl Lines {
-    pub fn new(k: usize, of: usize, hint: String) -> Lines {
+    pub fn new(started: Started, of: usize, hint: String) -> Lines {
         Lines {
-            position: (k, of),
+            position: (started, of),
             hint,
             started: std::time::Instant::now(),
             last: None,
@@ -25,17 +30,28 @@ impl Lines {
     }
 
     pub fn start(&self, stage: &str, kind: &str, resumed: bool) {
-        let (k, n) = self.position;
+        self.start_line(stage, kind, resumed);
+    }
+
+    /// Prints the start line and returns it: numbered k = the start lines before it + 1 (N
+    /// the run's stages, stored ones included), printed while the count is held.
+    fn start_line(&self, stage: &str, kind: &str, resumed: bool) -> String {
+        let (started, n) = &self.position;
+        let mut k = started.lock().unwrap_or_else(|p| p.into_inner());
+        *k += 1;
         let from = if resumed {
             ", resuming its checkpoint"
         } else {
             ""
         };
-        eprintln!(
+        let line = format!(
             "{} start   {stage:<28} {kind:<14} stage {k} of {n}{from}{}",
             now_iso(),
             self.hint
         );
+        // The line goes out before the count is released.
+        eprintln!("{line}");
+        line
     }
 
     pub fn progress(&mut self, stage: &str, done: u64, total: u64) {
@@ -179,6 +195,30 @@ mod tests {
         );
         assert!(l.ends_with("eta 5m00s"), "{l}");
         assert!(super::overall(1, 2, 0.0, 0.0, 5.0).ends_with("eta unknown"));
+    }
+
+    #[test]
+    fn concurrent_start_lines_take_one_number_each_from_one_count() {
+        let started = super::Started::default();
+        let lines: Vec<String> = std::thread::scope(|s| {
+            let hs: Vec<_> = (0..4)
+                .map(|i| {
+                    let l = super::Lines::new(started.clone(), 4, String::new());
+                    s.spawn(move || l.start_line(&format!("stage{i}"), "kind", false))
+                })
+                .collect();
+            hs.into_iter().map(|h| h.join().unwrap()).collect()
+        });
+        let mut ks: Vec<usize> = lines
+            .iter()
+            .map(|l| {
+                let at = l.find("stage ").unwrap() + 6;
+                l[at..].split(' ').next().unwrap().parse().unwrap()
+            })
+            .collect();
+        ks.sort();
+        assert_eq!(ks, [1, 2, 3, 4], "{lines:?}");
+        assert_eq!(*started.lock().unwrap(), 4);
     }
 
     #[test]

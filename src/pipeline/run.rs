@@ -260,8 +260,8 @@ pub fn run(
     let wake = Condvar::new();
     let requeued: Vec<std::sync::atomic::AtomicU8> =
         needed.iter().map(|_| Default::default()).collect();
-    // Stages taken up so far, for "stage k of N" in a log.
-    let taken = std::sync::atomic::AtomicUsize::new(0);
+    // Start lines printed so far, for "stage k of N" in a log.
+    let start_lines = super::progress::Started::default();
     // The overall line: (settled, estimated work of the stages run, of all still to run).
     let estimate: Vec<f64> = needed
         .iter()
@@ -310,12 +310,11 @@ pub fn run(
         });
         // Outside a terminal (a Slurm log, `2>log`, a pipe): a start line with the stage's
         // place in the run, and a progress line every 30 s.
-        let k_of_n = taken.fetch_add(1, Ordering::Relaxed) + 1;
         let lines = (opts.verbose && bars.is_none()).then(|| {
             let (secs, work) = *pace.lock().unwrap_or_else(|p| p.into_inner());
             let rate = (work > 0.0).then(|| secs / work);
             Lines::new(
-                k_of_n,
+                start_lines.clone(),
                 needed.len(),
                 super::progress::start_hint(estimate[k], rate),
             )

@@ -30,6 +30,17 @@ pub struct AnalyseIso {
     pub p_hi: f64,
     #[serde(default = "min_points")]
     pub min_points: usize,
+    /// α of the contacts' f ∝ δ^α (the material's `NormalLaw::force_exponent`): p grows as
+    /// (−ε_v)^α above φ_J. Not written at 1, the paper's linear contacts (their keys stay).
+    #[serde(default = "one", skip_serializing_if = "is_one")]
+    pub exponent: f64,
+}
+
+fn one() -> f64 {
+    1.0
+}
+fn is_one(x: &f64) -> bool {
+    *x == 1.0
 }
 
 fn p_lo() -> f64 {
@@ -48,6 +59,12 @@ impl Params for AnalyseIso {
             return Err(format!(
                 "the window needs 0 ≤ p_lo < p_hi, got {} and {}",
                 self.p_lo, self.p_hi
+            ));
+        }
+        if !(self.exponent >= 0.5 && self.exponent <= 3.0) {
+            return Err(format!(
+                "exponent = {} (α of f ∝ δ^α) must lie in [0.5, 3]",
+                self.exponent
             ));
         }
         if self.min_points < 4 {
@@ -96,6 +113,7 @@ pub(super) fn analyse_iso(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> {
             c: &cc,
             p: &pp,
             p0_fixed: p0,
+            exponent: a.exponent,
         })
         .map_err(|e| e.to_string())
     };

@@ -9,6 +9,7 @@ use std::collections::BTreeMap;
 
 use super::check::Refusal;
 use super::{Focus, Scene, ShearSet};
+use crate::material::Material;
 use crate::model::constants::Source;
 use crate::pipeline::plan::GenStage;
 use crate::pipeline::stage::Params;
@@ -88,9 +89,15 @@ fn from_table<P: DeserializeOwned>(key: &str, t: Option<&toml::Table>) -> Result
     serde_json::from_value(v).map_err(|e| (key.to_string(), e.to_string()))
 }
 
+/// The scene's material (`material = { … }`, the paper's where not given).
+pub fn material(sc: &Scene) -> Result<Material, Refusal> {
+    from_table("material", sc.material.as_ref())
+}
+
 /// One seed's stages: its preparation, then per φ_max the cycles, their analysis and the
 /// shears of the states saved on the way.
 pub fn seed(sc: &Scene, seed: u64, out: &mut Stages) -> Result<(), Refusal> {
+    let material = material(sc)?;
     let prep = StageId::Prepare { seed };
     out.push(prep, "prepare", &prepare(sc, seed)?, &[]);
     for &pm in &sc.phi_max {
@@ -110,7 +117,8 @@ pub fn seed(sc: &Scene, seed: u64, out: &mut Stages) -> Result<(), Refusal> {
         );
         out.group("isotropic", comp);
         let ana = StageId::analyse_iso(seed, pm);
-        let params: AnalyseIso = with_defaults("analyse.iso", LabelsOnly::of(seed, pm))?;
+        let mut params: AnalyseIso = with_defaults("analyse.iso", LabelsOnly::of(seed, pm))?;
+        params.exponent = material.normal.force_exponent();
         out.push(ana, "analyse.iso", &params, &[("series", comp)]);
         out.fit_inputs.insert(format!("iso/{ana}"), ana.to_string());
         out.group("analysis", ana);
@@ -152,7 +160,7 @@ fn prepare(sc: &Scene, seed: u64) -> Result<Prepare, Refusal> {
             rate_tc: sc.prepare_rate_tc.unwrap_or(sc.rate_tc),
         },
     )?;
-    p.material = from_table("material", sc.material.as_ref())?;
+    p.material = material(sc)?;
     p.engine = sc.engine.clone();
     p.phi0 = sc.phi0;
     p.phi_t = sc.phi_t;
@@ -216,7 +224,7 @@ fn shear_state(
     out.push(sh, "shear", &shear(sc, set)?, &[("relaxed", rel)]);
     let ana = StageId::analyse_shear(seed, pm, phi);
     let mut a: AnalyseShear = with_defaults("analyse.shear", LabelsOnly::of(seed, pm))?;
-    a.c0 = sc.c0;
+    a.c0 = sc.c0();
     a.fnr_threshold = sc.fnr_threshold;
     out.push(ana, "analyse.shear", &a, &[("series", sh)]);
     out.fit_inputs
@@ -264,7 +272,7 @@ pub fn fit(sc: &Scene, out: &mut Stages) -> Result<(), Refusal> {
     }
     let mut f: FitParams = from_table("fit", sc.fit.as_ref())?;
     f.scene = super::describe(sc);
-    f.c0 = sc.c0;
+    f.c0 = sc.c0();
     f.fnr_threshold = sc.fnr_threshold;
     let inputs = std::mem::take(&mut out.fit_inputs);
     out.push_with(StageId::Fit, "fit", &f, inputs);

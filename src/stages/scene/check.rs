@@ -19,8 +19,28 @@ pub fn scene(sc: &Scene) -> Result<(), Refusal> {
     start(sc)?;
     branches(sc)?;
     size(sc)?;
+    contacts(sc)?;
     for (k, set) in sc.shear.iter().enumerate() {
         shear_set(sc, k, set)?;
+    }
+    Ok(())
+}
+
+/// What the scene's analysis assumes of the contacts: C₀ = 6 is the frictionless isostatic
+/// contact number ("C_0 = 6 for the frictionless case"); with friction it lies between 4
+/// (μ → ∞) and 6 and depends on μ, so a frictional scene names its own.
+fn contacts(sc: &Scene) -> Result<(), Refusal> {
+    let m = super::builders::material(sc)?;
+    if let (Some(f), None) = (m.friction, sc.c0) {
+        return Err(refuse(
+            "c0",
+            format!(
+                "the material has friction (μ = {}), so the C* criterion's C₀ is not the \
+                 frictionless 6: give c0 (between 4 and 6; e.g. the non-rattlers' contact \
+                 number at this μ's isotropic φ_J)",
+                f.mu
+            ),
+        ));
     }
     Ok(())
 }
@@ -38,7 +58,7 @@ fn finite(sc: &Scene) -> Result<(), Refusal> {
         some("shear_rate_tc", sc.shear_rate_tc),
         Some(("shear_amplitude", sc.shear_amplitude)),
         some("shear_deps", sc.shear_deps),
-        Some(("c0", sc.c0)),
+        some("c0", sc.c0),
         Some(("fnr_threshold", sc.fnr_threshold)),
     ];
     let sets = sc.shear.iter().filter_map(|s| some("shear", s.amplitude));

@@ -97,9 +97,10 @@ struct Scene {
     /// Record percolation in the shear series.
     #[serde(default)]
     percolation: bool,
-    /// C₀ of the C* jamming criterion and of eq:cstareqn (analyse.shear and the fit).
-    #[serde(default = "crate::fit::names::c0")]
-    c0: f64,
+    /// C₀ of the C* jamming criterion and of eq:cstareqn (analyse.shear and the fit): the
+    /// frictionless isostatic 6 unless given; a frictional scene must give it.
+    #[serde(default)]
+    c0: Option<f64>,
     /// f_NR threshold of the f_NR jamming criterion (analyse.shear; the report draws it).
     #[serde(default = "crate::fit::names::fnr_threshold")]
     fnr_threshold: f64,
@@ -218,6 +219,19 @@ fn describe(sc: &Scene) -> String {
             sc.shear_amplitude,
         ));
     }
+    // Contacts other than the paper's frictionless linear ones are said (the paper's
+    // relations, which the fit takes, are those of linear contacts).
+    if let Ok(m) = builders::material(sc) {
+        if let Some(h) = m.normal.hertz() {
+            d.push_str(&format!(
+                "; Hertz contacts (E = {:e} Pa, ν = {}, η = {:e})",
+                h.youngs, h.poisson, h.damping
+            ));
+        }
+        if let Some(f) = m.friction {
+            d.push_str(&format!("; friction μ = {}, C₀ = {}", f.mu, sc.c0()));
+        }
+    }
     d
 }
 
@@ -237,6 +251,11 @@ pub struct Focus {
 }
 
 impl Scene {
+    /// C₀ (the frictionless isostatic 6 unless the scene gives one).
+    fn c0(&self) -> f64 {
+        self.c0.unwrap_or_else(crate::fit::names::c0)
+    }
+
     /// Whether the scene-wide shear seeds include `seed` (a set may name its own).
     fn shears_seed(&self, seed: u64) -> bool {
         self.shear_seeds.as_ref().is_none_or(|v| v.contains(&seed))
@@ -379,6 +398,27 @@ mod tests {
             .err()
             .unwrap();
         assert!(e.contains("seed 7 is not in seeds"), "{e}");
+    }
+
+    #[test]
+    fn the_analysis_follows_the_contacts_of_the_material() {
+        let shear = "shear = [{ phi_max = 0.8, phi = [0.66] }]\n";
+        let hooke = plan(shear).unwrap();
+        let iso = |p: &Plan| p.get("analyse@s1@0.8").unwrap().params.clone();
+        // The paper's contacts write no exponent: their keys stay.
+        assert!(iso(&hooke).get("exponent").is_none(), "{}", iso(&hooke));
+        let hertz = plan(&format!(
+            "{shear}material = {{ normal = {{ hertz = {{ youngs = 1e9, poisson = 0.3, \
+             max_overlap = 0.05 }} }} }}\n"
+        ))
+        .unwrap();
+        assert_eq!(iso(&hertz)["exponent"], 1.5);
+        let friction = "material = { friction = { mu = 0.5 } }\n";
+        let e = plan(&format!("{shear}{friction}")).err().unwrap();
+        assert!(e.contains("c0") && e.contains("μ = 0.5"), "{e}");
+        let p = plan(&format!("{shear}{friction}c0 = 4.5\n")).unwrap();
+        let c0 = p.get("analyse@s1@0.8@0.66").unwrap().params["c0"].clone();
+        assert_eq!(c0, 4.5);
     }
 
     #[test]
