@@ -802,6 +802,49 @@ fn plan_shows_the_cost_with_and_without_the_rate_laws() {
     assert!(text.contains("without its rate laws"), "{text}");
 }
 
+/// A frictional stage is priced at its own contact law's throughput (measured once, with the
+/// scene's material): the same work, several times the hours; the Slurm limits follow.
+#[test]
+fn plan_prices_frictional_stages_at_their_own_throughput() {
+    let s = Scratch::new("plan-friction");
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("pipelines");
+    let smoke = fs::read_to_string(root.join("smoke.toml")).unwrap();
+    let frictional = smoke.replace(
+        "[scene]\n",
+        "[scene]\nmaterial = { friction = { mu = 0.5 } }\nc0 = 5.0\n",
+    );
+    assert_ne!(smoke, frictional);
+    let (a, b) = (s.path("smoke.toml"), s.path("frictional.toml"));
+    fs::write(&a, &smoke).unwrap();
+    fs::write(&b, &frictional).unwrap();
+    let plan = |f: &Path| -> serde_json::Value {
+        let o = Command::new(BIN)
+            .args(["plan", f.to_str().unwrap(), "--format", "json"])
+            .arg("--store")
+            .arg(s.path("store"))
+            .env("MEMJAM_CACHE_DIR", s.path("cache"))
+            .output()
+            .unwrap();
+        serde_json::from_str(&ok(&o)).unwrap()
+    };
+    let (hooke, fric) = (plan(&a), plan(&b));
+    assert_eq!(hooke["slower_laws"].as_array().unwrap().len(), 0);
+    let notes = fric["slower_laws"].as_array().unwrap();
+    assert!(
+        notes.len() == 1 && notes[0].as_str().unwrap().contains("hooke+friction"),
+        "{notes:?}"
+    );
+    let ratio = fric["hours"].as_f64().unwrap() / hooke["hours"].as_f64().unwrap();
+    let work = fric["particle_steps"].as_f64().unwrap() / hooke["particle_steps"].as_f64().unwrap();
+    assert!((work - 1.0).abs() < 1e-9, "the same particle-steps: {work}");
+    assert!(
+        ratio > 1.5,
+        "a frictional pair pass costs more: hours × {ratio}"
+    );
+    let cache = fs::read_to_string(s.path("cache").join("throughput.json")).unwrap();
+    assert!(cache.contains("| hooke+friction"), "{cache}");
+}
+
 #[test]
 fn a_rate_law_setting_that_does_not_exist_is_refused_before_anything_runs() {
     let s = Scratch::new("rate-law-setting");

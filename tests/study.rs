@@ -41,6 +41,25 @@ fn smoke_scene_end_to_end_physics() {
     let mut seen = std::collections::BTreeMap::new();
     for (_, kind, files) in &objs {
         *seen.entry(kind.as_str()).or_insert(0) += 1;
+        // Issue 33: an analysis, fit or model table says what each column holds (the DEM
+        // stages' tables are described where they are written).
+        let dem = ["prepare", "overcompress", "relax", "shear"].contains(&kind.as_str());
+        for (name, bytes) in files
+            .iter()
+            .filter(|(n, _)| !dem && n.ends_with(".parquet"))
+        {
+            let t = Table::from_parquet(bytes).unwrap();
+            let bare: Vec<&str> = t
+                .columns
+                .iter()
+                .filter(|c| c.description.is_empty())
+                .map(|c| c.name.as_str())
+                .collect();
+            assert!(
+                bare.is_empty(),
+                "{kind} {name}: no description for {bare:?}"
+            );
+        }
         match kind.as_str() {
             "overcompress" => {
                 let t = table(files, "series");

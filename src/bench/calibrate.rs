@@ -1,5 +1,10 @@
-//! The throughput `plan` divides work by: measured once per CPU model, instruction-set tier
-//! and engine code, then read from a small cache file.
+//! The throughput `plan` divides work by: measured once per CPU model, instruction-set tier,
+//! engine code and contact law, then read from a small cache file.
+//!
+//! A contact law with friction or Hertz's force costs several times the paper's linear
+//! frictionless contact per particle-step (its pair pass carries springs and torques, or a
+//! square root), so each law a plan meets is measured on its own, with the scene's material;
+//! the frictionless figure keeps the key it always had.
 //!
 //! The measurement is `bench dem`'s at N = 1000, φ = 0.66, one thread (a jammed packing at
 //! fixed volume, three timed bursts of 1000 steps, their median), on a packing compressed ten
@@ -40,6 +45,25 @@ pub fn cache_dir() -> Option<PathBuf> {
         .or_else(|| var("HOME").map(|d| d.join(".cache").join("memjam")))
 }
 
+/// The contact laws a calibration tells apart (the pair pass each runs).
+pub fn law_of(m: &Material) -> &'static str {
+    match (m.normal.is_hooke(), m.friction.is_some()) {
+        (true, false) => "hooke",
+        (true, true) => "hooke+friction",
+        (false, false) => "hertz",
+        (false, true) => "hertz+friction",
+    }
+}
+
+/// What a calibration of `law` is valid for: [`cache_key`], and the law beyond Hooke's.
+pub fn cache_key_of(law: &str) -> String {
+    if law == "hooke" {
+        cache_key()
+    } else {
+        format!("{} | {law}", cache_key())
+    }
+}
+
 /// What a calibration is valid for: the CPU, the tier the engine picks, this engine's code.
 pub fn cache_key() -> String {
     format!(
@@ -53,10 +77,15 @@ pub fn cache_key() -> String {
 /// Measures the per-core throughput (about 2 s: a preparation and 3000 steps, timed by the
 /// thread's CPU time).
 pub fn measure() -> Result<Calibration, String> {
+    measure_with(&Material::default())
+}
+
+/// [`measure`] with another material (its contact law's throughput).
+pub fn measure_with(material: &Material) -> Result<Calibration, String> {
     const N: usize = 1000;
     const PHI: f64 = 0.66;
     const STEPS: u64 = 1000;
-    let material = Material::default();
+    let material = material.clone();
     // Fast to φ, then as calm as the bench's packing (20 000 steps of relaxation).
     let gas = random_gas(
         &material,
@@ -127,15 +156,25 @@ pub enum Source {
 /// `again`: measure even when a calibration is cached, and replace it (one taken while the
 /// machine was busy is as slow as the machine was).
 pub fn throughput(dir: Option<&Path>, again: bool) -> Result<(Calibration, Source), String> {
-    throughput_with(dir, again, &measure)
+    throughput_with(dir, again, "hooke", &measure)
+}
+
+/// [`throughput`] of `material`'s contact law (measured with that material the first time).
+pub fn throughput_of(
+    dir: Option<&Path>,
+    again: bool,
+    material: &Material,
+) -> Result<(Calibration, Source), String> {
+    throughput_with(dir, again, law_of(material), &|| measure_with(material))
 }
 
 fn throughput_with(
     dir: Option<&Path>,
     again: bool,
+    law: &str,
     measure: &dyn Fn() -> Result<Calibration, String>,
 ) -> Result<(Calibration, Source), String> {
-    let key = cache_key();
+    let key = cache_key_of(law);
     let file = dir.map(|d| d.join("throughput.json"));
     let mut known: BTreeMap<String, Calibration> = file
         .as_ref()
@@ -183,15 +222,15 @@ mod tests {
             })
         };
         let file = dir.join("throughput.json");
-        let (first, how) = throughput_with(Some(&dir), false, &fake).unwrap();
+        let (first, how) = throughput_with(Some(&dir), false, "hooke", &fake).unwrap();
         assert_eq!(how, Source::Measured(Some(file.clone())));
-        let (again, how) = throughput_with(Some(&dir), false, &fake).unwrap();
+        let (again, how) = throughput_with(Some(&dir), false, "hooke", &fake).unwrap();
         assert_eq!(
             (again, how, calls.get()),
             (first, Source::Cached(file.clone()), 1)
         );
         std::fs::write(&file, "{ not json").unwrap();
-        let (_, how) = throughput_with(Some(&dir), false, &fake).unwrap();
+        let (_, how) = throughput_with(Some(&dir), false, "hooke", &fake).unwrap();
         assert_eq!(
             (how, calls.get()),
             (Source::Measured(Some(file.clone())), 2)
@@ -199,15 +238,34 @@ mod tests {
         let text = std::fs::read_to_string(&file).unwrap();
         assert!(text.contains(&cache_key()), "{text}");
         // Asked to measure again: measured, and the cache holds the new figure.
-        let (newer, how) = throughput_with(Some(&dir), true, &fake).unwrap();
+        let (newer, how) = throughput_with(Some(&dir), true, "hooke", &fake).unwrap();
         assert_eq!(
             (how, calls.get()),
             (Source::Measured(Some(file.clone())), 3)
         );
-        assert_eq!(throughput_with(Some(&dir), false, &fake).unwrap().0, newer);
+        assert_eq!(
+            throughput_with(Some(&dir), false, "hooke", &fake)
+                .unwrap()
+                .0,
+            newer
+        );
+        // Another law has its own entry beside it; the frictionless one stays.
+        let (_, how) = throughput_with(Some(&dir), false, "hooke+friction", &fake).unwrap();
+        assert_eq!(
+            (how, calls.get()),
+            (Source::Measured(Some(file.clone())), 4)
+        );
+        assert_eq!(
+            throughput_with(Some(&dir), false, "hooke", &fake)
+                .unwrap()
+                .0,
+            newer
+        );
+        let text = std::fs::read_to_string(&file).unwrap();
+        assert!(text.contains(&cache_key_of("hooke+friction")), "{text}");
         // No cache folder: measured every time.
-        let (_, how) = throughput_with(None, false, &fake).unwrap();
-        assert_eq!((how, calls.get()), (Source::Measured(None), 4));
+        let (_, how) = throughput_with(None, false, "hooke", &fake).unwrap();
+        assert_eq!((how, calls.get()), (Source::Measured(None), 5));
         std::fs::remove_dir_all(&dir).unwrap();
     }
 

@@ -1,6 +1,7 @@
 //! Running a pipeline: `run`, `reproduce-all`, `plan` (and its Slurm emitter), `run-key`.
 
 use clap::Args;
+use std::collections::BTreeMap;
 use std::path::PathBuf;
 
 use memjam::pipeline;
@@ -216,14 +217,62 @@ fn throughput(a: &PlanArgs) -> Result<(f64, String), Failure> {
     ))
 }
 
+/// How many times slower than the frictionless throughput each priced stage runs, by its
+/// material's contact law (none for a plan of frictionless Hooke stages), and a line saying
+/// so. The ratio is this host's calibrations' (`bench::calibrate`), also under
+/// `--throughput`: what a law costs is the code's, wherever it runs.
+fn slowdowns(plan: &Plan, a: &PlanArgs) -> Result<(BTreeMap<String, f64>, Vec<String>), Failure> {
+    use memjam::bench::calibrate;
+    use memjam::material::Material;
+    let mut laws: BTreeMap<&'static str, (Material, Vec<String>)> = BTreeMap::new();
+    for inst in plan.instances.iter().filter(|i| i.cost.is_some()) {
+        let up = plan.upstream_params(inst);
+        let m = inst
+            .params
+            .get("material")
+            .or_else(|| up.iter().find_map(|u| u.get("material")))
+            .and_then(|v| serde_json::from_value::<Material>(v.clone()).ok())
+            .unwrap_or_default();
+        let law = calibrate::law_of(&m);
+        if law != "hooke" {
+            laws.entry(law)
+                .or_insert_with(|| (m, Vec::new()))
+                .1
+                .push(inst.name.clone());
+        }
+    }
+    let (mut out, mut notes) = (BTreeMap::new(), Vec::new());
+    if laws.is_empty() {
+        return Ok((out, notes));
+    }
+    let dir = calibrate::cache_dir();
+    let measuring = |e: String| Failure::Run(format!("measuring this host's throughput: {e}"));
+    let (hooke, _) = calibrate::throughput(dir.as_deref(), a.recalibrate).map_err(measuring)?;
+    for (law, (m, stages)) in laws {
+        let (c, _) =
+            calibrate::throughput_of(dir.as_deref(), a.recalibrate, &m).map_err(measuring)?;
+        let factor = (hooke.per_core / c.per_core).max(1e-3);
+        notes.push(format!(
+            "{} stages with {law} contacts priced at 1/{factor:.2} of that ({:.2e} particle-steps/s per core, calibrated with the scene's material)",
+            stages.len(),
+            c.per_core
+        ));
+        for s in stages {
+            out.insert(s, factor);
+        }
+    }
+    Ok((out, notes))
+}
+
 pub fn plan(a: PlanArgs) -> Result<(), Failure> {
     let plan = load_plan(&a.pipeline)?;
+    let (slow, law_notes) = slowdowns(&plan, &a)?;
     if a.emit.is_some() {
         let (throughput, _) = throughput(&a)?;
         // Every value a script will hold is checked before anything is created.
-        slurm_options(&a, throughput)?;
+        slurm_options(&a, throughput, slow.clone())?;
         let store = a.store.open()?;
-        return emit_slurm(&a, &plan, &store, throughput);
+        return emit_slurm(&a, &plan, &store, throughput, slow);
     }
     let store = a.store.view();
     let events = read_events(&store);
@@ -239,7 +288,14 @@ pub fn plan(a: PlanArgs) -> Result<(), Failure> {
     // What is left to run, and its wall time: the runner's schedule of it on `cores` jobs.
     let (to_run, by_sibling) = queries::work_to_run(&plan, &st, &events);
     let remaining: f64 = to_run.iter().sum();
-    let wall = queries::scheduled_wall(&plan, &to_run, cores);
+    // The schedule in frictionless particle-steps: each stage's at its law's speed.
+    let at_speed: Vec<f64> = plan
+        .instances
+        .iter()
+        .zip(&to_run)
+        .map(|(i, w)| w * slow.get(&i.name).copied().unwrap_or(1.0))
+        .collect();
+    let wall = queries::scheduled_wall(&plan, &at_speed, cores);
     let per_hour = |work: f64| {
         if work > 0.0 {
             work / throughput / 3600.0
@@ -251,7 +307,12 @@ pub fn plan(a: PlanArgs) -> Result<(), Failure> {
     // The same scene without its rate laws (each leg uniform at its law's floor).
     let uniform = queries::total_cost_with(&plan, &memjam::dem::law::floor::at_floor);
     let has_laws = uniform > total * (1.0 + 1e-9);
-    let uniform_hours = per_hour(uniform / cores as f64);
+    let speed = if remaining > 0.0 {
+        at_speed.iter().sum::<f64>() / remaining
+    } else {
+        1.0
+    };
+    let uniform_hours = per_hour(speed * uniform / cores as f64);
     match a.format.as_str() {
         "json" => {
             let stages: Vec<serde_json::Value> = st
@@ -274,6 +335,7 @@ pub fn plan(a: PlanArgs) -> Result<(), Failure> {
                 "particle_steps_without_laws": if has_laws { Some(uniform) } else { None },
                 "throughput_per_core": throughput.is_finite().then_some(throughput),
                 "throughput_source": whence,
+                "slower_laws": law_notes,
             });
             println!("{}", serde_json::to_string_pretty(&v).map_err(failed)?);
         }
@@ -317,6 +379,9 @@ pub fn plan(a: PlanArgs) -> Result<(), Failure> {
                      {throughput:.2e} particle-steps/s each, {whence})",
                     duration(hours)
                 );
+                for n in &law_notes {
+                    println!("  {n}");
+                }
             }
             if has_laws {
                 println!(
@@ -432,7 +497,11 @@ fn mermaid(plan: &Plan, st: &[queries::StageStatus]) -> String {
 
 /// Slurm's options from the flags, refused (exit 2) beyond what Slurm accepts
 /// (`slurm::check`).
-fn slurm_options(a: &PlanArgs, throughput: f64) -> Result<pipeline::slurm::SlurmOptions, Failure> {
+fn slurm_options(
+    a: &PlanArgs,
+    throughput: f64,
+    slowdown: BTreeMap<String, f64>,
+) -> Result<pipeline::slurm::SlurmOptions, Failure> {
     let out = a
         .out
         .clone()
@@ -446,6 +515,7 @@ fn slurm_options(a: &PlanArgs, throughput: f64) -> Result<pipeline::slurm::Slurm
         max_parallel: a.max_parallel,
         cpus: a.cpus_per_task,
         throughput,
+        slowdown,
         safety: a.safety,
         floor_minutes: a.min_minutes,
         binary,
@@ -459,8 +529,9 @@ fn emit_slurm(
     plan: &Plan,
     store: &memjam::pipeline::store::Store,
     throughput: f64,
+    slowdown: BTreeMap<String, f64>,
 ) -> Result<(), Failure> {
-    let opts = slurm_options(a, throughput)?;
+    let opts = slurm_options(a, throughput, slowdown)?;
     let text = std::fs::read_to_string(&a.pipeline)
         .map_err(|e| Failure::Input(format!("{}: {e}", a.pipeline.display())))?;
     let e = pipeline::slurm::emit(plan, &text, &a.targets, store, &code_hash, &opts)

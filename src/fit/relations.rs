@@ -210,6 +210,26 @@ pub fn fit_c_star(
     })
 }
 
+/// `eq:cstareqn` with C₀ free as well: parameters [C₀, C₁, θ]. C₀ is then the non-rattlers'
+/// contact number extrapolated to φ_J, the isostatic number that friction lowers (6 at μ = 0
+/// for spheres, towards 4 as μ → ∞). Points need φ > φ_J.
+pub fn fit_c_star_free(
+    phi: &[f64],
+    phi_j: &[f64],
+    c_star_data: &[f64],
+) -> Result<FitResult, FitError> {
+    check_len(&[phi.len(), phi_j.len(), c_star_data.len()])?;
+    above_jamming(phi, phi_j)?;
+    let params = [
+        Param::new("C₀", 5.0, 2.0, 8.0),
+        Param::new("C₁", 5.0, 0.0, 1e3),
+        Param::new("θ", 0.5, 0.01, 5.0),
+    ];
+    fit_curve(&params, c_star_data, None, |t, i| {
+        c_star(t[0], t[1], t[2], phi[i], phi_j[i])
+    })
+}
+
 /// `eq:fNReqn`: parameters [φ_c (the amplitude), φ_v]. Points need φ > φ_J.
 pub fn fit_f_nr(phi: &[f64], phi_j: &[f64], f: &[f64]) -> Result<FitResult, FitError> {
     check_len(&[phi.len(), phi_j.len(), f.len()])?;
@@ -414,6 +434,19 @@ mod tests {
         recovers("cstar", &[8.5, 0.58], |rng| {
             let y: Vec<f64> = cs.iter().map(|v| v + 0.03 * gauss(rng)).collect();
             fit_c_star(&phi, &pj, &y, 6.0)
+        });
+        // A frictional branch: C₀ below 6, measured on φ/φ_J − 1 ≤ 0.1 as analyse.iso does.
+        let near: Vec<f64> = (1..=30)
+            .map(|k| 0.6 * (1.0 + 0.1 * k as f64 / 30.0))
+            .collect();
+        let pj_near = vec![0.6; 30];
+        let cs_near: Vec<f64> = near
+            .iter()
+            .map(|&p| c_star(4.6, 6.0, 0.6, p, 0.6))
+            .collect();
+        recovers("cstar with C0 free", &[4.6, 6.0, 0.6], |rng| {
+            let y: Vec<f64> = cs_near.iter().map(|v| v + 0.03 * gauss(rng)).collect();
+            fit_c_star_free(&near, &pj_near, &y)
         });
         let fs: Vec<f64> = (0..30).map(|i| f_nr(0.13, 15.0, phi[i], pj[i])).collect();
         recovers("fnr", &[0.13, 15.0], |rng| {

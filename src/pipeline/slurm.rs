@@ -67,6 +67,8 @@ pub struct SlurmOptions {
     pub cpus: usize,
     /// Engine throughput per core [particle-steps/s] for the time limit.
     pub throughput: f64,
+    /// Stage → how many times slower than `throughput` it runs (its contact law; absent: 1).
+    pub slowdown: BTreeMap<String, f64>,
     /// Time limit = safety × estimate, at least `floor_minutes`.
     pub safety: f64,
     pub floor_minutes: f64,
@@ -256,7 +258,11 @@ pub fn emit(
     for ((lv, kind), tasks) in &groups {
         let dem = tasks.iter().any(|t| t.cost.is_some());
         let cpus = if dem { opts.cpus } else { 1 };
-        let worst = tasks.iter().filter_map(|t| t.cost).fold(0.0, f64::max);
+        let at_speed = |t: &Planned| {
+            let f = opts.slowdown.get(&t.stage).copied().unwrap_or(1.0);
+            t.cost.map(|c| c * f)
+        };
+        let worst = tasks.iter().filter_map(|t| at_speed(t)).fold(0.0, f64::max);
         let minutes =
             (opts.safety * worst / (opts.throughput * cpus as f64) / 60.0).max(opts.floor_minutes);
         if !(minutes <= MAX_MINUTES) {

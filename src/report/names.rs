@@ -1,5 +1,5 @@
 //! What a reader sees for a constant's code name and an equation's label: the paper's
-//! symbols (φ_J¹(0.68) for `phi_j_first@0.68`) and the equation's number in
+//! symbols (¹φ_J(0.68) for `phi_j_first@0.68`) and the equation's number in
 //! memory-of-jamming.tex with what it is (`eq:strexp` → "eq. (4), φ_J(M)"). The code names
 //! stay the keys everywhere else (`memjam constants`, the tables).
 
@@ -9,8 +9,8 @@ const EQUATIONS: [(&str, u32, &str); 14] = [
     ("fabriceq", 2, "fabric"),
     ("pstar", 3, "p near jamming"),
     ("strexp", 4, "φ_J(M)"),
-    ("asymptoticrelation", 5, "φ_J^∞(φ_max)"),
-    ("asymptoticrelation_2", 6, "φ_J^∞ against φ_J¹"),
+    ("asymptoticrelation", 5, "^∞φ_J(φ_max)"),
+    ("asymptoticrelation_2", 6, "^∞φ_J against ¹φ_J"),
     ("scalejamming", 7, "ε_SJ master curve"),
     ("scalejamming2", 8, "ε_SJ master curve"),
     ("cstareqn", 9, "C*"),
@@ -66,15 +66,34 @@ pub fn symbol(name: &str) -> String {
         Some((b, a)) => (b, Some(a)),
         None => (name, None),
     };
-    let (base, branch) = [
-        ("_shear", " (shear)"),
-        ("_fnr", " (f_NR)"),
-        ("_perc", " (percolation)"),
-        ("_cstar", " (C*)"),
-    ]
-    .iter()
-    .find_map(|(s, w)| base.strip_suffix(s).map(|b| (b, *w)))
-    .unwrap_or((base, ""));
+    // The base's own name first (phi_c_fnr is eq. (10)'s amplitude, not φ_c by f_NR), then
+    // with one branch suffix after another taken off (phi_c_fnr_shear).
+    let (mut base, mut branch) = (base, String::new());
+    while known(base).is_none() {
+        let Some((b, w)) = [
+            ("_shear", " (shear)"),
+            ("_fnr", " (f_NR)"),
+            ("_perc", " (percolation)"),
+            ("_cstar", " (C*)"),
+        ]
+        .iter()
+        .find_map(|(s, w)| base.strip_suffix(s).map(|b| (b, *w))) else {
+            break;
+        };
+        base = b;
+        branch.insert_str(0, w);
+    }
+    let Some(s) = known(base) else {
+        return name.to_string();
+    };
+    match at {
+        Some(a) => format!("{s}({a}){branch}"),
+        None => format!("{s}{branch}"),
+    }
+}
+
+/// The paper's symbol of a constant's base name (no branch suffix, no `@φ_max`).
+fn known(base: &str) -> Option<String> {
     let table2 = |q: &str| {
         let (what, which) = q.rsplit_once('_')?;
         let which = match which {
@@ -92,14 +111,15 @@ pub fn symbol(name: &str) -> String {
         };
         Some(format!("{which} of {what}"))
     };
-    let s = match base {
-        "phi_j_first" => "φ_J¹".to_string(),
-        "phi_j_inf" => "φ_J^∞".to_string(),
-        "ratio_inf_first" => "(φ_J^∞ − φ_c)/(φ_J¹ − φ_c)".to_string(),
+    Some(match base {
+        "phi_j_first" => "¹φ_J".to_string(),
+        "phi_j_inf" => "^∞φ_J".to_string(),
+        "ratio_inf_first" => "(^∞φ_J − φ_c)/(¹φ_J − φ_c)".to_string(),
         "phi_c" => "φ_c".to_string(),
         "phi_c_tau" => "φ_c (τ → 0)".to_string(),
         "phi_c_strexp" => "φ_c (eq. (4), free)".to_string(),
         "phi_c_used" => "φ_c (used)".to_string(),
+        "phi_c_fnr" => "eq. (10)'s amplitude φ_c".to_string(),
         "phi_cr" => "φ_cr".to_string(),
         "phi_v" => "φ_v".to_string(),
         "mu_i" => "μ_i".to_string(),
@@ -114,15 +134,8 @@ pub fn symbol(name: &str) -> String {
         "c1" => "C₁".to_string(),
         "theta" => "θ".to_string(),
         "g3" => "g₃".to_string(),
-        other => match table2(other) {
-            Some(t) => t,
-            None => return name.to_string(),
-        },
-    };
-    match at {
-        Some(a) => format!("{s}({a}){branch}"),
-        None => format!("{s}{branch}"),
-    }
+        other => return table2(other),
+    })
 }
 
 #[cfg(test)]
@@ -131,13 +144,18 @@ mod tests {
 
     #[test]
     fn code_names_read_as_the_papers_symbols() {
-        assert_eq!(symbol("phi_j_first@0.68"), "φ_J¹(0.68)");
-        assert_eq!(symbol("phi_j_inf@0.73"), "φ_J^∞(0.73)");
+        assert_eq!(symbol("phi_j_first@0.68"), "¹φ_J(0.68)");
+        assert_eq!(symbol("phi_j_inf@0.73"), "^∞φ_J(0.73)");
         assert_eq!(symbol("eps0_fnr"), "ε₀ (f_NR)");
         assert_eq!(symbol("c1_shear"), "C₁ (shear)");
         assert_eq!(symbol("beta_s_qa"), "Q_a of β_s");
         assert_eq!(symbol("ratio_max_psi"), "Ψ of (τ/p)^max");
         assert_eq!(symbol("mu_i"), "μ_i");
+        assert_eq!(
+            symbol("phi_c_fnr_shear"),
+            "eq. (10)'s amplitude φ_c (shear)"
+        );
+        assert_eq!(symbol("no_such_thing_shear"), "no_such_thing_shear");
         assert_eq!(symbol("something_new"), "something_new");
     }
 

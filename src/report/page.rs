@@ -256,8 +256,8 @@ pub fn differences(rows: &[ConstantRow], sigmas: f64) -> Vec<String> {
         .map(|r| {
             format!(
                 "{} ({}): ours {} ± {}, the paper's {} — {:+.1} σ",
-                r.name,
-                r.equation,
+                super::names::symbol(&r.name),
+                super::names::equation(&r.equation),
                 r.value,
                 r.stderr,
                 r.paper,
@@ -265,6 +265,19 @@ pub fn differences(rows: &[ConstantRow], sigmas: f64) -> Vec<String> {
             )
         })
         .collect()
+}
+
+/// Markdown's `code` spans as HTML `<code>` (the notes are written for both outputs).
+fn code_spans(text: &str) -> String {
+    let mut out = String::new();
+    for (k, piece) in text.split('`').enumerate() {
+        if k % 2 == 1 {
+            out.push_str(&format!("<code>{piece}</code>"));
+        } else {
+            out.push_str(piece);
+        }
+    }
+    out
 }
 
 fn figures<'a>(p: &Page<'a>) -> Vec<&'a Value> {
@@ -324,7 +337,7 @@ code{{font-size:0.9em}} .code-name{{color:#888;font-size:0.75em}}\n</style></hea
         "<h1>Memory of jamming — our reproduction</h1>\n<p>Pipeline <code>{}</code>. Scene: {}.</p>\n\
 <p>Report object <code>{}</code>{}: trace any figure or number with <code>memjam provenance KEY</code>, or a figure file itself (<code>memjam provenance fig1a.png</code>).</p>\n",
         esc(&p.pipeline),
-        esc(&p.scene),
+        plot::html(&p.scene, esc),
         esc(&p.report_key[..p.report_key.len().min(16)]),
         p.fit_key.as_ref().map(|k| format!(", constants from the fit object <code>{}</code>", esc(&k[..k.len().min(16)]))).unwrap_or_default()
     );
@@ -333,9 +346,9 @@ code{{font-size:0.9em}} .code-name{{color:#888;font-size:0.75em}}\n</style></hea
         let _ = writeln!(
             h,
             "<tr><td>{}</td><td>{}</td><td>{}</td></tr>",
-            esc(a),
-            esc(b),
-            esc(c)
+            plot::html(a, esc),
+            plot::html(b, esc),
+            plot::html(c, esc)
         );
     }
     h.push_str("</table>\n<h2>Constants</h2>\n");
@@ -360,18 +373,18 @@ code{{font-size:0.9em}} .code-name{{color:#888;font-size:0.75em}}\n</style></hea
         let _ = writeln!(
             h,
             "<tr class=\"constant\"{title}><td>{} <code class=\"code-name\">{}</code></td><td{cls}>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{ds}</td><td title=\"{}\">{}</td></tr>",
-            esc(&super::names::symbol(&r.name)), esc(&r.name), esc(&r.value), esc(&r.stderr), esc(&r.spread), esc(&r.paper),
-            esc(&r.equation), esc(&super::names::equation(&r.equation))
+            plot::html(&super::names::symbol(&r.name), esc), esc(&r.name), esc(&r.value), esc(&r.stderr), esc(&r.spread), esc(&r.paper),
+            esc(&r.equation), plot::html(&super::names::equation(&r.equation), esc)
         );
     }
     h.push_str("</table>\n<p>Not fitted: hover for the reason (also in <code>memjam constants</code>).</p>\n");
     let _ = write!(
         h,
         "<h2>Where we differ from the paper</h2>\n<p>{}</p>\n<ul>\n",
-        esc(WHY)
+        code_spans(&esc(WHY))
     );
     for d in differences(&rows, 3.0) {
-        let _ = writeln!(h, "<li>{}</li>", esc(&d));
+        let _ = writeln!(h, "<li>{}</li>", plot::html(&d, esc));
     }
     h.push_str("</ul>\n");
     for b in bench_sections(p)? {
@@ -379,7 +392,7 @@ code{{font-size:0.9em}} .code-name{{color:#888;font-size:0.75em}}\n</style></hea
             h,
             "<h2>{}</h2>\n<p>{}</p>\n<table id=\"{}\"><tr>",
             esc(b.title),
-            esc(&b.note),
+            code_spans(&esc(&b.note)),
             b.id
         );
         for c in &b.head {
@@ -451,7 +464,7 @@ code{{font-size:0.9em}} .code-name{{color:#888;font-size:0.75em}}\n</style></hea
         h,
         "<tr><td>sum over the stages</td><td></td><td></td><td>{secs:.1}</td><td>{work:.3e}</td><td></td><td></td></tr>\n</table>\n\
 <p>Wall times are those of the run that computed each object (cache hits cost nothing now). \
-Stages run side by side, so their sum is more than the run's own wall time.</p>\n"
+Where stages ran side by side (<code>run --jobs 2</code> and more, the default on two cores), their sum is more than the run's own wall time; <code>memjam log</code> gives each stage's start and end.</p>\n"
     );
     // The page checks itself: headless browsers (and the test) read the verdict from #check.
     h.push_str(
@@ -499,7 +512,8 @@ pub fn markdown(p: &Page) -> Result<String, TableError> {
     }
     let _ = write!(m, "\n## Where we differ from the paper\n\n{WHY}\n\n");
     for d in differences(&rows, 3.0) {
-        let _ = writeln!(m, "- {d}");
+        // Markdown takes the indices as inline HTML.
+        let _ = writeln!(m, "- {}", plot::html(&d, |t| t.to_string()));
     }
     for b in bench_sections(p)? {
         let _ = write!(
@@ -622,6 +636,6 @@ mod tests {
         assert!(differences(&rows, 3.0).is_empty());
         let d = differences(&rows, 1.0);
         assert_eq!(d.len(), 2);
-        assert!(d[0].starts_with("phi_c") && d[1].starts_with("beta"));
+        assert!(d[0].starts_with("φ_c") && d[1].starts_with("β"), "{d:?}");
     }
 }

@@ -19,6 +19,7 @@ use crate::model::extract::{from_c_star, from_f_nr, from_pressure};
 use crate::model::rms_difference;
 use crate::pipeline::stage::{normalise, parse, Ctx, Params, StageError, StageKind};
 use crate::pipeline::table::Table;
+use crate::stages::columns;
 
 pub static KINDS: [StageKind; 1] = [StageKind {
     name: "extract",
@@ -109,7 +110,7 @@ fn extract(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> {
     extract_shear(ctx, &k, &m, &mut summary)?;
     ctx.write_table(
         "summary",
-        &Table::new()
+        &columns::describe(Table::new()
             .str("protocol", summary.iter().map(|r| r.0.clone()).collect())
             .str("method", summary.iter().map(|r| r.1.clone()).collect())
             .u64("defined", "1", summary.iter().map(|r| r.2).collect())
@@ -118,7 +119,12 @@ fn extract(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> {
                 "rms_vs_reference",
                 "1",
                 summary.iter().map(|r| r.4).collect(),
-            ),
+            ), &[
+                ("method", "the observable phi_J(H) is inverted from (c_star, f_nr, p)"),
+                ("defined", "samples where the inversion is defined"),
+                ("compared", "samples compared with the reference"),
+                ("rms_vs_reference", "RMS of phi_J(H) minus the reference (the unloading fit's phi_J, or eq:scalejamming2)"),
+            ]),
     )
 }
 
@@ -145,14 +151,19 @@ fn extract_iso(ctx: &mut Ctx, k: &Constants, summary: &mut Vec<Scored>) -> Resul
     let [a1, a2, a3] = got;
     ctx.write_table(
         "iso",
-        &Table::new()
+        &columns::describe(Table::new()
             .f64("phi", "1", iso.get_f64("phi")?.to_vec())
             .u64("cycle", "1", cycle.to_vec())
             .i64("branch", "1", branch.to_vec())
             .f64("phi_j_c_star", "1", a1)
             .f64("phi_j_f_nr", "1", a2)
             .f64("phi_j_p", "1", a3)
-            .f64("phi_j_unloading_fit", "1", reference),
+            .f64("phi_j_unloading_fit", "1", reference), &[
+                ("phi_j_c_star", "phi_J(H) inverted from C* through eq:cstareqn (NULL: not invertible there)"),
+                ("phi_j_f_nr", "phi_J(H) inverted from f_NR through eq:fNReqn"),
+                ("phi_j_p", "phi_J(H) inverted from p through eq:pstareqn"),
+                ("phi_j_unloading_fit", "phi_J fitted on the sample's unloading branch (analyse.iso; NULL off the unloading)"),
+            ]),
     )?;
 
     Ok(())
@@ -189,14 +200,19 @@ fn extract_shear(
     let [b1, b2, b3] = got;
     ctx.write_table(
         "shear",
-        &Table::new()
+        &columns::describe(Table::new()
             .f64("eps_d", "1", eps.to_vec())
             .u64("cycle", "1", scy.to_vec())
             .i64("branch", "1", sbr.to_vec())
             .f64("phi_j_c_star", "1", b1)
             .f64("phi_j_f_nr", "1", b2)
             .f64("phi_j_p", "1", b3)
-            .f64("phi_j_scalejamming2", "1", model),
+            .f64("phi_j_scalejamming2", "1", model), &[
+                ("phi_j_c_star", "phi_J(H) inverted from C* through eq:cstareqn (NULL: not invertible there)"),
+                ("phi_j_f_nr", "phi_J(H) inverted from f_NR through eq:fNReqn"),
+                ("phi_j_p", "phi_J(H) inverted from p through eq:pstareqn"),
+                ("phi_j_scalejamming2", "phi_J under shear by eq:scalejamming2 along the first loading (NULL elsewhere)"),
+            ]),
     )?;
     Ok(())
 }

@@ -19,6 +19,7 @@ use crate::fit::{mean_sd, FitResult};
 use crate::model::meso::{Ensemble, Landscape};
 use crate::pipeline::stage::{normalise, parse, Ctx, Params, StageError, StageKind};
 use crate::pipeline::table::Table;
+use crate::stages::columns;
 
 pub static KINDS: [StageKind; 1] = [StageKind {
     name: "meso",
@@ -272,39 +273,65 @@ fn write(
 ) -> Result<(), StageError> {
     ctx.write_table(
         "compaction",
-        &Table::new()
-            .u64("seed", "1", comp.iter().map(|c| c.0).collect())
-            .f64("amplitude", "1", comp.iter().map(|c| c.1).collect())
-            .u64("m", "1", comp.iter().map(|c| c.2).collect())
-            .f64("depth", "1", comp.iter().map(|c| c.3).collect()),
+        &columns::describe(
+            Table::new()
+                .u64("seed", "1", comp.iter().map(|c| c.0).collect())
+                .f64("amplitude", "1", comp.iter().map(|c| c.1).collect())
+                .u64("m", "1", comp.iter().map(|c| c.2).collect())
+                .f64("depth", "1", comp.iter().map(|c| c.3).collect()),
+            MESO_SEED,
+        ),
     )?;
     ctx.write_table(
         "shear",
-        &Table::new()
-            .u64("seed", "1", shear.iter().map(|s| s.0).collect())
-            .f64("eps", "1", shear.iter().map(|s| s.1).collect())
-            .f64("depth", "1", shear.iter().map(|s| s.2).collect()),
+        &columns::describe(
+            Table::new()
+                .u64("seed", "1", shear.iter().map(|s| s.0).collect())
+                .f64("eps", "1", shear.iter().map(|s| s.1).collect())
+                .f64("depth", "1", shear.iter().map(|s| s.2).collect()),
+            MESO_SEED,
+        ),
     )?;
     ctx.write_table(
         "fits",
-        &Table::new()
-            .u64("seed", "1", fits.iter().map(|f| f.seed).collect())
-            .str(
-                "protocol",
-                fits.iter().map(|f| f.protocol.to_string()).collect(),
-            )
-            .f64("amplitude", "1", fits.iter().map(|f| f.amplitude).collect())
-            .str("name", fits.iter().map(|f| f.name.clone()).collect())
-            .f64("value", "1", fits.iter().map(|f| f.value).collect())
-            .f64("stderr", "1", fits.iter().map(|f| f.stderr).collect())
-            .str("error", fits.iter().map(|f| f.error.clone()).collect()),
+        &columns::describe(
+            Table::new()
+                .u64("seed", "1", fits.iter().map(|f| f.seed).collect())
+                .str(
+                    "protocol",
+                    fits.iter().map(|f| f.protocol.to_string()).collect(),
+                )
+                .f64("amplitude", "1", fits.iter().map(|f| f.amplitude).collect())
+                .str("name", fits.iter().map(|f| f.name.clone()).collect())
+                .f64("value", "1", fits.iter().map(|f| f.value).collect())
+                .f64("stderr", "1", fits.iter().map(|f| f.stderr).collect())
+                .str("error", fits.iter().map(|f| f.error.clone()).collect()),
+            &[
+                ("seed", "seed of the landscape model's random minima"),
+                (
+                    "protocol",
+                    "compaction (eq:strexp in the model's cycles) or shear",
+                ),
+                ("name", "the fitted constant"),
+                ("amplitude", "drive amplitude of the fitted run"),
+            ],
+        ),
     )?;
     ctx.write_table(
         "summary",
-        &Table::new()
-            .str("name", summary.iter().map(|s| s.0.clone()).collect())
-            .f64("mean", "1", summary.iter().map(|s| s.1).collect())
-            .f64("seed_sd", "1", summary.iter().map(|s| s.2).collect())
-            .u64("seeds", "1", summary.iter().map(|s| s.3).collect()),
+        &columns::describe(
+            Table::new()
+                .str("name", summary.iter().map(|s| s.0.clone()).collect())
+                .f64("mean", "1", summary.iter().map(|s| s.1).collect())
+                .f64("seed_sd", "1", summary.iter().map(|s| s.2).collect())
+                .u64("seeds", "1", summary.iter().map(|s| s.3).collect()),
+            &[
+                ("name", "the fitted constant"),
+                ("mean", "its mean over the model's seeds"),
+                ("seed_sd", "its standard deviation over the model's seeds"),
+            ],
+        ),
     )
 }
+
+const MESO_SEED: &[(&str, &str)] = &[("seed", "seed of the landscape model's random minima")];

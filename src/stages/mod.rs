@@ -2,6 +2,7 @@
 //! closures it derives from the code: see `pipeline/codehash`).
 
 pub mod analyse;
+pub mod columns;
 pub mod cost;
 pub mod extract;
 pub mod fit;

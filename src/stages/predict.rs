@@ -20,6 +20,7 @@ use crate::model::constitutive::{Model, Point, Shear};
 use crate::model::rms_difference;
 use crate::pipeline::stage::{normalise, parse, Ctx, Params, StageError, StageKind};
 use crate::pipeline::table::Table;
+use crate::stages::columns;
 
 pub static KINDS: [StageKind; 1] = [StageKind {
     name: "predict",
@@ -61,13 +62,51 @@ fn model_cols(t: Table, pts: &[Point], shear: bool) -> Table {
         .f64("p_model", "1", col(|p| p.p))
         .f64("c_star_model", "1", col(|p| p.c_star))
         .f64("f_nr_model", "1", col(|p| p.f_nr));
-    if shear {
+    let t = if shear {
         t.f64("tau_over_p_model", "1", col(|p| p.ratio))
             .f64("fd_model", "1", col(|p| p.fd))
     } else {
         t
-    }
+    };
+    // The isotropic table has no τ/p or F_d of the model.
+    present(t, MODEL)
 }
+
+/// [`columns::describe`] with those of `own` the table has (the lists serve several tables).
+fn present(t: Table, own: &[(&str, &str)]) -> Table {
+    let own: Vec<(&str, &str)> = own
+        .iter()
+        .copied()
+        .filter(|(n, _)| t.column(n).is_ok())
+        .collect();
+    columns::describe(t, &own)
+}
+
+/// The model's columns beside the DEM's (which keep their shared meaning).
+const MODEL: &[(&str, &str)] = &[
+    ("phi_j_model", "the model's phi_J at the sample"),
+    ("p_model", "the model's p at the sample"),
+    ("c_star_model", "the model's C* at the sample"),
+    ("f_nr_model", "the model's f_NR at the sample"),
+    ("tau_over_p_model", "the model's tau/p at the sample"),
+    ("fd_model", "the model's F_d at the sample"),
+    (
+        "phi_j0",
+        "first-cycle phi_J of the sheared state's source branch (the model's start)",
+    ),
+];
+
+/// The model alone (the paper's Fig. 11 curves): every column is the model's.
+const ALONE: &[(&str, &str)] = &[
+    ("m", "cycle M of the model's isotropic cycles"),
+    ("half", "half cycle of the model's shear, 0 = first loading"),
+    ("phi_j", "the model's phi_J"),
+    ("p", "the model's p"),
+    ("c_star", "the model's C*"),
+    ("f_nr", "the model's f_NR"),
+    ("tau_over_p", "the model's tau/p"),
+    ("fd", "the model's F_d"),
+];
 
 /// One row of the `rms` table: (protocol, quantity, RMS difference, points compared).
 type Rms = (String, String, f64, u64);
@@ -86,11 +125,20 @@ fn predict(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> {
     shear_alone(ctx, &m, path)?;
     ctx.write_table(
         "rms",
-        &Table::new()
-            .str("protocol", rms_rows.iter().map(|r| r.0.clone()).collect())
-            .str("quantity", rms_rows.iter().map(|r| r.1.clone()).collect())
-            .f64("rms", "1", rms_rows.iter().map(|r| r.2).collect())
-            .u64("points", "1", rms_rows.iter().map(|r| r.3).collect()),
+        &columns::describe(
+            Table::new()
+                .str("protocol", rms_rows.iter().map(|r| r.0.clone()).collect())
+                .str("quantity", rms_rows.iter().map(|r| r.1.clone()).collect())
+                .f64("rms", "1", rms_rows.iter().map(|r| r.2).collect())
+                .u64("points", "1", rms_rows.iter().map(|r| r.3).collect()),
+            &[
+                (
+                    "rms",
+                    "RMS difference of the model from the DEM along the DEM's own path",
+                ),
+                ("points", "samples compared"),
+            ],
+        ),
     )?;
     let source = |n: &str| {
         if borrowed.iter().any(|b| b == n) {
@@ -103,10 +151,20 @@ fn predict(v: &Value, ctx: &mut Ctx) -> Result<(), StageError> {
     let sources: Vec<String> = names.iter().map(|n| source(n)).collect();
     ctx.write_table(
         "constants_used",
-        &Table::new()
-            .str("name", names)
-            .f64("value", "1", values)
-            .str("source", sources),
+        &columns::describe(
+            Table::new()
+                .str("name", names)
+                .f64("value", "1", values)
+                .str("source", sources),
+            &[
+                ("name", "constant of the model"),
+                ("value", "the value the model used"),
+                (
+                    "source",
+                    "ours (this study's fit) or paper (borrowed where our fit has none)",
+                ),
+            ],
+        ),
     )
 }
 
@@ -175,13 +233,16 @@ fn iso_alone(ctx: &mut Ctx, m: &Model, k: &Constants, many: u64) -> Result<(), S
     let col = |f: fn(&Point) -> f64| fig.iter().map(|(_, p)| f(p)).collect::<Vec<f64>>();
     ctx.write_table(
         "fig11_iso",
-        &Table::new()
-            .u64("m", "1", fig.iter().map(|f| f.0).collect())
-            .i64("branch", "1", fig.iter().map(|f| f.1.branch).collect())
-            .f64("phi", "1", col(|p| p.phi))
-            .f64("phi_j", "1", col(|p| p.phi_j))
-            .f64("p", "1", col(|p| p.p))
-            .f64("c_star", "1", col(|p| p.c_star)),
+        &present(
+            Table::new()
+                .u64("m", "1", fig.iter().map(|f| f.0).collect())
+                .i64("branch", "1", fig.iter().map(|f| f.1.branch).collect())
+                .f64("phi", "1", col(|p| p.phi))
+                .f64("phi_j", "1", col(|p| p.phi_j))
+                .f64("p", "1", col(|p| p.p))
+                .f64("c_star", "1", col(|p| p.c_star)),
+            ALONE,
+        ),
     )
 }
 
@@ -265,14 +326,17 @@ fn shear_alone(ctx: &mut Ctx, m: &Model, s: ShearStart) -> Result<(), StageError
     let col = |f: fn(&Point) -> f64| f11.iter().map(f).collect::<Vec<f64>>();
     ctx.write_table(
         "fig11_shear",
-        &Table::new()
-            .u64("half", "1", f11.iter().map(|p| p.cycle).collect())
-            .f64("eps_d", "1", col(|p| p.eps_d))
-            .f64("phi_j", "1", col(|p| p.phi_j))
-            .f64("p", "1", col(|p| p.p))
-            .f64("c_star", "1", col(|p| p.c_star))
-            .f64("f_nr", "1", col(|p| p.f_nr))
-            .f64("tau_over_p", "1", col(|p| p.ratio))
-            .f64("fd", "1", col(|p| p.fd)),
+        &present(
+            Table::new()
+                .u64("half", "1", f11.iter().map(|p| p.cycle).collect())
+                .f64("eps_d", "1", col(|p| p.eps_d))
+                .f64("phi_j", "1", col(|p| p.phi_j))
+                .f64("p", "1", col(|p| p.p))
+                .f64("c_star", "1", col(|p| p.c_star))
+                .f64("f_nr", "1", col(|p| p.f_nr))
+                .f64("tau_over_p", "1", col(|p| p.ratio))
+                .f64("fd", "1", col(|p| p.fd)),
+            ALONE,
+        ),
     )
 }

@@ -45,11 +45,18 @@ fn panel(
     smooth: bool,
     max: usize,
     laws: Option<(Law, Law)>,
+    shear: bool,
 ) -> Option<Panel> {
     if r.is_empty() {
         return None;
     }
-    let mut p = Panel::new(title, "φ/φ_J − 1", y_label);
+    // The shears' saturation states are placed against φ_c (the fit's φ_J for them).
+    let x_label = if shear {
+        "φ/φ_c − 1"
+    } else {
+        "φ/φ_J − 1"
+    };
+    let mut p = Panel::new(title, x_label, y_label);
     let pick = |k: usize| -> Vec<(f64, f64)> {
         r.iter()
             .filter(|q| q[k].is_finite())
@@ -127,7 +134,15 @@ pub fn fig_table1(d: &Data) -> Option<Figure> {
             ("p", "eq:pstareqn", "p", false),
         ] {
             let title = format!("{label} ({name}), {what}");
-            if let Some(p) = panel(&title, label, &rows(u, q, branches), smooth, 1500, None) {
+            if let Some(p) = panel(
+                &title,
+                label,
+                &rows(u, q, branches),
+                smooth,
+                1500,
+                None,
+                branches == "shear",
+            ) {
                 panels.push(p);
             }
         }
@@ -184,6 +199,7 @@ pub fn fig_table2(d: &Data) -> Option<Figure> {
             true,
             500,
             laws,
+            true,
         );
         if p.is_none() {
             missing.push(*label);
@@ -198,7 +214,7 @@ pub fn fig_table2(d: &Data) -> Option<Figure> {
         id: "fitT2".into(),
         title: "Table 2 — the growth fits over their data".into(),
         caption: d.caption(&format!(
-            "Each shear state's growth constants (from eq:stressratioeqn and eq:fabriceqn fitted along its first loading, ± their standard errors as bars) against φ/φ_J − 1, with eq:QaQceqn {} and at the paper's Table 2 (black, dashed). β_s and β_F come only from states whose τ/p or F_d rises to its maximum (fit parameter table2_rising_only, default: a decay's rate is not a growth rate); error bars longer than a quarter of the data's span beyond it are cut there.{}",
+            "Each shear state's growth constants (from eq:stressratioeqn and eq:fabriceqn fitted along its first loading, ± their standard errors as bars) against φ/φ_c − 1 (the fit's φ_c; with its table2_phi_c = false, each state's ¹φ_J), with eq:QaQceqn {} and at the paper's Table 2 (black, dashed). β_s and β_F come only from states whose τ/p or F_d rises to its maximum (fit parameter table2_rising_only, default: a decay's rate is not a growth rate); error bars longer than a quarter of the data's span beyond it are cut there.{}",
             match fitted.len() {
                 0 => "(our fit determined none of its Q_a, Q_c, Ψ: the constants table says why)".to_string(),
                 4 => "at our fitted Q_a, Q_c, Ψ (red)".to_string(),

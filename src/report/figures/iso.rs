@@ -24,10 +24,13 @@ pub fn fig1a(d: &Data) -> Option<Figure> {
     let mut main = Panel::new("(a) p against φ", "φ", "p").log_y();
     let mut inset = Panel::new("(a, inset) near jamming", "φ", "p").log_y();
     let hi = *pms.last()?;
-    let marks = [(Mark::Triangle, 2usize), (Mark::Circle, 0)];
+    let marks = [Mark::Triangle, Mark::Circle];
+    // A φ_max has the colour it has in every figure (its place among the scene's φ_max).
+    let all = d.phi_maxes();
     for (k, &pm) in pms.iter().enumerate() {
         let t = d.comp_of(seed, pm)?;
-        let (mark, col) = marks[if pms.len() == 1 { 1 } else { k }];
+        let mark = marks[if pms.len() == 1 { 1 } else { k }];
+        let col = all.iter().position(|&x| x == pm).unwrap_or(k);
         for (b, hollow, what) in [(1, true, "loading"), (-1, false, "unloading")] {
             let s = Series::new(
                 format!("φ_max = {pm}, M = 1 {what}"),
@@ -53,12 +56,10 @@ pub fn fig1a(d: &Data) -> Option<Figure> {
     let m = max_cycle(t);
     if m > 1 {
         for (b, hollow) in [(1, true), (-1, false)] {
-            let name = if b == 1 {
-                format!("φ_max = {hi}, M = {m} loading")
-            } else {
-                format!("M = {m} unloading")
-            };
-            let s = Series::new(name, xy(t, "phi", "p", on(t, m, b)), Mark::Square, 1)
+            let what = if b == 1 { "loading" } else { "unloading" };
+            let name = format!("φ_max = {hi}, M = {m} {what}");
+            // Black: a cycle, not another φ_max.
+            let s = Series::new(name, xy(t, "phi", "p", on(t, m, b)), Mark::Square, 7)
                 .hollow_if(hollow);
             main.push(s.clone());
             inset.push(s);
@@ -184,7 +185,7 @@ pub fn fig1b(d: &Data) -> Option<Figure> {
 }
 
 /// Fig. 2a: φ_J after M cycles for every φ_max (seed mean, seeds as small crosses) with the
-/// stretched exponential eq:strexp through our fitted μ, β_i and φ_J^∞(φ_max).
+/// stretched exponential eq:strexp through our fitted μ, β_i and ^∞φ_J(φ_max).
 pub fn fig2a(d: &Data) -> Option<Figure> {
     let mut p = Panel::new("(a) φ_J against M", "M", "φ_J").log_x();
     let (mut lines, mut missing) = (0, Vec::new());
@@ -245,9 +246,10 @@ pub fn fig2a(d: &Data) -> Option<Figure> {
         id: "fig2a".into(),
         title: "Fig. 2a — jamming density after M cycles".into(),
         caption: d.caption(&format!(
-            "φ_J of each unloading branch against the cycle number M, mean over seeds (circles) and each seed (crosses){}{}",
+            "φ_J of each unloading branch against the cycle number M, {}{}{}",
+            if d.seeds().len() > 1 { "mean over seeds (circles) and each seed (crosses)" } else { "one seed (circles)" },
             if lines > 0 {
-                "; lines: eq:strexp with our μ, β_i and φ_J^∞(φ_max)"
+                "; lines: eq:strexp with our μ, β_i and ^∞φ_J(φ_max)"
             } else {
                 ""
             },
@@ -255,7 +257,7 @@ pub fn fig2a(d: &Data) -> Option<Figure> {
                 ".".to_string()
             } else {
                 format!(
-                    "; no eq:strexp line at φ_max = {}: the fit did not determine μ, β_i or φ_J^∞ there.",
+                    "; no eq:strexp line at φ_max = {}: the fit did not determine μ, β_i or ^∞φ_J there.",
                     missing.join(", ")
                 )
             }
@@ -265,8 +267,8 @@ pub fn fig2a(d: &Data) -> Option<Figure> {
     })
 }
 
-/// Fig. 2b: φ_J^1 and φ_J^∞ against φ_max with eq:asymptoticrelation; the J-segment
-/// [φ_c, φ_J^∞(max)] shaded.
+/// Fig. 2b: ¹φ_J and ^∞φ_J against φ_max with eq:asymptoticrelation; the J-segment
+/// [φ_c, ^∞φ_J(max)] shaded.
 pub fn fig2b(d: &Data) -> Option<Figure> {
     let pms = d.phi_maxes();
     let first: Vec<(f64, f64)> = pms
@@ -280,7 +282,7 @@ pub fn fig2b(d: &Data) -> Option<Figure> {
     if first.is_empty() && inf.is_empty() {
         return None;
     }
-    let mut p = Panel::new("(b) φ_J^1 and φ_J^∞ against φ_max", "φ_max", "φ_J");
+    let mut p = Panel::new("(b) ¹φ_J and ^∞φ_J against φ_max", "φ_max", "φ_J");
     let no_first = first.is_empty();
     p.push(Series::new("¹φ_J (M = 1)", first, Mark::Circle, 0).size(4));
     p.push(Series::new("^∞φ_J (eq:strexp)", inf.clone(), Mark::Square, 1).size(4));
@@ -305,16 +307,16 @@ pub fn fig2b(d: &Data) -> Option<Figure> {
             y1: top,
             label: format!("J-segment [{}, {}]", num(c), num(top)),
         });
-        drawn.push("line: eq:asymptoticrelation with our α_max and β; shaded: the J-segment from our φ_c to the largest φ_J^∞");
+        drawn.push("line: eq:asymptoticrelation with our α_max and β; shaded: the J-segment from our φ_c to the largest ^∞φ_J");
     }
     let points = match (inf.is_empty(), no_first) {
         (false, false) => {
-            "Our ¹φ_J (first cycle) and φ_J^∞ (the stretched exponential's limit) against φ_max"
+            "Our ¹φ_J (first cycle) and ^∞φ_J (the stretched exponential's limit) against φ_max"
         }
         (true, _) => {
-            "Our ¹φ_J (first cycle) against φ_max (no φ_J^∞: the fit of eq:strexp did not converge)"
+            "Our ¹φ_J (first cycle) against φ_max (no ^∞φ_J: the fit of eq:strexp did not converge)"
         }
-        (false, true) => "Our φ_J^∞ (the stretched exponential's limit) against φ_max",
+        (false, true) => "Our ^∞φ_J (the stretched exponential's limit) against φ_max",
     };
     let rest = if drawn.is_empty() {
         "; no eq:asymptoticrelation line: the fit did not determine φ_c, α_max or β.".to_string()

@@ -335,6 +335,7 @@ pub fn fig13(d: &Data) -> Option<Figure> {
     let t = d.extract.as_ref()?.get("shear")?;
     let first = on(t, 1, 1);
     let mut p = Panel::new("φ_J(H) under shear, first loading", "ε_d", "φ_J(H)");
+    let mut drawn_from = Vec::new();
     for (k, (c, n)) in [
         ("phi_j_c_star", "from C*"),
         ("phi_j_f_nr", "from f_NR"),
@@ -343,22 +344,24 @@ pub fn fig13(d: &Data) -> Option<Figure> {
     .iter()
     .enumerate()
     {
+        let pts = xy(t, "eps_d", c, &first);
+        if pts.iter().any(|q| q.0.is_finite() && q.1.is_finite()) {
+            drawn_from.push(&n[5..]);
+        }
         p.push(
             Series::new(
                 *n,
-                xy(t, "eps_d", c, &first),
+                pts,
                 [Mark::Circle, Mark::Square, Mark::Triangle][k],
                 [2usize, 3, 0][k],
             )
             .size(2),
         );
     }
-    p.push(Series::new(
-        "eq:scalejamming2",
-        xy(t, "eps_d", "phi_j_scalejamming2", &first),
-        Mark::Line,
-        7,
-    ));
+    let line = xy(t, "eps_d", "phi_j_scalejamming2", &first);
+    let model = line.iter().any(|q| q.0.is_finite() && q.1.is_finite());
+    p.push(Series::new("eq:scalejamming2", line, Mark::Line, 7));
+    let mut vertical = false;
     if let Some(f) = d.focus {
         p.guide(Guide::H {
             y: f.phi,
@@ -373,6 +376,7 @@ pub fn fig13(d: &Data) -> Option<Figure> {
                 .copied()
         });
         if let Some(e) = e.filter(|e| e.is_finite()) {
+            vertical = true;
             p.guide(Guide::V {
                 x: e,
                 label: format!("ε_SJ = {}", num(e)),
@@ -386,8 +390,11 @@ pub fn fig13(d: &Data) -> Option<Figure> {
         id: "fig13".into(),
         title: "Fig. 13 — φ_J(H) extracted under shear".into(),
         caption: d.caption(&format!(
-            "φ_J(H) computed back from C*, f_NR and p along the first shear loading of {}; line: eq:scalejamming2 with our constants; horizontal: the state's φ; vertical: its ε_SJ (C* ≥ 6).",
-            d.focus.map(|f| format!("the state at φ = {}", f.phi)).unwrap_or_else(|| "the focus state".into())
+            "φ_J(H) computed back from {} along the first shear loading of {}{}; horizontal: the state's φ{}.",
+            drawn_from.join(", "),
+            d.focus.map(|f| format!("the state at φ = {}", f.phi)).unwrap_or_else(|| "the focus state".into()),
+            if model { "; line: eq:scalejamming2 with our constants" } else { " (no eq:scalejamming2 line: the fit did not determine its constants)" },
+            if vertical { format!("; vertical: its ε_SJ (C* ≥ {})", d.c0()) } else { format!(" (no ε_SJ: it did not reach C* ≥ {} on its first loading)", d.c0()) }
         )),
         panels: vec![p],
         cols: 1,

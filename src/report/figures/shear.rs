@@ -26,7 +26,7 @@ fn focus_caption(d: &Data) -> String {
 pub fn fig3b(d: &Data) -> Option<Figure> {
     let t = d.focus_run(&d.shear)?.tables.get("series")?;
     let first = on(t, 1, 1);
-    let mut a = Panel::new("(b) C* against f_NR, first loading", "f_NR", "C*");
+    let mut a = Panel::new("(b, left) C* against f_NR, first loading", "f_NR", "C*");
     a.push(Series::new("C*", xy(t, "f_nr", "c_star", &first), Mark::Circle, 0).size(3));
     let (c0, fnr) = (d.c0(), d.fnr_threshold());
     a.guide(Guide::H {
@@ -39,7 +39,7 @@ pub fn fig3b(d: &Data) -> Option<Figure> {
     });
     let mut panels = vec![a];
     if has_xi(t) {
-        let mut b = Panel::new("(b) strong-network extent ξ/L", "f_NR", "ξ/L");
+        let mut b = Panel::new("(b, right) strong-network extent ξ/L", "f_NR", "ξ/L");
         for (k, (c, n)) in [
             ("xi_x", "ξ_x/L_x (extension)"),
             ("xi_y", "ξ_y/L_y (compression)"),
@@ -306,7 +306,7 @@ pub fn fig6a(d: &Data) -> Option<Figure> {
     };
     p.push(
         Series::new(
-            "shear jammed from ε_SJ (C* ≥ 6)",
+            format!("shear jammed from ε_SJ (C* ≥ {})", d.c0()),
             pick(&|r| !r.4 && r.3.is_finite(), &|e| e),
             Mark::Circle,
             0,
@@ -332,9 +332,11 @@ pub fn fig6a(d: &Data) -> Option<Figure> {
         .size(4),
     );
     let (c, j) = (d.constant(names::PHI_C), d.phi_j(None, pm, 1));
+    let mut line = false;
     if let (Some(c), Some(j), Some(e0), Some(a)) =
         (c, j, d.constant(names::EPS0), d.constant(names::ALPHA))
     {
+        line = true;
         p.push(Series::new(
             format!("master curve, our ε^0 = {}, α = {}", num(e0), num(a)),
             curve(c + 1e-3 * (j - c), j - 1e-3 * (j - c), 100, false, |phi| {
@@ -361,7 +363,14 @@ pub fn fig6a(d: &Data) -> Option<Figure> {
         id: "fig6a".into(),
         title: "Fig. 6a — phase diagram".into(),
         caption: d.caption(&format!(
-            "States from φ_max = {pm} (M = 1): the strain at which each first jams under shear (C* ≥ 6, its first crossing), states that did not within ±{amplitude}, and states jammed before shear. Line: eq:scalejamming with our ε⁰ and α; below it fragile/unjammed, above shear jammed."
+            "States from φ_max = {pm} (M = 1): the strain at which each first jams under shear (C* ≥ {}, its first crossing), states that did not within ±{}, and states jammed before shear. {}",
+            d.c0(),
+            num(amplitude),
+            if line {
+                "Line: eq:scalejamming with our ε⁰ and α; below it fragile/unjammed, above shear jammed."
+            } else {
+                "No eq:scalejamming line: the fit did not determine ε⁰ and α at this scene."
+            }
         )),
         panels: vec![p],
         cols: 1,
@@ -378,6 +387,7 @@ pub fn fig6b(d: &Data) -> Option<Figure> {
     pms.sort_by(f64::total_cmp);
     pms.dedup();
     let mut a = Panel::new("(b) ε_SJ against φ", "φ", "ε_SJ");
+    let mut lines = 0;
     let (c, e0, al) = (
         d.constant(names::PHI_C),
         d.constant(names::EPS0),
@@ -404,6 +414,7 @@ pub fn fig6b(d: &Data) -> Option<Figure> {
                     Mark::Line,
                     k,
                 ));
+                lines += 1;
             }
         }
     }
@@ -411,17 +422,15 @@ pub fn fig6b(d: &Data) -> Option<Figure> {
     if let Some(t) = d.fit.as_ref().and_then(|f| f.get("master")) {
         let crit = t.get_str("criterion").unwrap_or(&[]);
         // Colours from the palette's end: the left panel's colours are the φ_max.
-        for (k, (c, n)) in [
-            ("cstar", "C* ≥ 6"),
-            ("fnr", "f_NR ≥ 0.82"),
-            ("perc", "percolation"),
-        ]
-        .iter()
-        .enumerate()
-        {
+        let criteria = [
+            ("cstar", format!("C* ≥ {}", d.c0())),
+            ("fnr", format!("f_NR ≥ {}", d.fnr_threshold())),
+            ("perc", "percolation".to_string()),
+        ];
+        for (k, (c, n)) in criteria.iter().enumerate() {
             b.push(
                 Series::new(
-                    *n,
+                    n.as_str(),
                     xy(t, "x", "eps_sj", |i| {
                         crit.get(i).map(String::as_str) == Some(*c)
                     }),
@@ -432,6 +441,7 @@ pub fn fig6b(d: &Data) -> Option<Figure> {
             );
         }
     }
+    let master = e0.is_some() && al.is_some();
     if let (Some(e0), Some(al)) = (e0, al) {
         b.push(Series::new(
             format!("master curve, our ε^0 = {}, α = {}", num(e0), num(al)),
@@ -444,7 +454,20 @@ pub fn fig6b(d: &Data) -> Option<Figure> {
     Some(Figure {
         id: "fig6b".into(),
         title: "Fig. 6b — shear jamming strain and its collapse".into(),
-        caption: d.caption("The first-loading strain to shear jam (C* ≥ 6) against φ for states from each φ_max (M = 1), lines eq:scalejamming with our ε⁰, α and each φ_max's ¹φ_J; right: every criterion's ε_SJ against the scaled distance, with the fitted master curve."),
+        caption: d.caption(&format!(
+            "The first-loading strain to shear jam (C* ≥ {}) against φ for states from each φ_max (M = 1){}; right: every criterion's ε_SJ against the scaled distance, {}",
+            d.c0(),
+            if lines > 0 {
+                ", lines eq:scalejamming with our ε⁰, α and each φ_max's ¹φ_J"
+            } else {
+                " (no eq:scalejamming lines: the fit did not determine ε⁰ and α, or φ_c and ¹φ_J)"
+            },
+            if master {
+                "with the fitted master curve and the paper's (dashed)."
+            } else {
+                "with the paper's master curve (dashed); ours is not drawn: the fit did not determine ε⁰ and α."
+            }
+        )),
         panels: vec![a, b],
         cols: 2,
     })

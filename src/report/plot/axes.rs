@@ -5,7 +5,7 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 
 use super::legend::GuideStyles;
-use super::style::{dashes, draw_marker, error_bar, BAND, GUIDES, PAPER};
+use super::style::{dashes, draw_marker, error_bar, polyline, BAND, GUIDES, PAPER};
 use super::text::{rich, Anchor};
 use super::*;
 
@@ -319,11 +319,7 @@ impl Draw<'_> {
             let col = color(se.color);
             let z = se.size * k;
             match se.mark {
-                Mark::Line => {
-                    c.draw_series(LineSeries::new(pts, col.stroke_width(2 * k)))
-                        .map_err(s)?;
-                }
-                Mark::Dashed => {
+                Mark::Line | Mark::Dashed => {
                     let plot = c.plotting_area();
                     let pixels = plot.strip_coord_spec();
                     let (bx, by) = pixels.get_base_pixel();
@@ -332,11 +328,14 @@ impl Draw<'_> {
                         .map(|q| plot.map_coordinate(q))
                         .map(|a| ((a.0 - bx) as f64, (a.1 - by) as f64))
                         .collect();
-                    let (on, off) = (self.px(7) as f64, self.px(5) as f64);
-                    for d in dashes(&px, on, on + off) {
-                        pixels
-                            .draw(&PathElement::new(d, col.stroke_width(2 * k)))
-                            .map_err(s)?;
+                    let pieces = if se.mark == Mark::Line {
+                        vec![px.iter().map(|q| (q.0 as i32, q.1 as i32)).collect()]
+                    } else {
+                        let (on, off) = (self.px(7) as f64, self.px(5) as f64);
+                        dashes(&px, on, on + off)
+                    };
+                    for d in pieces {
+                        polyline(&pixels, &d, col, 2 * k, self.svg).map_err(s)?;
                     }
                 }
                 Mark::ErrorBar => {

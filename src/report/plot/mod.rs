@@ -278,6 +278,9 @@ impl Figure {
             .f64("y", "1", y)
             .describe(&[
                 ("panel", "panel index, left to right, top to bottom (0-based)"),
+                ("panel_title", "the panel's title"),
+                ("x_label", "the panel's x axis label (the quantity and its unit)"),
+                ("y_label", "the panel's y axis label (the quantity and its unit)"),
                 ("series", "the legend label (NULL: a series without one, e.g. a fit drawn with its data)"),
                 ("kind", "data (a plotted point), guide (our reference line or span), paper (the paper's reference value)"),
                 ("mark", "how it is drawn: circle, square, triangle, cross, line, dashed, errorbar (rows in pairs: the bar's lower and upper end); vline, hline, vband, hband"),

@@ -84,6 +84,43 @@ pub(super) fn draw_marker<DB: DrawingBackend>(
     }
 }
 
+/// A polyline `width` pixels wide. The bitmap backend strokes a wide path by the outline of
+/// its offset polygon, which comes out hollow, or as specks, where segments are short or
+/// turn back on themselves (Fig. 11's steps in C*); there the line is filled segment by
+/// segment, with round joints. An SVG keeps the path (the browser strokes it).
+pub(super) fn polyline<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    pts: &[(i32, i32)],
+    col: RGBColor,
+    width: u32,
+    svg: bool,
+) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
+    if svg || width <= 1 {
+        return area.draw(&PathElement::new(pts.to_vec(), col.stroke_width(width)));
+    }
+    let h = width as f64 / 2.0;
+    for w in pts.windows(2) {
+        let (a, b) = (w[0], w[1]);
+        let (dx, dy) = ((b.0 - a.0) as f64, (b.1 - a.1) as f64);
+        let len = dx.hypot(dy);
+        if len > 0.0 {
+            let (nx, ny) = (-dy / len * h, dx / len * h);
+            let off = |p: (i32, i32), s: f64| {
+                (
+                    (p.0 as f64 + s * nx).round() as i32,
+                    (p.1 as f64 + s * ny).round() as i32,
+                )
+            };
+            let quad = vec![off(a, 1.0), off(b, 1.0), off(b, -1.0), off(a, -1.0)];
+            area.draw(&Polygon::new(quad, col.filled()))?;
+        }
+    }
+    for &p in pts {
+        area.draw(&Circle::new(p, width / 2, col.filled()))?;
+    }
+    Ok(())
+}
+
 /// A vertical bar from `y.0` to `y.1` at `x`, with caps `z` pixels wide on each side.
 pub(super) fn error_bar<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,

@@ -233,6 +233,12 @@ fn indices(content: &str, font_size: f64) -> String {
     }
     let size = font_size * 1.24;
     let (mut out, mut normal, mut index) = (String::new(), String::new(), String::new());
+    // The text's own dy (plotters centres it by 0.5ex) moves its first character; a tspan
+    // at that character would replace it (¹φ_J then sits above its swatch). A zero-width
+    // space takes the text's dy, and the index's dy is relative to it.
+    if content.starts_with([SUB_MARK, SUP_MARK]) {
+        out.push('\u{200B}');
+    }
     // The baseline offset the next piece starts from, and the index being read.
     let (mut shift, mut open): (f64, Option<f64>) = (0.0, None);
     let flush_normal = |out: &mut String, normal: &mut String, shift: &mut f64| {

@@ -22,6 +22,7 @@ use crate::fit::relations::fit_approach;
 use crate::fit::{mean_sd, names, FitResult};
 use crate::pipeline::stage::{normalise, parse, Ctx, Params, StageError, StageKind};
 use crate::pipeline::table::Table;
+use crate::stages::columns;
 
 pub static KIND: StageKind = StageKind {
     name: "analyse.shear",
@@ -232,7 +233,7 @@ fn halves_table(
         .get_bool("relaxed")
         .map(|v| v.to_vec())
         .unwrap_or(vec![false; n]);
-    Ok(Table::new()
+    let t = Table::new()
         .u64("seed", "1", a.labels.seed_col(n))
         .f64("phi_max", "1", a.labels.phi_max_col(n))
         .f64("phi", "1", vec![phi0; n])
@@ -260,7 +261,52 @@ fn halves_table(
         .f64("sat_c", "1", sat_col("c")?)
         .f64("sat_fv", "1", sat_col("fv")?)
         .f64("sat_fd", "1", sat_col("fd")?)
-        .bool("sat_relaxed", relaxed))
+        .bool("sat_relaxed", relaxed);
+    Ok(columns::describe(
+        t,
+        &[
+            ("cycle", "shear cycle of the half cycle, 1-based"),
+            ("branch", "+1 towards +amplitude, -1 towards -amplitude"),
+            (
+                "eps_start",
+                "eps_d at the half cycle's start (the strains of this row are counted from it)",
+            ),
+            (
+                "resisted",
+                "whether C* stayed >= C0 through the half cycle (a reversal it resisted)",
+            ),
+            ("sat_p", "p of the relaxed state at the half cycle's end"),
+            (
+                "sat_tau",
+                "tau of the relaxed state at the half cycle's end",
+            ),
+            (
+                "sat_ratio",
+                "tau/p of the relaxed state at the half cycle's end",
+            ),
+            (
+                "sat_c_star",
+                "C* of the relaxed state at the half cycle's end",
+            ),
+            (
+                "sat_f_nr",
+                "f_NR of the relaxed state at the half cycle's end",
+            ),
+            ("sat_c", "C of the relaxed state at the half cycle's end"),
+            (
+                "sat_fv",
+                "isotropic fabric of the relaxed state at the half cycle's end",
+            ),
+            (
+                "sat_fd",
+                "deviatoric fabric of the relaxed state at the half cycle's end",
+            ),
+            (
+                "sat_relaxed",
+                "whether that relaxation became calm before its step limit",
+            ),
+        ],
+    ))
 }
 
 /// The growth fits of the first loading: τ/p from the C* shear-jamming point `from` on
@@ -319,7 +365,7 @@ fn summary_table(
     };
     let err = |g: &Result<FitResult, String>| g.as_ref().err().cloned().unwrap_or_default();
     let (g_ratio, g_fd) = (&g.ratio, &g.fd);
-    Table::new()
+    let t = Table::new()
         .u64("seed", "1", a.labels.seed_col(1))
         .f64("phi_max", "1", a.labels.phi_max_col(1))
         .f64("phi", "1", vec![phi0])
@@ -347,5 +393,50 @@ fn summary_table(
         .f64("fd_0", "1", vec![val(g_fd, 1, false)])
         .f64("beta_f", "1", vec![val(g_fd, 2, false)])
         .f64("beta_f_se", "1", vec![val(g_fd, 2, true)])
-        .str("fd_error", vec![err(g_fd)])
+        .str("fd_error", vec![err(g_fd)]);
+    columns::describe(
+        t,
+        &[
+            ("phi", "volume fraction of the sheared state"),
+            (
+                "jammed_initially",
+                "whether C* >= C0 throughout the first loading (jammed before shear)",
+            ),
+            ("reversals", "number of reversals sheared through"),
+            (
+                "resisted",
+                "reversals the state resisted (C* never below C0)",
+            ),
+            ("rejammed", "reversals after which the state re-jammed"),
+            (
+                "eps_sj_r",
+                "mean strain after a reversal until the state re-jams",
+            ),
+            (
+                "eps_sj_r_sd",
+                "standard deviation of that strain over the reversals",
+            ),
+            (
+                "ratio_max",
+                "(tau/p)_max of eq:stressratioeqn on the first loading",
+            ),
+            ("ratio_max_se", "standard error of ratio_max"),
+            ("ratio_0", "(tau/p) at the fit's start"),
+            ("beta_s", "growth rate beta_s of eq:stressratioeqn"),
+            ("beta_s_se", "standard error of beta_s"),
+            (
+                "ratio_error",
+                "why the tau/p fit is missing (empty when there is one)",
+            ),
+            ("fd_max", "F_d,max of eq:fabriceqn on the first loading"),
+            ("fd_max_se", "standard error of fd_max"),
+            ("fd_0", "F_d at the fit's start"),
+            ("beta_f", "growth rate beta_F of eq:fabriceqn"),
+            ("beta_f_se", "standard error of beta_f"),
+            (
+                "fd_error",
+                "why the F_d fit is missing (empty when there is one)",
+            ),
+        ],
+    )
 }

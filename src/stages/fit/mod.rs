@@ -39,6 +39,7 @@ use crate::fit::paper::reference;
 use crate::fit::{mean_sd, names};
 use crate::pipeline::stage::{normalise, parse, Ctx, Params, StageError, StageKind};
 use crate::pipeline::table::Table;
+use crate::stages::columns;
 use data::{read, Data};
 use out::{Constant, Out};
 use steps::compute;
@@ -230,7 +231,7 @@ fn constants(rows: &[Constant], spread: &[(f64, u64)], p: &FitParams) -> Table {
             (c.value - r.0) / (se * se + pm * pm).sqrt()
         })
         .collect();
-    Table::new()
+    let t = Table::new()
         .str("name", rows.iter().map(|c| c.name.clone()).collect())
         .str(
             "equation",
@@ -251,7 +252,21 @@ fn constants(rows: &[Constant], spread: &[(f64, u64)], p: &FitParams) -> Table {
         .f64("diff_sigma", "1", diff_sigma)
         .str("scene", vec![p.scene.clone(); rows.len()])
         .str("error", rows.iter().map(|c| c.error.clone()).collect())
-        .str("flag", rows.iter().map(|c| c.flag.clone()).collect())
+        .str("flag", rows.iter().map(|c| c.flag.clone()).collect());
+    columns::describe(
+        t,
+        &[
+            ("equation", "the paper's equation label the constant belongs to"),
+            ("stderr", "standard error: the fit's, or the seed spread over sqrt(seeds) where that is larger"),
+            ("stderr_fit", "the fit's own standard error"),
+            ("points", "points the fit used"),
+            ("paper", "the paper's value (NULL: the paper gives none)"),
+            ("paper_pm", "the paper's stated uncertainty (NULL: none stated)"),
+            ("diff_sigma", "(ours - paper) in units of the combined uncertainty"),
+            ("scene", "the scene the constants were fitted on"),
+            ("flag", "a caveat on the value (empty: none)"),
+        ],
+    )
 }
 
 /// The points the report draws (master curves, reversals, the fits' data) and the scene's
@@ -260,22 +275,41 @@ fn write_points(ctx: &mut Ctx, all: &Out, p: &FitParams) -> Result<(), StageErro
     let m = &all.master;
     ctx.write_table(
         "master",
-        &Table::new()
-            .u64("seed", "1", m.iter().map(|r| r.0).collect())
-            .f64("phi_max", "1", m.iter().map(|r| r.1).collect())
-            .f64("phi", "1", m.iter().map(|r| r.2).collect())
-            .f64("x", "1", m.iter().map(|r| r.3).collect())
-            .f64("eps_sj", "1", m.iter().map(|r| r.4).collect())
-            .str("criterion", m.iter().map(|r| r.5.to_string()).collect()),
+        &columns::describe(
+            Table::new()
+                .u64("seed", "1", m.iter().map(|r| r.0).collect())
+                .f64("phi_max", "1", m.iter().map(|r| r.1).collect())
+                .f64("phi", "1", m.iter().map(|r| r.2).collect())
+                .f64("x", "1", m.iter().map(|r| r.3).collect())
+                .f64("eps_sj", "1", m.iter().map(|r| r.4).collect())
+                .str("criterion", m.iter().map(|r| r.5.to_string()).collect()),
+            &[
+                (
+                    "x",
+                    "scaled distance (phi - phi_c)/(phi_J - phi_c) of eq:scalejamming",
+                ),
+                (
+                    "eps_sj",
+                    "shear-jamming strain of the state by the criterion",
+                ),
+                (
+                    "criterion",
+                    "the shear-jamming criterion (C*, f_NR or percolation)",
+                ),
+            ],
+        ),
     )?;
     let r = &all.reversal;
     ctx.write_table(
         "reversal",
-        &Table::new()
-            .u64("seed", "1", r.iter().map(|r| r.0).collect())
-            .f64("phi_max", "1", r.iter().map(|r| r.1).collect())
-            .f64("phi", "1", r.iter().map(|r| r.2).collect())
-            .f64("eps_sj_r", "1", r.iter().map(|r| r.3).collect()),
+        &columns::describe(
+            Table::new()
+                .u64("seed", "1", r.iter().map(|r| r.0).collect())
+                .f64("phi_max", "1", r.iter().map(|r| r.1).collect())
+                .f64("phi", "1", r.iter().map(|r| r.2).collect())
+                .f64("eps_sj_r", "1", r.iter().map(|r| r.3).collect()),
+            &[],
+        ),
     )?;
     let u = &all.used;
     ctx.write_table(
@@ -303,8 +337,17 @@ fn write_points(ctx: &mut Ctx, all: &Out, p: &FitParams) -> Result<(), StageErro
     // The scene's thresholds the constants depend on, for whoever reads them (the report).
     ctx.write_table(
         "thresholds",
-        &Table::new()
-            .str("name", vec!["c0".into(), "fnr_threshold".into()])
-            .f64("value", "1", vec![p.c0, p.fnr_threshold]),
+        &columns::describe(
+            Table::new()
+                .str("name", vec!["c0".into(), "fnr_threshold".into()])
+                .f64("value", "1", vec![p.c0, p.fnr_threshold]),
+            &[
+                (
+                    "name",
+                    "the scene's threshold: c0 (C* criterion), fnr_threshold (f_NR criterion)",
+                ),
+                ("value", "its value"),
+            ],
+        ),
     )
 }
