@@ -127,8 +127,8 @@ fn known(base: &str) -> Option<String> {
         "alpha_max" => "α_max".to_string(),
         "alpha" => "α".to_string(),
         "beta" => "β".to_string(),
-        "eps0" => "ε₀".to_string(),
-        "eps0_r" => "ε₀,R".to_string(),
+        "eps0" => "ε⁰".to_string(),
+        "eps0_r" => "ε⁰,R".to_string(),
         "p0" => "p₀".to_string(),
         "gamma_p" => "γ_p".to_string(),
         "c1" => "C₁".to_string(),
@@ -146,7 +146,7 @@ mod tests {
     fn code_names_read_as_the_papers_symbols() {
         assert_eq!(symbol("phi_j_first@0.68"), "¹φ_J(0.68)");
         assert_eq!(symbol("phi_j_inf@0.73"), "^∞φ_J(0.73)");
-        assert_eq!(symbol("eps0_fnr"), "ε₀ (f_NR)");
+        assert_eq!(symbol("eps0_fnr"), "ε⁰ (f_NR)");
         assert_eq!(symbol("c1_shear"), "C₁ (shear)");
         assert_eq!(symbol("beta_s_qa"), "Q_a of β_s");
         assert_eq!(symbol("ratio_max_psi"), "Ψ of (τ/p)^max");

@@ -115,7 +115,9 @@ pub fn fig1b(d: &Data) -> Option<Figure> {
     let mut p = Panel::new("(b) scaled pressure", "−ε_v = ln(φ/φ_J)", "p φ_J / (φ C)")
         .log_x()
         .log_y();
-    let styles = [(Mark::Triangle, 2usize), (Mark::Circle, 0)];
+    let marks = [Mark::Triangle, Mark::Circle];
+    // Colours as in Fig. 1a: a φ_max's place among the scene's, black for cycle M.
+    let all = d.phi_maxes();
     for (k, &pm) in pms.iter().enumerate() {
         let Some(run) = d.iso.iter().find(|r| r.seed == seed && r.phi_max == pm) else {
             continue;
@@ -123,7 +125,8 @@ pub fn fig1b(d: &Data) -> Option<Figure> {
         let (Some(b), Some(f)) = (run.tables.get("branches"), run.tables.get("phi_j")) else {
             continue;
         };
-        let (mark, col) = styles[if pms.len() == 1 { 1 } else { k }];
+        let mark = marks[if pms.len() == 1 { 1 } else { k }];
+        let col = all.iter().position(|&x| x == pm).unwrap_or(k);
         let last = max_cycle(b);
         let cycles: Vec<u64> = if last > 1 && k + 1 == pms.len() {
             vec![1, last]
@@ -147,7 +150,7 @@ pub fn fig1b(d: &Data) -> Option<Figure> {
             let (mk, cl) = if m == 1 {
                 (mark, col)
             } else {
-                (Mark::Square, 1)
+                (Mark::Square, 7)
             };
             p.push(Series::new(format!("φ_max = {pm}, M = {m}"), pts.clone(), mk, cl).size(3));
             // The branch's own eq:pstar fit.

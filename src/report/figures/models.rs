@@ -20,7 +20,10 @@ fn borrowed_note(b: &[String]) -> String {
     } else {
         format!(
             "The paper's values stand in for the constants we did not fit: {}.",
-            b.join(", ")
+            b.iter()
+                .map(|n| crate::report::names::symbol(n))
+                .collect::<Vec<_>>()
+                .join(", ")
         )
     }
 }
@@ -203,7 +206,7 @@ fn predict_iso(d: &Data, quantity: &str, ylab: &str, id: &str, title: &str) -> O
         title: format!("Fig. {} — model against DEM, isotropic cycles", &id[3..]),
         caption: d.caption(&format!(
             "{ylab} against φ over isotropic cycles to φ_max = {}: DEM (symbols; open symbols loading, filled unloading) for M = 1 and M = {last}, and the constitutive model along the same path from φ_J = φ_c, with our constants (solid; dashed orange: the paper's constants, cycle {last}); dashed purple: ours after M = {many} cycles.",
-            num(top)
+            top
         )),
         panels: vec![p],
         cols: 1,

@@ -236,9 +236,15 @@ fn indices(content: &str, font_size: f64) -> String {
     // The text's own dy (plotters centres it by 0.5ex) moves its first character; a tspan
     // at that character would replace it (¹φ_J then sits above its swatch). A zero-width
     // space takes the text's dy, and the index's dy is relative to it.
-    if content.starts_with([SUB_MARK, SUP_MARK]) {
+    // (plotters writes a newline before the text.)
+    let lead = content.len() - content.trim_start().len();
+    let content = if content[lead..].starts_with([SUB_MARK, SUP_MARK]) {
+        out.push_str(&content[..lead]);
         out.push('\u{200B}');
-    }
+        &content[lead..]
+    } else {
+        content
+    };
     // The baseline offset the next piece starts from, and the index being read.
     let (mut shift, mut open): (f64, Option<f64>) = (0.0, None);
     let flush_normal = |out: &mut String, normal: &mut String, shift: &mut f64| {
@@ -347,5 +353,13 @@ mod tests {
         );
         assert!(out.contains(">plain &amp; simple</text>"));
         assert!(!out.contains([SUB_MARK, SUP_MARK, END_MARK]));
+        // A label that begins with an index (as plotters writes it, after a newline): a
+        // zero-width space takes the text's own dy, so the index's dy does not replace it.
+        let lead = format!("<text dy=\"0.5ex\" font-size=\"10\">\n{SUP_MARK}∞{END_MARK}φ</text>");
+        let out = tspans(&lead);
+        assert!(
+            out.contains("\n\u{200B}<tspan font-size=\"7.20\" dy=\"-4.71\">∞</tspan>"),
+            "{out}"
+        );
     }
 }
