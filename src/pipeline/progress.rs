@@ -106,6 +106,13 @@ pub fn start_hint(estimate: f64, seconds_per_step: Option<f64>) -> String {
 /// The run's overall line after a stage ran: stages settled, the cost model's particle-steps
 /// of the stages run so far against all it will run, and the time left at the pace so far.
 pub fn overall(settled: usize, of: usize, done: f64, total: f64, elapsed: f64) -> String {
+    // A run of analysis stages only: the work left is a rounding residue (−2·10⁻⁷ seen).
+    if total < 0.5 {
+        return format!(
+            "{} overall {settled} of {of} stages (no particle-steps to run)",
+            now_iso()
+        );
+    }
     let eta = if done > 0.0 && total >= done {
         human_seconds((total - done) * elapsed / done)
     } else {
@@ -194,7 +201,8 @@ mod tests {
             "{l}"
         );
         assert!(l.ends_with("eta 5m00s"), "{l}");
-        assert!(super::overall(1, 2, 0.0, 0.0, 5.0).ends_with("eta unknown"));
+        assert!(super::overall(1, 2, 0.0, 1e9, 5.0).ends_with("eta unknown"));
+        assert!(super::overall(1, 2, 0.0, -2.38e-7, 5.0).ends_with("(no particle-steps to run)"));
     }
 
     #[test]

@@ -270,7 +270,9 @@ fn eps_sj(d: &Data, column: &str) -> Vec<Jamming> {
         .filter_map(|r| {
             let t = r.tables.get("summary")?;
             let e = t.get_f64(column).ok()?.first().copied()?;
-            let jammed0 = t.get_bool("jammed_initially").ok()?.first().copied()?;
+            // A first crossing at the first sample (ε_SJ = 0) is a state jammed at ε = 0
+            // that unjams under shear for a while: jammed before shear, as Fig. 6a means it.
+            let jammed0 = t.get_bool("jammed_initially").ok()?.first().copied()? || e == 0.0;
             Some((r.seed, r.phi_max, r.phi, e, jammed0))
         })
         .collect()
