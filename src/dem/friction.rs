@@ -1,7 +1,8 @@
-//! The scalar contact pass, for a material the frictionless vector passes do not cover: a
-//! frictional one (`Material::friction`), a Hertz one (`Material::normal`), or both. The
-//! normal law of `contact` (Hooke's or Hertz's) plus, with friction, a tangential spring with
-//! history, capped by Coulomb, and the torques it exerts.
+//! The frictional contact, and the scalar contact pass for a material the frictionless
+//! vector passes do not cover: a frictional one (`Material::friction`), a Hertz one
+//! (`Material::normal`), or both. The normal law of `contact` (Hooke's or Hertz's) plus,
+//! with friction, a tangential spring with history, capped by Coulomb, and the torques it
+//! exerts.
 //!
 //! Per touching pair (overlap δ > 0, n = (x_i − x_j)/|x_i − x_j|), as LAMMPS's `pair granular
 //! … tangential linear_history` (Luding 2008, eq. 17):
@@ -16,18 +17,21 @@
 //! - the force on i is f_n n + f_t, on j its negative; the torques are
 //!   −(r_i − δ/2) n × f_t on i and −(r_j − δ/2) n × f_t on j.
 //!
-//! Scalar only: the frictionless Hooke engine keeps its vector passes and its bits. Springs
-//! are looked up by particle ids, so they survive list rebuilds, storage reordering,
-//! checkpoints and restarts.
+//! [`frictional`] is that law, written once over [`Lanes`] like `contact::normal`: the
+//! scalar pass here (Hertz contacts, the tails, machines without AVX, measurements) and the
+//! AVX pass of frictional Hooke contacts (`kernels`, four pairs a register) evaluate it and
+//! give the same bits. Springs are looked up by particle ids, so they survive list
+//! rebuilds, storage reordering, checkpoints and restarts.
 
-use super::contact::{hertz, normal, Edges, HertzLaw, Law};
-use super::kernels::lanes::dot3;
+use super::contact::{hertz, normal, Edges, HertzLaw, Law, Normal};
+use super::kernels::lanes::{dot3, Lanes};
 use super::neighbor::NEGATED;
 use super::state::{Spring, State};
 use crate::material::Friction;
 
-/// What the frictional pair pass needs besides the pairs.
-pub struct Tangential<'a> {
+/// The tangential law of a pass, the same for every pair.
+#[derive(Clone, Copy)]
+pub struct Tangential {
     pub friction: Friction,
     /// k_t [kg/s²] and γ_t over the normal dashpot's prefactor.
     pub kt: f64,
@@ -36,21 +40,11 @@ pub struct Tangential<'a> {
     /// Whether the springs advance (a step) or are only read (the first force call, a
     /// measurement).
     pub update: bool,
-    /// The springs at the start of the step, one per pair of the pass (oriented i → j; zero
-    /// where the pair had none): [`align`] makes them from the state's.
-    pub old: &'a [[f64; 3]],
 }
 
-impl<'a> Tangential<'a> {
-    /// The tangential law of `s`'s material and the springs it starts from (advanced when
-    /// `update`).
-    pub fn of(
-        s: &State,
-        dt: f64,
-        friction: Friction,
-        update: bool,
-        old: &'a [[f64; 3]],
-    ) -> Tangential<'a> {
+impl Tangential {
+    /// The tangential law of `s`'s material (its springs advanced when `update`).
+    pub fn of(s: &State, dt: f64, friction: Friction, update: bool) -> Tangential {
         let m = &s.material;
         Tangential {
             friction,
@@ -58,9 +52,185 @@ impl<'a> Tangential<'a> {
             gamma_t: friction.damping_t_over_n,
             dt,
             update,
-            old,
         }
     }
+
+    pub fn splat<T: Lanes>(&self) -> TangentialLanes<T> {
+        TangentialLanes {
+            mu: T::splat(self.friction.mu),
+            kt: T::splat(self.kt),
+            gamma_t: T::splat(self.gamma_t),
+            dt: T::splat(self.dt),
+            update: self.update,
+        }
+    }
+}
+
+/// [`Tangential`] in every lane.
+#[derive(Clone, Copy)]
+pub struct TangentialLanes<T> {
+    pub mu: T,
+    pub kt: T,
+    pub gamma_t: T,
+    pub dt: T,
+    pub update: bool,
+}
+
+/// What a pair's two particles bring to [`frictional`], per lane: radii, half-step and
+/// predicted velocities (translational relative to nothing: the law subtracts the affine
+/// flow) and spins.
+#[derive(Clone, Copy)]
+pub struct Sides<T> {
+    pub r: [T; 2],
+    pub v_half: [[T; 3]; 2],
+    pub v_est: [[T; 3]; 2],
+    pub w_half: [[T; 3]; 2],
+    pub w_est: [[T; 3]; 2],
+}
+
+/// A frictional contact's result, per lane: the force on i (normal and tangential), the
+/// torques on i and j, the spring it leaves (oriented i → j; +0 where the pair does not
+/// touch) and whether it touches.
+#[derive(Clone, Copy)]
+pub struct Frictional<T: Lanes> {
+    pub force: [T; 3],
+    pub torque: [[T; 3]; 2],
+    pub spring: [T; 3],
+    pub touching: T::Mask,
+}
+
+#[inline(always)]
+fn cross<T: Lanes>(a: [T; 3], b: [T; 3]) -> [T; 3] {
+    [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ]
+}
+
+/// a − b + rate ⊙ d: a relative velocity relative to the affine flow.
+#[inline(always)]
+fn relative<T: Lanes>(a: [T; 3], b: [T; 3], rate: [T; 3], d: [T; 3]) -> [T; 3] {
+    let mut v = a;
+    for k in 0..3 {
+        v[k] = a[k] - b[k] + rate[k] * d[k];
+    }
+    v
+}
+
+/// The contact point's relative tangential velocity.
+#[inline(always)]
+fn tangential_velocity<T: Lanes>(
+    n: [T; 3],
+    vrel: [T; 3],
+    r: [T; 2],
+    wi: [T; 3],
+    wj: [T; 3],
+) -> [T; 3] {
+    let vn = dot3(vrel, n);
+    let mut w = wi;
+    for a in 0..3 {
+        w[a] = r[0] * wi[a] + r[1] * wj[a];
+    }
+    let nw = cross(n, w);
+    let mut vt = vrel;
+    for a in 0..3 {
+        vt[a] = vrel[a] - vn * n[a] + nw[a];
+    }
+    vt
+}
+
+/// The frictional law of a pair with branch vector `d` and normal contact `c` (its
+/// dashpot's prefactor `damp`), starting from the spring `old` (oriented i → j). Selects
+/// stand where the scalar law branches (a lane that does not touch computes and discards);
+/// a group in which no pair touches skips the tangential arithmetic. No closures: the AVX
+/// pass inlines this into its `target_feature` function, and a closure would be a function
+/// without them in an unoptimised build.
+#[inline(always)]
+pub fn frictional<T: Lanes>(
+    d: [T; 3],
+    c: &Normal<T>,
+    damp: T,
+    rate: [T; 3],
+    sides: &Sides<T>,
+    old: [T; 3],
+    t: &TangentialLanes<T>,
+) -> Frictional<T> {
+    let zero = T::splat(0.0);
+    let mut n = d;
+    let mut fnormal = d;
+    for k in 0..3 {
+        n[k] = d[k] * c.inv;
+        fnormal[k] = c.fnorm * n[k];
+    }
+    let touching = c.overlap.gt(zero);
+    if !T::any(touching) {
+        return Frictional {
+            force: fnormal,
+            torque: [[zero; 3]; 2],
+            spring: [zero; 3],
+            touching,
+        };
+    }
+    let gamma_t = t.gamma_t * damp;
+    let r = sides.r;
+    let mut s = old;
+    if t.update {
+        // Into the tangent plane, its length kept (the contact has turned).
+        let along = dot3(s, n);
+        let len = dot3(s, s).sqrt();
+        let mut p = s;
+        for k in 0..3 {
+            p[k] = s[k] - along * n[k];
+        }
+        let plen = dot3(p, p).sqrt();
+        let ratio = len / plen;
+        let (turned, kept) = (along.ne(zero), plen.gt(zero));
+        let vrel = relative(sides.v_half[0], sides.v_half[1], rate, d);
+        let vh = tangential_velocity(n, vrel, r, sides.w_half[0], sides.w_half[1]);
+        for k in 0..3 {
+            let sk = T::select(turned, T::keep(kept, p[k] * ratio), s[k]);
+            s[k] = sk + vh[k] * t.dt;
+        }
+    }
+    let vrel = relative(sides.v_est[0], sides.v_est[1], rate, d);
+    let ve = tangential_velocity(n, vrel, r, sides.w_est[0], sides.w_est[1]);
+    let mut ft = s;
+    for k in 0..3 {
+        ft[k] = t.kt.flip() * s[k] - gamma_t * ve[k];
+    }
+    let cap = t.mu * c.fnorm.abs();
+    let mag = dot3(ft, ft).sqrt();
+    // Sliding: the force cut to the cap, the spring reset to the one that gives it (a
+    // contact without a spring slides freely).
+    // Most contacts of a packing stick: a group in which none slides skips the divisions.
+    let slides = mag.gt(cap);
+    if T::any(slides) {
+        let sprung = dot3(s, s).ne(zero);
+        for k in 0..3 {
+            let u = ft[k] / mag;
+            let reset = (cap * u + gamma_t * ve[k]).flip() / t.kt;
+            s[k] = T::select(slides, T::select(sprung, reset, s[k]), s[k]);
+            ft[k] = T::select(slides, T::keep(sprung, u * cap), ft[k]);
+        }
+    }
+    let tor = cross(n, ft);
+    let half = T::splat(0.5);
+    let arm = [r[0] - half * c.overlap, r[1] - half * c.overlap];
+    let mut out = Frictional {
+        force: fnormal,
+        torque: [[zero; 3]; 2],
+        spring: s,
+        touching,
+    };
+    for k in 0..3 {
+        out.force[k] = T::select(touching, fnormal[k] + ft[k], fnormal[k]);
+        out.spring[k] = T::keep(touching, s[k]);
+        for side in 0..2 {
+            out.torque[side][k] = T::keep(touching, arm[side].flip() * tor[k]);
+        }
+    }
+    out
 }
 
 /// One pair's result: the force on i, the torques on i and j, and the spring it leaves
@@ -76,18 +246,10 @@ pub struct PairOut {
     pub bad: bool,
 }
 
-fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-    [
-        a[1] * b[2] - a[2] * b[1],
-        a[2] * b[0] - a[0] * b[2],
-        a[0] * b[1] - a[1] * b[0],
-    ]
-}
-
 /// The state's springs (any order) laid out one per pair of `pairs` (storage slots i < j),
-/// oriented i → j, zero where a pair has none: looked up by ids once per list build, so a
-/// step reads its pair's spring directly.
-pub fn align(pairs: &[[u32; 2]], id: &[u32], springs: &[Spring]) -> Vec<[f64; 3]> {
+/// oriented i → j, zero where a pair has none, and whether it has one: looked up by ids
+/// once per list build, so a step reads its pair's spring directly.
+pub fn align(pairs: &[[u32; 2]], id: &[u32], springs: &[Spring]) -> (Vec<[f64; 3]>, Vec<bool>) {
     let mut sorted: Vec<&Spring> = springs.iter().collect();
     sorted.sort_unstable_by_key(|s| (s.i, s.j));
     pairs
@@ -95,27 +257,12 @@ pub fn align(pairs: &[[u32; 2]], id: &[u32], springs: &[Spring]) -> Vec<[f64; 3]
         .map(|&[i, j]| {
             let (a, b) = (id[i as usize], id[j as usize]);
             match sorted.binary_search_by_key(&(a.min(b), a.max(b)), |s| (s.i, s.j)) {
-                Ok(k) if a < b => sorted[k].xi,
-                Ok(k) => sorted[k].xi.map(|x| -x),
-                Err(_) => [0.0; 3],
+                Ok(k) if a < b => (sorted[k].xi, true),
+                Ok(k) => (sorted[k].xi.map(|x| -x), true),
+                Err(_) => ([0.0; 3], false),
             }
         })
-        .collect()
-}
-
-/// The contact point's relative tangential velocity.
-fn tangential_velocity(
-    n: [f64; 3],
-    vrel: [f64; 3],
-    ri: f64,
-    rj: f64,
-    wi: [f64; 3],
-    wj: [f64; 3],
-) -> [f64; 3] {
-    let vn = dot3(vrel, n);
-    let w: [f64; 3] = std::array::from_fn(|a| ri * wi[a] + rj * wj[a]);
-    let nw = cross(n, w);
-    std::array::from_fn(|a| vrel[a] - vn * n[a] + nw[a])
+        .unzip()
 }
 
 /// Particle velocities: translational at half step and predicted, angular likewise (empty
@@ -136,9 +283,72 @@ pub struct NormalPass<'a> {
     pub mass: &'a [f64],
 }
 
-/// The pairs' forces, torques and springs (`t`: the tangential law, with friction).
+/// One pair's contact (storage slots `i`, `j`; `old` its spring at the start of the step,
+/// oriented i → j; `t`: the tangential law, with friction).
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn pair(
+    i: usize,
+    j: usize,
+    old: [f64; 3],
+    pos: &[[f64; 4]],
+    v: &Velocities,
+    edges: &Edges<f64>,
+    np: &NormalPass,
+    t: Option<&TangentialLanes<f64>>,
+) -> PairOut {
+    let law = &np.law;
+    let (xi, xj) = (pos[i], pos[j]);
+    let d = edges.separation(xi, xj);
+    let (vi, vj) = (v.est[i], v.est[j]);
+    let (vi3, vj3) = ([vi[0], vi[1], vi[2]], [vj[0], vj[1], vj[2]]);
+    let (c, damp) = match &np.hertz {
+        None => (
+            normal(d, dot3(d, d), xi[3] + xj[3], vi3, vj3, law),
+            law.gamma,
+        ),
+        Some(h) => hertz(
+            d,
+            dot3(d, d),
+            [xi[3], xj[3]],
+            [np.mass[i], np.mass[j]],
+            vi3,
+            vj3,
+            law.rate,
+            h,
+        ),
+    };
+    let (force, torque, spring) = match t {
+        Some(t) => {
+            let sides = Sides {
+                r: [xi[3], xj[3]],
+                v_half: [v.half[i], v.half[j]],
+                v_est: [vi3, vj3],
+                w_half: [v.omega_half[i], v.omega_half[j]],
+                w_est: [v.omega_est[i], v.omega_est[j]],
+            };
+            let f = frictional(d, &c, damp, law.rate, &sides, old, t);
+            (f.force, f.torque, f.touching.then_some(f.spring))
+        }
+        None => (d.map(|x| c.fnorm * (x * c.inv)), [[0.0; 3]; 2], None),
+    };
+    let bad = c.overlap > xi[3].min(xj[3]) || !force.iter().all(|x| x.is_finite());
+    PairOut {
+        force,
+        fnorm: c.fnorm,
+        overlap: c.overlap,
+        torque,
+        spring,
+        bad,
+    }
+}
+
+/// The pairs' contacts as a measurement reads them: every field of [`PairOut`] (`old`: the
+/// springs one per pair, empty without friction).
+#[allow(clippy::too_many_arguments)]
 pub fn pair_pass(
     pairs: &[[u32; 2]],
+    old: &[[f64; 3]],
     pos: &[[f64; 4]],
     v: &Velocities,
     edges: &Edges<f64>,
@@ -146,128 +356,105 @@ pub fn pair_pass(
     t: Option<&Tangential>,
     out: &mut [PairOut],
 ) {
-    let law = &np.law;
+    let t = t.map(Tangential::splat::<f64>);
     for (k, (o, &[i, j])) in out.iter_mut().zip(pairs).enumerate() {
-        let (i, j) = (i as usize, j as usize);
-        let (xi, xj) = (pos[i], pos[j]);
-        let d = edges.separation(xi, xj);
-        let (vi, vj) = (v.est[i], v.est[j]);
-        let (vi3, vj3) = ([vi[0], vi[1], vi[2]], [vj[0], vj[1], vj[2]]);
-        let (c, damp) = match &np.hertz {
-            None => (
-                normal(d, dot3(d, d), xi[3] + xj[3], vi3, vj3, law),
-                law.gamma,
-            ),
-            Some(h) => hertz(
-                d,
-                dot3(d, d),
-                [xi[3], xj[3]],
-                [np.mass[i], np.mass[j]],
-                vi3,
-                vj3,
-                law.rate,
-                h,
-            ),
-        };
-        let n: [f64; 3] = d.map(|x| x * c.inv);
-        let mut force = n.map(|x| c.fnorm * x);
-        let mut torque = [[0.0; 3]; 2];
-        let mut spring = None;
-        if let (Some(t), true) = (t, c.overlap > 0.0) {
-            let gamma_t = t.gamma_t * damp;
-            let rel = |a: [f64; 3], b: [f64; 3]| -> [f64; 3] {
-                std::array::from_fn(|k| a[k] - b[k] + law.rate[k] * d[k])
-            };
-            let (ri, rj) = (xi[3], xj[3]);
-            let mut s = t.old[k];
-            if t.update {
-                // Into the tangent plane, its length kept (the contact has turned).
-                let along = dot3(s, n);
-                if along != 0.0 {
-                    let len = dot3(s, s).sqrt();
-                    let p: [f64; 3] = std::array::from_fn(|k| s[k] - along * n[k]);
-                    let plen = dot3(p, p).sqrt();
-                    s = if plen > 0.0 {
-                        p.map(|x| x * (len / plen))
-                    } else {
-                        [0.0; 3]
-                    };
-                }
-                let vh = tangential_velocity(
-                    n,
-                    rel(v.half[i], v.half[j]),
-                    ri,
-                    rj,
-                    v.omega_half[i],
-                    v.omega_half[j],
-                );
-                for k in 0..3 {
-                    s[k] += vh[k] * t.dt;
-                }
-            }
-            let ve = tangential_velocity(n, rel(vi3, vj3), ri, rj, v.omega_est[i], v.omega_est[j]);
-            let mut ft: [f64; 3] = std::array::from_fn(|k| -t.kt * s[k] - gamma_t * ve[k]);
-            let cap = t.friction.mu * c.fnorm.abs();
-            let mag = dot3(ft, ft).sqrt();
-            if mag > cap {
-                if dot3(s, s) != 0.0 {
-                    let u = ft.map(|x| x / mag);
-                    s = std::array::from_fn(|k| -(cap * u[k] + gamma_t * ve[k]) / t.kt);
-                    ft = u.map(|x| x * cap);
-                } else {
-                    ft = [0.0; 3];
-                }
-            }
-            let tor = cross(n, ft);
-            let arm = [ri - 0.5 * c.overlap, rj - 0.5 * c.overlap];
-            for side in 0..2 {
-                torque[side] = tor.map(|x| -arm[side] * x);
-            }
-            for k in 0..3 {
-                force[k] += ft[k];
-            }
-            spring = Some(s);
-        }
-        let bad = c.overlap > xi[3].min(xj[3]) || !force.iter().all(|x| x.is_finite());
-        *o = PairOut {
-            force,
-            fnorm: c.fnorm,
-            overlap: c.overlap,
-            torque,
-            spring,
-            bad,
-        };
+        let s = old.get(k).copied().unwrap_or([0.0; 3]);
+        *o = pair(i as usize, j as usize, s, pos, v, edges, np, t.as_ref());
     }
 }
 
-/// The springs the pass leaves, in pair order, each oriented from the smaller id (the state
-/// writes them sorted by ids: its bytes depend on neither the storage order nor the list).
-pub fn springs(pairs: &[[u32; 2]], out: &[PairOut], id: &[u32]) -> Vec<Spring> {
-    pairs
-        .iter()
-        .zip(out)
-        .filter_map(|(&[i, j], o)| {
-            let s = o.spring?;
-            let (a, b) = (id[i as usize], id[j as usize]);
-            Some(if a < b {
-                Spring { i: a, j: b, xi: s }
-            } else {
-                Spring {
-                    i: b,
-                    j: a,
-                    xi: s.map(|x| -x),
-                }
-            })
-        })
-        .collect()
+/// What a step keeps of each pair, one slot per pair of the pass: the force on i, and with
+/// friction the torques on i and on j, the spring (in: at the start of the step; out: the
+/// one it leaves, zero where the pair does not touch, when the pass advances them) and
+/// whether the pair touches (has a spring). Compact arrays: the gathers read them at
+/// random, the state's springs in order.
+pub struct StepOut<'a> {
+    pub force: &'a mut [[f64; 3]],
+    pub torque_i: &'a mut [[f64; 3]],
+    pub torque_j: &'a mut [[f64; 3]],
+    pub xi: &'a mut [[f64; 3]],
+    pub touching: &'a mut [bool],
 }
 
-/// The torque on particle `i`: its list entries' torques in list order.
-pub fn torque_of(i: usize, off: &[u32], entry_pair: &[u32], out: &[PairOut]) -> [f64; 3] {
+/// A step's scalar pair pass: [`pair`] for every pair, into `out`. False if a pair failed
+/// (an overlap beyond the smaller radius, or a non-finite force).
+pub fn step_pass(
+    pairs: &[[u32; 2]],
+    pos: &[[f64; 4]],
+    v: &Velocities,
+    edges: &Edges<f64>,
+    np: &NormalPass,
+    t: Option<&Tangential>,
+    out: StepOut,
+) -> bool {
+    let mut ok = true;
+    let t = t.map(Tangential::splat::<f64>);
+    // Only a step moves the springs on; the first force call reads them and leaves them.
+    let advance = t.is_some_and(|t| t.update);
+    for (k, &[i, j]) in pairs.iter().enumerate() {
+        let old = if t.is_some() { out.xi[k] } else { [0.0; 3] };
+        let o = pair(i as usize, j as usize, old, pos, v, edges, np, t.as_ref());
+        ok &= !o.bad;
+        out.force[k] = o.force;
+        if t.is_some() {
+            out.torque_i[k] = o.torque[0];
+            out.torque_j[k] = o.torque[1];
+        }
+        if advance {
+            out.xi[k] = o.spring.unwrap_or([0.0; 3]);
+            out.touching[k] = o.spring.is_some();
+        }
+    }
+    ok
+}
+
+/// The springs a step leaves (`xi`, `touching`: [`StepOut`]'s), in pair order, each
+/// oriented from the smaller id, into `into` (its allocation kept: a step writes them all).
+/// The state writes them sorted by ids: its bytes depend on neither the storage order nor
+/// the list.
+pub fn springs_into(
+    into: &mut Vec<Spring>,
+    pairs: &[[u32; 2]],
+    xi: &[[f64; 3]],
+    touching: &[bool],
+    id: &[u32],
+) {
+    // Every pair written, the cursor moved on by those that touch: no branch on a flag
+    // that is true for four pairs in five.
+    let n = pairs.len().min(xi.len()).min(touching.len());
+    into.resize(
+        n,
+        Spring {
+            i: 0,
+            j: 0,
+            xi: [0.0; 3],
+        },
+    );
+    let mut w = 0;
+    for k in 0..n {
+        let [i, j] = pairs[k];
+        let (a, b) = (id[i as usize], id[j as usize]);
+        let s = xi[k];
+        into[w] = if a < b {
+            Spring { i: a, j: b, xi: s }
+        } else {
+            Spring {
+                i: b,
+                j: a,
+                xi: s.map(|x| -x),
+            }
+        };
+        w += usize::from(touching[k]);
+    }
+    into.truncate(w);
+}
+
+/// The torque on particle `i`: its list entries' torques ([`StepOut`]'s) in list order.
+pub fn torque_of(i: usize, off: &[u32], entry_pair: &[u32], torque: [&[[f64; 3]]; 2]) -> [f64; 3] {
     let mut tq = [0.0; 3];
     for &e in &entry_pair[off[i] as usize..off[i + 1] as usize] {
         let side = usize::from(e & NEGATED != 0);
-        let t = out[(e & !NEGATED) as usize].torque[side];
+        let t = torque[side][(e & !NEGATED) as usize];
         for k in 0..3 {
             tq[k] += t[k];
         }

@@ -33,6 +33,7 @@ use kernels::{
 use neighbor::{CellGrid, NeighborList, CHUNK};
 use pbox::PeriodicBox;
 use sched::{map_chunks, SplitMut};
+use state::Spring;
 pub use state::State;
 
 /// What stops a run. Every variant names what went wrong and where.
@@ -137,13 +138,19 @@ pub struct Engine {
     /// steps the drift pass measures it).
     d_bound: f64,
     pair_force: Vec<[f64; 3]>,
-    /// A frictional material's predicted angular velocities, pair results and 1/I.
+    /// A frictional material's predicted angular velocities, the pairs' torques on i and
+    /// on j, and 1/I.
     omega_est: Vec<[f64; 3]>,
-    pair_out: Vec<friction::PairOut>,
+    pair_torque: [Vec<[f64; 3]>; 2],
     inv_inertia: Vec<f64>,
-    /// The springs one per pair of the list (oriented i → j), and the list build they were
-    /// laid out for (a rebuild or a reorder lays them out again from the state's).
+    /// The springs one per pair of the list (oriented i → j, zero where it has none),
+    /// whether the pair has one, and the list build they were laid out for (a rebuild or a
+    /// reorder lays them out again from the state's).
     pair_xi: Vec<[f64; 3]>,
+    pair_touching: Vec<bool>,
+    /// Each pair chunk's springs, written by the chunk's thread (then joined into the
+    /// state's in chunk order).
+    chunk_springs: Vec<Vec<Spring>>,
     pair_xi_build: Option<u64>,
     nl: NeighborList,
     pub timers: Timers,
@@ -177,9 +184,11 @@ impl Engine {
             d_bound: f64::INFINITY,
             pair_force: Vec::new(),
             omega_est: Vec::new(),
-            pair_out: Vec::new(),
+            pair_torque: [Vec::new(), Vec::new()],
             inv_inertia: Vec::new(),
             pair_xi: Vec::new(),
+            pair_touching: Vec::new(),
+            chunk_springs: Vec::new(),
             pair_xi_build: None,
             nl: NeighborList::new(skin),
             timers: Timers::default(),
@@ -528,15 +537,16 @@ impl Engine {
         let fr = self.s.material.friction;
         let h = 0.5 * self.dt;
         let law = self.step_law();
+        let n_pairs = self.nl.pairs.len();
         if fr.is_some()
-            && (self.pair_xi_build != Some(self.nl.builds)
-                || self.pair_xi.len() != self.nl.pairs.len())
+            && (self.pair_xi_build != Some(self.nl.builds) || self.pair_xi.len() != n_pairs)
         {
-            self.pair_xi = friction::align(&self.nl.pairs, &self.s.id, &self.s.springs);
+            (self.pair_xi, self.pair_touching) =
+                friction::align(&self.nl.pairs, &self.s.id, &self.s.springs);
             self.pair_xi_build = Some(self.nl.builds);
         }
         let m = &self.s.material;
-        let t = fr.map(|fr| friction::Tangential::of(&self.s, self.dt, fr, kick, &self.pair_xi));
+        let t = fr.map(|fr| friction::Tangential::of(&self.s, self.dt, fr, kick));
         let np = normal_pass(m, law, &self.s.mass);
         let v = friction::Velocities {
             half: &self.s.vel,
@@ -544,34 +554,78 @@ impl Engine {
             omega_half: &self.s.omega,
             omega_est: &self.omega_est,
         };
-        let (pos, nl, serial) = (&self.s.pos, &self.nl, self.serial());
-        let edges = Edges::of(&self.s.pbox);
+        let (pos, nl, serial, isa) = (&self.s.pos, &self.nl, self.serial(), self.isa);
+        let bx = &self.s.pbox;
+        let edges = Edges::of(bx);
         let t0 = Instant::now();
-        self.pair_out
-            .resize(nl.pairs.len(), friction::PairOut::default());
-        let chunks = pos.len().div_ceil(CHUNK);
-        let start = |c: usize| nl.pairs.partition_point(|p| (p[0] as usize) < c * CHUNK);
-        let out_s = SplitMut::new(&mut self.pair_out, 1);
-        map_chunks(chunks, serial, |c| {
-            let (a, b) = (start(c), start(c + 1));
-            // SAFETY: `c` comes from map_chunks, once each; the chunks' pair ranges are disjoint.
-            let o = unsafe { out_s.range(a, b) };
-            let t = t.as_ref().map(|t| friction::Tangential {
-                old: &t.old[a..b],
-                ..*t
-            });
-            friction::pair_pass(&nl.pairs[a..b], pos, &v, &edges, &np, t.as_ref(), o);
-        });
-        let ok = self.pair_out.iter().all(|o| !o.bad);
-        if kick && fr.is_some() {
-            self.s.springs = friction::springs(&nl.pairs, &self.pair_out, &self.s.id);
-            for (x, o) in self.pair_xi.iter_mut().zip(&self.pair_out) {
-                *x = o.spring.unwrap_or([0.0; 3]);
+        self.pair_force.resize(n_pairs, [0.0; 3]);
+        if fr.is_some() {
+            for t in &mut self.pair_torque {
+                t.resize(n_pairs, [0.0; 3]);
             }
         }
-        self.pair_force.clear();
-        self.pair_force
-            .extend(self.pair_out.iter().map(|o| o.force));
+        let chunks = pos.len().div_ceil(CHUNK);
+        let start = |c: usize| nl.pairs.partition_point(|p| (p[0] as usize) < c * CHUNK);
+        let force_s = SplitMut::new(&mut self.pair_force, 1);
+        let [ti, tj] = &mut self.pair_torque;
+        let (ti_s, tj_s) = (SplitMut::new(ti, 1), SplitMut::new(tj, 1));
+        let xi_s = SplitMut::new(&mut self.pair_xi, 1);
+        let touching_s = SplitMut::new(&mut self.pair_touching, 1);
+        let keep_springs = kick && fr.is_some();
+        if keep_springs {
+            self.chunk_springs.resize_with(chunks, Vec::new);
+        }
+        let springs_s = SplitMut::new(&mut self.chunk_springs, 1);
+        let id = &self.s.id;
+        let ok = map_chunks(chunks, serial, |c| {
+            let (a, b) = (start(c), start(c + 1));
+            // SAFETY: `c` comes from map_chunks, once each; the chunks' pair ranges are
+            // disjoint (the friction arrays are empty, and stay untouched, without friction).
+            let out = unsafe {
+                let f = fr.is_some();
+                friction::StepOut {
+                    force: force_s.range(a, b),
+                    torque_i: if f { ti_s.range(a, b) } else { &mut [] },
+                    torque_j: if f { tj_s.range(a, b) } else { &mut [] },
+                    xi: if f { xi_s.range(a, b) } else { &mut [] },
+                    touching: if f { touching_s.range(a, b) } else { &mut [] },
+                }
+            };
+            let ok = match (&t, np.hertz) {
+                (Some(t), None) => {
+                    let f = kernels::FrictionIn {
+                        pos,
+                        v: &v,
+                        bx: *bx,
+                        law: np.law,
+                        t: *t,
+                    };
+                    kernels::friction_pass(&nl.pairs[a..b], &f, out, isa)
+                }
+                _ => friction::step_pass(&nl.pairs[a..b], pos, &v, &edges, &np, t.as_ref(), out),
+            };
+            if keep_springs {
+                // SAFETY: as above; the pass's borrows of these ranges have ended.
+                let (xi, touching, into) = unsafe {
+                    (
+                        xi_s.range(a, b),
+                        touching_s.range(a, b),
+                        &mut springs_s.range(c, c + 1)[0],
+                    )
+                };
+                friction::springs_into(into, &nl.pairs[a..b], xi, touching, id);
+            }
+            ok
+        })
+        .iter()
+        .all(|&x| x);
+        if keep_springs {
+            // The chunks' springs in chunk order: the pairs' order, on any threads.
+            self.s.springs.clear();
+            for part in &self.chunk_springs[..chunks] {
+                self.s.springs.extend_from_slice(part);
+            }
+        }
         self.timers.pairs += t0.elapsed();
         let closing = Closing {
             gamma_b: self.s.material.gamma_b,
@@ -596,7 +650,8 @@ impl Engine {
             return Ok(());
         }
         // Each particle's torque in its list order, chunk by chunk as the gather.
-        let (pair_out, inv_inertia) = (&self.pair_out, &self.inv_inertia);
+        let pair_torque = [&self.pair_torque[0][..], &self.pair_torque[1][..]];
+        let inv_inertia = &self.inv_inertia;
         let alpha_s = SplitMut::new(&mut self.s.alpha, CHUNK);
         let omega_s = SplitMut::new(&mut self.s.omega, CHUNK);
         let ok3 = map_chunks(alpha_s.chunks(), serial, |c| {
@@ -605,7 +660,7 @@ impl Engine {
             let mut ok = true;
             for (kk, (a_out, w)) in alpha.iter_mut().zip(omega.iter_mut()).enumerate() {
                 let i = c * CHUNK + kk;
-                let tq = friction::torque_of(i, &nl.off, &nl.entry_pair, pair_out);
+                let tq = friction::torque_of(i, &nl.off, &nl.entry_pair, pair_torque);
                 let a: [f64; 3] = tq.map(|x| x * inv_inertia[i]);
                 ok &= a.iter().all(|x| x.is_finite());
                 *a_out = a;
@@ -774,12 +829,12 @@ impl Engine {
             rate: self.s.strain_rate,
         };
         let old = match m.friction {
-            Some(_) => friction::align(&self.nl.pairs, &self.s.id, &self.s.springs),
+            Some(_) => friction::align(&self.nl.pairs, &self.s.id, &self.s.springs).0,
             None => Vec::new(),
         };
         let t = m
             .friction
-            .map(|fr| friction::Tangential::of(&self.s, self.dt, fr, false, &old));
+            .map(|fr| friction::Tangential::of(&self.s, self.dt, fr, false));
         let np = normal_pass(m, law, &self.s.mass);
         let est: Vec<[f64; 4]> = self.s.vel.iter().map(|v| [v[0], v[1], v[2], 0.0]).collect();
         let v = friction::Velocities {
@@ -792,6 +847,7 @@ impl Engine {
         let mut out = vec![friction::PairOut::default(); pairs.len()];
         friction::pair_pass(
             pairs,
+            &old,
             &self.s.pos,
             &v,
             &Edges::of(&self.s.pbox),

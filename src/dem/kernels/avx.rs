@@ -2,9 +2,12 @@
 //! arithmetic is the generic code of `contact`, `lanes` and the parent module instantiated
 //! with [`F64x4`]; what is here is loading, storing and reducing.
 
-use super::lanes::{min_image, Lanes};
-use super::{acceleration, scalar_pass, Drift, DriftLanes, DriftReport, Gather, PairParams};
-use crate::dem::contact::{kick, Edges};
+use super::lanes::{dot3, min_image, Lanes};
+use super::{
+    acceleration, scalar_pass, Drift, DriftLanes, DriftReport, FrictionIn, Gather, PairParams,
+};
+use crate::dem::contact::{kick, normal, Edges};
+use crate::dem::friction::{self, frictional, Sides, StepOut};
 use crate::dem::neighbor::NEGATED;
 use std::arch::x86_64::*;
 use std::ops::{Add, Div, Mul, Sub};
@@ -77,6 +80,7 @@ impl Lanes for F64x4 {
     compare!(gt, _CMP_GT_OQ);
     compare!(ge, _CMP_GE_OQ);
     compare!(lt, _CMP_LT_OQ);
+    compare!(ne, _CMP_NEQ_UQ);
     compare!(not_le, _CMP_NLE_UQ);
     #[inline(always)]
     fn not_finite(self) -> M64x4 {
@@ -333,6 +337,34 @@ unsafe fn load4_xyz(a: &[[f64; 4]], idx: [usize; 4]) -> [__m256d; 3] {
     ]
 }
 
+/// Four `[f64; 3]` rows as three columns (no read past a row). Safety: every `idx` <
+/// `a.len()`.
+#[inline(always)]
+unsafe fn load4_3(a: &[[f64; 3]], idx: [usize; 4]) -> [__m256d; 3] {
+    let p: [*const f64; 4] = [
+        a.get_unchecked(idx[0]).as_ptr(),
+        a.get_unchecked(idx[1]).as_ptr(),
+        a.get_unchecked(idx[2]).as_ptr(),
+        a.get_unchecked(idx[3]).as_ptr(),
+    ];
+    let xy02 = _mm256_insertf128_pd(
+        _mm256_castpd128_pd256(_mm_loadu_pd(p[0])),
+        _mm_loadu_pd(p[2]),
+        1,
+    );
+    let xy13 = _mm256_insertf128_pd(
+        _mm256_castpd128_pd256(_mm_loadu_pd(p[1])),
+        _mm_loadu_pd(p[3]),
+        1,
+    );
+    let z = _mm256_set_pd(*p[3].add(2), *p[2].add(2), *p[1].add(2), *p[0].add(2));
+    [
+        _mm256_unpacklo_pd(xy02, xy13),
+        _mm256_unpackhi_pd(xy02, xy13),
+        z,
+    ]
+}
+
 /// Columns x, y, z of four rows stored as rows (x, y, z).
 #[inline(always)]
 unsafe fn store4(out: &mut [[f64; 3]], f: [__m256d; 3]) {
@@ -434,5 +466,129 @@ unsafe fn pair_pass_body(
     }
     let ok_body = !F64x4::any(bad);
     let ok_tail = scalar_pass(&pairs[body..n], pos, vel, &mut out[body..n], p);
+    ok_body && ok_tail
+}
+
+#[target_feature(enable = "avx")]
+pub(super) unsafe fn friction_pass(pairs: &[[u32; 2]], f: &FrictionIn, out: StepOut) -> bool {
+    friction_pass_body(pairs, f, out)
+}
+
+#[target_feature(enable = "avx,avx2")]
+pub(super) unsafe fn friction_pass_avx2(pairs: &[[u32; 2]], f: &FrictionIn, out: StepOut) -> bool {
+    friction_pass_body(pairs, f, out)
+}
+
+#[target_feature(enable = "avx,avx2,avx512f,avx512vl")]
+pub(super) unsafe fn friction_pass_512(pairs: &[[u32; 2]], f: &FrictionIn, out: StepOut) -> bool {
+    friction_pass_body(pairs, f, out)
+}
+
+/// The frictional Hooke pair pass, four pairs a register: `contact::normal` and
+/// `friction::frictional` over [`F64x4`], the tail by the scalar pass. Compiled once per
+/// instruction set, inlined into its `target_feature` wrapper.
+#[inline(always)]
+unsafe fn friction_pass_body(pairs: &[[u32; 2]], f: &FrictionIn, out: StepOut) -> bool {
+    let n = pairs.len();
+    let v = f.v;
+    assert!(
+        [
+            out.force.len(),
+            out.torque_i.len(),
+            out.torque_j.len(),
+            out.xi.len()
+        ]
+        .iter()
+        .all(|&l| l == n)
+            && (!f.t.update || out.touching.len() == n),
+        "{n} pairs, outputs of other lengths"
+    );
+    let body = n / 4 * 4;
+    let top = pairs.iter().flatten().fold(0, |m: u32, &x| m.max(x));
+    let rows = [
+        f.pos.len(),
+        v.est.len(),
+        v.half.len(),
+        v.omega_half.len(),
+        v.omega_est.len(),
+    ];
+    assert!(
+        n == 0 || rows.iter().all(|&l| (top as usize) < l),
+        "pair index {top} out of range"
+    );
+    let edges = Edges::<F64x4>::of(&f.bx);
+    let law = f.law.splat::<F64x4>();
+    let t = f.t.splat::<F64x4>();
+    let mut bad = M64x4(_mm256_setzero_pd());
+    let mut q = 0;
+    while q < body {
+        let ii: [usize; 4] = std::array::from_fn(|k| pairs.get_unchecked(q + k)[0] as usize);
+        let jj: [usize; 4] = std::array::from_fn(|k| pairs.get_unchecked(q + k)[1] as usize);
+        let x = load4(f.pos, ii).map(F64x4);
+        let y = load4(f.pos, jj).map(F64x4);
+        let vi = load4_xyz(v.est, ii).map(F64x4);
+        let vj = load4_xyz(v.est, jj).map(F64x4);
+        let d = edges.separation(x, y);
+        let c = normal(d, dot3(d, d), x[3] + y[3], vi, vj, &law);
+        let sides = Sides {
+            r: [x[3], y[3]],
+            v_half: [
+                load4_3(v.half, ii).map(F64x4),
+                load4_3(v.half, jj).map(F64x4),
+            ],
+            v_est: [vi, vj],
+            w_half: [
+                load4_3(v.omega_half, ii).map(F64x4),
+                load4_3(v.omega_half, jj).map(F64x4),
+            ],
+            w_est: [
+                load4_3(v.omega_est, ii).map(F64x4),
+                load4_3(v.omega_est, jj).map(F64x4),
+            ],
+        };
+        let old = load4_3(out.xi, [q, q + 1, q + 2, q + 3]).map(F64x4);
+        let r = frictional(d, &c, law.gamma, law.rate, &sides, old, &t);
+        bad = F64x4::or(bad, c.overlap.gt(x[3].min(y[3])));
+        for k in 0..3 {
+            bad = F64x4::or(bad, r.force[k].not_finite());
+        }
+        store4(&mut out.force[q..q + 4], r.force.map(|x| x.0));
+        store4(&mut out.torque_i[q..q + 4], r.torque[0].map(|x| x.0));
+        store4(&mut out.torque_j[q..q + 4], r.torque[1].map(|x| x.0));
+        if f.t.update {
+            store4(&mut out.xi[q..q + 4], r.spring.map(|x| x.0));
+            let m = _mm256_movemask_pd(r.touching.0);
+            for k in 0..4 {
+                *out.touching.get_unchecked_mut(q + k) = m & (1 << k) != 0;
+            }
+        }
+        q += 4;
+    }
+    let ok_body = !F64x4::any(bad);
+    let tail = StepOut {
+        force: &mut out.force[body..],
+        torque_i: &mut out.torque_i[body..],
+        torque_j: &mut out.torque_j[body..],
+        xi: &mut out.xi[body..],
+        touching: if f.t.update {
+            &mut out.touching[body..]
+        } else {
+            &mut []
+        },
+    };
+    let np = friction::NormalPass {
+        law: f.law,
+        hertz: None,
+        mass: &[],
+    };
+    let ok_tail = friction::step_pass(
+        &pairs[body..],
+        f.pos,
+        v,
+        &Edges::of(&f.bx),
+        &np,
+        Some(&f.t),
+        tail,
+    );
     ok_body && ok_tail
 }

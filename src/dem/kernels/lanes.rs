@@ -24,6 +24,8 @@ pub trait Lanes:
     fn gt(self, o: Self) -> Self::Mask;
     fn ge(self, o: Self) -> Self::Mask;
     fn lt(self, o: Self) -> Self::Mask;
+    /// `self != o`: true where either is NaN.
+    fn ne(self, o: Self) -> Self::Mask;
     /// Not `self <= o`: true where either is NaN.
     fn not_le(self, o: Self) -> Self::Mask;
     /// NaN or ±∞.
@@ -74,6 +76,10 @@ impl Lanes for f64 {
     #[inline(always)]
     fn lt(self, o: f64) -> bool {
         self < o
+    }
+    #[inline(always)]
+    fn ne(self, o: f64) -> bool {
+        self != o
     }
     #[inline(always)]
     #[allow(clippy::neg_cmp_op_on_partial_ord)]

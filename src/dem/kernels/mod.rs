@@ -15,7 +15,8 @@ mod avx;
 pub mod lanes;
 mod scalar;
 
-use super::contact::Law;
+use super::contact::{Edges, Law};
+use super::friction::{step_pass, NormalPass, StepOut, Tangential, Velocities};
 use super::pbox::PeriodicBox;
 use lanes::{wrap, Lanes};
 pub(crate) use scalar::{finish_particle, pair_kick, scalar_drift, scalar_gather, scalar_pass};
@@ -131,6 +132,36 @@ pub fn pair_pass(
     }
     let _ = isa;
     scalar_pass(pairs, pos, vel, out, p)
+}
+
+/// What the frictional Hooke pair pass reads besides the pairs.
+pub struct FrictionIn<'a> {
+    pub pos: &'a [[f64; 4]],
+    pub v: &'a Velocities<'a>,
+    pub bx: PeriodicBox,
+    pub law: Law<f64>,
+    pub t: Tangential,
+}
+
+/// A step's pair pass of a frictional Hooke material into `out` (`friction::step_pass`'s
+/// result, four pairs at a time where the CPU has AVX); false as [`pair_pass`].
+pub fn friction_pass(pairs: &[[u32; 2]], f: &FrictionIn, out: StepOut, isa: Isa) -> bool {
+    // SAFETY: as `pair_pass`: `supported` only returns what was detected at run time; the
+    // vector pass checks every index and length before the loop.
+    #[cfg(target_arch = "x86_64")]
+    match isa.supported() {
+        Isa::Avx512 => return unsafe { avx::friction_pass_512(pairs, f, out) },
+        Isa::Avx2 => return unsafe { avx::friction_pass_avx2(pairs, f, out) },
+        Isa::Avx => return unsafe { avx::friction_pass(pairs, f, out) },
+        Isa::Scalar => {}
+    }
+    let _ = isa;
+    let np = NormalPass {
+        law: f.law,
+        hertz: None,
+        mass: &[],
+    };
+    step_pass(pairs, f.pos, f.v, &Edges::of(&f.bx), &np, Some(&f.t), out)
 }
 
 /// One drift: the opening half kick v ← v + h·a, x ← (x + dt·v)·scale (the box goes to
@@ -360,6 +391,120 @@ mod tests {
                 pair_pass(&wrong, &pos, &vel, &mut out, &p, isa)
             });
             assert!(r.is_err(), "{isa:?}");
+        }
+    }
+
+    #[test]
+    fn vector_and_scalar_friction_passes_give_the_same_bits() {
+        let mut rng = Rng::from_seed(29);
+        let l = 5e-3;
+        let n = 400;
+        let pos: Vec<[f64; 4]> = (0..n)
+            .map(|_| {
+                let r = rng.range(0.5e-3, 1.5e-3);
+                [rng.range(0.0, l), rng.range(0.0, l), rng.range(0.0, l), r]
+            })
+            .collect();
+        let rows3 = |rng: &mut Rng, n: usize, s: f64| -> Vec<[f64; 3]> {
+            (0..n)
+                .map(|_| std::array::from_fn(|_| s * rng.range(-1.0, 1.0)))
+                .collect()
+        };
+        let half = rows3(&mut rng, n, 1.0);
+        let est: Vec<[f64; 4]> = rows3(&mut rng, n, 1.0)
+            .iter()
+            .map(|v| [v[0], v[1], v[2], 0.0])
+            .collect();
+        let (omega_half, omega_est) = (rows3(&mut rng, n, 1e3), rows3(&mut rng, n, 1e3));
+        let mut pairs = Vec::new();
+        for _ in 0..4003 {
+            let i = rng.below(n as u64) as u32;
+            let j = (i + 1 + rng.below(n as u64 - 1) as u32) % n as u32;
+            pairs.push([i.min(j), i.max(j)]);
+        }
+        pairs.sort_unstable();
+        // Springs from none to past the Coulomb cap; every third pair without one.
+        let mut xi0 = rows3(&mut rng, pairs.len(), 1e-3);
+        for (k, x) in xi0.iter_mut().enumerate() {
+            if k % 3 == 0 {
+                *x = [0.0; 3];
+            }
+        }
+        let v = Velocities {
+            half: &half,
+            est: &est,
+            omega_half: &omega_half,
+            omega_est: &omega_est,
+        };
+        let law = Law {
+            rate: [3e3, -2e3, 1e3],
+            k: 1e8,
+            gamma: 1.0,
+            window: 4.6e-5,
+        };
+        let bx = PeriodicBox {
+            l: [l, 1.1 * l, 0.9 * l],
+        };
+        for update in [true, false] {
+            let t = Tangential {
+                friction: crate::material::Friction {
+                    mu: 0.3,
+                    kt_over_kn: 2.0 / 7.0,
+                    damping_t_over_n: 0.5,
+                },
+                kt: 1e8 * 2.0 / 7.0,
+                gamma_t: 0.5,
+                dt: 1e-6,
+                update,
+            };
+            let f = FrictionIn {
+                pos: &pos,
+                v: &v,
+                bx,
+                law,
+                t,
+            };
+            let run = |isa: Isa| {
+                let m = pairs.len();
+                let mut force = vec![[0.0; 3]; m];
+                let (mut ti, mut tj) = (vec![[0.0; 3]; m], vec![[0.0; 3]; m]);
+                let mut xi = xi0.clone();
+                let mut touching = vec![false; m];
+                // Two calls, the second starting mid-way, as the engine's chunks.
+                let mut ok = true;
+                for (a, b) in [(0, 1001), (1001, m)] {
+                    let out = StepOut {
+                        force: &mut force[a..b],
+                        torque_i: &mut ti[a..b],
+                        torque_j: &mut tj[a..b],
+                        xi: &mut xi[a..b],
+                        touching: &mut touching[a..b],
+                    };
+                    ok &= friction_pass(&pairs[a..b], &f, out, isa);
+                }
+                (ok, [force, ti, tj, xi], touching)
+            };
+            let (ok_a, a, touch_a) = run(Isa::Scalar);
+            let touching = touch_a.iter().filter(|&&t| t).count();
+            // A sliding spring is reset to the cap (shorter); a sticking one keeps its length
+            // but for the step's own 10⁻⁶ m.
+            let norm = |x: [f64; 3]| (x[0] * x[0] + x[1] * x[1] + x[2] * x[2]).sqrt();
+            let slid = (0..pairs.len())
+                .filter(|&k| touch_a[k] && norm(a[3][k]) < 0.99 * norm(xi0[k]))
+                .count();
+            if update {
+                assert!(touching > 300 && touching < pairs.len() - 300, "{touching}");
+                assert!(slid > 100 && slid < touching - 100, "{slid} of {touching}");
+            }
+            let bits = |v: &[[f64; 3]]| v.iter().map(|x| x.map(f64::to_bits)).collect::<Vec<_>>();
+            for isa in Isa::available() {
+                let (ok_b, b, touch_b) = run(isa);
+                assert_eq!(ok_a, ok_b, "{isa:?}");
+                assert_eq!(touch_a, touch_b, "{isa:?} update {update}");
+                for (what, (x, y)) in a.iter().zip(&b).enumerate() {
+                    assert_eq!(bits(x), bits(y), "{isa:?} update {update} output {what}");
+                }
+            }
         }
     }
 
