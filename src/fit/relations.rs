@@ -63,6 +63,11 @@ pub fn pressure(p0: f64, gamma_p: f64, phi: f64, c: f64, phi_j: f64) -> f64 {
     super::phi_j::model(phi, c, phi_j, p0, gamma_p)
 }
 
+/// [`pressure`] for contacts with f ∝ δ^α (α = 1: the paper's linear ones; 3/2: Hertz's).
+pub fn pressure_with(p0: f64, gamma_p: f64, phi: f64, c: f64, phi_j: f64, alpha: f64) -> f64 {
+    super::phi_j::model_with(phi, c, phi_j, p0, gamma_p, alpha)
+}
+
 /// `eq:QaQceqn`: Q = Q_a + Q_c·exp[−Ψ·(φ/φ_J − 1)].
 pub fn qaqc(qa: f64, qc: f64, psi: f64, phi: f64, phi_j: f64) -> f64 {
     qa + qc * (-psi * (phi / phi_j - 1.0)).exp()
@@ -247,6 +252,7 @@ pub fn fit_pressure(
     c: &[f64],
     phi_j: &[f64],
     p: &[f64],
+    alpha: f64,
 ) -> Result<FitResult, FitError> {
     check_len(&[phi.len(), c.len(), phi_j.len(), p.len()])?;
     above_jamming(phi, phi_j)?;
@@ -255,7 +261,7 @@ pub fn fit_pressure(
         Param::new("γ_p", 0.0, -100.0, 100.0),
     ];
     fit_curve(&params, p, None, |t, i| {
-        pressure(t[0], t[1], phi[i], c[i], phi_j[i])
+        pressure_with(t[0], t[1], phi[i], c[i], phi_j[i], alpha)
     })
 }
 
@@ -459,7 +465,15 @@ mod tests {
             .collect();
         recovers("pstareqn", &[0.042, 0.1], |rng| {
             let y: Vec<f64> = ps.iter().map(|v| v + 1e-4 * gauss(rng)).collect();
-            fit_pressure(&phi, &c, &pj, &y)
+            fit_pressure(&phi, &c, &pj, &y, 1.0)
+        });
+        // Hertz's p ∝ x^{3/2}: the same law with its exponent.
+        let ph: Vec<f64> = (0..30)
+            .map(|i| pressure_with(0.042, 0.1, phi[i], c[i], pj[i], 1.5))
+            .collect();
+        recovers("pstareqn, alpha 3/2", &[0.042, 0.1], |rng| {
+            let y: Vec<f64> = ph.iter().map(|v| v + 1e-5 * gauss(rng)).collect();
+            fit_pressure(&phi, &c, &pj, &y, 1.5)
         });
         let q: Vec<f64> = (0..30)
             .map(|i| qaqc(0.12, 0.091, 7.9, phi[i], 0.6567))

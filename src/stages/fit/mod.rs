@@ -115,6 +115,16 @@ pub struct FitParams {
     /// draws it).
     #[serde(default = "crate::fit::names::fnr_threshold")]
     pub fnr_threshold: f64,
+    /// α of the contacts' f ∝ δ^α (the material's): `eq:pstareqn` takes p ∝ x^α, as
+    /// analyse.iso does. Not written at 1, the paper's linear contacts (their keys stay).
+    #[serde(default = "one", skip_serializing_if = "is_one")]
+    pub exponent: f64,
+    /// Whether the scene's contacts are the paper's (frictionless, linear). The paper's
+    /// values are of those: for a frictional or Hertz scene the constants table and the
+    /// fits' points carry no paper value and no difference from it (NULL), since the same
+    /// symbol measures another system. Not written when true (the paper's keys stay).
+    #[serde(default = "yes", skip_serializing_if = "is_true")]
+    pub paper_contacts: bool,
 }
 
 fn x_max() -> f64 {
@@ -125,6 +135,15 @@ fn p_min() -> f64 {
 }
 fn yes() -> bool {
     true
+}
+fn is_true(x: &bool) -> bool {
+    *x
+}
+fn one() -> f64 {
+    1.0
+}
+fn is_one(x: &f64) -> bool {
+    *x == 1.0
 }
 fn cstar() -> Criterion {
     Criterion::CStar
@@ -152,6 +171,12 @@ impl Params for FitParams {
         }
         if let Some(m) = self.table2_x_max.filter(|v| !(*v > 0.0 && v.is_finite())) {
             return Err(format!("table2_x_max = {m} must be positive"));
+        }
+        if !(self.exponent >= 0.5 && self.exponent <= 3.0) {
+            return Err(format!(
+                "exponent = {} (α of f ∝ δ^α) must lie in [0.5, 3]",
+                self.exponent
+            ));
         }
         names::check_thresholds(self.c0, self.fnr_threshold)
     }
@@ -200,7 +225,7 @@ fn seed_spread(d: &Data, p: &FitParams, all: &Out) -> Vec<(f64, u64)> {
 fn constants(rows: &[Constant], spread: &[(f64, u64)], p: &FitParams) -> Table {
     let paper: Vec<(f64, f64)> = rows
         .iter()
-        .map(|c| match reference(&c.name) {
+        .map(|c| match reference(&c.name).filter(|_| p.paper_contacts) {
             Some((v, pm)) => (v, pm.unwrap_or(f64::NAN)),
             None => (f64::NAN, f64::NAN),
         })
@@ -260,7 +285,7 @@ fn constants(rows: &[Constant], spread: &[(f64, u64)], p: &FitParams) -> Table {
             ("stderr", "standard error: the fit's, or the seed spread over sqrt(seeds) where that is larger"),
             ("stderr_fit", "the fit's own standard error"),
             ("points", "points the fit used"),
-            ("paper", "the paper's value (NULL: the paper gives none)"),
+            ("paper", "the paper's value (NULL: the paper gives none, or the scene's contacts are not the paper's frictionless linear ones)"),
             ("paper_pm", "the paper's stated uncertainty (NULL: none stated)"),
             ("diff_sigma", "(ours - paper) in units of the combined uncertainty"),
             ("scene", "the scene the constants were fitted on"),
@@ -322,7 +347,13 @@ fn write_points(ctx: &mut Ctx, all: &Out, p: &FitParams) -> Result<(), StageErro
             .f64("y", "1", u.iter().map(|r| r.y).collect())
             .f64("y_se", "1", u.iter().map(|r| r.y_se).collect())
             .f64("y_fit", "1", u.iter().map(|r| r.y_fit).collect())
-            .f64("y_paper", "1", u.iter().map(|r| r.y_paper).collect())
+            .f64(
+                "y_paper",
+                "1",
+                u.iter()
+                    .map(|r| if p.paper_contacts { r.y_paper } else { f64::NAN })
+                    .collect(),
+            )
             .describe(&[
                 ("relation", "the law fitted (the paper's equation label)"),
                 ("quantity", "what was fitted: c_star, f_nr, p (Table 1), ratio_max, beta_s, fd_max, beta_f (Table 2)"),
@@ -331,7 +362,7 @@ fn write_points(ctx: &mut Ctx, all: &Out, p: &FitParams) -> Result<(), StageErro
                 ("y", "the measured value"),
                 ("y_se", "its standard error where the fit weighted by it (NULL: unweighted)"),
                 ("y_fit", "the law at our fitted parameters (NULL: the fit failed)"),
-                ("y_paper", "the law at the paper's parameters (NULL: the paper gives none)"),
+                ("y_paper", "the law at the paper's parameters (NULL: the paper gives none, or the scene's contacts are not the paper's)"),
             ]),
     )?;
     // The scene's thresholds the constants depend on, for whoever reads them (the report).
@@ -350,4 +381,32 @@ fn write_points(ctx: &mut Ctx, all: &Out, p: &FitParams) -> Result<(), StageErro
             ],
         ),
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_paper_is_compared_only_for_the_papers_contacts() {
+        let rows = vec![Constant {
+            name: names::phi_j_first(0.82),
+            equation: "eq:pstar",
+            value: 0.64,
+            stderr: 1e-4,
+            points: 3,
+            error: String::new(),
+            flag: String::new(),
+        }];
+        let spread = vec![(f64::NAN, 1)];
+        let mut p: FitParams = parse(&serde_json::json!({})).unwrap();
+        let col =
+            |p: &FitParams, name: &str| constants(&rows, &spread, p).get_f64(name).unwrap()[0];
+        assert!(col(&p, "paper").is_finite() && col(&p, "diff_sigma").is_finite());
+        p.paper_contacts = false;
+        for name in ["paper", "paper_pm", "diff_sigma"] {
+            assert!(col(&p, name).is_nan(), "{name}");
+        }
+        assert_eq!(col(&p, "value"), 0.64);
+    }
 }

@@ -27,7 +27,7 @@ pub(super) fn compute(d: &Data, p: &FitParams) -> Out {
     reversal_law(&mut out, d, phi_c);
     table_one_isotropic(&mut out, d, p);
     let sat_pts = saturation_points(d, &jammed, p, phi_c);
-    table_one(&mut out, Branches::Shear, &sat_pts, p.c0);
+    table_one(&mut out, Branches::Shear, &sat_pts, p);
     table_two(&mut out, d, p, phi_c);
     consistency(&mut out, &phi_maxes, phi_c);
     out
@@ -378,13 +378,14 @@ fn table_one_isotropic(out: &mut Out, d: &Data, p: &FitParams) {
         &pts.iter()
             .map(|q| (q.phi, q.phi_j, q.p, q.c, q.c_star, q.f_nr))
             .collect::<Vec<_>>(),
-        p.c0,
+        p,
     );
 }
 
-/// `eq:cstareqn` (with C₀ = `c0`), `eq:fNReqn` and `eq:pstareqn` on points (φ, φ_J, p, C,
-/// C*, f_NR).
-fn table_one(out: &mut Out, b: Branches, pts: &[(f64, f64, f64, f64, f64, f64)], c0: f64) {
+/// `eq:cstareqn` (with the scene's C₀), `eq:fNReqn` and `eq:pstareqn` (p ∝ x^α with the
+/// contacts' force exponent α) on points (φ, φ_J, p, C, C*, f_NR).
+fn table_one(out: &mut Out, b: Branches, pts: &[(f64, f64, f64, f64, f64, f64)], p: &FitParams) {
+    let (c0, alpha) = (p.c0, p.exponent);
     let [[c1, th], [fc, fv], [p0, gp]] = names::table_one(b);
     let which = match b {
         Branches::Isotropic => "isotropic",
@@ -430,7 +431,7 @@ fn table_one(out: &mut Out, b: Branches, pts: &[(f64, f64, f64, f64, f64, f64)],
         pts.iter().map(|q| q.2).collect(),
         pts.iter().map(|q| q.3).collect(),
     );
-    let r = fit_pressure(&a, &cc, &b, &pp);
+    let r = fit_pressure(&a, &cc, &b, &pp, alpha);
     let xy: Vec<_> = pts.iter().map(|q| (x(q), q.2, f64::NAN)).collect();
     out.used(
         "eq:pstareqn",
@@ -439,7 +440,7 @@ fn table_one(out: &mut Out, b: Branches, pts: &[(f64, f64, f64, f64, f64, f64)],
         &xy,
         &r,
         paper(&[&p0, &gp]),
-        |t, i| relations::pressure(t[0], t[1], a[i], cc[i], b[i]),
+        |t, i| relations::pressure_with(t[0], t[1], a[i], cc[i], b[i], alpha),
     );
     out.fit("eq:pstareqn", &[Some(&p0), Some(&gp)], r);
 }

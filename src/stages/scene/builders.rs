@@ -270,9 +270,20 @@ pub fn fit(sc: &Scene, out: &mut Stages) -> Result<(), Refusal> {
             ));
         }
     }
+    for key in ["exponent", "paper_contacts"] {
+        if sc.fit.as_ref().is_some_and(|t| t.contains_key(key)) {
+            return Err((
+                format!("fit.{key}"),
+                format!("{key} is the scene's material's (its contact law), not the fit's to set"),
+            ));
+        }
+    }
     let mut f: FitParams = from_table("fit", sc.fit.as_ref())?;
     f.scene = super::describe(sc);
     f.c0 = sc.c0();
+    let m = material(sc)?;
+    f.exponent = m.normal.force_exponent();
+    f.paper_contacts = m.friction.is_none() && m.normal.is_hooke();
     f.fnr_threshold = sc.fnr_threshold;
     let inputs = std::mem::take(&mut out.fit_inputs);
     out.push_with(StageId::Fit, "fit", &f, inputs);

@@ -419,6 +419,20 @@ mod tests {
         let p = plan(&format!("{shear}{friction}c0 = 4.5\n")).unwrap();
         let c0 = p.get("analyse@s1@0.8@0.66").unwrap().params["c0"].clone();
         assert_eq!(c0, 4.5);
+        // The fit: p ∝ x^α with the material's α; the paper's values only for the paper's
+        // contacts; neither settable by hand.
+        let fit = |p: &Plan| p.get("fit").unwrap().params.clone();
+        for key in ["exponent", "paper_contacts"] {
+            assert!(fit(&hooke).get(key).is_none(), "{}", fit(&hooke));
+        }
+        assert_eq!(fit(&hertz)["exponent"], 1.5);
+        assert_eq!(fit(&hertz)["paper_contacts"], false);
+        assert_eq!(fit(&p)["paper_contacts"], false);
+        assert!(fit(&p).get("exponent").is_none());
+        let e = plan(&format!("{shear}[scene.fit]\npaper_contacts = true\n"))
+            .err()
+            .unwrap();
+        assert!(e.contains("fit.paper_contacts"), "{e}");
     }
 
     #[test]
