@@ -269,3 +269,34 @@ fn a_stirred_frictional_packing_keeps_its_energy_unless_contacts_slide() {
         assert!(w[1] <= w[0] + drift, "sliding gains energy: {w:?}");
     }
 }
+
+#[test]
+fn sliding_contacts_are_counted_by_their_coulomb_cap() {
+    use memjam::measure::{measure, MeasureParams, Observables};
+    let sheared = State::from_json(&run(1, None, 500)).unwrap();
+    // The same contacts, their springs and velocities, judged against other caps.
+    let fraction = |mu: Option<f64>| {
+        let mut s = sheared.clone();
+        s.material.friction = mu.map(|mu| Friction {
+            mu,
+            ..s.material.friction.unwrap()
+        });
+        if mu.is_none() {
+            (s.omega, s.alpha, s.springs) = (Vec::new(), Vec::new(), Vec::new());
+        }
+        let mut e = Engine::new(s, EngineConfig::default()).unwrap();
+        measure(&mut e, Observables::COORDINATION, &MeasureParams::default())
+            .unwrap()
+            .sliding
+    };
+    let at = |mu: f64| fraction(Some(mu)).unwrap();
+    let (loose, own, stuck) = (at(1e-4), at(0.5), at(1e6));
+    assert!(loose > 0.9, "μ = 1e-4: {loose}");
+    assert!(own > 0.0 && own < loose, "μ = 0.5 under shear: {own}");
+    assert_eq!(stuck, 0.0);
+    assert_eq!(
+        fraction(None),
+        None,
+        "a frictionless state has no sliding column"
+    );
+}

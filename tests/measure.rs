@@ -240,6 +240,7 @@ fn contact(i: usize, j: usize) -> Contact {
         overlap: 1e-6,
         fnorm: 1.0,
         force: [1.0, 0.0, 0.0],
+        sliding: false,
     }
 }
 

@@ -88,15 +88,23 @@ pub struct Sides<T> {
     pub w_est: [[T; 3]; 2],
 }
 
+/// A contact counts as sliding where its tangential force reaches this fraction of the
+/// Coulomb cap μ|f_n|: a measurement evaluates the stored spring with the current (not the
+/// step's predicted) velocities, so a contact the step left on the cap reads a hair below
+/// it as often as above.
+pub const AT_CAP: f64 = 0.999;
+
 /// A frictional contact's result, per lane: the force on i (normal and tangential), the
 /// torques on i and j, the spring it leaves (oriented i → j; +0 where the pair does not
-/// touch) and whether it touches.
+/// touch), whether it touches, and whether its tangential force reaches [`AT_CAP`] of the
+/// Coulomb cap (meaningful where it touches).
 #[derive(Clone, Copy)]
 pub struct Frictional<T: Lanes> {
     pub force: [T; 3],
     pub torque: [[T; 3]; 2],
     pub spring: [T; 3],
     pub touching: T::Mask,
+    pub slides: T::Mask,
 }
 
 #[inline(always)]
@@ -170,6 +178,7 @@ pub fn frictional<T: Lanes>(
             torque: [[zero; 3]; 2],
             spring: [zero; 3],
             touching,
+            slides: touching,
         };
     }
     let gamma_t = t.gamma_t * damp;
@@ -205,6 +214,7 @@ pub fn frictional<T: Lanes>(
     // contact without a spring slides freely).
     // Most contacts of a packing stick: a group in which none slides skips the divisions.
     let slides = mag.gt(cap);
+    let at_cap = mag.ge(cap * T::splat(AT_CAP));
     if T::any(slides) {
         let sprung = dot3(s, s).ne(zero);
         for k in 0..3 {
@@ -222,6 +232,7 @@ pub fn frictional<T: Lanes>(
         torque: [[zero; 3]; 2],
         spring: s,
         touching,
+        slides: at_cap,
     };
     for k in 0..3 {
         out.force[k] = T::select(touching, fnormal[k] + ft[k], fnormal[k]);
@@ -243,6 +254,8 @@ pub struct PairOut {
     pub overlap: f64,
     pub torque: [[f64; 3]; 2],
     pub spring: Option<[f64; 3]>,
+    /// At the Coulomb cap (a touching frictional pair only).
+    pub sliding: bool,
     pub bad: bool,
 }
 
@@ -318,7 +331,7 @@ fn pair(
             h,
         ),
     };
-    let (force, torque, spring) = match t {
+    let (force, torque, spring, sliding) = match t {
         Some(t) => {
             let sides = Sides {
                 r: [xi[3], xj[3]],
@@ -328,9 +341,10 @@ fn pair(
                 w_est: [v.omega_est[i], v.omega_est[j]],
             };
             let f = frictional(d, &c, damp, law.rate, &sides, old, t);
-            (f.force, f.torque, f.touching.then_some(f.spring))
+            let sliding = f.touching && f.slides;
+            (f.force, f.torque, f.touching.then_some(f.spring), sliding)
         }
-        None => (d.map(|x| c.fnorm * (x * c.inv)), [[0.0; 3]; 2], None),
+        None => (d.map(|x| c.fnorm * (x * c.inv)), [[0.0; 3]; 2], None, false),
     };
     let bad = c.overlap > xi[3].min(xj[3]) || !force.iter().all(|x| x.is_finite());
     PairOut {
@@ -339,6 +353,7 @@ fn pair(
         overlap: c.overlap,
         torque,
         spring,
+        sliding,
         bad,
     }
 }

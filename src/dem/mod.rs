@@ -121,6 +121,8 @@ pub struct Contact {
     pub fnorm: f64,
     /// Force on i from j [N] (the force on j is its negative).
     pub force: [f64; 3],
+    /// A frictional contact at its Coulomb cap (|f_t| = μ|f_n|): sliding this step.
+    pub sliding: bool,
 }
 
 pub struct Engine {
@@ -809,6 +811,7 @@ impl Engine {
                             overlap: pf.overlap,
                             fnorm: pf.fnorm,
                             force: [s * pf.d[0], s * pf.d[1], s * pf.d[2]],
+                            sliding: false,
                         });
                     }
                 }
@@ -868,6 +871,7 @@ impl Engine {
                     overlap: o.overlap,
                     fnorm: o.fnorm,
                     force: o.force,
+                    sliding: o.sliding,
                 }
             })
             .collect()

@@ -103,6 +103,9 @@ pub struct Measurement {
     pub coordination: Option<Coordination>,
     pub percolation: Option<Percolation>,
     pub energy: Option<Energy>,
+    /// A frictional state's fraction of contacts at the Coulomb cap (`Contact::sliding`;
+    /// NaN without contacts); None without friction or without contacts asked for.
+    pub sliding: Option<f64>,
 }
 
 /// Measures a state from its contact list.
@@ -130,6 +133,10 @@ pub fn measure_contacts(
         energy: what
             .contains(Observables::ENERGY)
             .then(|| energy::energy(s, contacts)),
+        sliding: (s.material.friction.is_some() && what != Observables::NONE).then(|| {
+            let n = contacts.iter().filter(|c| c.sliding).count();
+            n as f64 / contacts.len() as f64
+        }),
     }
 }
 

@@ -173,6 +173,9 @@ pub struct Sample {
     pub ke: f64,
     pub xi: Option<[f64; 3]>,
     pub class: Option<String>,
+    /// A frictional state's fraction of sliding contacts (None without friction).
+    #[serde(default)]
+    pub sliding: Option<f64>,
 }
 
 pub(super) fn observe(
@@ -216,6 +219,7 @@ pub(super) fn sample(
         ke: e.kinetic_energy() / st.len() as f64,
         xi: m.percolation.as_ref().map(|p| p.extent),
         class: m.percolation.map(|p| p.class.as_str().to_string()),
+        sliding: m.sliding,
     })
 }
 
@@ -254,6 +258,22 @@ pub(super) fn series_table(rows: &[Sample]) -> Table {
             ("fd", "deviatoric fabric, signed as the paper's Q_d"),
             ("ke_per_particle", "kinetic energy per particle"),
         ]);
+    // A frictional series (and only one: the paper's tables keep their columns).
+    if rows.iter().all(|r| r.sliding.is_some()) && !rows.is_empty() {
+        t = t
+            .f64(
+                "sliding",
+                "1",
+                rows.iter().map(|r| r.sliding.expect("checked")).collect(),
+            )
+            .describe(&[(
+                "sliding",
+                &format!(
+                    "fraction of contacts sliding: tangential force at {} of the Coulomb cap mu·|f_n| or more (NULL without contacts; frictional materials only)",
+                    crate::dem::friction::AT_CAP
+                ),
+            )]);
+    }
     if rows.iter().all(|r| r.xi.is_some()) && !rows.is_empty() {
         for (a, name) in ["xi_x", "xi_y", "xi_z"].iter().enumerate() {
             t = t.f64(
