@@ -277,40 +277,46 @@ unsafe fn gather_body(
     ok
 }
 
-/// [row0.xy, row2.xy], [row1.xy, row3.xy], [row0.zw, row2.zw], [row1.zw, row3.zw]: the
-/// row halves go in with 128-bit loads and inserts (load ports), so that only the
-/// unpacks that follow use the shuffle port. Safety: every `idx` < `a.len()`.
+/// Pointers to four rows. Safety: every `idx` < `a.len()`.
 #[inline(always)]
-unsafe fn halves4(a: &[[f64; 4]], idx: [usize; 4]) -> [__m256d; 4] {
+unsafe fn rows4<const W: usize>(a: &[[f64; W]], idx: [usize; 4]) -> [*const f64; 4] {
     // No closures here: a closure is a function of its own, without this caller's
     // target features, and an unoptimised (test-profile) build then calls every
     // intrinsic inside it (3× slower engine in `cargo test`).
-    let p: [*const f64; 4] = [
+    [
         a.get_unchecked(idx[0]).as_ptr(),
         a.get_unchecked(idx[1]).as_ptr(),
         a.get_unchecked(idx[2]).as_ptr(),
         a.get_unchecked(idx[3]).as_ptr(),
-    ];
-    let xy02 = _mm256_insertf128_pd(
-        _mm256_castpd128_pd256(_mm_loadu_pd(p[0])),
-        _mm_loadu_pd(p[2]),
-        1,
-    );
-    let xy13 = _mm256_insertf128_pd(
-        _mm256_castpd128_pd256(_mm_loadu_pd(p[1])),
-        _mm_loadu_pd(p[3]),
-        1,
-    );
-    let zw02 = _mm256_insertf128_pd(
-        _mm256_castpd128_pd256(_mm_loadu_pd(p[0].add(2))),
-        _mm_loadu_pd(p[2].add(2)),
-        1,
-    );
-    let zw13 = _mm256_insertf128_pd(
-        _mm256_castpd128_pd256(_mm_loadu_pd(p[1].add(2))),
-        _mm_loadu_pd(p[3].add(2)),
-        1,
-    );
+    ]
+}
+
+/// [row0[k..k+2], row2[k..k+2]], [row1[k..k+2], row3[k..k+2]]: the row halves go in with
+/// 128-bit loads and inserts (load ports), so that only the unpacks that follow use the
+/// shuffle port. Safety: every row holds k + 2 values.
+#[inline(always)]
+unsafe fn halves2(p: [*const f64; 4], k: usize) -> [__m256d; 2] {
+    [
+        _mm256_insertf128_pd(
+            _mm256_castpd128_pd256(_mm_loadu_pd(p[0].add(k))),
+            _mm_loadu_pd(p[2].add(k)),
+            1,
+        ),
+        _mm256_insertf128_pd(
+            _mm256_castpd128_pd256(_mm_loadu_pd(p[1].add(k))),
+            _mm_loadu_pd(p[3].add(k)),
+            1,
+        ),
+    ]
+}
+
+/// [row0.xy, row2.xy], [row1.xy, row3.xy], [row0.zw, row2.zw], [row1.zw, row3.zw].
+/// Safety: every `idx` < `a.len()`.
+#[inline(always)]
+unsafe fn halves4(a: &[[f64; 4]], idx: [usize; 4]) -> [__m256d; 4] {
+    let p = rows4(a, idx);
+    let [xy02, xy13] = halves2(p, 0);
+    let [zw02, zw13] = halves2(p, 2);
     [xy02, xy13, zw02, zw13]
 }
 
@@ -341,22 +347,8 @@ unsafe fn load4_xyz(a: &[[f64; 4]], idx: [usize; 4]) -> [__m256d; 3] {
 /// `a.len()`.
 #[inline(always)]
 unsafe fn load4_3(a: &[[f64; 3]], idx: [usize; 4]) -> [__m256d; 3] {
-    let p: [*const f64; 4] = [
-        a.get_unchecked(idx[0]).as_ptr(),
-        a.get_unchecked(idx[1]).as_ptr(),
-        a.get_unchecked(idx[2]).as_ptr(),
-        a.get_unchecked(idx[3]).as_ptr(),
-    ];
-    let xy02 = _mm256_insertf128_pd(
-        _mm256_castpd128_pd256(_mm_loadu_pd(p[0])),
-        _mm_loadu_pd(p[2]),
-        1,
-    );
-    let xy13 = _mm256_insertf128_pd(
-        _mm256_castpd128_pd256(_mm_loadu_pd(p[1])),
-        _mm_loadu_pd(p[3]),
-        1,
-    );
+    let p = rows4(a, idx);
+    let [xy02, xy13] = halves2(p, 0);
     let z = _mm256_set_pd(*p[3].add(2), *p[2].add(2), *p[1].add(2), *p[0].add(2));
     [
         _mm256_unpacklo_pd(xy02, xy13),
