@@ -121,7 +121,8 @@ pub struct Contact {
     pub fnorm: f64,
     /// Force on i from j [N] (the force on j is its negative).
     pub force: [f64; 3],
-    /// A frictional contact at its Coulomb cap (|f_t| = μ|f_n|): sliding this step.
+    /// A frictional contact sliding: its tangential force at `friction::AT_CAP` of the
+    /// Coulomb cap μ|f_n| or more.
     pub sliding: bool,
 }
 

@@ -4,10 +4,11 @@
 
 use super::lanes::{dot3, min_image, Lanes};
 use super::{
-    acceleration, scalar_pass, Drift, DriftLanes, DriftReport, FrictionIn, Gather, PairParams,
+    acceleration, scalar_friction_pass, scalar_pass, Drift, DriftLanes, DriftReport, FrictionIn,
+    Gather, PairParams,
 };
 use crate::dem::contact::{kick, normal, Edges};
-use crate::dem::friction::{self, frictional, Sides, StepOut};
+use crate::dem::friction::{frictional, Sides, StepOut};
 use crate::dem::neighbor::NEGATED;
 use std::arch::x86_64::*;
 use std::ops::{Add, Div, Mul, Sub};
@@ -568,19 +569,6 @@ unsafe fn friction_pass_body(pairs: &[[u32; 2]], f: &FrictionIn, out: StepOut) -
             &mut []
         },
     };
-    let np = friction::NormalPass {
-        law: f.law,
-        hertz: None,
-        mass: &[],
-    };
-    let ok_tail = friction::step_pass(
-        &pairs[body..],
-        f.pos,
-        v,
-        &Edges::of(&f.bx),
-        &np,
-        Some(&f.t),
-        tail,
-    );
+    let ok_tail = scalar_friction_pass(&pairs[body..], f, tail);
     ok_body && ok_tail
 }

@@ -156,6 +156,12 @@ pub fn friction_pass(pairs: &[[u32; 2]], f: &FrictionIn, out: StepOut, isa: Isa)
         Isa::Scalar => {}
     }
     let _ = isa;
+    scalar_friction_pass(pairs, f, out)
+}
+
+/// [`friction_pass`] one pair at a time (`friction::step_pass` with Hooke's normal law):
+/// machines without AVX and the vector pass's tail.
+fn scalar_friction_pass(pairs: &[[u32; 2]], f: &FrictionIn, out: StepOut) -> bool {
     let np = NormalPass {
         law: f.law,
         hertz: None,
