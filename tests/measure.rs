@@ -255,7 +255,7 @@ fn rattlers_are_counted_as_the_paper_defines_them() {
         }
     }
     cs.push(contact(9, 10));
-    let c = coordination(12, &cs, RattlerRule::Single);
+    let c = coordination(&[1.0; 12], &cs, RattlerRule::Single, 0.0);
     // Contact counts: 0→5, 1..5→1, 6,7,8→3, 9→4, 10→1, 11→0. Non-rattlers: 0 and 9.
     assert_eq!((c.n4, c.m4, c.contacts), (2, 9, 12));
     assert_eq!(c.c_star, Some(4.5));
@@ -264,7 +264,7 @@ fn rattlers_are_counted_as_the_paper_defines_them() {
     assert!(close(c.z, 2.0, 1e-15));
     // Iteratively, 9 loses its partners 6–8 (three contacts each) and 0 keeps its 5 spokes?
     // No: the spokes are rattlers, so 0 has no non-rattler contacts left either.
-    let it = coordination(12, &cs, RattlerRule::Iterative);
+    let it = coordination(&[1.0; 12], &cs, RattlerRule::Iterative, 0.0);
     assert_eq!((it.n4, it.m4), (0, 0));
     assert_eq!(it.c_star, None);
     // A 5-clique survives iterative removal intact.
@@ -274,7 +274,7 @@ fn rattlers_are_counted_as_the_paper_defines_them() {
             k5.push(contact(a, b));
         }
     }
-    let it = coordination(6, &k5, RattlerRule::Iterative);
+    let it = coordination(&[1.0; 6], &k5, RattlerRule::Iterative, 0.0);
     assert_eq!((it.n4, it.m4, it.c_star), (5, 20, Some(4.0)));
 }
 

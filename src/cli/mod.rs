@@ -7,6 +7,7 @@ use std::process::ExitCode;
 
 mod bench;
 mod common;
+mod compare;
 mod results;
 mod run;
 mod signals;
@@ -58,6 +59,10 @@ enum Cmd {
     /// needs (cached stages are not run again), then writes DIR/index.html, DIR/README.md and
     /// the figures (SVG and PNG) beside them.
     Report(results::ReportArgs),
+    /// Scenes side by side from their stored analyses (one protocol at several materials,
+    /// e.g. pipelines/friction/): φ_J against cycle and the jammed fraction of the sheared
+    /// states against φ, as DIR/index.html, a figure and a table.
+    Compare(compare::CompareArgs),
     /// A stored particle state for ParaView (vtu; network: the strong-force network as
     /// polylines) or OVITO (xyz).
     Export(results::ExportArgs),
@@ -300,6 +305,7 @@ pub fn main() -> ExitCode {
         Cmd::Constants(a) => results::constants(a),
         Cmd::Predict(a) => results::predict(a),
         Cmd::Report(a) => results::report(a),
+        Cmd::Compare(a) => compare::compare(a),
         Cmd::Export(a) => results::export(a),
         Cmd::Table(a) => tables::table(a),
         Cmd::Catalog(a) => tables::catalog(a),

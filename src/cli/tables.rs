@@ -133,7 +133,7 @@ fn csv_field(s: &str) -> String {
     }
 }
 
-fn to_csv(t: &Table) -> String {
+pub(super) fn to_csv(t: &Table) -> String {
     let mut out = String::new();
     let head: Vec<String> = t.columns.iter().map(|c| csv_field(&c.name)).collect();
     out.push_str(&head.join(","));

@@ -93,6 +93,23 @@ impl Default for MeasureParams {
     }
 }
 
+impl MeasureParams {
+    /// The settings a stage measures a material's states with: the paper's rattlers for
+    /// frictionless spheres, the force-carrying backbone by force and torque balance for
+    /// frictional ones (a frictional sphere may carry load on two contacts, so the paper's
+    /// "fewer than 4 contacts" would call part of the backbone rattlers).
+    pub fn of(material: &crate::material::Material) -> MeasureParams {
+        MeasureParams {
+            rattlers: if material.friction.is_some() {
+                RattlerRule::Balance
+            } else {
+                RattlerRule::Single
+            },
+            ..MeasureParams::default()
+        }
+    }
+}
+
 /// The requested observables of one state; what was not asked for is None.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Measurement {
@@ -124,9 +141,11 @@ pub fn measure_contacts(
         fabric: what
             .contains(Observables::FABRIC)
             .then(|| fabric::fabric(s, contacts)),
-        coordination: what
-            .contains(Observables::COORDINATION)
-            .then(|| coordination::coordination(s.len(), contacts, params.rattlers)),
+        coordination: what.contains(Observables::COORDINATION).then(|| {
+            let radii: Vec<f64> = s.pos.iter().map(|p| p[3]).collect();
+            let mu = s.material.friction.as_ref().map_or(0.0, |f| f.mu);
+            coordination::coordination(&radii, contacts, params.rattlers, mu)
+        }),
         percolation: what
             .contains(Observables::PERCOLATION)
             .then(|| percolation::percolation(s, contacts, params.kappa)),

@@ -2,6 +2,7 @@
 //! figures from our runs (`plot` draws, `figures` decides what to show) and the report.
 
 pub mod assemble;
+pub mod compare;
 pub mod constants;
 pub mod figures;
 pub mod names;

@@ -196,7 +196,7 @@ pub(super) fn sample(
     cycle: u64,
     branch: i64,
 ) -> Result<Sample, EngineError> {
-    let m = observe(e, percolation, &MeasureParams::default())?;
+    let m = observe(e, percolation, &MeasureParams::of(&e.state().material))?;
     let s = m.stress.expect("asked");
     let f = m.fabric.expect("asked");
     let c = m.coordination.expect("asked");
@@ -272,6 +272,15 @@ pub(super) fn series_table(rows: &[Sample]) -> Table {
                     "fraction of contacts sliding: tangential force at {} of the Coulomb cap mu·|f_n| or more (NULL without contacts; frictional materials only)",
                     crate::dem::friction::AT_CAP
                 ),
+            ), (
+                "c_star",
+                "corrected coordination number C* = M4/N4 over the force-carrying backbone: the particles left after removing, until none is, those whose contacts with the rest cannot balance force and torque inside their Coulomb cones (measure::coordination::balanced; NULL without a backbone)",
+            ), (
+                "f_nr",
+                "fraction of the particles in the force-carrying backbone N4/N (see c_star)",
+            ), (
+                "c",
+                "the backbone's contacts among itself per particle, C = M4/N (see c_star)",
             )]);
     }
     if rows.iter().all(|r| r.xi.is_some()) && !rows.is_empty() {
