@@ -191,28 +191,60 @@ fn a_frictionless_state_writes_no_rotation_and_refuses_bad_friction() {
     }
 }
 
-/// A jammed frictional packing, every damping off, stirred: the energy it stores in its
-/// normal and tangential springs and carries in translation and rotation stays what it was
-/// while its contacts stick (μ large), and falls when they slide (μ small): the energy
-/// balance of the frictional contact without dissipation, and with Coulomb's alone. Returns
-/// the total energy every 100 steps, less its start, over the kinetic energy of the stir.
-fn stirred_energy(mu: f64) -> Vec<f64> {
+/// The energy balance of a stirred jammed packing (φ = 0.70, 1200 particles), one row per
+/// 200 steps, each term over the stir's kinetic energy:
+/// - `change`: of the energy it holds (translation, rotation, normal and tangential springs);
+/// - `broken`: what the springs of the contacts that opened held (LAMMPS's linear_history
+///   forgets a contact's history when it opens, and so do we: that energy leaves);
+/// - `arm`: the work of the torques' lever arm: the contact point moves with r·ω (the
+///   spring grows by it) but the torque acts at r − δ/2 (both as LAMMPS), so the particles
+///   receive (δ/2)·(n × f_t)·(ω_i + ω_j) more power than the spring gives up;
+/// - `normal`, `tangential`, `background`: the dashpots' and the background damping's
+///   work, −γ·δ̇², −γ_t·|v_t|², −γ_b·|v|² (trapezoidal in time).
+///
+/// What none of them covers is Coulomb sliding's loss (the spring cut back to the cap).
+#[derive(Debug)]
+struct Balance {
+    change: f64,
+    broken: f64,
+    arm: f64,
+    normal: f64,
+    tangential: f64,
+    background: f64,
+}
+
+impl Balance {
+    /// change + broken − arm − (dissipated): zero where the terms are complete, Coulomb's
+    /// loss (negative) otherwise.
+    fn residual(&self) -> f64 {
+        self.change + self.broken - self.arm - self.normal - self.tangential - self.background
+    }
+}
+
+type V3 = nalgebra::Vector3<f64>;
+
+fn stirred(mu: f64, damped: bool) -> Vec<Balance> {
     let mut e = Engine::new(dense(mu), EngineConfig::default()).unwrap();
     let rate = 1e-3 / e.state().material.contact_time();
     e.isotropic_to(0.70, rate, Profile::Constant, &mut Sampler::none())
         .unwrap();
     e.relax(1e-300, 20_000, 1000, &mut Sampler::none()).unwrap();
     let mut s = e.into_state();
-    s.material.gamma = 0.0;
-    s.material.gamma_b = 0.0;
-    s.material.friction.as_mut().unwrap().damping_t_over_n = 0.0;
+    if !damped {
+        s.material.gamma = 0.0;
+        s.material.gamma_b = 0.0;
+        s.material.friction.as_mut().unwrap().damping_t_over_n = 0.0;
+    }
     if mu == 0.0 {
         s.material.friction = None;
         s.omega.clear();
         s.alpha.clear();
         s.springs.clear();
     }
-    let v0 = 1e-3 * s.material.r_mean / s.material.contact_time();
+    let m = s.material.clone();
+    let kt = m.tangential_stiffness().unwrap_or(0.0);
+    let gamma_t = m.friction.map_or(0.0, |f| f.damping_t_over_n) * m.gamma;
+    let v0 = 1e-3 * m.r_mean / m.contact_time();
     for (k, v) in s.vel.iter_mut().enumerate() {
         let a = k as f64;
         *v = [
@@ -223,50 +255,129 @@ fn stirred_energy(mu: f64) -> Vec<f64> {
     }
     let mut e = Engine::new(s, EngineConfig::default()).unwrap();
     let stir = e.kinetic_energy();
+    let dt = e.dt();
     let total = |e: &mut Engine| {
         e.kinetic_energy()
             + e.rotational_energy()
             + e.elastic_energy().unwrap()
             + e.tangential_energy()
     };
+    // [arm, normal, tangential, background] powers of the current state.
+    let powers = |e: &mut Engine| -> [f64; 4] {
+        let cs = e.contacts().unwrap();
+        let s = e.state();
+        let w = |i: usize| V3::from(s.omega.get(i).copied().unwrap_or([0.0; 3]));
+        let mut p = [0.0; 4];
+        for c in &cs {
+            let n = V3::from(c.branch).normalize();
+            let v = V3::from(s.vel[c.i]) - V3::from(s.vel[c.j]);
+            let dn = v.dot(&n);
+            let (ri, rj) = (s.pos[c.i][3], s.pos[c.j][3]);
+            let vt = v - n * dn + n.cross(&(w(c.i) * ri + w(c.j) * rj));
+            p[0] += 0.5 * c.overlap * n.cross(&V3::from(c.force)).dot(&(w(c.i) + w(c.j)));
+            p[1] -= m.gamma * dn * dn;
+            p[2] -= gamma_t * vt.norm_squared();
+        }
+        p[3] = -m.gamma_b
+            * s.vel
+                .iter()
+                .map(|v| V3::from(*v).norm_squared())
+                .sum::<f64>();
+        p
+    };
+    let springs = |e: &Engine| -> std::collections::HashMap<(u32, u32), [f64; 3]> {
+        e.state()
+            .springs
+            .iter()
+            .map(|sp| ((sp.i, sp.j), sp.xi))
+            .collect()
+    };
     e.relax(1e-300, 1, 1, &mut Sampler::none()).unwrap();
     let e0 = total(&mut e);
-    (0..20)
-        .map(|_| {
-            e.relax(1e-300, 100, 100, &mut Sampler::none()).unwrap();
-            (total(&mut e) - e0) / stir
-        })
-        .collect()
+    let mut before = springs(&e);
+    let mut p = powers(&mut e);
+    let mut work = [0.0; 4];
+    let mut broken = 0.0;
+    let mut rows = Vec::new();
+    for k in 1..=2000 {
+        e.relax(1e-300, 1, 1, &mut Sampler::none()).unwrap();
+        let now = springs(&e);
+        for (key, xi) in &before {
+            if !now.contains_key(key) {
+                broken += 0.5 * kt * V3::from(*xi).norm_squared();
+            }
+        }
+        before = now;
+        let q = powers(&mut e);
+        for a in 0..4 {
+            work[a] += 0.5 * (p[a] + q[a]) * dt;
+        }
+        p = q;
+        if k % 200 == 0 {
+            rows.push(Balance {
+                change: (total(&mut e) - e0) / stir,
+                broken: broken / stir,
+                arm: work[0] / stir,
+                normal: work[1] / stir,
+                tangential: work[2] / stir,
+                background: work[3] / stir,
+            });
+        }
+    }
+    rows
 }
 
 #[test]
-fn a_stirred_frictional_packing_keeps_its_energy_unless_contacts_slide() {
-    let max = |v: &[f64]| v.iter().map(|d| d.abs()).fold(0.0, f64::max);
-    // The control: without friction the integrator keeps the energy to 10⁻⁵ of the stir's.
-    let control = max(&stirred_energy(0.0));
+fn a_stirred_frictional_packing_balances_its_energy_term_by_term() {
+    let worst = |rows: &[Balance], f: &dyn Fn(&Balance) -> f64| {
+        rows.iter().map(|r| f(r).abs()).fold(0.0, f64::max)
+    };
+    // The control: frictionless and undamped, the integrator keeps the energy.
+    let control = stirred(0.0, false);
+    let c = worst(&control, &|r| r.change);
+    eprintln!("control {control:?}");
+    assert!(c < 1e-4, "frictionless: drifts by {c:.2e} of the stir's");
+    // Sticking and undamped: the energy changes by a few 10⁻² of the stir's, all of it
+    // what the opened contacts' springs held and the torques' arm.
+    let stick = stirred(1e6, false);
+    eprintln!("sticking {stick:?}");
+    let change = worst(&stick, &|r| r.change);
+    let res = worst(&stick, &Balance::residual);
     assert!(
-        control < 1e-4,
-        "frictionless: drifts by {control:.2e} of the stir's"
+        change > 1e-2,
+        "sticking: the energy changes by only {change:.2e}"
     );
-    // Sticking, it is kept to a few 10⁻² of the stir's (measured 3.2·10⁻² here, 1.8·10⁻² at
-    // φ = 0.665): a thousand times the control's, and not from the torque's arm r − δ/2 (it
-    // does not shrink with the overlaps). Issue 32 keeps this open; the bound holds it.
-    let stick = stirred_energy(1e6);
-    let drift = max(&stick);
-    eprintln!("control {control:.2e}, sticking {stick:?}");
     assert!(
-        drift < 5e-2,
-        "sticking: the energy drifts by {drift:.2e} of the stir's"
+        res < 0.05 * change,
+        "sticking: {res:.2e} of the stir's energy unaccounted for (changed by {change:.2e})"
     );
-    let slide = stirred_energy(1e-3);
+    // Damped (every dashpot and the background on): the dissipated work closes the balance.
+    let damped = stirred(1e6, true);
+    eprintln!("damped {damped:?}");
+    let last = damped.last().unwrap();
+    let lost = -(last.normal + last.tangential + last.background);
+    let res = worst(&damped, &Balance::residual);
+    assert!(
+        lost > 0.5,
+        "damped: only {lost:.2e} of the stir's energy dissipated"
+    );
+    assert!(
+        res < 0.01 * lost,
+        "damped: {res:.2e} of the stir's energy unaccounted for ({lost:.2e} dissipated)"
+    );
+    // Sliding and undamped: what is left is Coulomb's loss, which only grows.
+    let slide = stirred(1e-3, false);
     eprintln!("sliding {slide:?}");
-    let lost = -slide[slide.len() - 1];
+    let coulomb: Vec<f64> = slide.iter().map(|r| -r.residual()).collect();
     assert!(
-        lost > 5.0 * drift,
-        "sliding loses {lost:.2e} of the stir's energy"
+        coulomb[coulomb.len() - 1] > 0.5,
+        "sliding loses {coulomb:?}"
     );
-    for w in slide.windows(2) {
-        assert!(w[1] <= w[0] + drift, "sliding gains energy: {w:?}");
+    for w in coulomb.windows(2) {
+        assert!(
+            w[1] >= w[0] - res,
+            "Coulomb sliding gives energy back: {coulomb:?}"
+        );
     }
 }
 
@@ -299,4 +410,71 @@ fn sliding_contacts_are_counted_by_their_coulomb_cap() {
         None,
         "a frictionless state has no sliding column"
     );
+}
+
+/// The backbone of a relaxed frictional packing just above its jamming point (μ = 0.5,
+/// φ = 0.62, 1200 particles): the particles the balance rule removes carry next to no force
+/// (they are rattlers), every particle it keeps is held in balance by its contacts, and the
+/// paper's "fewer than 4 contacts" would have removed part of that backbone.
+#[test]
+fn the_balance_rule_keeps_the_force_carrying_backbone_of_a_frictional_packing() {
+    use memjam::measure::coordination::{backbone, coordination, RattlerRule};
+    let mut e = Engine::new(dense(0.5), EngineConfig::default()).unwrap();
+    let rate = 1e-3 / e.state().material.contact_time();
+    e.isotropic_to(0.62, rate, Profile::Constant, &mut Sampler::none())
+        .unwrap();
+    e.relax(1e-14, 100_000, 1000, &mut Sampler::none()).unwrap();
+    let cs = e.contacts().unwrap();
+    let s = e.state();
+    let radii: Vec<f64> = s.pos.iter().map(|p| p[3]).collect();
+    let alive = backbone(&radii, &cs, 0.5);
+    let (mut on_backbone, mut on_rattlers) = (0.0, 0.0);
+    for c in &cs {
+        let f = V3::from(c.force).norm();
+        if alive[c.i] && alive[c.j] {
+            on_backbone += f;
+        } else {
+            on_rattlers += f;
+        }
+    }
+    // Net force on each backbone particle from its backbone contacts, over their sum.
+    let mut net = vec![V3::zeros(); radii.len()];
+    let mut sum = vec![0.0; radii.len()];
+    for c in cs.iter().filter(|c| alive[c.i] && alive[c.j]) {
+        let f = V3::from(c.force);
+        net[c.i] += f;
+        net[c.j] -= f;
+        sum[c.i] += f.norm();
+        sum[c.j] += f.norm();
+    }
+    let worst = (0..radii.len())
+        .filter(|&i| alive[i])
+        .map(|i| net[i].norm() / sum[i])
+        .fold(0.0, f64::max);
+    let bal = coordination(&radii, &cs, RattlerRule::Balance, 0.5);
+    let count = coordination(&radii, &cs, RattlerRule::Iterative, 0.5);
+    let paper = coordination(&radii, &cs, RattlerRule::Single, 0.5);
+    eprintln!(
+        "p {:.3e}: backbone {} of {} (C* {:?}), >= 4 once {} (C* {:?}), >= 4 iteratively {}; force on rattlers {:.2e} of the backbone's; worst imbalance {worst:.2e}",
+        memjam::measure::stress::stress(s, &cs).p,
+        bal.n4,
+        radii.len(),
+        bal.c_star,
+        paper.n4,
+        paper.c_star,
+        count.n4,
+        on_rattlers / on_backbone
+    );
+    // Measured: 7.6·10⁻⁷ and 1.5·10⁻² (the relaxation's own residual forces).
+    assert!(on_rattlers < 1e-3 * on_backbone);
+    assert!(
+        worst < 5e-2,
+        "a backbone particle out of balance: {worst:.2e}"
+    );
+    assert!(
+        bal.n4 > count.n4,
+        "the balance rule keeps what ≥ 4 contacts removes"
+    );
+    let c_star = bal.c_star.unwrap();
+    assert!(c_star > 4.0 && c_star < 6.0, "C* = {c_star}");
 }

@@ -11,6 +11,7 @@ use memjam::pipeline::queries;
 use memjam::pipeline::store::{Manifest, Store};
 use memjam::pipeline::table::Table;
 use memjam::report::compare::{self, Branch, Scene, Shear};
+use memjam::stages::id::{StageId, Tag};
 
 use super::common::{code_hash, load_plan, write_output, StoreArg};
 use super::{failed, Failure};
@@ -114,12 +115,21 @@ fn scene(plan: &Plan, store: &Store) -> Result<Scene, Failure> {
             .and_then(Value::as_f64)
             .unwrap_or(f64::NAN);
         let t = st.table(&i.name, "summary")?;
-        let sheared = i
-            .inputs
-            .values()
-            .find(|u| plan.get(u).is_some_and(|x| x.kind.name == "shear"))
-            .ok_or_else(|| Failure::Run(format!("{}: no shear stage upstream", i.name)))?;
-        let series = st.table(sheared, "series")?;
+        // The state's nominal φ and seed, from its name (the summary's φ is the state's own,
+        // a hair off the nominal one).
+        let Ok(StageId::AnalyseShear(Tag {
+            seed,
+            phi_max,
+            phi: Some(phi),
+        })) = i.name.parse::<StageId>()
+        else {
+            return Err(Failure::Run(format!(
+                "{}: '{}' is not a scene's shear analysis",
+                plan.file.display(),
+                i.name
+            )));
+        };
+        let series = st.table(&StageId::shear(seed, phi_max, phi).to_string(), "series")?;
         let first = |c: &str| -> Result<f64, Failure> {
             Ok(series
                 .get_f64(c)
@@ -129,8 +139,8 @@ fn scene(plan: &Plan, store: &Store) -> Result<Scene, Failure> {
                 .unwrap_or(f64::NAN))
         };
         shears.push(Shear {
-            seed: t.get_u64("seed").map_err(failed)?[0],
-            phi: t.get_f64("phi").map_err(failed)?[0],
+            seed,
+            phi,
             jammed_initially: t.get_bool("jammed_initially").map_err(failed)?[0],
             eps_sj: t.get_f64("eps_sj_cstar").map_err(failed)?[0],
             c_star_0: first("c_star")?,
@@ -182,6 +192,10 @@ pub fn compare(a: CompareArgs) -> Result<(), Failure> {
     }
     println!("{}", compare::SHEAR_HEAD.join("\t"));
     for r in sh {
+        println!("{}", r.join("\t"));
+    }
+    println!("{}", compare::C0_HEAD.join("\t"));
+    for r in compare::c0_rows(&scenes) {
         println!("{}", r.join("\t"));
     }
     println!("wrote {}", a.out.join("index.html").display());

@@ -8,6 +8,8 @@ use std::collections::BTreeMap;
 
 use super::plot::{Figure, Guide, Mark, Panel, Series};
 use super::rate_law::mean_sd;
+use crate::fit::curve::{fit_curve, Param};
+use crate::fit::FitResult;
 use crate::pipeline::table::Table;
 
 /// One unloading branch's φ_J (NaN where its fit failed).
@@ -22,6 +24,7 @@ pub struct Branch {
 #[derive(Clone, Debug, PartialEq)]
 pub struct Shear {
     pub seed: u64,
+    /// The state's nominal φ (its stage's).
     pub phi: f64,
     /// C* ≥ C₀ throughout (jammed before any shear).
     pub jammed_initially: bool,
@@ -88,6 +91,34 @@ impl Scene {
     /// The first unloading's φ_J, seed mean (NaN without it).
     pub fn phi_j1(&self) -> f64 {
         self.phi_j().get(&1).map_or(f64::NAN, |s| s.mean)
+    }
+
+    /// The isostatic contact number of this scene's contacts, from its relaxed jammed
+    /// states (p > 0 before the shear, every seed and φ): C* = C₀ + C₁·√p extrapolated to
+    /// p → 0 (O'Hern et al. 2003: Z − Z_c ∝ √p for linear contacts). Static states, unlike
+    /// the unloading branches analyse.iso reads C₀ from, whose samples near φ_J still move.
+    /// Needs three states at least; [C₀, C₁] with their errors.
+    pub fn c0_static(&self) -> Option<FitResult> {
+        let pts: Vec<(f64, f64)> = self
+            .shears
+            .iter()
+            .filter(|s| s.p_0 > 0.0 && s.c_star_0.is_finite())
+            .map(|s| (s.p_0.sqrt(), s.c_star_0))
+            .collect();
+        if pts.len() < 3 {
+            return None;
+        }
+        let y: Vec<f64> = pts.iter().map(|p| p.1).collect();
+        fit_curve(
+            &[
+                Param::new("c0", 5.0, 2.0, 8.0),
+                Param::new("c1", 10.0, -1e3, 1e3),
+            ],
+            &y,
+            None,
+            |t, i| t[0] + t[1] * pts[i].0,
+        )
+        .ok()
     }
 
     /// The sheared states by φ, over their seeds.
@@ -310,6 +341,54 @@ fn pm(s: Stat, digits: usize) -> String {
     }
 }
 
+/// A pressure: 0 where no seed holds any, otherwise in powers of ten.
+fn pm_e(s: Stat) -> String {
+    let e = |x: f64| {
+        if x == 0.0 {
+            "0".to_string()
+        } else if x.is_finite() {
+            format!("{x:.1e}")
+        } else {
+            "—".into()
+        }
+    };
+    match s.n {
+        0 => "—".into(),
+        1 => e(s.mean),
+        _ => format!("{} ± {}", e(s.mean), e(s.sd)),
+    }
+}
+
+/// Per scene: the C₀ its analyses judged by, and the static one its relaxed states give.
+pub fn c0_rows(scenes: &[Scene]) -> Vec<Vec<String>> {
+    scenes
+        .iter()
+        .map(|s| {
+            let n = s
+                .shears
+                .iter()
+                .filter(|h| h.p_0 > 0.0 && h.c_star_0.is_finite())
+                .count();
+            let (c0, c1) = match s.c0_static() {
+                Some(f) => (
+                    format!("{} ± {}", fmt(f.theta[0], 3), fmt(f.stderr[0], 3)),
+                    format!("{} ± {}", fmt(f.theta[1], 1), fmt(f.stderr[1], 1)),
+                ),
+                None => ("—".into(), "—".into()),
+            };
+            vec![s.label.clone(), fmt(s.c0, 3), c0, c1, n.to_string()]
+        })
+        .collect()
+}
+
+pub const C0_HEAD: [&str; 5] = [
+    "scene",
+    "C₀ judged by",
+    "C₀ static (C* → p = 0)",
+    "C₁ of C* = C₀ + C₁√p",
+    "relaxed jammed states",
+];
+
 /// The statistics as rows: per scene and cycle (φ_J), per scene and state (the shears).
 pub fn rows(scenes: &[Scene]) -> (Vec<Vec<String>>, Vec<Vec<String>>) {
     let mut iso = Vec::new();
@@ -335,7 +414,7 @@ pub fn rows(scenes: &[Scene]) -> (Vec<Vec<String>>, Vec<Vec<String>>) {
                 fmt(st.jammed, 2),
                 pm(st.eps_sj, 3),
                 pm(st.c_star_0, 3),
-                pm(st.p_0, 6),
+                pm_e(st.p_0),
             ]);
         }
     }
@@ -383,12 +462,16 @@ pub fn page(scenes: &[Scene], fig: &Figure) -> String {
          text-align:right}}img{{max-width:100%}}</style></head><body>\n<h1>{title}</h1>\n\
          <figure><img src=\"compare.svg\" alt=\"{title}\"><figcaption>{caption}</figcaption></figure>\n\
          <h2>φ_J per cycle</h2>\n{iso}<h2>Sheared states (first loading)</h2>\n{sh}\
+         <h2>C₀: the isostatic contact number</h2>\n<p>From the relaxed jammed states \
+         before their shears: C* = C₀ + C₁·√p fitted over every seed and φ, C₀ its value at \
+         p = 0.</p>\n{c0}\
          <p>Every row: compare.parquet and compare.csv beside this page (one row per branch and \
          per sheared state and seed).</p>\n</body></html>\n",
         title = esc(&fig.title),
         caption = esc(&fig.caption),
         iso = html_table(&ISO_HEAD, &iso),
         sh = html_table(&SHEAR_HEAD, &sh),
+        c0 = html_table(&C0_HEAD, &c0_rows(scenes)),
     )
 }
 
@@ -460,5 +543,31 @@ mod tests {
         // The relative panel puts the state 0.603 at 0.603 − 0.601.
         let rel = &f.panels[3].series[0].points;
         assert!((rel[1].0 - 0.002).abs() < 1e-12 && rel[1].1 == 1.0);
+    }
+
+    #[test]
+    fn the_static_c0_is_the_relaxed_states_c_star_at_zero_pressure() {
+        let mut s = scene();
+        assert!(s.c0_static().is_none(), "needs three jammed relaxed states");
+        // C* = 6 + 12·√p on five relaxed states, and two unjammed ones (p = 0) left out.
+        s.shears = [1e-5f64, 4e-5, 1e-4, 3e-4, 8e-4, 0.0, 0.0]
+            .iter()
+            .enumerate()
+            .map(|(k, &p)| Shear {
+                seed: 1 + k as u64,
+                phi: 0.61,
+                jammed_initially: p > 0.0,
+                eps_sj: f64::NAN,
+                c_star_0: if p > 0.0 {
+                    6.0 + 12.0 * p.sqrt()
+                } else {
+                    f64::NAN
+                },
+                p_0: p,
+            })
+            .collect();
+        let f = s.c0_static().unwrap();
+        assert_eq!(f.n, 5);
+        assert!((f.theta[0] - 6.0).abs() < 1e-6 && (f.theta[1] - 12.0).abs() < 1e-4);
     }
 }
