@@ -342,7 +342,8 @@ fn a_stirred_frictional_packing_balances_its_energy_term_by_term() {
     let stick = stirred(1e6, false);
     eprintln!("sticking {stick:?}");
     let change = worst(&stick, &|r| r.change);
-    let res = worst(&stick, &Balance::residual);
+    let res_stick = worst(&stick, &Balance::residual);
+    let res = res_stick;
     assert!(
         change > 1e-2,
         "sticking: the energy changes by only {change:.2e}"
@@ -375,7 +376,7 @@ fn a_stirred_frictional_packing_balances_its_energy_term_by_term() {
     );
     for w in coulomb.windows(2) {
         assert!(
-            w[1] >= w[0] - res,
+            w[1] >= w[0] - res_stick,
             "Coulomb sliding gives energy back: {coulomb:?}"
         );
     }
@@ -447,6 +448,7 @@ fn the_balance_rule_keeps_the_force_carrying_backbone_of_a_frictional_packing() 
         sum[c.i] += f.norm();
         sum[c.j] += f.norm();
     }
+    assert!((0..radii.len()).all(|i| !alive[i] || sum[i] > 0.0));
     let worst = (0..radii.len())
         .filter(|&i| alive[i])
         .map(|i| net[i].norm() / sum[i])

@@ -29,13 +29,16 @@ pub struct CompareArgs {
     store: StoreArg,
 }
 
-/// What tells a scene apart: its friction (and its normal law when not Hooke).
-fn label(plan: &Plan) -> String {
-    let material = plan
-        .instances
+fn material(plan: &Plan) -> Value {
+    plan.instances
         .iter()
         .find_map(|i| i.params.get("material").cloned())
-        .unwrap_or(Value::Null);
+        .unwrap_or(Value::Null)
+}
+
+/// What tells a scene apart: its friction (and its normal law when not Hooke).
+fn label(plan: &Plan) -> String {
+    let material = material(plan);
     let mu = material
         .pointer("/friction/mu")
         .and_then(Value::as_f64)
@@ -129,6 +132,14 @@ fn scene(plan: &Plan, store: &Store) -> Result<Scene, Failure> {
                 i.name
             )));
         };
+        if phi_maxes.first().is_some_and(|&m| m != phi_max) {
+            return Err(Failure::Input(format!(
+                "{}: compare takes scenes with one φ_max; its shears come from {phi_max}, its \
+                 cycles go to {}",
+                plan.file.display(),
+                phi_maxes[0]
+            )));
+        }
         let series = st.table(&StageId::shear(seed, phi_max, phi).to_string(), "series")?;
         let first = |c: &str| -> Result<f64, Failure> {
             Ok(series
@@ -153,10 +164,12 @@ fn scene(plan: &Plan, store: &Store) -> Result<Scene, Failure> {
             plan.file.display()
         )));
     }
+    let m: memjam::material::Material = serde_json::from_value(material(plan)).unwrap_or_default();
     Ok(Scene {
         label: label(plan),
         pipeline: plan.file.display().to_string(),
         c0,
+        exponent: m.normal.force_exponent(),
         branches,
         shears,
     })

@@ -254,8 +254,8 @@ mod tests {
         let bent = [polar(0.0, 0.0), polar(150.0, 40.0)];
         assert!(balanced(&bent, &arms, 0.27));
         assert!(!balanced(&bent, &arms, 0.26));
-        // Unequal arms tilt the chord: shorter on the second contact, the angle at the
-        // first grows, so 0.27 no longer holds.
+        // Unequal arms tilt the chord: with the second arm half the first, the chord makes
+        // 9.9° with the first normal and 20.1° with the second, so 0.27 no longer holds.
         assert!(!balanced(&bent, &[1.0, 0.5], 0.27));
         // One contact never holds.
         assert!(!balanced(&opposite[..1], &arms[..1], 1e6));

@@ -44,6 +44,8 @@ pub struct Scene {
     pub pipeline: String,
     /// The C₀ its shear analyses judged by.
     pub c0: f64,
+    /// Its contacts' force exponent α (f ∝ δ^α: 1 Hooke, 3/2 Hertz).
+    pub exponent: f64,
     pub branches: Vec<Branch>,
     pub shears: Vec<Shear>,
 }
@@ -60,6 +62,11 @@ fn stat(x: impl Iterator<Item = f64>) -> Stat {
     let (mean, sd, n) = mean_sd(x);
     Stat { mean, sd, n }
 }
+
+/// A relaxed state holds a pressure from this p on (dimensionless, p = P·2⟨r⟩/k): an
+/// unjammed one relaxes to p = 0 but for the last overlaps the relaxation's kinetic-energy
+/// tolerance leaves, orders of magnitude below.
+pub const P_JAMMED: f64 = 1e-6;
 
 /// One sheared φ of a scene over its seeds.
 #[derive(Clone, Debug, PartialEq)]
@@ -93,20 +100,27 @@ impl Scene {
         self.phi_j().get(&1).map_or(f64::NAN, |s| s.mean)
     }
 
-    /// The isostatic contact number of this scene's contacts, from its relaxed jammed
-    /// states (p > 0 before the shear, every seed and φ): C* = C₀ + C₁·√p extrapolated to
-    /// p → 0 (O'Hern et al. 2003: Z − Z_c ∝ √p for linear contacts). Static states, unlike
-    /// the unloading branches analyse.iso reads C₀ from, whose samples near φ_J still move.
-    /// Needs three states at least; [C₀, C₁] with their errors.
-    pub fn c0_static(&self) -> Option<FitResult> {
-        let pts: Vec<(f64, f64)> = self
-            .shears
+    /// The relaxed states that hold a pressure (p ≥ [`P_JAMMED`] before the shear) and
+    /// have non-rattlers.
+    fn jammed_at_rest(&self) -> impl Iterator<Item = &Shear> {
+        self.shears
             .iter()
-            .filter(|s| s.p_0 > 0.0 && s.c_star_0.is_finite())
-            .map(|s| (s.p_0.sqrt(), s.c_star_0))
+            .filter(|s| s.p_0 >= P_JAMMED && s.c_star_0.is_finite())
+    }
+
+    /// The isostatic contact number of this scene's contacts, from its relaxed jammed
+    /// states (every seed and φ): C* = C₀ + C₁·p^{1/(2α)} extrapolated to p → 0 (Z − Z_c ∝
+    /// (φ − φ_c)^{1/2} and p ∝ (φ − φ_c)^α: √p for linear contacts, O'Hern et al. 2003;
+    /// p^{1/3} for Hertz). Static states, unlike the unloading branches analyse.iso reads
+    /// C₀ from, whose samples near φ_J still move. [C₀, C₁] with their errors, or why not.
+    pub fn c0_static(&self) -> Result<FitResult, String> {
+        let k = 0.5 / self.exponent;
+        let pts: Vec<(f64, f64)> = self
+            .jammed_at_rest()
+            .map(|s| (s.p_0.powf(k), s.c_star_0))
             .collect();
         if pts.len() < 3 {
-            return None;
+            return Err(format!("{} relaxed jammed states (3 needed)", pts.len()));
         }
         let y: Vec<f64> = pts.iter().map(|p| p.1).collect();
         fit_curve(
@@ -118,7 +132,7 @@ impl Scene {
             None,
             |t, i| t[0] + t[1] * pts[i].0,
         )
-        .ok()
+        .map_err(|e| e.to_string())
     }
 
     /// The sheared states by φ, over their seeds.
@@ -364,17 +378,13 @@ pub fn c0_rows(scenes: &[Scene]) -> Vec<Vec<String>> {
     scenes
         .iter()
         .map(|s| {
-            let n = s
-                .shears
-                .iter()
-                .filter(|h| h.p_0 > 0.0 && h.c_star_0.is_finite())
-                .count();
+            let n = s.jammed_at_rest().count();
             let (c0, c1) = match s.c0_static() {
-                Some(f) => (
+                Ok(f) => (
                     format!("{} ± {}", fmt(f.theta[0], 3), fmt(f.stderr[0], 3)),
                     format!("{} ± {}", fmt(f.theta[1], 1), fmt(f.stderr[1], 1)),
                 ),
-                None => ("—".into(), "—".into()),
+                Err(why) => (format!("— ({why})"), "—".into()),
             };
             vec![s.label.clone(), fmt(s.c0, 3), c0, c1, n.to_string()]
         })
@@ -385,7 +395,7 @@ pub const C0_HEAD: [&str; 5] = [
     "scene",
     "C₀ judged by",
     "C₀ static (C* → p = 0)",
-    "C₁ of C* = C₀ + C₁√p",
+    "C₁ of C* = C₀ + C₁·p^{1/(2α)}",
     "relaxed jammed states",
 ];
 
@@ -434,8 +444,14 @@ pub const SHEAR_HEAD: [&str; 9] = [
     "relaxed p",
 ];
 
+fn esc(s: &str) -> String {
+    s.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
+        .replace('"', "&quot;")
+}
+
 fn html_table(head: &[&str], rows: &[Vec<String>]) -> String {
-    let esc = |s: &str| s.replace('&', "&amp;").replace('<', "&lt;");
     let mut h = String::from("<table>\n<tr>");
     for c in head {
         h += &format!("<th>{}</th>", esc(c));
@@ -454,7 +470,6 @@ fn html_table(head: &[&str], rows: &[Vec<String>]) -> String {
 /// index.html: the figure (compare.svg beside it), its caption and the two tables.
 pub fn page(scenes: &[Scene], fig: &Figure) -> String {
     let (iso, sh) = rows(scenes);
-    let esc = |s: &str| s.replace('&', "&amp;").replace('<', "&lt;");
     format!(
         "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>{title}</title>\n\
          <style>body{{font-family:sans-serif;max-width:1200px;margin:2em auto;padding:0 1em}}\
@@ -463,8 +478,8 @@ pub fn page(scenes: &[Scene], fig: &Figure) -> String {
          <figure><img src=\"compare.svg\" alt=\"{title}\"><figcaption>{caption}</figcaption></figure>\n\
          <h2>φ_J per cycle</h2>\n{iso}<h2>Sheared states (first loading)</h2>\n{sh}\
          <h2>C₀: the isostatic contact number</h2>\n<p>From the relaxed jammed states \
-         before their shears: C* = C₀ + C₁·√p fitted over every seed and φ, C₀ its value at \
-         p = 0.</p>\n{c0}\
+         (p ≥ 10⁻⁶) before their shears: C* = C₀ + C₁·p^{{1/(2α)}} (α the force exponent: √p for \
+         linear contacts) fitted over every seed and φ, C₀ its value at p = 0.</p>\n{c0}\
          <p>Every row: compare.parquet and compare.csv beside this page (one row per branch and \
          per sheared state and seed).</p>\n</body></html>\n",
         title = esc(&fig.title),
@@ -492,6 +507,7 @@ mod tests {
             label: "μ = 0.5".into(),
             pipeline: "mu0.5.toml".into(),
             c0: 4.6,
+            exponent: 1.0,
             branches: vec![
                 Branch {
                     seed: 1,
@@ -548,9 +564,19 @@ mod tests {
     #[test]
     fn the_static_c0_is_the_relaxed_states_c_star_at_zero_pressure() {
         let mut s = scene();
-        assert!(s.c0_static().is_none(), "needs three jammed relaxed states");
-        // C* = 6 + 12·√p on five relaxed states, and two unjammed ones (p = 0) left out.
-        s.shears = [1e-5f64, 4e-5, 1e-4, 3e-4, 8e-4, 0.0, 0.0]
+        // C* = 6 + 12·√p on five relaxed states; two unjammed ones (p = 0, and the last
+        // overlaps of a relaxation) are left out.
+        let two = |p: f64| Shear {
+            seed: 1,
+            phi: 0.61,
+            jammed_initially: true,
+            eps_sj: 0.0,
+            c_star_0: 6.0 + 12.0 * p.sqrt(),
+            p_0: p,
+        };
+        s.shears = vec![two(1e-4), two(4e-4)];
+        assert!(s.c0_static().unwrap_err().contains("3 needed"));
+        s.shears = [1e-5f64, 4e-5, 1e-4, 3e-4, 8e-4, 0.0, 1e-9]
             .iter()
             .enumerate()
             .map(|(k, &p)| Shear {
@@ -569,5 +595,12 @@ mod tests {
         let f = s.c0_static().unwrap();
         assert_eq!(f.n, 5);
         assert!((f.theta[0] - 6.0).abs() < 1e-6 && (f.theta[1] - 12.0).abs() < 1e-4);
+        // Hertz: C* − C₀ goes with p^{1/3}.
+        s.exponent = 1.5;
+        for h in s.shears.iter_mut().filter(|h| h.p_0 > 0.0) {
+            h.c_star_0 = 5.0 + 3.0 * h.p_0.powf(1.0 / 3.0);
+        }
+        let f = s.c0_static().unwrap();
+        assert!((f.theta[0] - 5.0).abs() < 1e-6, "{:?}", f.theta);
     }
 }
