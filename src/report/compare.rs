@@ -26,9 +26,9 @@ pub struct Shear {
     pub seed: u64,
     /// The state's nominal φ (its stage's).
     pub phi: f64,
-    /// C* ≥ C₀ throughout (jammed before any shear).
+    /// The analysis's verdict: C* ≥ C₀ throughout the first loading (never unjammed by it).
     pub jammed_initially: bool,
-    /// ε_SJ by C* (0 when jammed initially; NaN: not jammed for good within the amplitude).
+    /// ε_SJ by C* (0 when jammed throughout; NaN: not jammed for good within the amplitude).
     pub eps_sj: f64,
     /// The relaxed state before the shear: C* (NaN without non-rattlers) and p.
     pub c_star_0: f64,
@@ -73,11 +73,12 @@ pub const P_JAMMED: f64 = 1e-6;
 pub struct State {
     pub phi: f64,
     pub seeds: usize,
-    /// Fractions of the seeds jammed at rest, and jammed at the end of the loading (at
-    /// rest or by the shear).
+    /// Fractions of the seeds jammed at rest (the relaxed state before the shear holds a
+    /// pressure, p ≥ [`P_JAMMED`], and has C* ≥ C₀), and jammed by the end of the loading
+    /// (a finite ε_SJ: at rest or by the shear).
     pub at_rest: f64,
     pub jammed: f64,
-    /// ε_SJ of the states the shear jammed (not those jammed at rest).
+    /// ε_SJ of the states the shear jammed (those not jammed at rest).
     pub eps_sj: Stat,
     pub c_star_0: Stat,
     pub p_0: Stat,
@@ -98,6 +99,12 @@ impl Scene {
     /// The first unloading's φ_J, seed mean (NaN without it).
     pub fn phi_j1(&self) -> f64 {
         self.phi_j().get(&1).map_or(f64::NAN, |s| s.mean)
+    }
+
+    /// Whether a sheared state was jammed before its shear: its relaxed state holds a
+    /// pressure and its C* reaches the scene's C₀.
+    pub fn at_rest(&self, s: &Shear) -> bool {
+        s.p_0 >= P_JAMMED && s.c_star_0 >= self.c0
     }
 
     /// The relaxed states that hold a pressure (p ≥ [`P_JAMMED`] before the shear) and
@@ -151,9 +158,9 @@ impl Scene {
                 State {
                     phi: v[0].phi,
                     seeds: n,
-                    at_rest: frac(&|s| s.jammed_initially),
-                    jammed: frac(&|s| s.jammed_initially || s.eps_sj.is_finite()),
-                    eps_sj: stat(v.iter().filter(|s| !s.jammed_initially).map(|s| s.eps_sj)),
+                    at_rest: frac(&|s| self.at_rest(s)),
+                    jammed: frac(&|s| s.eps_sj.is_finite()),
+                    eps_sj: stat(v.iter().filter(|s| !self.at_rest(s)).map(|s| s.eps_sj)),
                     c_star_0: stat(v.iter().map(|s| s.c_star_0)),
                     p_0: stat(v.iter().map(|s| s.p_0)),
                 }
@@ -325,8 +332,9 @@ pub fn figure(scenes: &[Scene]) -> Figure {
         title: format!("Scenes side by side: {}", labels.join(", ")),
         caption: format!(
             "{}. φ_J: seed mean ± sd of each unloading branch (eq:pstareqn). Sheared states: the \
-             fraction of seeds jammed at rest (C* ≥ C₀ before any shear) and jammed at the end \
-             of the first loading (at rest or by the shear), against φ and against φ − ¹φ_J of \
+             fraction of seeds jammed at rest (the relaxed state before the shear holds a \
+             pressure, p ≥ 10⁻⁶, and has C* ≥ C₀) and jammed by the end of the first loading \
+             (a finite ε_SJ by C*: at rest or by the shear), against φ and against φ − ¹φ_J of \
              their own scene.",
             scenes
                 .iter()
@@ -495,13 +503,13 @@ mod tests {
     use super::*;
 
     fn scene() -> Scene {
-        let shear = |seed, phi, rest, eps| Shear {
+        let shear = |seed, phi, rest: bool, eps| Shear {
             seed,
             phi,
             jammed_initially: rest,
             eps_sj: eps,
             c_star_0: 5.0,
-            p_0: 1e-4,
+            p_0: if rest { 1e-4 } else { 1e-9 },
         };
         Scene {
             label: "μ = 0.5".into(),
