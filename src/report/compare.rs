@@ -109,7 +109,7 @@ impl Scene {
 
     /// The relaxed states that hold a pressure (p ≥ [`P_JAMMED`] before the shear) and
     /// have non-rattlers.
-    fn jammed_at_rest(&self) -> impl Iterator<Item = &Shear> {
+    fn holding_pressure(&self) -> impl Iterator<Item = &Shear> {
         self.shears
             .iter()
             .filter(|s| s.p_0 >= P_JAMMED && s.c_star_0.is_finite())
@@ -123,7 +123,7 @@ impl Scene {
     pub fn c0_static(&self) -> Result<FitResult, String> {
         let k = 0.5 / self.exponent;
         let pts: Vec<(f64, f64)> = self
-            .jammed_at_rest()
+            .holding_pressure()
             .map(|s| (s.p_0.powf(k), s.c_star_0))
             .collect();
         if pts.len() < 3 {
@@ -386,7 +386,7 @@ pub fn c0_rows(scenes: &[Scene]) -> Vec<Vec<String>> {
     scenes
         .iter()
         .map(|s| {
-            let n = s.jammed_at_rest().count();
+            let n = s.holding_pressure().count();
             let (c0, c1) = match s.c0_static() {
                 Ok(f) => (
                     format!("{} ± {}", fmt(f.theta[0], 3), fmt(f.stderr[0], 3)),
