@@ -90,11 +90,15 @@ pub struct CostInput<'a> {
 }
 
 impl CostInput<'_> {
-    /// `key` from the stage's own parameters, else from the nearest upstream stage's.
+    /// `key` from the stage's own parameters, else from the nearest upstream stage's. A
+    /// null counts as not set (an overcompress stage's `phi_t = null` means "back to the
+    /// prepared φ", which is upstream's).
     pub fn inherited(&self, key: &str) -> Option<&Value> {
+        let set = |v: &&Value| !v.is_null();
         self.params
             .get(key)
-            .or_else(|| self.upstream.iter().find_map(|u| u.get(key)))
+            .filter(set)
+            .or_else(|| self.upstream.iter().find_map(|u| u.get(key).filter(set)))
     }
 }
 

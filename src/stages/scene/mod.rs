@@ -333,6 +333,31 @@ mod tests {
     }
 
     #[test]
+    fn cycles_are_priced_from_the_scenes_own_phi_t() {
+        // The overcompress stage writes phi_t = null (back to the prepared φ): its price
+        // reads the scene's φ_t from the prepare stage, not the default 0.64.
+        let text = "[pipeline]\nname = \"t\"\ntargets = [\"all\"]\n[scene]\nn = 300\n\
+                    seeds = [1]\nrate_tc = 1e-3\nprofile = \"constant\"\nphi_t = 0.55\n\
+                    phi_max = [0.8]\ncycles = 2\n";
+        let p = Plan::parse(Path::new("t.toml"), text, &crate::stages::Stages).unwrap();
+        let oc = p
+            .instances
+            .iter()
+            .find(|i| i.kind.name == "overcompress")
+            .unwrap();
+        assert!(oc.params["phi_t"].is_null());
+        let input = crate::pipeline::plan::CostInput {
+            params: &oc.params,
+            upstream: vec![&p.get("prepare@s1").unwrap().params],
+        };
+        let got = (oc.cost.unwrap())(&input).unwrap();
+        let dt = crate::material::Material::default().dt_over_tc;
+        // Two legs a cycle, each ln(φ_max/φ_t)/3 per axis at ε̇·t_c = 10⁻³.
+        let want = 300.0 * 2.0 * 2.0 * ((0.8f64 / 0.55).ln() / 3.0) / 1e-3 / dt;
+        assert!((got / want - 1.0).abs() < 1e-9, "{got} against {want}");
+    }
+
+    #[test]
     fn a_loading_only_shear_costs_a_third_of_one_cycle() {
         // The saturation relaxation of each half held to one step: what is left is the drive.
         let one = "shear_relax = { ke_tol = 1e-9, max_steps = 1, check_every = 1 }\n";
