@@ -61,8 +61,9 @@ fn snapshot_text(c: &Value) -> String {
 
 #[test]
 fn smoke_scene_constants() {
-    let store = scratch("constants", "smoke");
-    run(BIN, &smoke(), &store, &[]);
+    let dir = scratch("constants", "smoke");
+    let store = dir.join("store");
+    common::smoke_store_copy(&store);
     let c = constants(&smoke(), &store);
     // Every constant the issue names has a row (with a value or the reason it has none).
     for name in [

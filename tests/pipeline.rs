@@ -212,7 +212,7 @@ fn a_killed_stage_leaves_no_object_and_resumes_to_the_same_bytes() {
         .spawn()
         .unwrap();
     // A few checkpoints, then SIGKILL.
-    kill_after_checkpoints(&mut child, &store, |_| true, 3, Duration::from_secs(20));
+    kill_after_checkpoints(&mut child, &store, |_| true, 3, Duration::from_secs(300));
     let st = Store::open(&store).unwrap();
     assert!(
         st.keys().unwrap().is_empty(),

@@ -12,7 +12,7 @@ use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 mod common;
-use common::{events, object_diff, objects, run, scratch, smoke};
+use common::{events, object_diff, objects, scratch, smoke};
 use memjam::pipeline::events::EventKind;
 
 const BIN: &str = env!("CARGO_BIN_EXE_memjam");
@@ -137,8 +137,7 @@ fn the_smoke_pipeline_on_slurm() {
             return;
         }
     };
-    let local = scratch("slurm", "local");
-    run(BIN, &smoke(), &local, &[]);
+    let local = common::smoke_reference();
 
     // 1. The emitted arrays, level after level: the same keys and bytes as a local run.
     let store = scratch("slurm", "store");

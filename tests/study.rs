@@ -9,7 +9,9 @@ use std::time::{Duration, Instant};
 use memjam::dem::State;
 mod common;
 
-use common::{events, kill_after_checkpoints, object_diff, objects, smoke, Scratch};
+use common::{
+    events, kill_after_checkpoints, object_diff, objects, smoke, smoke_reference, Scratch,
+};
 use memjam::pipeline::events::{Event, EventKind};
 use memjam::pipeline::store::Store;
 use memjam::pipeline::table::Table;
@@ -35,9 +37,7 @@ fn table(files: &[(String, Vec<u8>)], name: &str) -> Table {
 
 #[test]
 fn smoke_scene_end_to_end_physics() {
-    let store = scratch("physics");
-    run(&smoke(), &store, &[]);
-    let objs = objects(&store);
+    let objs = objects(&smoke_reference());
     let mut seen = std::collections::BTreeMap::new();
     for (_, kind, files) in &objs {
         *seen.entry(kind.as_str()).or_insert(0) += 1;
@@ -181,12 +181,11 @@ fn smoke_scene_end_to_end_physics() {
 
 #[test]
 fn every_output_byte_is_the_same_on_one_and_two_threads() {
-    // --jobs 1: each stage gets both cores; --jobs 2: two stages side by side, one core each.
+    // --jobs 1: each stage gets both cores; --jobs 2 (the reference): two stages side by side,
+    // one core each.
     let a = scratch("det-a");
-    let b = scratch("det-b");
     run(&smoke(), &a, &["--jobs", "1"]);
-    run(&smoke(), &b, &["--jobs", "2"]);
-    let (oa, ob) = (objects(&a), objects(&b));
+    let (oa, ob) = (objects(&a), objects(&smoke_reference()));
     assert_eq!(oa.len(), 20);
     assert_eq!(oa, ob, "same keys and same bytes");
 }
@@ -194,8 +193,7 @@ fn every_output_byte_is_the_same_on_one_and_two_threads() {
 #[test]
 fn a_killed_shear_stage_resumes_from_its_checkpoint_to_the_same_bytes() {
     let store = scratch("kill");
-    let clean = scratch("kill-clean");
-    run(&smoke(), &clean, &[]);
+    let clean = smoke_reference();
     // Checkpoint often, kill the run once a shear stage has checkpointed twice.
     let mut child = Command::new(BIN)
         .args(["run"])
@@ -212,7 +210,7 @@ fn a_killed_shear_stage_resumes_from_its_checkpoint_to_the_same_bytes() {
         &store,
         |s| s.starts_with("shear@"),
         2,
-        Duration::from_secs(120),
+        Duration::from_secs(1800),
     );
     let before = events(&store);
     run(&smoke(), &store, &[]);

@@ -36,7 +36,9 @@ pub fn events(store: &Path) -> Vec<Event> {
 }
 
 /// Waits until the store's log holds `count` checkpoint events of stages matching `stage`,
-/// then kills the child (SIGKILL: no chance to clean up). Panics after `limit`.
+/// then kills the child (SIGKILL: no chance to clean up). Panics if the child ends first, or
+/// after `limit` (a guard against a hang only: a loaded CI machine runs the stages at any
+/// pace, and a limit on their speed failed there).
 pub fn kill_after_checkpoints(
     child: &mut Child,
     store: &Path,
@@ -53,6 +55,9 @@ pub fn kill_after_checkpoints(
         if n >= count {
             break;
         }
+        if let Some(status) = child.try_wait().unwrap() {
+            panic!("the run ended ({status}) after {n} of {count} checkpoints");
+        }
         assert!(
             t0.elapsed() < limit,
             "no {count} checkpoints within {limit:?}"
@@ -61,6 +66,54 @@ pub fn kill_after_checkpoints(
     }
     child.kill().unwrap();
     child.wait().unwrap();
+}
+
+/// A store holding the smoke scene's whole run (`--jobs 2`), made once per build of the
+/// binary and shared by every test that only reads it or compares with it, within a test
+/// binary and across them: a full smoke run costs minutes of the suite. Its folder is named by
+/// the binary's blake3, so a rebuilt binary makes its own; a file lock makes the tests that
+/// want it at once wait for one run. Nothing writes into it: `smoke_store_copy` gives a
+/// private copy to a test that writes.
+pub fn smoke_reference() -> PathBuf {
+    let bin = env!("CARGO_BIN_EXE_memjam");
+    let hash = blake3::hash(&fs::read(bin).unwrap()).to_hex();
+    let root = PathBuf::from(env!("CARGO_TARGET_TMPDIR"));
+    let dir = root.join(format!("smoke-reference-{}", &hash[..16]));
+    let lock = fs::File::create(root.join("smoke-reference.lock")).unwrap();
+    lock.lock().unwrap();
+    if !dir.exists() {
+        // Older binaries' references are of no use to this one.
+        for e in fs::read_dir(&root).unwrap().flatten() {
+            if e.file_name()
+                .to_string_lossy()
+                .starts_with("smoke-reference-")
+            {
+                let _ = fs::remove_dir_all(e.path());
+            }
+        }
+        let part = root.join(format!("smoke-partial-{}", std::process::id()));
+        let _ = fs::remove_dir_all(&part);
+        run(bin, &smoke(), &part, &["--jobs", "2"]);
+        // Renamed only once whole: a run killed midway leaves no reference behind.
+        fs::rename(&part, &dir).unwrap();
+    }
+    dir
+}
+
+/// A private copy of the smoke reference's store in `dest` (which must not exist).
+pub fn smoke_store_copy(dest: &Path) {
+    fn copy(from: &Path, to: &Path) {
+        fs::create_dir_all(to).unwrap();
+        for e in fs::read_dir(from).unwrap().flatten() {
+            let (src, dst) = (e.path(), to.join(e.file_name()));
+            if e.file_type().unwrap().is_dir() {
+                copy(&src, &dst);
+            } else {
+                fs::copy(&src, &dst).unwrap();
+            }
+        }
+    }
+    copy(&smoke_reference(), dest);
 }
 
 pub fn smoke() -> PathBuf {
