@@ -2,7 +2,7 @@
 //! shares of its strain at its floor. It prices legs, it never runs them (no engine file
 //! names it), so a better estimate re-keys nothing.
 
-use super::Profile;
+use super::{Profile, Reading};
 use crate::material::Material;
 
 /// A state-controlled law on an isotropic leg runs at its floor below this volume fraction
@@ -67,16 +67,15 @@ pub fn iso_floor_share(phi_a: f64, phi_b: f64, profile: Profile) -> f64 {
     (below / lo).ln() / (hi / lo).ln()
 }
 
-/// A shear leg under a law: at its floor where the state is not jammed, a share of its strain
-/// measured on converged.toml's shears under the jammed shear law (2026-12-21, 58 stages:
-/// README "The converged scene"): 0.43 for the states between φ_c and φ_J (first loadings
-/// and cycles alike), 0.12 for those above [`LAW_FLOOR_BELOW_PHI`], jammed from the start
-/// (the law's rate there is I·√(p/ρ)/d, below its ceiling); their saturation relaxations
-/// stopped at 0.13 of their step limit, where the uniform shears of smoke and quick took
-/// 0.34 and 0.7.
+/// A shear leg under a law that no pressure path prices (the agitation law, or a state not
+/// saved on an over-compression branch: `stages::cost`): at its floor where the state is not
+/// jammed, a share of its strain measured on converged.toml's shears under the jammed shear
+/// law (2026-12-21, 58 stages: README "The converged scene"): 0.43 for the states between
+/// φ_c and φ_J (first loadings and cycles alike), 0.12 for those above
+/// [`LAW_FLOOR_BELOW_PHI`], jammed from the start (the law's rate there is I·√(p/ρ)/d, below
+/// its ceiling).
 const SHEAR_FLOOR_SHARE: f64 = 0.43;
 const SHEAR_FLOOR_SHARE_JAMMED: f64 = 0.12;
-pub const SATURATION_SHARE_LAW: f64 = 0.13;
 
 /// The strain share at its floor of a shear leg under a law, `jammed` when the state is
 /// above [`LAW_FLOOR_BELOW_PHI`].
@@ -86,6 +85,39 @@ pub fn shear_floor_share(jammed: bool) -> f64 {
     } else {
         SHEAR_FLOOR_SHARE
     }
+}
+
+/// Steps of a shear under a pressure-controlled law along an expected path: for each piece,
+/// its strain `de` (e of ±e(−1, 1, 0)) and the dimensionless pressure p = P·2⟨r⟩/k the
+/// packing carries there. Each piece goes at the rate the law asks for at that pressure
+/// ([`Profile::wanted`], its growth limit aside: it reaches the law's rate within a few
+/// hundred steps), within [floor, ceiling]. None for a law that does not follow the
+/// pressure (the agitation law reads the kinetic energy, which no model predicts).
+pub fn law_path_steps(
+    m: &Material,
+    profile: Profile,
+    rate_tc: f64,
+    path: &[(f64, f64)],
+) -> Option<f64> {
+    let Profile::Inertial { floor_tc, .. } = profile else {
+        return None;
+    };
+    let t_c = m.contact_time();
+    let (floor, ceiling) = (floor_tc.min(rate_tc) / t_c, rate_tc / t_c);
+    let dt = m.dt_over_tc * t_c;
+    let steps = path
+        .iter()
+        .map(|&(de, p)| {
+            let r = Reading {
+                pressure: p * m.stiffness() / (2.0 * m.r_mean),
+                elastic: 0.0,
+                kinetic: 0.0,
+            };
+            let rate = profile.wanted(f64::INFINITY, &r, m).clamp(floor, ceiling);
+            de.abs() / (rate * dt)
+        })
+        .sum();
+    Some(steps)
 }
 
 #[cfg(test)]
@@ -127,5 +159,35 @@ mod tests {
         assert!((at(1.0) / uniform(1e-5) - 1.0).abs() < 1e-12);
         assert!((at(0.0) / uniform(1e-4) - 1.0).abs() < 1e-12);
         assert!(at(0.3) > at(0.2));
+    }
+
+    #[test]
+    fn a_pressure_path_goes_at_the_floor_unjammed_and_as_fast_as_its_pressure_allows() {
+        let m = Material::default();
+        let law = Profile::Inertial {
+            i: 1e-3,
+            floor_tc: 1e-5,
+            every: 50,
+            growth: Some(2.0),
+        };
+        let de = 0.01;
+        let steps = |p: f64| law_path_steps(&m, law, 1e-3, &[(de, p)]).unwrap();
+        let uniform = |rate| leg_steps(&m, de, rate, Profile::Constant, 0.0);
+        // No pressure: the floor; a crushing one: the ceiling.
+        assert!((steps(0.0) / uniform(1e-5) - 1.0).abs() < 1e-12);
+        assert!((steps(10.0) / uniform(1e-3) - 1.0).abs() < 1e-12);
+        // In between the law's rate is ∝ √p: four times the pressure, half the steps.
+        let (a, b) = (steps(0.01), steps(0.04));
+        assert!(a < uniform(1e-5) && b > uniform(1e-3), "{a} {b}");
+        assert!((a / b - 2.0).abs() < 1e-9, "{}", a / b);
+        // Pieces add up, and a law that does not read the pressure has no path price.
+        let two = law_path_steps(&m, law, 1e-3, &[(de, 0.01), (de, 0.04)]).unwrap();
+        assert!((two - a - b).abs() < 1e-6 * two);
+        let agitation = Profile::Agitation {
+            ratio: 1e-2,
+            floor_tc: 1e-5,
+            every: 50,
+        };
+        assert_eq!(law_path_steps(&m, agitation, 1e-3, &[(de, 0.01)]), None);
     }
 }
