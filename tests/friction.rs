@@ -480,3 +480,37 @@ fn the_balance_rule_keeps_the_force_carrying_backbone_of_a_frictional_packing() 
     let c_star = bal.c_star.unwrap();
     assert!(c_star > 4.0 && c_star < 6.0, "C* = {c_star}");
 }
+
+/// A leg's steps leave the state's springs to be written when something reads them
+/// (`Engine::steps_at`, the legs): through list rebuilds and storage reorders that gives the
+/// bytes of steps that write them every time (`Engine::step_to`).
+#[test]
+fn steps_that_write_their_springs_late_give_the_same_bytes() {
+    let cfg = EngineConfig {
+        reorder_every: 4096,
+        ..EngineConfig::default()
+    };
+    let mut e = Engine::new(dense(0.5), cfg.clone()).unwrap();
+    let rate = 1e-3 / e.state().material.contact_time();
+    e.isotropic_to(0.64, rate, Profile::Constant, &mut Sampler::none())
+        .unwrap();
+    let mut s = e.into_state();
+    // Stirred at about 2 m/s: the packing rearranges and the list is rebuilt.
+    for (k, v) in s.vel.iter_mut().enumerate() {
+        let k = k as f64;
+        *v = [(1.3 * k).sin(), (2.1 * k).cos(), (0.7 * k).sin()].map(|x| 2.0 * x);
+    }
+    let l = s.pbox.l;
+    let steps = 20_000;
+    let mut eager = Engine::new(s.clone(), cfg.clone()).unwrap();
+    for _ in 0..steps {
+        eager.step_to(l).unwrap();
+    }
+    let builds = eager.neighbor_builds();
+    let mut late = Engine::new(s, cfg).unwrap();
+    late.steps_at(l, steps).unwrap();
+    assert!(builds >= 3, "{builds} list builds");
+    assert_eq!(late.neighbor_builds(), builds);
+    assert!(!late.state().springs.is_empty());
+    assert_eq!(eager.into_state().to_json(), late.into_state().to_json());
+}

@@ -106,9 +106,7 @@ pub fn measure_with(material: &Material) -> Result<Calibration, String> {
     let mut times = Vec::new();
     for _ in 0..3 {
         let t = thread_cpu_seconds();
-        for _ in 0..STEPS {
-            e.step_to(l).map_err(|x| x.to_string())?;
-        }
+        e.steps_at(l, STEPS).map_err(|x| x.to_string())?;
         times.push(thread_cpu_seconds() - t);
     }
     times.sort_by(f64::total_cmp);

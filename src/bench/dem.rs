@@ -150,9 +150,7 @@ pub fn time_steps(
     let builds0 = e.neighbor_builds();
     let l = e.state().pbox.l;
     let t1 = Instant::now();
-    for _ in 0..b.steps {
-        e.step_to(l)?;
-    }
+    e.steps_at(l, b.steps)?;
     let seconds = t1.elapsed().as_secs_f64();
     let contacts = e.contacts()?.len();
     Ok(DemBenchResult {

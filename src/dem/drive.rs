@@ -413,8 +413,14 @@ impl Engine {
         let start = leg.done;
         let by_strain = leg.profile.follows_state();
         while leg.done < leg.steps || (by_strain && leg.e_now != leg.e1) {
-            let next = self.next_lengths(&mut leg)?;
-            self.step_to(next)?;
+            // Every way out of the loop writes the springs the lazy steps left behind.
+            if let Err(e) = self
+                .next_lengths(&mut leg)
+                .and_then(|next| self.step_lazy(next))
+            {
+                self.sync_springs();
+                return Err(e);
+            }
             leg.done += 1;
             self.s.leg = Some(leg.clone());
             let mut finished = if by_strain {
@@ -436,6 +442,8 @@ impl Engine {
                 self.s.leg = None;
             }
             if finished || leg.done % sampler.every == 0 {
+                // The hook reads the state (a sample, a checkpoint): its springs too.
+                self.sync_springs();
                 let flow = sampler.call(self)?;
                 if finished {
                     return Ok(LegReport {

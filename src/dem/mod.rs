@@ -155,6 +155,12 @@ pub struct Engine {
     /// state's in chunk order).
     chunk_springs: Vec<Vec<Spring>>,
     pair_xi_build: Option<u64>,
+    /// Steps taken by [`Engine::step_lazy`] leave the state's springs behind the pairs'
+    /// (`pair_xi`), which carry them from step to step: writing them all into the state
+    /// every step was a large share of a frictional step (README, *Friction*). They are
+    /// written when anything may read them ([`Engine::sync_springs`]).
+    lazy_springs: bool,
+    springs_stale: bool,
     nl: NeighborList,
     pub timers: Timers,
 }
@@ -193,6 +199,8 @@ impl Engine {
             pair_touching: Vec::new(),
             chunk_springs: Vec::new(),
             pair_xi_build: None,
+            lazy_springs: false,
+            springs_stale: false,
             nl: NeighborList::new(skin),
             timers: Timers::default(),
         };
@@ -231,7 +239,8 @@ impl Engine {
         self.isa = isa.supported();
     }
 
-    pub fn into_state(self) -> State {
+    pub fn into_state(mut self) -> State {
+        self.sync_springs();
         self.s
     }
 
@@ -250,6 +259,55 @@ impl Engine {
     /// Mean number of list entries per particle (each pair counted twice).
     pub fn neighbor_list_mean(&self) -> f64 {
         self.nl.nbr.len() as f64 / self.s.len() as f64
+    }
+
+    /// `steps` steps at fixed box lengths `l`, the state's springs written once at the end
+    /// (what a bench times: the stages' legs step the same way).
+    pub fn steps_at(&mut self, l: [f64; 3], steps: u64) -> Result<(), EngineError> {
+        let mut r = Ok(());
+        for _ in 0..steps {
+            r = self.step_lazy(l);
+            if r.is_err() {
+                break;
+            }
+        }
+        self.sync_springs();
+        r
+    }
+
+    /// [`Engine::step_to`] that leaves the state's springs behind the pairs' (a frictional
+    /// material's): the caller calls [`Engine::sync_springs`] before anything outside the
+    /// engine reads the state.
+    pub(crate) fn step_lazy(&mut self, next_l: [f64; 3]) -> Result<(), EngineError> {
+        self.lazy_springs = true;
+        let r = self.step_to(next_l);
+        self.lazy_springs = false;
+        r
+    }
+
+    /// Writes the pairs' springs into the state, each oriented from the smaller id, chunk by
+    /// chunk on any threads and joined in chunk order: the pairs' order.
+    pub(crate) fn sync_springs(&mut self) {
+        if !self.springs_stale {
+            return;
+        }
+        let (nl, id, serial) = (&self.nl, &self.s.id, self.serial());
+        let chunks = self.s.pos.len().div_ceil(CHUNK);
+        let start = |c: usize| nl.pairs.partition_point(|p| (p[0] as usize) < c * CHUNK);
+        self.chunk_springs.resize_with(chunks, Vec::new);
+        let springs_s = SplitMut::new(&mut self.chunk_springs, 1);
+        let (xi, touching) = (&self.pair_xi, &self.pair_touching);
+        map_chunks(chunks, serial, |c| {
+            let (a, b) = (start(c), start(c + 1));
+            // SAFETY: `c` comes from map_chunks, once each.
+            let into = unsafe { &mut springs_s.range(c, c + 1)[0] };
+            friction::springs_into(into, &nl.pairs[a..b], &xi[a..b], &touching[a..b], id);
+        });
+        self.s.springs.clear();
+        for part in &self.chunk_springs[..chunks] {
+            self.s.springs.extend_from_slice(part);
+        }
+        self.springs_stale = false;
     }
 
     /// One velocity-Verlet step during which the box goes from its current lengths to
@@ -377,6 +435,8 @@ impl Engine {
 
     /// A new list: nothing has moved since, the displacement bound starts again from 0.
     fn build_list(&mut self) -> Result<(), EngineError> {
+        // The springs are laid out again from the state's: from the old list's first.
+        self.sync_springs();
         self.nl.build(&self.s.pos, &self.s.pbox)?;
         self.d_bound = 0.0;
         Ok(())
@@ -574,12 +634,6 @@ impl Engine {
         let (ti_s, tj_s) = (SplitMut::new(ti, 1), SplitMut::new(tj, 1));
         let xi_s = SplitMut::new(&mut self.pair_xi, 1);
         let touching_s = SplitMut::new(&mut self.pair_touching, 1);
-        let keep_springs = kick && fr.is_some();
-        if keep_springs {
-            self.chunk_springs.resize_with(chunks, Vec::new);
-        }
-        let springs_s = SplitMut::new(&mut self.chunk_springs, 1);
-        let id = &self.s.id;
         let ok = map_chunks(chunks, serial, |c| {
             let (a, b) = (start(c), start(c + 1));
             // SAFETY: `c` comes from map_chunks, once each; the chunks' pair ranges are
@@ -607,27 +661,13 @@ impl Engine {
                 }
                 _ => friction::step_pass(&nl.pairs[a..b], pos, &v, &edges, &np, t.as_ref(), out),
             };
-            if keep_springs {
-                // SAFETY: as above; the pass's borrows of these ranges have ended.
-                let (xi, touching, into) = unsafe {
-                    (
-                        xi_s.range(a, b),
-                        touching_s.range(a, b),
-                        &mut springs_s.range(c, c + 1)[0],
-                    )
-                };
-                friction::springs_into(into, &nl.pairs[a..b], xi, touching, id);
-            }
             ok
         })
         .iter()
         .all(|&x| x);
-        if keep_springs {
-            // The chunks' springs in chunk order: the pairs' order, on any threads.
-            self.s.springs.clear();
-            for part in &self.chunk_springs[..chunks] {
-                self.s.springs.extend_from_slice(part);
-            }
+        if kick && fr.is_some() {
+            // The pairs' springs moved on; a lazy step leaves the state's to `sync_springs`.
+            self.springs_stale = true;
         }
         self.timers.pairs += t0.elapsed();
         let closing = Closing {
@@ -677,6 +717,9 @@ impl Engine {
         })
         .iter()
         .all(|&x| x);
+        if !self.lazy_springs {
+            self.sync_springs();
+        }
         if !(ok && ok2 && ok3) {
             return Err(self.first_force_error());
         }
@@ -740,6 +783,7 @@ impl Engine {
     /// Sorts storage along cells for locality. Runs at fixed step counts only, so the
     /// storage order (and with it every summation order) is a function of the step.
     fn reorder(&mut self) {
+        self.sync_springs();
         // The sort key must not depend on the skin (a cost knob): cells of 2·r_max.
         let range = 2.0 * self.s.material.r_max();
         let n: [usize; 3] =
@@ -775,6 +819,7 @@ impl Engine {
     /// Every contact of the current state, each pair once, forces from the full-step
     /// velocities.
     pub fn contacts(&mut self) -> Result<Vec<Contact>, EngineError> {
+        self.sync_springs();
         self.ensure_list()?;
         Ok(self.contacts_with_list())
     }
