@@ -171,7 +171,7 @@ fn paper_contacts(m: &Material) -> bool {
 /// Measured on converged.toml's first loadings under the law (2026-12-25, 4 seeds): the mean
 /// pressure over their strain above the floor was 0.97·10⁻³ at φ = 0.6575, just above φ_c,
 /// rising to 1.8·10⁻³ at 0.6605, where the model gives at most 3·10⁻⁴; above φ_J the
-/// model's pressure is the measured one to 6 % (the states from φ_max = 0.9).
+/// model's own pressure prices the states' drive to 6 % (those from φ_max = 0.9).
 const P_SHEARED_MIN: f64 = 1e-3;
 
 /// The strain step of the expected pressure path.
