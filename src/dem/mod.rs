@@ -293,12 +293,11 @@ impl Engine {
         }
         let (nl, id, serial) = (&self.nl, &self.s.id, self.serial());
         let chunks = self.s.pos.len().div_ceil(CHUNK);
-        let start = |c: usize| nl.pairs.partition_point(|p| (p[0] as usize) < c * CHUNK);
         self.chunk_springs.resize_with(chunks, Vec::new);
         let springs_s = SplitMut::new(&mut self.chunk_springs, 1);
         let (xi, touching) = (&self.pair_xi, &self.pair_touching);
         map_chunks(chunks, serial, |c| {
-            let (a, b) = (start(c), start(c + 1));
+            let std::ops::Range { start: a, end: b } = nl.chunk_pairs(c);
             // SAFETY: `c` comes from map_chunks, once each.
             let into = unsafe { &mut springs_s.range(c, c + 1)[0] };
             friction::springs_into(into, &nl.pairs[a..b], &xi[a..b], &touching[a..b], id);
@@ -470,10 +469,9 @@ impl Engine {
             // Chunk c holds the pairs (i, j) with i in particle chunk c: the same thread
             // computes them as gathers chunk c and drifts it.
             let chunks = pos.len().div_ceil(CHUNK);
-            let start = |c: usize| nl.pairs.partition_point(|p| (p[0] as usize) < c * CHUNK);
             let pf_s = SplitMut::new(&mut self.pair_force, 1);
             ok = map_chunks(chunks, serial, |c| {
-                let (a, b) = (start(c), start(c + 1));
+                let std::ops::Range { start: a, end: b } = nl.chunk_pairs(c);
                 // SAFETY: `c` comes from map_chunks, once each, and the pair ranges of
                 // different chunks do not overlap.
                 let pf = unsafe { pf_s.range(a, b) };
@@ -628,14 +626,13 @@ impl Engine {
             }
         }
         let chunks = pos.len().div_ceil(CHUNK);
-        let start = |c: usize| nl.pairs.partition_point(|p| (p[0] as usize) < c * CHUNK);
         let force_s = SplitMut::new(&mut self.pair_force, 1);
         let [ti, tj] = &mut self.pair_torque;
         let (ti_s, tj_s) = (SplitMut::new(ti, 1), SplitMut::new(tj, 1));
         let xi_s = SplitMut::new(&mut self.pair_xi, 1);
         let touching_s = SplitMut::new(&mut self.pair_touching, 1);
         let ok = map_chunks(chunks, serial, |c| {
-            let (a, b) = (start(c), start(c + 1));
+            let std::ops::Range { start: a, end: b } = nl.chunk_pairs(c);
             // SAFETY: `c` comes from map_chunks, once each; the chunks' pair ranges are
             // disjoint (the friction arrays are empty, and stay untouched, without friction).
             let out = unsafe {

@@ -41,6 +41,13 @@ pub struct NeighborList {
 }
 
 impl NeighborList {
+    /// The range of `pairs` of particle chunk `c` (the pairs (i, j) with i in it): pairs are
+    /// sorted by i, so each chunk's are contiguous, and the chunks' ranges do not overlap.
+    pub(crate) fn chunk_pairs(&self, c: usize) -> std::ops::Range<usize> {
+        let start = |c: usize| self.pairs.partition_point(|p| (p[0] as usize) < c * CHUNK);
+        start(c)..start(c + 1)
+    }
+
     pub fn new(skin: f64) -> NeighborList {
         NeighborList {
             skin,
