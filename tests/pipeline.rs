@@ -803,7 +803,7 @@ fn plan_shows_the_cost_with_and_without_the_rate_laws() {
 }
 
 /// A frictional stage is priced at its own contact law's throughput (measured once, with the
-/// scene's material): the same work, several times the hours; the Slurm limits follow.
+/// scene's material): the same work, more hours by the two calibrations' ratio; the Slurm limits follow.
 #[test]
 fn plan_prices_frictional_stages_at_their_own_throughput() {
     let s = Scratch::new("plan-friction");
@@ -837,12 +837,30 @@ fn plan_prices_frictional_stages_at_their_own_throughput() {
     let ratio = fric["hours"].as_f64().unwrap() / hooke["hours"].as_f64().unwrap();
     let work = fric["particle_steps"].as_f64().unwrap() / hooke["particle_steps"].as_f64().unwrap();
     assert!((work - 1.0).abs() < 1e-9, "the same particle-steps: {work}");
-    assert!(
-        ratio > 1.5,
-        "a frictional pair pass costs more: hours × {ratio}"
-    );
+    // The hours scale by the two calibrations' ratio, whatever this host measured (1.3× on
+    // CI's, several times before the frictional pass was vectorised): every stage is frictional.
     let cache = fs::read_to_string(s.path("cache").join("throughput.json")).unwrap();
-    assert!(cache.contains("| hooke+friction"), "{cache}");
+    let cal: serde_json::Value = serde_json::from_str(&cache).unwrap();
+    let per_core = |frictional: bool| -> f64 {
+        let hits: Vec<f64> = cal
+            .as_object()
+            .unwrap()
+            .iter()
+            .filter(|(k, _)| k.ends_with("| hooke+friction") == frictional)
+            .map(|(_, c)| c["per_core"].as_f64().unwrap())
+            .collect();
+        assert_eq!(hits.len(), 1, "{cache}");
+        hits[0]
+    };
+    let factor = per_core(false) / per_core(true);
+    assert!(
+        (ratio / factor - 1.0).abs() < 1e-6,
+        "hours × {ratio}, calibrations' ratio {factor}"
+    );
+    assert!(
+        factor > 1.0,
+        "a frictional pair pass costs more than a frictionless one: {factor}"
+    );
 }
 
 #[test]

@@ -1,7 +1,7 @@
 //! The throughput `plan` divides work by: measured once per CPU model, instruction-set tier,
 //! engine code and contact law, then read from a small cache file.
 //!
-//! A contact law with friction or Hertz's force costs several times the paper's linear
+//! A contact law with friction or Hertz's force costs more than the paper's linear
 //! frictionless contact per particle-step (its pair pass carries springs and torques, or a
 //! square root), so each law a plan meets is measured on its own, with the scene's material;
 //! the frictionless figure keeps the key it always had.
