@@ -43,18 +43,33 @@ fn memjam(args: &[&str], store: &Path) -> String {
     String::from_utf8(o.stdout).unwrap()
 }
 
-/// LAMMPS's thermo lines of `c_pv c_nc` (virial pressure, Σ contacts per atom) after each
-/// `run`.
-fn lammps(dir: &Path, m: &Material, steps: u64) -> Vec<(u64, f64, f64)> {
+/// One thermo line of LAMMPS: the virial pressure, its diagonal (P_xx, P_yy, P_zz) and
+/// Σ contacts per atom (twice the contacts).
+#[derive(Clone, Copy, Debug)]
+struct Thermo {
+    step: u64,
+    p: f64,
+    diag: [f64; 3],
+    nc: f64,
+}
+
+/// LAMMPS's thermo lines after each `run` at fixed volume.
+fn lammps(dir: &Path, m: &Material, steps: u64) -> Vec<Thermo> {
+    lammps_with(dir, m, steps, "")
+}
+
+/// [`lammps`] with `fixes` (e.g. a `fix deform`) after the pair style.
+fn lammps_with(dir: &Path, m: &Material, steps: u64, fixes: &str) -> Vec<Thermo> {
     // The lines `memjam material` prints for this material, then the data and the probes.
     let lines = memjam::formats::export::lammps_input_lines(m);
     let (head, tail) = lines.split_once("pair_style").unwrap();
     let input = format!(
         "{head}newton off\n\
          read_data state.data\nneighbor 2e-4 bin\nneigh_modify delay 0 every 1 check yes\n\
-         pair_style{tail}\
+         pair_style{tail}{fixes}\
          compute cc all contact/atom\ncompute nc all reduce sum c_cc\n\
-         compute pv all pressure NULL virial\nthermo_style custom step c_pv c_nc\n\
+         compute pv all pressure NULL virial\n\
+         thermo_style custom step c_pv c_pv[1] c_pv[2] c_pv[3] c_nc\n\
          thermo_modify format float %.17g\nthermo {steps}\nrun 0\nrun {steps}\nwrite_data after.data\n"
     );
     std::fs::write(dir.join("in.memjam"), input).unwrap();
@@ -83,8 +98,14 @@ fn lammps(dir: &Path, m: &Material, steps: u64) -> Vec<(u64, f64, f64)> {
             continue;
         }
         if on {
+            let num = |k: usize| w[k].parse::<f64>().unwrap();
             match (w.len(), w.first().and_then(|s| s.parse::<u64>().ok())) {
-                (3, Some(step)) => rows.push((step, w[1].parse().unwrap(), w[2].parse().unwrap())),
+                (6, Some(step)) => rows.push(Thermo {
+                    step,
+                    p: num(1),
+                    diag: [num(2), num(3), num(4)],
+                    nc: num(5),
+                }),
                 _ => on = false,
             }
         }
@@ -196,8 +217,8 @@ fn lammps_gives_memjams_pressure_and_contacts_on_the_same_state() {
     let steps = 2000;
     assert_eq!(e.dt(), m.dt());
     let rows = lammps(&dir.0, &m, steps);
-    let at = |s: u64| rows.iter().rev().find(|r| r.0 == s).copied().unwrap();
-    let (_, lp0, lc0) = at(0);
+    let at = |s: u64| rows.iter().rev().find(|r| r.step == s).copied().unwrap();
+    let (lp0, lc0) = (at(0).p, at(0).nc);
     assert_eq!(lc0 / 2.0, n0, "contacts at step 0");
     assert!(
         ((lp0 - p0) / p0).abs() < 1e-12,
@@ -212,7 +233,7 @@ fn lammps_gives_memjams_pressure_and_contacts_on_the_same_state() {
     )
     .unwrap();
     let (p1, n1) = measure(&mut e);
-    let (_, lp1, lc1) = at(steps);
+    let (lp1, lc1) = (at(steps).p, at(steps).nc);
     let dp = (lp1 - p1) / p1;
     let dn = lc1 / 2.0 - n1;
     eprintln!(
@@ -274,8 +295,7 @@ fn contacts_of(s: State) -> (State, Vec<memjam::dem::Contact>) {
 /// The frictional contact against LAMMPS's `pair granular hooke … tangential linear_history
 /// … damping velocity` with `fix nve/sphere`: a frictional packing (μ = 0.5, k_t/k = 2/7,
 /// γ_t/γ = 0.5) at φ = 0.70 with its velocities and spins, the springs zeroed (a data file
-/// carries none), 2000 steps at fixed volume in both: pressure (the virial of normal and
-/// tangential forces) and contacts at step 0 and at the end.
+/// carries none), through [`same_run_in_lammps`].
 #[test]
 fn lammps_gives_memjams_frictional_pressure_and_contacts() {
     use memjam::material::Friction;
@@ -290,9 +310,16 @@ fn lammps_gives_memjams_frictional_pressure_and_contacts() {
     same_run_in_lammps("frictional", &m, 0.70, 1e-4);
 }
 
+/// The paper's frictionless contact through the same fixed-volume run and pure shear (its
+/// own scheme is 2·10⁻⁴ from LAMMPS at fixed volume: a looser packing that moves more).
+#[test]
+fn lammps_gives_memjams_frictionless_shear() {
+    same_run_in_lammps("frictionless", &Material::default(), 0.70, 5e-4);
+}
+
 /// Hertz's contact against LAMMPS's `hertz/material E η ν … damping viscoelastic`, with
 /// friction (`tangential linear_history`, its dashpot scaled by the normal one's η·m_eff·a
-/// in both): the same packing, pressure and contacts at step 0 and after 2000 steps.
+/// in both), through [`same_run_in_lammps`].
 #[test]
 fn lammps_gives_memjams_hertz_pressure_and_contacts() {
     use memjam::material::{Friction, Hertz, NormalLaw};
@@ -314,9 +341,22 @@ fn lammps_gives_memjams_hertz_pressure_and_contacts() {
 }
 
 /// A packing of `m` compressed to `phi` and relaxed, exported as a LAMMPS data file with its
-/// velocities and spins (the springs zeroed: a data file carries none), run 2000 steps at
-/// fixed volume by both engines from the file's own numbers: pressure (the virial of normal
-/// and tangential forces) and contacts at step 0 and at the end.
+/// velocities and spins (the springs zeroed: a data file carries none), run 2000 steps by
+/// both engines from the file's own numbers, at fixed volume and then in a pure shear at
+/// ε̇·t_c = 10⁻³ (x stretched, y compressed, the volume kept: `fix deform … trate … remap
+/// x`): pressure (the virial of normal and tangential forces), the shear stress
+/// (σ_xx − σ_yy)/2 and contacts at step 0 and at the end.
+///
+/// memjam runs each twice. With LAMMPS's kinematics (`EngineConfig::lammps_kinematics`:
+/// half-step velocities in the dashpots and the drag, peculiar velocities in the contacts,
+/// the remap before the move) and each box LAMMPS's (a step's forces see the box the
+/// previous step ended in, which LAMMPS deforms after the forces), and measured as LAMMPS's
+/// virial is (the forces of the last step, from its half-step velocities), it must agree to
+/// 10⁻⁹ with the same contacts: the same arithmetic in another order (here 10⁻¹⁴ to
+/// 2·10⁻¹¹ after 2000 steps). memjam's own scheme is printed beside it and bounded at
+/// fixed volume by `tol_after`: its dashpots read the velocities predicted at the step's
+/// end, and under shear its contacts also see the affine flow's relative velocity
+/// rate ⊙ d, which LAMMPS's remap x leaves out of the dashpots and springs.
 fn same_run_in_lammps(label: &str, m: &Material, phi: f64, tol_after: f64) {
     use memjam::dem::drive::Sampler;
     use memjam::dem::init::{random_gas, GasSpec};
@@ -364,45 +404,193 @@ fn same_run_in_lammps(label: &str, m: &Material, phi: f64, tol_after: f64) {
             st.omega[id as usize] = s.omega[k];
         }
     }
-    let mut e = Engine::new(
-        st,
-        EngineConfig {
-            dashpot_window: false,
-            ..EngineConfig::default()
-        },
-    )
-    .unwrap();
+    let engine = |lammps_kinematics: bool| {
+        Engine::new(
+            st.clone(),
+            EngineConfig {
+                dashpot_window: false,
+                lammps_kinematics,
+                ..EngineConfig::default()
+            },
+        )
+        .unwrap()
+    };
+    // Pressure, shear stress, contacts.
     let measure = |e: &mut Engine| {
         let c = e.contacts().unwrap();
-        (stress(e.state(), &c).pressure, c.len() as f64)
+        let st = stress(e.state(), &c);
+        (
+            st.pressure,
+            0.5 * (st.sigma[0][0] - st.sigma[1][1]),
+            c.len() as f64,
+        )
     };
-    let (p0, n0) = measure(&mut e);
+    // LAMMPS's virial at a step is that of the forces the step computed, from the half-step
+    // velocities: the same measure of a copy whose velocities and spins are put back half
+    // a kick.
+    let at_half_step = |e: &Engine| {
+        let mut s = e.state().clone();
+        let h = 0.5 * m.dt();
+        for (v, a) in s.vel.iter_mut().zip(&s.acc) {
+            *v = std::array::from_fn(|k| v[k] - h * a[k]);
+        }
+        for (w, a) in s.omega.iter_mut().zip(&s.alpha) {
+            *w = std::array::from_fn(|k| w[k] - h * a[k]);
+        }
+        let cfg = EngineConfig {
+            dashpot_window: false,
+            lammps_kinematics: true,
+            ..EngineConfig::default()
+        };
+        measure(&mut Engine::new(s, cfg).unwrap())
+    };
     let steps = 2000;
+    let (p0, _, n0) = measure(&mut engine(false));
     let rows = lammps(&dir.0, m, steps);
-    let at = |s: u64| rows.iter().rev().find(|r| r.0 == s).copied().unwrap();
-    let (_, lp0, lc0) = at(0);
-    e.relax(1e-300, steps, steps, &mut Sampler::none()).unwrap();
-    let (p1, n1) = measure(&mut e);
-    let (_, lp1, lc1) = at(steps);
+    let at = |rows: &[Thermo], s: u64| rows.iter().rev().find(|r| r.step == s).copied().unwrap();
+    let (lp0, lc0) = (at(&rows, 0).p, at(&rows, 0).nc);
+    let (lp1, lc1) = (at(&rows, steps).p, at(&rows, steps).nc / 2.0);
+    let fixed = |lammps_kinematics: bool| {
+        let mut e = engine(lammps_kinematics);
+        e.relax(1e-300, steps, steps, &mut Sampler::none()).unwrap();
+        if lammps_kinematics {
+            at_half_step(&e)
+        } else {
+            measure(&mut e)
+        }
+    };
+    let (pl, _, nl) = fixed(true);
+    let (p1, _, n1) = fixed(false);
+    let rel = |a: f64, b: f64| (a - b) / b;
     eprintln!(
         "{label}: step 0 P memjam {p0:.9e} LAMMPS {lp0:.9e} ({:.2e}), contacts {n0} / {}; \
-         after {steps} P memjam {p1:.9e} LAMMPS {lp1:.9e} ({:.2e}), contacts {n1} / {}",
-        (lp0 - p0) / p0,
+         after {steps} at fixed volume: LAMMPS P {lp1:.9e} contacts {lc1}; memjam with \
+         LAMMPS's kinematics P {:.2e} contacts {nl}; memjam's own scheme P {:.2e} contacts {n1}",
+        rel(p0, lp0),
         lc0 / 2.0,
-        (lp1 - p1) / p1,
-        lc1 / 2.0
+        rel(pl, lp1),
+        rel(p1, lp1),
+    );
+    // The pure shear. LAMMPS's box at the end of step k: its centre kept, its edge
+    // L₀·exp(±r·k·dt), evaluated as fix deform does.
+    let r = 1e-3 / m.contact_time();
+    let sheared = lammps_with(
+        &dir.0,
+        m,
+        steps,
+        &format!(
+            "fix 3 all deform 1 x trate {r:e} y trate {:e} remap x\n",
+            -r
+        ),
+    );
+    let l0 = st.pbox.l;
+    let dt = m.dt();
+    let box_after = |k: u64| -> [f64; 3] {
+        let delt = k as f64 * dt;
+        let edge = |l: f64, rate: f64| {
+            let (lo, hi) = (0.0, l);
+            let mid = 0.5 * (lo + hi);
+            (mid + 0.5 * ((hi - lo) * (rate * delt).exp()))
+                - (mid - 0.5 * ((hi - lo) * (rate * delt).exp()))
+        };
+        [edge(l0[0], r), edge(l0[1], -r), l0[2]]
+    };
+    let shear = |lammps_kinematics: bool| {
+        let mut e = engine(lammps_kinematics);
+        for k in 1..=steps {
+            e.step_to(box_after(k - 1)).unwrap();
+        }
+        if lammps_kinematics {
+            return at_half_step(&e);
+        }
+        if m.friction.is_some() {
+            history_through_dumps(label, &mut e);
+        }
+        measure(&mut e)
+    };
+    let (lp, ld, lc) = {
+        let t = at(&sheared, steps);
+        (t.p, 0.5 * (t.diag[0] - t.diag[1]), t.nc / 2.0)
+    };
+    let (ps, taus, ns) = shear(true);
+    let (pm, taum, nm) = shear(false);
+    eprintln!(
+        "{label}, sheared {steps} steps at ε̇·t_c = 1e-3: LAMMPS P {lp:.9e} τ {ld:.9e} \
+         contacts {lc}; memjam with LAMMPS's kinematics P {:.2e} τ {:.2e} contacts {ns}; \
+         memjam's own scheme P {:.2e} τ {:.2e} contacts {nm}",
+        rel(ps, lp),
+        rel(taus, ld),
+        rel(pm, lp),
+        rel(taum, ld),
     );
     assert_eq!(lc0 / 2.0, n0, "{label}: contacts at step 0");
+    assert!(rel(p0, lp0).abs() < 1e-9, "{label}: pressure at step 0");
     assert!(
-        ((lp0 - p0) / p0).abs() < 1e-9,
-        "{label}: pressure at step 0"
+        rel(pl, lp1).abs() < 1e-9 && nl == lc1,
+        "{label}: after {steps} steps at fixed volume, memjam with LAMMPS's kinematics"
     );
     assert!(
-        ((lp1 - p1) / p1).abs() < tol_after,
-        "{label}: pressure after {steps} steps"
+        rel(p1, lp1).abs() < tol_after && (lc1 - n1).abs() <= 0.005 * n1,
+        "{label}: after {steps} steps at fixed volume, memjam's own scheme"
     );
     assert!(
-        (lc1 / 2.0 - n1).abs() <= 0.005 * n1,
-        "{label}: contacts after {steps} steps"
+        ld.abs() > 1e-2 * lp,
+        "{label}: the shear built a shear stress: τ {ld}, P {lp}"
     );
+    assert!(
+        rel(ps, lp).abs() < 1e-9 && rel(taus, ld).abs() < 1e-9 && ns == lc,
+        "{label}: sheared, memjam with LAMMPS's kinematics P {ps} τ {taus} contacts {ns}, \
+         LAMMPS P {lp} τ {ld} contacts {lc}"
+    );
+}
+
+/// A sheared frictional state's history in the LAMMPS dumps: the spins in the atom dump and
+/// every contact's spring in the local dump, each number read back to the same f64.
+fn history_through_dumps(label: &str, e: &mut Engine) {
+    use memjam::formats::export::{export, Format};
+    let c = e.contacts().unwrap();
+    let s = e.state();
+    let local = export(s, &c, Format::LammpsDumpLocal, 2.2);
+    let head = "ITEM: ENTRIES id1 id2 bx by bz fx fy fz fn overlap sliding xix xiy xiz\n";
+    let (_, rows) = local.split_once(head).expect("a local dump's entries");
+    let mut read: Vec<(u32, u32, [f64; 3])> = rows
+        .lines()
+        .map(|l| {
+            let w: Vec<&str> = l.split(' ').collect();
+            let id = |k: usize| w[k].parse::<u32>().unwrap() - 1;
+            let x = |k: usize| w[k].parse::<f64>().unwrap();
+            (id(0), id(1), [x(11), x(12), x(13)])
+        })
+        .filter(|r| r.2 != [0.0; 3])
+        .collect();
+    read.sort_by_key(|r| (r.0, r.1));
+    let mut held: Vec<(u32, u32, [f64; 3])> = s
+        .springs
+        .iter()
+        .map(|x| (x.i, x.j, x.xi))
+        .filter(|r| r.2 != [0.0; 3])
+        .collect();
+    held.sort_by_key(|r| (r.0, r.1));
+    assert!(held.len() > 100, "{label}: a sheared packing holds springs");
+    assert_eq!(read, held, "{label}: the local dump's springs");
+    assert_eq!(
+        rows.lines().count(),
+        c.len(),
+        "{label}: one row per contact"
+    );
+    let atoms = export(s, &c, Format::LammpsDump, 2.2);
+    let (head, rows) = atoms.split_once("ITEM: ATOMS ").unwrap();
+    assert!(head.contains("ITEM: TIMESTEP"));
+    let mut lines = rows.lines();
+    let columns: Vec<&str> = lines.next().unwrap().split(' ').collect();
+    assert_eq!(&columns[11..], ["omegax", "omegay", "omegaz"]);
+    for l in lines {
+        let w: Vec<&str> = l.split(' ').collect();
+        let k =
+            s.id.iter()
+                .position(|&id| id + 1 == w[0].parse::<u32>().unwrap())
+                .unwrap();
+        let spin: Vec<f64> = w[11..].iter().map(|x| x.parse().unwrap()).collect();
+        assert_eq!(spin, s.omega[k], "{label}: atom {}'s spin", w[0]);
+    }
 }

@@ -76,8 +76,10 @@ pub struct ExportArgs {
     pipeline: Option<PathBuf>,
     /// vtu (ParaView), xyz (extended XYZ, OVITO), network (the strong-force network as VTK
     /// polylines), lammps-data (a `read_data` file, atom_style sphere, units si), lammps-dump
-    /// (one frame of a text dump: OVITO, LAMMPS `rerun`).
-    #[arg(long, default_value = "vtu", value_parser = ["vtu", "xyz", "network", "lammps-data", "lammps-dump"])]
+    /// (one frame of a text dump: OVITO, LAMMPS `rerun`; with the spins of a frictional
+    /// state), lammps-dump-local (the contacts as a local dump, OVITO's bonds: ids, branch,
+    /// force, sliding and the tangential spring each keeps).
+    #[arg(long, default_value = "vtu", value_parser = ["vtu", "xyz", "network", "lammps-data", "lammps-dump", "lammps-dump-local"])]
     format: String,
     /// Which state of the object: the name of one of its JSON states (NAME.json).
     #[arg(long, default_value = "state")]

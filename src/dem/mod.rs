@@ -84,6 +84,15 @@ pub struct EngineConfig {
     /// Use the vector (AVX / AVX-512VL) drift, pair pass and gather where the processor has
     /// them (same bits as the scalar ones).
     pub simd: bool,
+    /// Read velocities as LAMMPS's velocity Verlet under `fix deform … remap x` does, to
+    /// compare with it: every dashpot and the background drag read the half-step velocities
+    /// (translational and angular), and a contact's relative velocity is the peculiar one,
+    /// without the affine flow's rate ⊙ d. Off (memjam's scheme) they read the velocities
+    /// predicted at the step's end, relative to the affine flow: the material's relative
+    /// motion, which LAMMPS's remap x leaves out of its dashpots and springs. Written only
+    /// when on: the stage keys of memjam's scheme stay those they always were.
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub lammps_kinematics: bool,
 }
 
 impl Default for EngineConfig {
@@ -94,6 +103,7 @@ impl Default for EngineConfig {
             dashpot_window: true,
             half_list: true,
             simd: true,
+            lammps_kinematics: false,
         }
     }
 }
@@ -335,10 +345,17 @@ impl Engine {
             .nl
             .reference()
             .filter(|_| self.s.step % EXACT_CHECK_EVERY == 0);
+        let (h_est, pre, post) = if self.cfg.lammps_kinematics {
+            (0.0, scale, [1.0; 3])
+        } else {
+            (h, [1.0; 3], scale)
+        };
         let drift = Drift {
             dt,
             h,
-            scale,
+            h_est,
+            pre,
+            scale: post,
             max_move,
             bx: new,
         };
@@ -370,13 +387,14 @@ impl Engine {
         self.d_bound = if reference.is_some() {
             d2max.sqrt()
         } else {
-            // |(p + dx)∘scale| ≤ (|p| + √3·max|dx_c|)·max scale, p the peculiar
-            // displacement since the build; the factor covers rounding.
+            // |(p∘pre + dx)∘scale| ≤ (|p| + √3·max|dx_c|)·max scale, p the peculiar
+            // displacement since the build (pre or scale is 1, and max scale ≥ 1); the
+            // factor covers rounding.
             let grow = scale.iter().fold(1.0f64, |m, &s| m.max(s));
             (self.d_bound + 3f64.sqrt() * dxmax) * grow * (1.0 + 1e-12)
         };
         if self.s.material.friction.is_some() {
-            self.open_rotation(h);
+            self.open_rotation(h, h_est);
         }
         self.s.pbox = new;
         self.s.step += 1;
@@ -557,8 +575,8 @@ impl Engine {
         Ok(())
     }
 
-    /// The rotation's opening half kick ω ← ω + h·α and its prediction ω̂ = ω + h·α.
-    fn open_rotation(&mut self, h: f64) {
+    /// The rotation's opening half kick ω ← ω + h·α and the ω̂ = ω + h_est·α the forces read.
+    fn open_rotation(&mut self, h: f64, h_est: f64) {
         for ((w, a), we) in self
             .s
             .omega
@@ -568,7 +586,7 @@ impl Engine {
         {
             for k in 0..3 {
                 w[k] += h * a[k];
-                we[k] = w[k] + h * a[k];
+                we[k] = w[k] + h_est * a[k];
             }
         }
     }
@@ -585,7 +603,17 @@ impl Engine {
             } else {
                 0.0
             },
-            rate: self.s.strain_rate,
+            rate: self.contact_rate(),
+        }
+    }
+
+    /// The affine flow's rate whose rate ⊙ d a contact's relative velocity carries: none
+    /// with LAMMPS's kinematics.
+    fn contact_rate(&self) -> [f64; 3] {
+        if self.cfg.lammps_kinematics {
+            [0.0; 3]
+        } else {
+            self.s.strain_rate
         }
     }
 
@@ -834,7 +862,7 @@ impl Engine {
             k: m.k,
             gamma: m.gamma,
             window: 0.0,
-            rate: self.s.strain_rate,
+            rate: self.contact_rate(),
         };
         let parts: Vec<Vec<Contact>> = self
             .nl
@@ -872,7 +900,7 @@ impl Engine {
             k: m.k,
             gamma: m.gamma,
             window: 0.0,
-            rate: self.s.strain_rate,
+            rate: self.contact_rate(),
         };
         let old = match m.friction {
             Some(_) => friction::align(&self.nl.pairs, &self.s.id, &self.s.springs).0,

@@ -11,9 +11,15 @@
 //! - `lammps-data`: a LAMMPS data file for `atom_style sphere` (`read_data`): the box at the
 //!   origin, one atom type, per atom id (ours + 1: LAMMPS counts from 1), diameter, density
 //!   (the particle's own mass over its volume), position, and the velocities (peculiar: equal
-//!   to LAMMPS's for a box at rest; no rotation, the contacts are frictionless).
+//!   to LAMMPS's for a box at rest) with the angular velocities (zero when frictionless).
 //! - `lammps-dump`: one frame of a LAMMPS text dump (OVITO reads it): time, step, box, and
-//!   per atom id, type, radius, mass, x, y, z, vx, vy, vz and the contact count.
+//!   per atom id, type, radius, mass, x, y, z, vx, vy, vz, the contact count and, for a
+//!   frictional state, omegax, omegay, omegaz.
+//! - `lammps-dump-local`: one frame of a LAMMPS local dump of the contacts (OVITO reads it as
+//!   bonds): per contact the atom ids id1 < id2, the branch vector x₁ − x₂, the force on id1,
+//!   its normal magnitude, the overlap, whether it slides, and the tangential spring ξ
+//!   oriented from id1 (what LAMMPS's `linear_history` keeps per contact; zero without one).
+//!   A data file has no place for a contact's history: this is where it goes.
 //!
 //! Numbers are written in the shortest form that reads back to the same f64.
 
@@ -28,6 +34,7 @@ pub enum Format {
     Network,
     LammpsData,
     LammpsDump,
+    LammpsDumpLocal,
 }
 
 impl std::str::FromStr for Format {
@@ -39,8 +46,10 @@ impl std::str::FromStr for Format {
             "network" => Ok(Format::Network),
             "lammps-data" => Ok(Format::LammpsData),
             "lammps-dump" => Ok(Format::LammpsDump),
+            "lammps-dump-local" => Ok(Format::LammpsDumpLocal),
             _ => Err(format!(
-                "unknown format '{s}': choose vtu, xyz, network, lammps-data or lammps-dump"
+                "unknown format '{s}': choose vtu, xyz, network, lammps-data, lammps-dump or \
+                 lammps-dump-local"
             )),
         }
     }
@@ -227,6 +236,7 @@ pub fn export(s: &State, contacts: &[Contact], format: Format, kappa: f64) -> St
         }
         Format::LammpsData => lammps_data(&mut out, s),
         Format::LammpsDump => lammps_dump(&mut out, s, &z),
+        Format::LammpsDumpLocal => lammps_dump_local(&mut out, s, contacts),
     }
     out
 }
@@ -291,10 +301,16 @@ fn lammps_dump(out: &mut String, s: &State, z: &[u32]) {
     for e in l {
         let _ = writeln!(out, "0 {e:e}");
     }
-    out.push_str("ITEM: ATOMS id type radius mass x y z vx vy vz contacts\n");
+    let spins = s.omega.len() == n && s.material.friction.is_some();
+    out.push_str("ITEM: ATOMS id type radius mass x y z vx vy vz contacts");
+    out.push_str(if spins {
+        " omegax omegay omegaz\n"
+    } else {
+        "\n"
+    });
     for k in 0..n {
         let (p, v) = (s.pos[k], s.vel[k]);
-        let _ = writeln!(
+        let _ = write!(
             out,
             "{} 1 {:e} {:e} {:e} {:e} {:e} {:e} {:e} {:e} {}",
             s.id[k] as u64 + 1,
@@ -307,6 +323,55 @@ fn lammps_dump(out: &mut String, s: &State, z: &[u32]) {
             v[1],
             v[2],
             z[k]
+        );
+        if spins {
+            let w = s.omega[k];
+            let _ = write!(out, " {:e} {:e} {:e}", w[0], w[1], w[2]);
+        }
+        out.push('\n');
+    }
+}
+
+/// The contacts as a LAMMPS local dump, each once with the smaller id first, and its spring.
+fn lammps_dump_local(out: &mut String, s: &State, contacts: &[Contact]) {
+    let mut springs: Vec<&crate::dem::state::Spring> = s.springs.iter().collect();
+    springs.sort_unstable_by_key(|x| (x.i, x.j));
+    let _ = writeln!(
+        out,
+        "ITEM: TIME\n{:e}\nITEM: TIMESTEP\n{}\nITEM: NUMBER OF ENTRIES\n{}\nITEM: BOX BOUNDS pp pp pp",
+        s.time,
+        s.step,
+        contacts.len()
+    );
+    for e in s.pbox.l {
+        let _ = writeln!(out, "0 {e:e}");
+    }
+    out.push_str("ITEM: ENTRIES id1 id2 bx by bz fx fy fz fn overlap sliding xix xiy xiz\n");
+    for c in contacts {
+        let (a, b) = (s.id[c.i], s.id[c.j]);
+        // Seen from the smaller id: branch and force change sign when it is j.
+        let sign = if a < b { 1.0 } else { -1.0 };
+        let xi = springs
+            .binary_search_by_key(&(a.min(b), a.max(b)), |x| (x.i, x.j))
+            .map_or([0.0; 3], |k| springs[k].xi);
+        let (br, f) = (c.branch.map(|x| sign * x), c.force.map(|x| sign * x));
+        let _ = writeln!(
+            out,
+            "{} {} {:e} {:e} {:e} {:e} {:e} {:e} {:e} {:e} {} {:e} {:e} {:e}",
+            a.min(b) as u64 + 1,
+            a.max(b) as u64 + 1,
+            br[0],
+            br[1],
+            br[2],
+            f[0],
+            f[1],
+            f[2],
+            c.fnorm,
+            c.overlap,
+            u8::from(c.sliding),
+            xi[0],
+            xi[1],
+            xi[2]
         );
     }
 }

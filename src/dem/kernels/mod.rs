@@ -170,12 +170,18 @@ fn scalar_friction_pass(pairs: &[[u32; 2]], f: &FrictionIn, out: StepOut) -> boo
     step_pass(pairs, f.pos, f.v, &Edges::of(&f.bx), &np, Some(&f.t), out)
 }
 
-/// One drift: the opening half kick v ← v + h·a, x ← (x + dt·v)·scale (the box goes to
-/// `bx`), wrap into `bx`, and the predicted velocity v̂ = v + h·a for the forces.
+/// One drift: the opening half kick v ← v + h·a, x ← (x·pre + dt·v)·scale (the box goes to
+/// `bx`), wrap into `bx`, and the velocity v̂ = v + h_est·a the forces read.
 #[derive(Clone, Copy)]
 pub struct Drift {
     pub dt: f64,
     pub h: f64,
+    /// h: the velocity predicted at the step's end (memjam's); 0: the half-step one
+    /// (LAMMPS's velocity Verlet).
+    pub h_est: f64,
+    /// The remap before the move: 1 (memjam's: move, then remap), or the box's scale
+    /// (LAMMPS's: `fix deform … remap x` remaps at the end of the step before).
+    pub pre: [f64; 3],
     pub scale: [f64; 3],
     /// The largest displacement in one step that is not a blow-up.
     pub max_move: f64,
@@ -303,6 +309,8 @@ impl Closing {
 pub(crate) struct DriftLanes<T> {
     pub dt: T,
     pub h: T,
+    pub h_est: T,
+    pub pre: T,
     pub scale: T,
     pub edge: T,
 }
@@ -312,8 +320,8 @@ impl<T: Lanes> DriftLanes<T> {
     pub fn step(&self, x: T, v: T, a: T) -> (T, T, T, T) {
         let v = v + self.h * a;
         let dx = self.dt * v;
-        let x = wrap((x + dx) * self.scale, self.edge);
-        let ve = v + self.h * a;
+        let x = wrap((x * self.pre + dx) * self.scale, self.edge);
+        let ve = v + self.h_est * a;
         (v, dx, x, ve)
     }
 }
@@ -647,6 +655,8 @@ mod tests {
             let d = Drift {
                 dt,
                 h: 0.5 * dt,
+                h_est: 0.5 * dt,
+                pre: [1.0; 3],
                 scale,
                 max_move: 1e-3,
                 bx,

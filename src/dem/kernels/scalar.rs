@@ -19,6 +19,8 @@ pub(crate) fn scalar_drift(
     let lanes: [DriftLanes<f64>; 3] = std::array::from_fn(|c| DriftLanes {
         dt: d.dt,
         h: d.h,
+        h_est: d.h_est,
+        pre: d.pre[c],
         scale: d.scale[c],
         edge: bx.l[c],
     });
