@@ -345,17 +345,16 @@ impl Engine {
             .nl
             .reference()
             .filter(|_| self.s.step % EXACT_CHECK_EVERY == 0);
-        let (h_est, pre, post) = if self.cfg.lammps_kinematics {
-            (0.0, scale, [1.0; 3])
+        let (dt_move, h_est) = if self.cfg.lammps_kinematics {
+            (scale.map(|s| dt / s), 0.0)
         } else {
-            (h, [1.0; 3], scale)
+            ([dt; 3], h)
         };
         let drift = Drift {
-            dt,
+            dt: dt_move,
             h,
             h_est,
-            pre,
-            scale: post,
+            scale,
             max_move,
             bx: new,
         };
@@ -387,9 +386,8 @@ impl Engine {
         self.d_bound = if reference.is_some() {
             d2max.sqrt()
         } else {
-            // |(p∘pre + dx)∘scale| ≤ (|p| + √3·max|dx_c|)·max scale, p the peculiar
-            // displacement since the build (pre or scale is 1, and max scale ≥ 1); the
-            // factor covers rounding.
+            // |(p + dx)∘scale| ≤ (|p| + √3·max|dx_c|)·max scale, p the peculiar
+            // displacement since the build; the factor covers rounding.
             let grow = scale.iter().fold(1.0f64, |m, &s| m.max(s));
             (self.d_bound + 3f64.sqrt() * dxmax) * grow * (1.0 + 1e-12)
         };

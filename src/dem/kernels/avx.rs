@@ -182,10 +182,9 @@ unsafe fn drift_body(
     // leave it exact.
     let l = d.bx.l;
     let step = DriftLanes {
-        dt: F64x4::splat(d.dt),
+        dt: F64x4(_mm256_set_pd(d.dt[2], d.dt[2], d.dt[1], d.dt[0])),
         h: F64x4::splat(d.h),
         h_est: F64x4::splat(d.h_est),
-        pre: F64x4(_mm256_set_pd(1.0, d.pre[2], d.pre[1], d.pre[0])),
         scale: F64x4(_mm256_set_pd(1.0, d.scale[2], d.scale[1], d.scale[0])),
         edge: F64x4(_mm256_set_pd(f64::INFINITY, l[2], l[1], l[0])),
     };

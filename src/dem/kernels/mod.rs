@@ -170,18 +170,18 @@ fn scalar_friction_pass(pairs: &[[u32; 2]], f: &FrictionIn, out: StepOut) -> boo
     step_pass(pairs, f.pos, f.v, &Edges::of(&f.bx), &np, Some(&f.t), out)
 }
 
-/// One drift: the opening half kick v ← v + h·a, x ← (x·pre + dt·v)·scale (the box goes to
+/// One drift: the opening half kick v ← v + h·a, x ← (x + dt_c·v)·scale (the box goes to
 /// `bx`), wrap into `bx`, and the velocity v̂ = v + h_est·a the forces read.
 #[derive(Clone, Copy)]
 pub struct Drift {
-    pub dt: f64,
+    /// The move's time per axis: dt (memjam's: move, then remap), or dt/scale, which makes
+    /// it x·scale + dt·v to round-off (LAMMPS's: `fix deform … remap x` remaps at the end
+    /// of the step before; 4·10⁻⁵ in P after 2000 sheared steps if left out).
+    pub dt: [f64; 3],
     pub h: f64,
     /// h: the velocity predicted at the step's end (memjam's); 0: the half-step one
     /// (LAMMPS's velocity Verlet).
     pub h_est: f64,
-    /// The remap before the move: 1 (memjam's: move, then remap), or the box's scale
-    /// (LAMMPS's: `fix deform … remap x` remaps at the end of the step before).
-    pub pre: [f64; 3],
     pub scale: [f64; 3],
     /// The largest displacement in one step that is not a blow-up.
     pub max_move: f64,
@@ -310,7 +310,6 @@ pub(crate) struct DriftLanes<T> {
     pub dt: T,
     pub h: T,
     pub h_est: T,
-    pub pre: T,
     pub scale: T,
     pub edge: T,
 }
@@ -320,7 +319,7 @@ impl<T: Lanes> DriftLanes<T> {
     pub fn step(&self, x: T, v: T, a: T) -> (T, T, T, T) {
         let v = v + self.h * a;
         let dx = self.dt * v;
-        let x = wrap((x * self.pre + dx) * self.scale, self.edge);
+        let x = wrap((x + dx) * self.scale, self.edge);
         let ve = v + self.h_est * a;
         (v, dx, x, ve)
     }
@@ -653,10 +652,9 @@ mod tests {
             .collect();
         for (scale, with_ref) in [([1.0; 3], false), ([1.0001, 0.9999, 1.0], true)] {
             let d = Drift {
-                dt,
+                dt: [dt; 3],
                 h: 0.5 * dt,
                 h_est: 0.5 * dt,
-                pre: [1.0; 3],
                 scale,
                 max_move: 1e-3,
                 bx,

@@ -17,10 +17,9 @@ pub(crate) fn scalar_drift(
 ) -> DriftReport {
     let bx = &d.bx;
     let lanes: [DriftLanes<f64>; 3] = std::array::from_fn(|c| DriftLanes {
-        dt: d.dt,
+        dt: d.dt[c],
         h: d.h,
         h_est: d.h_est,
-        pre: d.pre[c],
         scale: d.scale[c],
         edge: bx.l[c],
     });
