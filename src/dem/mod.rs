@@ -27,8 +27,8 @@ use std::time::{Duration, Instant};
 use crate::material::{Material, MaterialError};
 use contact::{pair, Edges, Law};
 use kernels::{
-    drift_pass, finish_particle, gather_pass, pair_kick, pair_pass, Closing, Drift, DriftReport,
-    Gather, Isa, PairParams,
+    drift_pass, finish_particle, gather_pass, pair_kick, pair_pass, torque_pass, Closing, Drift,
+    DriftReport, Gather, Isa, PairParams,
 };
 use neighbor::{CellGrid, NeighborList, CHUNK};
 use pbox::PeriodicBox;
@@ -723,11 +723,12 @@ impl Engine {
         let ok3 = map_chunks(alpha_s.chunks(), serial, |c| {
             // SAFETY: `c` comes from map_chunks, once each.
             let (alpha, omega) = unsafe { (alpha_s.chunk(c), omega_s.chunk(c)) };
+            // The torques first, into α's place, then α = τ/I and the kick.
+            torque_pass(&nl.off, &nl.entry_pair, pair_torque, c * CHUNK, alpha, isa);
             let mut ok = true;
             for (kk, (a_out, w)) in alpha.iter_mut().zip(omega.iter_mut()).enumerate() {
                 let i = c * CHUNK + kk;
-                let tq = friction::torque_of(i, &nl.off, &nl.entry_pair, pair_torque);
-                let a: [f64; 3] = tq.map(|x| x * inv_inertia[i]);
+                let a: [f64; 3] = a_out.map(|x| x * inv_inertia[i]);
                 ok &= a.iter().all(|x| x.is_finite());
                 *a_out = a;
                 if kick {

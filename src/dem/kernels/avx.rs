@@ -279,6 +279,28 @@ unsafe fn gather_body(
     ok
 }
 
+/// [`super::torque_pass`]: a torque row's three components in one register, summed in
+/// list order from +0 as the scalar sum is.
+#[target_feature(enable = "avx")]
+pub(super) unsafe fn torque_pass(
+    off: &[u32],
+    entry_pair: &[u32],
+    torque: [&[[f64; 3]]; 2],
+    first: usize,
+    out: &mut [[f64; 3]],
+) {
+    let xyz = _mm256_set_epi64x(0, -1, -1, -1);
+    for (kk, t_out) in out.iter_mut().enumerate() {
+        let i = first + kk;
+        let mut t = _mm256_setzero_pd();
+        for &e in &entry_pair[off[i] as usize..off[i + 1] as usize] {
+            let row = &torque[(e >> 31) as usize][(e & !NEGATED) as usize];
+            t = _mm256_add_pd(t, _mm256_maskload_pd(row.as_ptr(), xyz));
+        }
+        store3(t_out, t);
+    }
+}
+
 /// Pointers to four rows. Safety: every `idx` < `a.len()`.
 #[inline(always)]
 unsafe fn rows4<const W: usize>(a: &[[f64; W]], idx: [usize; 4]) -> [*const f64; 4] {

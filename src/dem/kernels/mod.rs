@@ -289,6 +289,29 @@ pub fn gather_pass(
     scalar_gather(g, first, acc, vel)
 }
 
+/// The particles `first .. first + out.len()`: each one's torque, the sum of its list
+/// entries' (`torque[0]` where it is the pair's i, `torque[1]` where it is j) in list order,
+/// [`torque_of`](super::friction::torque_of)'s sum component by component: the same bits.
+pub fn torque_pass(
+    off: &[u32],
+    entry_pair: &[u32],
+    torque: [&[[f64; 3]]; 2],
+    first: usize,
+    out: &mut [[f64; 3]],
+    isa: Isa,
+) {
+    #[cfg(target_arch = "x86_64")]
+    if isa.supported() != Isa::Scalar {
+        // SAFETY: `supported` only returns what was detected at run time (any tier has
+        // AVX); every slice access is bounds-checked.
+        return unsafe { avx::torque_pass(off, entry_pair, torque, first, out) };
+    }
+    let _ = isa;
+    for (k, t) in out.iter_mut().enumerate() {
+        *t = super::friction::torque_of(first + k, off, entry_pair, torque);
+    }
+}
+
 impl Closing {
     /// Stores the acceleration and applies the closing kick; false if `a` is not finite.
     #[inline(always)]
@@ -522,7 +545,7 @@ mod tests {
     }
 
     #[test]
-    fn vector_and_scalar_gathers_give_the_same_bits() {
+    fn vector_and_scalar_gathers_and_torques_give_the_same_bits() {
         let mut rng = Rng::from_seed(23);
         let n = 300;
         let npair = 2000;
@@ -589,6 +612,28 @@ mod tests {
                 assert_eq!(bits(&acc_a), bits(&acc_b), "{isa:?} kick {kick}");
                 assert_eq!(bits(&vel_a), bits(&vel_b), "{isa:?} kick {kick}");
             }
+        }
+        // The torques: the same entries into two arrays (i's and j's side), in two chunks.
+        let torque_j: Vec<[f64; 3]> = pair_force
+            .iter()
+            .rev()
+            .map(|t| t.map(|x| -0.5 * x))
+            .collect();
+        let torque = [&pair_force[..], &torque_j[..]];
+        let torques = |isa: Isa| {
+            let mut out = vec![[f64::NAN; 3]; n];
+            let (t0, t1) = out.split_at_mut(100);
+            torque_pass(&off, &entry_pair, torque, 0, t0, isa);
+            torque_pass(&off, &entry_pair, torque, 100, t1, isa);
+            out.iter().map(|x| x.map(f64::to_bits)).collect::<Vec<_>>()
+        };
+        let by_particle: Vec<[u64; 3]> = (0..n)
+            .map(|i| {
+                crate::dem::friction::torque_of(i, &off, &entry_pair, torque).map(f64::to_bits)
+            })
+            .collect();
+        for isa in Isa::available() {
+            assert_eq!(torques(isa), by_particle, "{isa:?} torques");
         }
         // A non-finite force is reported by both.
         let mut bad = pair_force.clone();
