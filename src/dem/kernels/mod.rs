@@ -176,7 +176,7 @@ fn scalar_friction_pass(pairs: &[[u32; 2]], f: &FrictionIn, out: StepOut) -> boo
 pub struct Drift {
     /// The move's time per axis: dt (memjam's: move, then remap), or dt/scale, which makes
     /// it x·scale + dt·v to round-off (LAMMPS's: `fix deform … remap x` remaps at the end
-    /// of the step before; 4·10⁻⁵ in P after 2000 sheared steps if left out).
+    /// of the step before, and a sheared run sees the order: README, *LAMMPS*).
     pub dt: [f64; 3],
     pub h: f64,
     /// h: the velocity predicted at the step's end (memjam's); 0: the half-step one
