@@ -311,7 +311,7 @@ fn lammps_gives_memjams_frictional_pressure_and_contacts() {
 }
 
 /// The paper's frictionless contact through the same fixed-volume run and pure shear (its
-/// own scheme is 2·10⁻⁴ from LAMMPS at fixed volume: a looser packing that moves more).
+/// own scheme's bound is wider: a looser packing that moves more).
 #[test]
 fn lammps_gives_memjams_frictionless_shear() {
     same_run_in_lammps("frictionless", &Material::default(), 0.70, 5e-4);
@@ -352,8 +352,8 @@ fn lammps_gives_memjams_hertz_pressure_and_contacts() {
 /// the remap before the move) and each box LAMMPS's (a step's forces see the box the
 /// previous step ended in, which LAMMPS deforms after the forces), and measured as LAMMPS's
 /// virial is (the forces of the last step, from its half-step velocities), it must agree to
-/// 10⁻⁹ with the same contacts: the same arithmetic in another order (here 10⁻¹⁴ to
-/// 2·10⁻¹¹ after 2000 steps). memjam's own scheme is printed beside it and bounded at
+/// 10⁻⁹ with the same contacts: the same arithmetic in another order (the figures: README,
+/// *LAMMPS*). memjam's own scheme is printed beside it and bounded at
 /// fixed volume by `tol_after`: its dashpots read the velocities predicted at the step's
 /// end, and under shear its contacts also see the affine flow's relative velocity
 /// rate ⊙ d, which LAMMPS's remap x leaves out of the dashpots and springs.
