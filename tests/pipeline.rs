@@ -542,6 +542,11 @@ params = { count = 3, seed = 1 }
         log.contains("failed") && log.contains("deliberate"),
         "{log}"
     );
+    let why = ok(&memjam(&["why", p.to_str().unwrap(), "bad"], &store));
+    assert!(
+        why.contains("its last run failed") && why.contains("deliberate"),
+        "{why}"
+    );
 }
 
 #[test]

@@ -346,16 +346,26 @@ pub fn why(
     let now = parts_of(inst, &code_hash(inst.kind.name), &inputs);
     let mut out = diff_parts(old, &now);
     if out.is_empty() {
-        out.push(format!(
-            "nothing changed since its last run: key {} is {}",
-            short(key),
-            match (store.has(key), store.corrupt(key)) {
-                (_, Some(_)) =>
-                    "stored with an invalid manifest: `memjam verify` quarantines it and \
-                    the next run recomputes it",
-                (true, None) => "stored (a cache hit)",
-                (false, None) => "not stored (it was removed or never finished)",
+        // The last event of this key says whether its run failed, and with what.
+        let failed = events
+            .iter()
+            .rev()
+            .find(|e| e.stage == stage && &e.key == key && ours.wrote(e))
+            .filter(|e| e.event == EventKind::Failed)
+            .map(|e| e.error.clone().unwrap_or_default());
+        let state = match (store.has(key), store.corrupt(key), failed) {
+            (_, Some(_), _) => "stored with an invalid manifest: `memjam verify` quarantines it \
+                 and the next run recomputes it"
+                .to_string(),
+            (true, None, _) => "stored (a cache hit)".to_string(),
+            (false, None, Some(error)) => {
+                format!("not stored: its last run failed ({error})")
             }
+            (false, None, None) => "not stored (it was removed or never finished)".to_string(),
+        };
+        out.push(format!(
+            "nothing changed since its last run: key {} is {state}",
+            short(key)
         ));
     }
     Ok(out)
