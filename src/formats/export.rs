@@ -334,8 +334,9 @@ fn lammps_dump(out: &mut String, s: &State, z: &[u32]) {
 
 /// The contacts as a LAMMPS local dump, each once with the smaller id first, and its spring.
 fn lammps_dump_local(out: &mut String, s: &State, contacts: &[Contact]) {
-    let mut springs: Vec<&crate::dem::state::Spring> = s.springs.iter().collect();
-    springs.sort_unstable_by_key(|x| (x.i, x.j));
+    // Each contact's spring, oriented from its i (the engine's lookup by ids).
+    let pairs: Vec<[u32; 2]> = contacts.iter().map(|c| [c.i as u32, c.j as u32]).collect();
+    let (springs, held) = crate::dem::friction::align(&pairs, &s.id, &s.springs);
     let _ = writeln!(
         out,
         "ITEM: TIME\n{:e}\nITEM: TIMESTEP\n{}\nITEM: NUMBER OF ENTRIES\n{}\nITEM: BOX BOUNDS pp pp pp",
@@ -347,14 +348,13 @@ fn lammps_dump_local(out: &mut String, s: &State, contacts: &[Contact]) {
         let _ = writeln!(out, "0 {e:e}");
     }
     out.push_str("ITEM: ENTRIES id1 id2 bx by bz fx fy fz fn overlap sliding xix xiy xiz\n");
-    for c in contacts {
+    for ((c, xi), held) in contacts.iter().zip(&springs).zip(held) {
         let (a, b) = (s.id[c.i], s.id[c.j]);
-        // Seen from the smaller id: branch and force change sign when it is j.
+        // Seen from the smaller id: branch, force and spring change sign when it is j.
         let sign = if a < b { 1.0 } else { -1.0 };
-        let xi = springs
-            .binary_search_by_key(&(a.min(b), a.max(b)), |x| (x.i, x.j))
-            .map_or([0.0; 3], |k| springs[k].xi);
-        let (br, f) = (c.branch.map(|x| sign * x), c.force.map(|x| sign * x));
+        let [br, f, xi] = [c.branch, c.force, *xi].map(|v| v.map(|x| sign * x));
+        // No spring is written 0, not −0.
+        let xi = if held { xi } else { [0.0; 3] };
         let _ = writeln!(
             out,
             "{} {} {:e} {:e} {:e} {:e} {:e} {:e} {:e} {:e} {} {:e} {:e} {:e}",
