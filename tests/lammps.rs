@@ -404,17 +404,15 @@ fn same_run_in_lammps(label: &str, m: &Material, phi: f64, tol_after: f64) {
             st.omega[id as usize] = s.omega[k];
         }
     }
-    let engine = |lammps_kinematics: bool| {
-        Engine::new(
-            st.clone(),
-            EngineConfig {
-                dashpot_window: false,
-                lammps_kinematics,
-                ..EngineConfig::default()
-            },
-        )
-        .unwrap()
+    let on = |s: State, lammps_kinematics: bool| {
+        let cfg = EngineConfig {
+            dashpot_window: false,
+            lammps_kinematics,
+            ..EngineConfig::default()
+        };
+        Engine::new(s, cfg).unwrap()
     };
+    let engine = |lammps_kinematics: bool| on(st.clone(), lammps_kinematics);
     // Pressure, shear stress, contacts.
     let measure = |e: &mut Engine| {
         let c = e.contacts().unwrap();
@@ -437,12 +435,7 @@ fn same_run_in_lammps(label: &str, m: &Material, phi: f64, tol_after: f64) {
         for (w, a) in s.omega.iter_mut().zip(&s.alpha) {
             *w = std::array::from_fn(|k| w[k] - h * a[k]);
         }
-        let cfg = EngineConfig {
-            dashpot_window: false,
-            lammps_kinematics: true,
-            ..EngineConfig::default()
-        };
-        measure(&mut Engine::new(s, cfg).unwrap())
+        measure(&mut on(s, true))
     };
     let steps = 2000;
     let (p0, _, n0) = measure(&mut engine(false));
